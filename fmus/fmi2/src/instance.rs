@@ -1,0 +1,561 @@
+//! One FMU instance: the state machine and the checks of the standard around a model, in
+//! safe Rust. The C entry points in `ffi` only turn pointers into slices and call these.
+
+use crate::describe;
+use crate::logger::{Log, Logger};
+use crate::model::{Environment, Model, StepError};
+use crate::snapshot::{self, Core, Snapshot};
+use crate::state::{Function, State};
+use crate::types::{self, Status};
+use crate::variables::{accepts, ScalarValue, Variable, Variables};
+use std::ffi::{c_int, CString};
+
+/// Why a call was refused.
+pub enum Refusal {
+    /// Not allowed now (wrong state, or a capability the FMU does not have): `fmi2Error`,
+    /// and nothing changes, not even the state machine's state.
+    Refused(String),
+    /// Bad arguments or a failure of the model: `fmi2Error`, the model data stay as they were
+    /// and the instance enters the standard's error state, from which `fmi2SetFMUstate` or
+    /// `fmi2Reset` recover.
+    Error(String),
+    /// The request cannot be answered, the instance continues: `fmi2Discard`.
+    Discard(String),
+}
+
+pub type Outcome<T = ()> = Result<T, Refusal>;
+
+/// Two communication points are the same if they differ by less than this fraction of a
+/// step-size-independent scale (time itself, at least 1 s): masters that accumulate time and
+/// masters that compute `t0 + n h` then both agree with the FMU.
+const TIME_MATCH_RELATIVE: f64 = 1e-9;
+
+pub struct Instance<M: Model> {
+    table: Variables<M>,
+    guid: String,
+    logger: Logger,
+    logging_at_instantiate: Vec<bool>,
+    core: Core<M>,
+    pristine: Core<M>,
+    /// Set by `fmi2Set*` in initialization mode: outputs must be recalculated before a get.
+    outputs_stale: bool,
+    /// The FMU states this instance handed out, owned here so that a pointer that is not
+    /// one of them is refused instead of dereferenced, and none leaks on `fmi2FreeInstance`.
+    snapshots: Vec<*mut Snapshot<M>>,
+    /// Keeps the strings returned by `fmi2GetString` alive until the next call.
+    strings: Vec<CString>,
+}
+
+impl<M: Model> Drop for Instance<M> {
+    fn drop(&mut self) {
+        for p in self.snapshots.drain(..) {
+            // SAFETY: every pointer in `snapshots` came from Box::into_raw in this instance
+            // and is removed from the list when freed, so each is freed exactly once.
+            drop(unsafe { Box::from_raw(p) });
+        }
+    }
+}
+
+fn time_matches(a: f64, b: f64) -> bool {
+    (a - b).abs() <= TIME_MATCH_RELATIVE * a.abs().max(b.abs()).max(1.0)
+}
+
+impl<M: Model> Instance<M> {
+    /// `fmi2Instantiate` after the C strings were decoded. `expected_guid` is checked before
+    /// the model is built.
+    pub fn new(
+        logger: Logger,
+        fmu_type: c_int,
+        expected_guid: &str,
+        env: &Environment,
+    ) -> Result<Self, String> {
+        if fmu_type != types::CO_SIMULATION {
+            return Err(format!(
+                "fmuType = {fmu_type}: this FMU implements only Co-Simulation (fmi2CoSimulation = 1)"
+            ));
+        }
+        let table = describe::table::<M>().map_err(|e| format!("invalid variable table: {e}"))?;
+        let guid = describe::describe(&table, None).guid;
+        if expected_guid != guid {
+            return Err(format!(
+                "GUID {expected_guid} does not match this binary's {guid}: the modelDescription.xml belongs to another build"
+            ));
+        }
+        let model = M::new(env)?;
+        let core = Core {
+            state: State::Instantiated,
+            time: 0.0,
+            stop_time: None,
+            last_successful_time: 0.0,
+            model,
+        };
+        Ok(Self {
+            table,
+            guid,
+            logging_at_instantiate: logger.enabled().to_vec(),
+            logger,
+            pristine: core.clone(),
+            core,
+            outputs_stale: false,
+            snapshots: Vec::new(),
+            strings: Vec::new(),
+        })
+    }
+
+    pub fn logger(&self) -> &Logger {
+        &self.logger
+    }
+
+    pub fn state(&self) -> State {
+        self.core.state
+    }
+
+    pub fn time(&self) -> f64 {
+        self.core.time
+    }
+
+    /// Turns an outcome into the status returned to the master, logging the reason and
+    /// moving to the error state where the standard says so.
+    pub fn finish(&mut self, function: Function, outcome: Outcome<Status>) -> Status {
+        match outcome {
+            Ok(status) => status,
+            Err(Refusal::Refused(message)) => {
+                self.logger.log(
+                    Status::Error,
+                    "logStatusError",
+                    &format!("{}: {message}", function.c_name()),
+                );
+                Status::Error
+            }
+            Err(Refusal::Error(message)) => {
+                self.logger.log(
+                    Status::Error,
+                    "logStatusError",
+                    &format!("{}: {message}", function.c_name()),
+                );
+                if self.core.state != State::Fatal {
+                    self.core.state = State::Error;
+                }
+                Status::Error
+            }
+            Err(Refusal::Discard(message)) => {
+                self.logger.log(
+                    Status::Discard,
+                    "logStatusDiscard",
+                    &format!("{}: {message}", function.c_name()),
+                );
+                Status::Discard
+            }
+        }
+    }
+
+    /// A panic inside an entry point: the instance is unusable from now on.
+    pub fn enter_fatal(&mut self, function: Function, what: &str) {
+        self.core.state = State::Fatal;
+        self.logger.log(
+            Status::Fatal,
+            "logStatusFatal",
+            &format!("{}: internal error: {what}", function.c_name()),
+        );
+    }
+
+    /// The first check of every entry point: the standard's state table.
+    pub fn allowed(&self, function: Function) -> Outcome {
+        if function.allowed_states().contains(self.core.state) {
+            Ok(())
+        } else {
+            Err(Refusal::Refused(format!(
+                "illegal call sequence: not allowed in state {}",
+                self.core.state.name()
+            )))
+        }
+    }
+
+    fn log(&self) -> Log<'_> {
+        Log {
+            logger: &self.logger,
+        }
+    }
+
+    pub fn set_debug_logging(&mut self, on: bool, categories: &[&str]) -> Outcome<Status> {
+        self.allowed(Function::SetDebugLogging)?;
+        self.logger
+            .set_debug_logging(on, categories)
+            .map_err(Refusal::Error)?;
+        Ok(Status::Ok)
+    }
+
+    pub fn setup_experiment(
+        &mut self,
+        tolerance: Option<f64>,
+        start_time: f64,
+        stop_time: Option<f64>,
+    ) -> Outcome<Status> {
+        self.allowed(Function::SetupExperiment)?;
+        if !start_time.is_finite() {
+            return Err(Refusal::Error(format!(
+                "startTime = {start_time} is not finite"
+            )));
+        }
+        if let Some(tol) = tolerance {
+            if !(tol.is_finite() && tol > 0.0) {
+                return Err(Refusal::Error(format!(
+                    "tolerance = {tol} must be positive and finite"
+                )));
+            }
+        }
+        if let Some(stop) = stop_time {
+            if !(stop.is_finite() && stop >= start_time) {
+                return Err(Refusal::Error(format!(
+                    "stopTime = {stop} must be finite and not before startTime = {start_time}"
+                )));
+            }
+        }
+        let mut model = self.core.model.clone();
+        model
+            .setup_experiment(start_time, tolerance)
+            .map_err(Refusal::Error)?;
+        self.core.model = model;
+        self.core.time = start_time;
+        self.core.last_successful_time = start_time;
+        self.core.stop_time = stop_time;
+        Ok(Status::Ok)
+    }
+
+    pub fn enter_initialization_mode(&mut self) -> Outcome<Status> {
+        self.allowed(Function::EnterInitializationMode)?;
+        let log = Log {
+            logger: &self.logger,
+        };
+        self.core
+            .model
+            .calculate_initial_outputs(&log)
+            .map_err(Refusal::Error)?;
+        self.core.state = State::InitializationMode;
+        self.outputs_stale = false;
+        Ok(Status::Ok)
+    }
+
+    pub fn exit_initialization_mode(&mut self) -> Outcome<Status> {
+        self.allowed(Function::ExitInitializationMode)?;
+        let log = Log {
+            logger: &self.logger,
+        };
+        self.core
+            .model
+            .exit_initialization(&log)
+            .map_err(Refusal::Error)?;
+        self.core.state = State::StepComplete;
+        self.core.last_successful_time = self.core.time;
+        self.outputs_stale = false;
+        Ok(Status::Ok)
+    }
+
+    pub fn terminate(&mut self) -> Outcome<Status> {
+        self.allowed(Function::Terminate)?;
+        self.core.state = State::Terminated;
+        Ok(Status::Ok)
+    }
+
+    /// Back to the instance as `fmi2Instantiate` returned it. FMU states handed out before
+    /// stay valid.
+    pub fn reset(&mut self) -> Outcome<Status> {
+        self.allowed(Function::Reset)?;
+        self.core = self.pristine.clone();
+        self.logger.restore_enabled(&self.logging_at_instantiate);
+        self.outputs_stale = false;
+        self.strings.clear();
+        Ok(Status::Ok)
+    }
+
+    fn variable<T: ScalarValue>(&self, vr: u32) -> Result<&Variable<M>, Refusal> {
+        let var = self.table.get(vr).ok_or_else(|| {
+            Refusal::Error(format!(
+                "unknown value reference {vr} (this FMU has 0..{})",
+                self.table.len().saturating_sub(1)
+            ))
+        })?;
+        if T::access(&var.binding).is_none() {
+            return Err(Refusal::Error(format!(
+                "value reference {vr} is '{}', a {} variable",
+                var.name,
+                var.binding.type_name()
+            )));
+        }
+        Ok(var)
+    }
+
+    /// `fmi2Get*`: every value reference is checked before any value is written.
+    pub fn get<T: ScalarValue>(
+        &mut self,
+        function: Function,
+        vrs: &[u32],
+        out: &mut [T],
+    ) -> Outcome<Status> {
+        self.allowed(function)?;
+        for &vr in vrs {
+            self.variable::<T>(vr)?;
+        }
+        if self.core.state == State::InitializationMode && self.outputs_stale {
+            let mut model = self.core.model.clone();
+            model
+                .calculate_initial_outputs(&self.log())
+                .map_err(Refusal::Error)?;
+            self.core.model = model;
+            self.outputs_stale = false;
+        }
+        for (slot, &vr) in out.iter_mut().zip(vrs) {
+            let access = T::access(&self.table.list[vr as usize].binding).expect("checked");
+            *slot = (access.get)(&self.core.model);
+        }
+        Ok(Status::Ok)
+    }
+
+    /// `fmi2Get*` for String: the returned pointers stay valid until the next call.
+    pub fn get_strings(&mut self, vrs: &[u32]) -> Outcome<Vec<*const std::ffi::c_char>> {
+        let mut values = vec![String::new(); vrs.len()];
+        self.get::<String>(Function::GetString, vrs, &mut values)?;
+        self.strings = values
+            .into_iter()
+            .map(|s| CString::new(s.replace('\0', "?")).expect("no interior NUL after replace"))
+            .collect();
+        Ok(self.strings.iter().map(|s| s.as_ptr()).collect())
+    }
+
+    /// `fmi2Set*`: every value is validated before any is applied, so a refused call
+    /// changes nothing.
+    pub fn set<T: ScalarValue + Clone>(
+        &mut self,
+        function: Function,
+        vrs: &[u32],
+        values: &[T],
+    ) -> Outcome<Status> {
+        self.allowed(function)?;
+        let state = self.core.state;
+        for (&vr, value) in vrs.iter().zip(values) {
+            let var = self.variable::<T>(vr)?;
+            if !var.settable_in(state) {
+                return Err(Refusal::Refused(format!(
+                    "illegal call sequence: '{}' (a {} {}) cannot be set in state {}",
+                    var.name,
+                    var.variability.as_str(),
+                    var.causality.as_str(),
+                    state.name()
+                )));
+            }
+            let access = T::access(&var.binding).expect("checked");
+            accepts(access, value).map_err(|why| {
+                Refusal::Error(format!("'{}' (vr {vr}) refused: {why}", var.name))
+            })?;
+        }
+        for (&vr, value) in vrs.iter().zip(values) {
+            let access = T::access(&self.table.list[vr as usize].binding).expect("checked");
+            let set = access
+                .set
+                .as_ref()
+                .expect("settable variables have setters");
+            set(&mut self.core.model, value.clone());
+        }
+        if state == State::InitializationMode {
+            self.outputs_stale = true;
+        }
+        Ok(Status::Ok)
+    }
+
+    pub fn do_step(&mut self, current: f64, step: f64) -> Outcome<Status> {
+        self.allowed(Function::DoStep)?;
+        if !(step.is_finite() && step > 0.0) {
+            return Err(Refusal::Error(format!(
+                "communicationStepSize = {step} must be positive and finite"
+            )));
+        }
+        if !current.is_finite() || !time_matches(current, self.core.time) {
+            return Err(Refusal::Error(format!(
+                "currentCommunicationPoint = {current} is not the current time {} of the FMU",
+                self.core.time
+            )));
+        }
+        let end = current + step;
+        if let Some(stop) = self.core.stop_time {
+            if end > stop && !time_matches(end, stop) {
+                return Err(Refusal::Error(format!(
+                    "a step to {end} passes the stop time {stop} given to fmi2SetupExperiment"
+                )));
+            }
+        }
+        let log = Log {
+            logger: &self.logger,
+        };
+        match self.core.model.do_step(current, step, &log) {
+            Ok(()) => {
+                self.core.time = end;
+                self.core.last_successful_time = end;
+                Ok(Status::Ok)
+            }
+            Err(StepError::Discard(why)) => {
+                self.core.state = State::StepFailed;
+                self.core.last_successful_time = current;
+                Err(Refusal::Discard(format!(
+                    "step from {current} to {end} discarded: {why}"
+                )))
+            }
+            Err(StepError::Error(why)) => Err(Refusal::Error(format!(
+                "step from {current} to {end} failed: {why}"
+            ))),
+        }
+    }
+
+    fn owns(&self, p: *mut Snapshot<M>) -> bool {
+        self.snapshots.contains(&p)
+    }
+
+    fn own_snapshot(&self, p: *mut Snapshot<M>, what: &str) -> Outcome<&Snapshot<M>> {
+        if !self.owns(p) {
+            return Err(Refusal::Error(format!(
+                "{what} {p:?} is not an FMU state of this instance"
+            )));
+        }
+        // SAFETY: `p` is in `snapshots`, so it is a live Box owned by this instance.
+        Ok(unsafe { &*p })
+    }
+
+    /// Stores `core` in the snapshot `*slot` (reused if it is one of ours) or in a new one.
+    fn store(&mut self, slot: *mut Snapshot<M>, core: Core<M>) -> Outcome<*mut Snapshot<M>> {
+        if slot.is_null() {
+            let p = Box::into_raw(Box::new(Snapshot { core, bytes: None }));
+            self.snapshots.push(p);
+            return Ok(p);
+        }
+        if !self.owns(slot) {
+            return Err(Refusal::Error(format!(
+                "*FMUstate = {slot:?} is neither NULL nor an FMU state of this instance"
+            )));
+        }
+        // SAFETY: `slot` is in `snapshots`, a live Box owned by this instance, and no other
+        // reference to it exists during this call.
+        let snapshot = unsafe { &mut *slot };
+        snapshot.core = core;
+        snapshot.bytes = None;
+        Ok(slot)
+    }
+
+    pub fn get_fmu_state(&mut self, slot: *mut Snapshot<M>) -> Outcome<*mut Snapshot<M>> {
+        self.allowed(Function::GetFmuState)?;
+        self.store(slot, self.core.clone())
+    }
+
+    pub fn set_fmu_state(&mut self, p: *mut Snapshot<M>) -> Outcome<Status> {
+        self.allowed(Function::SetFmuState)?;
+        let core = self.own_snapshot(p, "FMUstate")?.core.clone();
+        self.core = core;
+        self.outputs_stale = false;
+        Ok(Status::Ok)
+    }
+
+    // The pointer is compared with the instance's own list before it is dereferenced, so a
+    // foreign or dangling pointer is refused, never followed.
+    #[allow(clippy::not_unsafe_ptr_arg_deref)]
+    pub fn free_fmu_state(&mut self, p: *mut Snapshot<M>) -> Outcome<Status> {
+        self.allowed(Function::FreeFmuState)?;
+        if p.is_null() {
+            // The standard: freeing a NULL state does nothing.
+            return Ok(Status::Ok);
+        }
+        self.own_snapshot(p, "FMUstate")?;
+        self.snapshots.retain(|&q| q != p);
+        // SAFETY: `p` was owned by this instance and has just been removed from the list,
+        // so it is freed exactly once.
+        drop(unsafe { Box::from_raw(p) });
+        Ok(Status::Ok)
+    }
+
+    fn serialized(&mut self, p: *mut Snapshot<M>) -> Outcome<&[u8]> {
+        self.own_snapshot(p, "FMUstate")?;
+        // SAFETY: checked above: a live Box owned by this instance, not otherwise borrowed.
+        let snapshot = unsafe { &mut *p };
+        if snapshot.bytes.is_none() {
+            let bytes = snapshot::encode(&self.guid, &snapshot.core).map_err(Refusal::Error)?;
+            snapshot.bytes = Some(bytes);
+        }
+        Ok(snapshot.bytes.as_deref().expect("just set"))
+    }
+
+    pub fn serialized_size(&mut self, p: *mut Snapshot<M>) -> Outcome<usize> {
+        self.allowed(Function::SerializedFmuStateSize)?;
+        Ok(self.serialized(p)?.len())
+    }
+
+    pub fn serialize(&mut self, p: *mut Snapshot<M>, out: &mut [u8]) -> Outcome<Status> {
+        self.allowed(Function::SerializeFmuState)?;
+        let bytes = self.serialized(p)?;
+        if out.len() != bytes.len() {
+            return Err(Refusal::Error(format!(
+                "size = {} but the state needs {} bytes (ask fmi2SerializedFMUstateSize)",
+                out.len(),
+                bytes.len()
+            )));
+        }
+        out.copy_from_slice(bytes);
+        Ok(Status::Ok)
+    }
+
+    pub fn deserialize(
+        &mut self,
+        bytes: &[u8],
+        slot: *mut Snapshot<M>,
+    ) -> Outcome<*mut Snapshot<M>> {
+        self.allowed(Function::DeSerializeFmuState)?;
+        let mut core: Core<M> = snapshot::decode(&self.guid, bytes)
+            .map_err(|e| Refusal::Error(format!("refused {} bytes: {e}", bytes.len())))?;
+        core.model
+            .after_restore()
+            .map_err(|e| Refusal::Error(format!("the restored state is inconsistent: {e}")))?;
+        self.store(slot, core)
+    }
+
+    /// For the functions whose capability flag is false.
+    pub fn unsupported(&self, function: Function, capability: &str) -> Outcome<Status> {
+        self.allowed(function)?;
+        Err(Refusal::Refused(format!(
+            "not supported: the modelDescription declares {capability}"
+        )))
+    }
+
+    pub fn status(&self, function: Function, kind: c_int) -> Outcome<Status> {
+        self.allowed(function)?;
+        Err(Refusal::Discard(format!(
+            "status kind {kind} is not available: this FMU does not run steps asynchronously"
+        )))
+    }
+
+    pub fn real_status(&self, kind: c_int) -> Outcome<f64> {
+        self.allowed(Function::GetRealStatus)?;
+        if kind == types::LAST_SUCCESSFUL_TIME {
+            Ok(self.core.last_successful_time)
+        } else {
+            Err(Refusal::Discard(format!(
+                "status kind {kind} has no Real value (only fmi2LastSuccessfulTime)"
+            )))
+        }
+    }
+
+    pub fn boolean_status(&self, kind: c_int) -> Outcome<bool> {
+        self.allowed(Function::GetBooleanStatus)?;
+        if kind == types::TERMINATED {
+            // The models never ask the master to end the simulation early.
+            Ok(false)
+        } else {
+            Err(Refusal::Discard(format!(
+                "status kind {kind} has no Boolean value (only fmi2Terminated)"
+            )))
+        }
+    }
+
+    pub fn guid(&self) -> &str {
+        &self.guid
+    }
+
+    pub fn model(&self) -> &M {
+        &self.core.model
+    }
+}

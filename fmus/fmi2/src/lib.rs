@@ -1,0 +1,46 @@
+//! The FMI 2.0 Co-Simulation C API, written once for every model of this project.
+//!
+//! A model implements [`Model`] (its plain data, variable table, initialisation and step)
+//! and exports the 34 `fmi2*` functions with [`export_fmu!`]. The layer owns everything the
+//! standard asks of an FMU around the model: the state machine, argument checks, logging
+//! through the host's callback, FMU states and their serialized form, panic containment.
+//! There is no process-global mutable state: all of it lives in the instance.
+
+mod describe;
+pub mod ffi;
+mod instance;
+mod logger;
+mod model;
+mod snapshot;
+mod state;
+pub mod types;
+mod uri;
+mod variables;
+
+pub use describe::{describe, guid, model_description_xml, table};
+pub use instance::{Instance, Outcome, Refusal};
+pub use logger::{Log, Logger, LAYER_CATEGORIES};
+pub use model::{DefaultExperiment, Environment, Model, ModelInfo, StepError};
+pub use state::{Function, State};
+pub use types::Status;
+pub use uri::resource_dir;
+pub use variables::{
+    Binding, Causality, Initial, Variability, Variable, VariableBuilder, Variables,
+};
+
+/// Binds a field (or element of an array field) of the model to a variable:
+/// `vars.real("k", get!(k))` or, for array element `i`, `vars.real(name, get!(x[i]))`.
+#[macro_export]
+macro_rules! get {
+    ($($path:tt)+) => {
+        move |m: &Self| m.$($path)+.clone()
+    };
+}
+
+/// The setter matching [`get!`]: `.parameter(set!(k))`.
+#[macro_export]
+macro_rules! set {
+    ($($path:tt)+) => {
+        move |m: &mut Self, v| m.$($path)+ = v
+    };
+}

@@ -1,0 +1,156 @@
+//! Messages to the host's `fmi2CallbackLogger`, filtered by the log categories that
+//! `fmi2SetDebugLogging` switched on.
+
+use crate::types::{CallbackLogger, ComponentEnvironment, Status};
+use std::ffi::{c_int, CString};
+
+/// Categories every FMU declares, in this order, before its own.
+pub const LAYER_CATEGORIES: [(&str, &str); 6] = [
+    ("logEvents", "Model events and information messages"),
+    ("logStatusWarning", "Messages with status fmi2Warning"),
+    ("logStatusDiscard", "Messages with status fmi2Discard"),
+    ("logStatusError", "Messages with status fmi2Error"),
+    ("logStatusFatal", "Messages with status fmi2Fatal"),
+    ("logAll", "All messages"),
+];
+const EVENTS: usize = 0;
+const WARNING: usize = 1;
+const DISCARD: usize = 2;
+const ERROR: usize = 3;
+const FATAL: usize = 4;
+const ALL: usize = 5;
+
+#[derive(Clone)]
+pub struct Logger {
+    callback: Option<CallbackLogger>,
+    environment: ComponentEnvironment,
+    instance_name: CString,
+    categories: Vec<&'static str>,
+    enabled: Vec<bool>,
+}
+
+impl Logger {
+    /// Errors and fatal errors are always reported (the standard expects the master to show
+    /// them); the other categories follow `logging_on`.
+    pub fn new(
+        callback: Option<CallbackLogger>,
+        environment: ComponentEnvironment,
+        instance_name: &str,
+        model_categories: &[(&'static str, &'static str)],
+        logging_on: bool,
+    ) -> Self {
+        let categories: Vec<&'static str> = LAYER_CATEGORIES
+            .iter()
+            .chain(model_categories)
+            .map(|(n, _)| *n)
+            .collect();
+        let mut logger = Self {
+            callback,
+            environment,
+            instance_name: CString::new(instance_name.replace('\0', "?"))
+                .expect("no interior NUL after replace"),
+            enabled: vec![false; categories.len()],
+            categories,
+        };
+        logger.set_all(logging_on);
+        logger
+    }
+
+    fn set_all(&mut self, on: bool) {
+        for (i, e) in self.enabled.iter_mut().enumerate() {
+            *e = on || i == ERROR || i == FATAL;
+        }
+    }
+
+    pub fn enabled(&self) -> &[bool] {
+        &self.enabled
+    }
+
+    pub fn restore_enabled(&mut self, enabled: &[bool]) {
+        self.enabled.copy_from_slice(enabled);
+    }
+
+    /// `fmi2SetDebugLogging`: with no categories, `on` applies to all of them (errors stay
+    /// on); otherwise to the named ones. An unknown name refuses the whole call.
+    pub fn set_debug_logging(&mut self, on: bool, names: &[&str]) -> Result<(), String> {
+        if names.is_empty() {
+            self.set_all(on);
+            return Ok(());
+        }
+        let mut indices = Vec::with_capacity(names.len());
+        for name in names {
+            let i = self
+                .categories
+                .iter()
+                .position(|c| c == name)
+                .ok_or_else(|| {
+                    format!(
+                        "unknown log category '{name}' (declared: {})",
+                        self.categories.join(", ")
+                    )
+                })?;
+            indices.push(i);
+        }
+        for i in indices {
+            self.enabled[i] = on;
+        }
+        Ok(())
+    }
+
+    fn category_index(&self, name: &str) -> usize {
+        self.categories
+            .iter()
+            .position(|c| *c == name)
+            .unwrap_or(EVENTS)
+    }
+
+    /// Sends `message` if its category (or logAll) is on. The message is passed as the
+    /// argument of a `"%s"` format, so a `%` in it is printed, not interpreted.
+    pub fn log(&self, status: Status, category: &str, message: &str) {
+        let index = match status {
+            Status::Warning => WARNING,
+            Status::Discard => DISCARD,
+            Status::Error => ERROR,
+            Status::Fatal => FATAL,
+            Status::Ok | Status::Pending => self.category_index(category),
+        };
+        if !(self.enabled[index] || self.enabled[ALL]) {
+            return;
+        }
+        let Some(callback) = self.callback else {
+            return;
+        };
+        let category = CString::new(self.categories[index]).expect("category names have no NUL");
+        let text = CString::new(message.replace('\0', "?")).expect("no interior NUL after replace");
+        // SAFETY: the callback was handed to fmi2Instantiate for exactly this use; every
+        // pointer is a valid NUL-terminated string that outlives the call, and the format
+        // "%s" consumes exactly the one string argument passed.
+        unsafe {
+            callback(
+                self.environment,
+                self.instance_name.as_ptr(),
+                status as c_int,
+                category.as_ptr(),
+                c"%s".as_ptr(),
+                text.as_ptr(),
+            );
+        }
+    }
+}
+
+/// The handle a model logs through.
+pub struct Log<'a> {
+    pub(crate) logger: &'a Logger,
+}
+
+impl Log<'_> {
+    /// An information message in one of the model's categories (or logEvents).
+    pub fn info(&self, category: &str, message: &str) {
+        self.logger.log(Status::Ok, category, message);
+    }
+
+    pub fn warning(&self, message: &str) {
+        self.logger
+            .log(Status::Warning, "logStatusWarning", message);
+    }
+}

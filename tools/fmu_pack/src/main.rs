@@ -1,0 +1,192 @@
+//! `fmu_pack`: builds the release shared libraries of the FMUs and writes each as a `.fmu`
+//! (a deflate zip of `modelDescription.xml`, `binaries/linux64/<id>.so`, `resources/` and
+//! `documentation/index.html`). The modelDescription is generated from the model's variable
+//! table, with start values read from a freshly instantiated model, so nothing is written
+//! twice.
+//!
+//! Usage: `fmu_pack [--out DIR] [--test-models DIR] [--no-build]`
+
+mod documentation;
+
+use fmi2::{Environment, Model};
+use std::fs::File;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode};
+use zip::write::SimpleFileOptions;
+
+/// One FMU this command can write.
+struct Package {
+    crate_name: &'static str,
+    crate_dir: &'static str,
+    /// Test models go to the test folder only.
+    test_only: bool,
+    model_identifier: fn() -> &'static str,
+    description: fn(&Path) -> Result<(String, String), String>,
+}
+
+fn package<M: Model>(
+    crate_name: &'static str,
+    crate_dir: &'static str,
+    test_only: bool,
+) -> Package {
+    Package {
+        crate_name,
+        crate_dir,
+        test_only,
+        model_identifier: || M::info().model_identifier,
+        description: |resources| {
+            let env = Environment {
+                instance_name: "fmu_pack".into(),
+                resource_dir: Some(resources.to_path_buf()),
+            };
+            let model = M::new(&env)?;
+            let xml = fmi2::model_description_xml::<M>(&model)?;
+            let table = fmi2::table::<M>()?;
+            let description = fmi2::describe(&table, Some(&model));
+            Ok((xml, documentation::index_html(&description)))
+        },
+    }
+}
+
+fn packages() -> Vec<Package> {
+    vec![package::<dahlquist::Dahlquist>(
+        "dahlquist",
+        "fmus/dahlquist",
+        true,
+    )]
+}
+
+fn workspace_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .ancestors()
+        .nth(2)
+        .expect("tools/fmu_pack is two levels below the workspace root")
+        .to_path_buf()
+}
+
+fn add_dir(
+    zip: &mut zip::ZipWriter<File>,
+    dir: &Path,
+    prefix: &str,
+    options: SimpleFileOptions,
+) -> Result<(), String> {
+    let mut entries: Vec<_> = std::fs::read_dir(dir)
+        .map_err(|e| format!("{}: {e}", dir.display()))?
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("{}: {e}", dir.display()))?;
+    entries.sort_by_key(|e| e.file_name());
+    for entry in entries {
+        let path = entry.path();
+        let name = format!("{prefix}{}", entry.file_name().to_string_lossy());
+        if path.is_dir() {
+            add_dir(zip, &path, &format!("{name}/"), options)?;
+        } else {
+            let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+            zip.start_file(name, options).map_err(|e| e.to_string())?;
+            zip.write_all(&bytes).map_err(|e| e.to_string())?;
+        }
+    }
+    Ok(())
+}
+
+fn write_fmu(root: &Path, target: &Path, p: &Package, out_dir: &Path) -> Result<PathBuf, String> {
+    let id = (p.model_identifier)();
+    let crate_dir = root.join(p.crate_dir);
+    let resources = crate_dir.join("resources");
+    let (xml, index) = (p.description)(&resources)?;
+    let library = target.join(format!("lib{}.so", p.crate_name));
+    let binary = std::fs::read(&library).map_err(|e| format!("{}: {e}", library.display()))?;
+
+    std::fs::create_dir_all(out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
+    let path = out_dir.join(format!("{id}.fmu"));
+    let file = File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut zip = zip::ZipWriter::new(file);
+    let options = SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated)
+        // A fixed timestamp keeps the archive reproducible.
+        .last_modified_time(zip::DateTime::default());
+    let mut put = |name: &str, bytes: &[u8]| -> Result<(), String> {
+        zip.start_file(name, options).map_err(|e| e.to_string())?;
+        zip.write_all(bytes).map_err(|e| e.to_string())
+    };
+    put("modelDescription.xml", xml.as_bytes())?;
+    put(&format!("binaries/linux64/{id}.so"), &binary)?;
+    put("documentation/index.html", index.as_bytes())?;
+    if resources.is_dir() {
+        add_dir(&mut zip, &resources, "resources/", options)?;
+    }
+    let extra_docs = crate_dir.join("documentation");
+    if extra_docs.is_dir() {
+        add_dir(&mut zip, &extra_docs, "documentation/", options)?;
+    }
+    zip.finish().map_err(|e| e.to_string())?;
+    Ok(path)
+}
+
+fn run() -> Result<(), String> {
+    let root = workspace_root();
+    let mut out_dir = root.join("build/fmus");
+    let mut test_dir: Option<PathBuf> = None;
+    let mut build = true;
+    let mut args = std::env::args().skip(1);
+    while let Some(arg) = args.next() {
+        match arg.as_str() {
+            "--out" => out_dir = PathBuf::from(args.next().ok_or("--out needs a folder")?),
+            "--test-models" => {
+                test_dir = Some(PathBuf::from(
+                    args.next().ok_or("--test-models needs a folder")?,
+                ))
+            }
+            "--no-build" => build = false,
+            "-h" | "--help" => {
+                println!("usage: fmu_pack [--out DIR] [--test-models DIR] [--no-build]");
+                return Ok(());
+            }
+            other => return Err(format!("unknown argument '{other}' (try --help)")),
+        }
+    }
+    let selected: Vec<Package> = packages()
+        .into_iter()
+        .filter(|p| !p.test_only || test_dir.is_some())
+        .collect();
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join("target"))
+        .join("release");
+    if build && !selected.is_empty() {
+        let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+        let mut cmd = Command::new(cargo);
+        cmd.current_dir(&root).args(["build", "--release", "--lib"]);
+        for p in &selected {
+            cmd.args(["-p", p.crate_name]);
+        }
+        let status = cmd.status().map_err(|e| format!("cannot run cargo: {e}"))?;
+        if !status.success() {
+            return Err("cargo build failed".into());
+        }
+    }
+    for p in &selected {
+        let dir = if p.test_only {
+            test_dir
+                .as_deref()
+                .expect("selected only with a test folder")
+        } else {
+            out_dir.as_path()
+        };
+        let path =
+            write_fmu(&root, &target, p, dir).map_err(|e| format!("{}: {e}", p.crate_name))?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("fmu_pack: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,177 @@
+//! Physical invariants of the dynamics: conservation of energy and momentum, agreement
+//! of the KKT and null-space solutions, constraint violation after projection.
+
+use arm::ArmDescription;
+use multibody::integrate::{PlantState, StepInputs, Tolerances};
+use multibody::kinematics::Placement;
+use multibody::model::{Attachment, ModalBody, ModeProvider};
+use multibody::{ArmModel, Loads, ModelOptions, Solver, Stabilization};
+use std::path::Path;
+
+struct Rigid;
+impl ModeProvider for Rigid {
+    fn modal_body(&self, _: &arm::Flexible, _: usize, _: f64) -> Result<ModalBody, String> {
+        Err("rigid test".into())
+    }
+    fn attachment(&self, _: &arm::Flexible, _: usize, _: f64) -> Result<Attachment, String> {
+        Err("rigid test".into())
+    }
+}
+
+fn arm(name: &str) -> ArmDescription {
+    ArmDescription::load(
+        name,
+        Some(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../arm"))),
+    )
+    .unwrap()
+}
+
+/// A deterministic pseudo-random sequence (xorshift), so the tests need no crate.
+struct Sequence(u64);
+impl Sequence {
+    fn next(&mut self) -> f64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
+}
+
+fn rigid_options(rigid_joints: bool) -> ModelOptions {
+    ModelOptions {
+        payload_mass: 0.5,
+        modes_per_direction: 0,
+        modal_damping: 0.0,
+        rigid_joints,
+        friction: false,
+    }
+}
+
+fn placement(model: &ArmModel, seq: &mut Sequence) -> Placement {
+    Placement {
+        joint_angle: (0..9).map(|_| seq.next() * 2.0).collect(),
+        joint_rate: (0..9).map(|_| seq.next() * 0.5).collect(),
+        base_twist: if model.first_link == 1 {
+            std::array::from_fn(|_| seq.next() * 0.05)
+        } else {
+            [0.0; 6]
+        },
+        ..Placement::default()
+    }
+}
+
+#[test]
+fn kkt_and_null_space_agree() {
+    let mut seq = Sequence(0x9e3779b97f4a7c15);
+    for name in ["lab9", "orbit9"] {
+        for rigid_joints in [true, false] {
+            let model = ArmModel::new(&arm(name), rigid_options(rigid_joints), &Rigid).unwrap();
+            for _ in 0..5 {
+                let p = placement(&model, &mut seq);
+                let c = model.place(&p).unwrap();
+                let loads = Loads {
+                    motor_current: (0..9).map(|_| seq.next()).collect(),
+                    ..Loads::default()
+                };
+                let stab = Stabilization {
+                    alpha: 0.0,
+                    beta: 0.0,
+                };
+                let kkt = model
+                    .evaluate(&c, &loads, &p.joint_angle, Solver::Kkt, stab)
+                    .unwrap();
+                let ns = model
+                    .evaluate(&c, &loads, &p.joint_angle, Solver::NullSpace, stab)
+                    .unwrap();
+                assert!(ns.used_null_space && !kkt.used_null_space);
+                let scale = kkt.acceleration.amax().max(1.0);
+                let diff = (&kkt.acceleration - &ns.acceleration).amax();
+                assert!(
+                    diff < 1e-9 * scale,
+                    "{name}: KKT and null space differ by {diff:e} (scale {scale:e})"
+                );
+                for (a, b) in kkt.joint_torque.iter().zip(&ns.joint_torque) {
+                    assert!(
+                        (a - b).abs() < 1e-7 * (1.0 + a.abs()),
+                        "{name}: joint torque {a} vs {b}"
+                    );
+                }
+                assert!(
+                    kkt.constraint_violation < 1e-12,
+                    "placement violates constraints"
+                );
+            }
+        }
+    }
+}
+
+fn run(model: &ArmModel, p: &Placement, seconds: f64) -> (f64, f64, [f64; 6], [f64; 6], f64) {
+    let c = model.place(p).unwrap();
+    let mut state = PlantState::new(&c, &p.joint_angle);
+    let e0 = model.energy(&c, &p.joint_angle);
+    let m0 = model.momentum(&c);
+    let inputs = StepInputs {
+        current_command: vec![0.0; 9],
+        ..StepInputs::default()
+    };
+    let tol = Tolerances {
+        relative: 1e-9,
+        absolute: 1e-11,
+    };
+    let mut worst_violation: f64 = 0.0;
+    let steps = (seconds / 0.01).round() as usize;
+    for _ in 0..steps {
+        let r = model
+            .advance(&mut state, 0.01, &inputs, &tol, Solver::Auto)
+            .unwrap();
+        worst_violation = worst_violation.max(r.constraint_violation);
+    }
+    let c = state.coordinates();
+    (
+        e0,
+        model.energy(&c, &state.angle_reference),
+        m0,
+        model.momentum(&c),
+        worst_violation,
+    )
+}
+
+#[test]
+fn energy_is_conserved_without_friction_and_damping() {
+    let mut seq = Sequence(0x1234_5678_9abc_def1);
+    for (name, rigid_joints) in [("lab9", true), ("orbit9", true), ("orbit9", false)] {
+        let mut description = arm(name);
+        for b in &mut description.bodies {
+            b.drive.joint_damping = 0.0;
+        }
+        let model = ArmModel::new(&description, rigid_options(rigid_joints), &Rigid).unwrap();
+        let p = placement(&model, &mut seq);
+        let (e0, e1, _, _, violation) = run(&model, &p, 0.5);
+        let scale = e0.abs().max(1.0);
+        assert!(
+            ((e1 - e0) / scale).abs() < 1e-6,
+            "{name} rigid_joints={rigid_joints}: energy {e0} -> {e1}"
+        );
+        assert!(
+            violation < 1e-9,
+            "{name}: constraint violation {violation:e}"
+        );
+    }
+}
+
+#[test]
+fn momentum_is_conserved_on_a_free_floating_base() {
+    let mut seq = Sequence(0x0bad_cafe_dead_beef);
+    let model = ArmModel::new(&arm("orbit9"), rigid_options(false), &Rigid).unwrap();
+    let p = placement(&model, &mut seq);
+    let (_, _, m0, m1, _) = run(&model, &p, 0.5);
+    let scale = m0.iter().fold(1.0f64, |m, x| m.max(x.abs()));
+    for k in 0..6 {
+        assert!(
+            (m1[k] - m0[k]).abs() < 1e-7 * scale,
+            "momentum[{k}] {} -> {}",
+            m0[k],
+            m1[k]
+        );
+    }
+}

@@ -13,6 +13,9 @@
 //! x = `length` of its frame; a child attached to it at `origin.x` moves with the link's
 //! deflection there.
 
+pub mod modes;
+pub mod urdf;
+
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};

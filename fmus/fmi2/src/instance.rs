@@ -508,7 +508,7 @@ impl<M: Model> Instance<M> {
         let mut core: Core<M> = snapshot::decode(&self.guid, bytes)
             .map_err(|e| Refusal::Error(format!("refused {} bytes: {e}", bytes.len())))?;
         core.model
-            .after_restore()
+            .after_restore(&self.core.model)
             .map_err(|e| Refusal::Error(format!("the restored state is inconsistent: {e}")))?;
         self.store(slot, core)
     }

@@ -80,8 +80,10 @@ pub trait Model: Clone + Serialize + DeserializeOwned + 'static {
     fn do_step(&mut self, time: f64, step: f64, log: &Log) -> Result<(), StepError>;
 
     /// Called after a state was restored from serialized bytes: rebuild anything that was
-    /// not serialized and check that the state is consistent.
-    fn after_restore(&mut self) -> Result<(), String> {
+    /// not serialized (from the parameters, or taken over from `current`, the instance's
+    /// model before the restore, such as its resource folder) and check that the state is
+    /// consistent.
+    fn after_restore(&mut self, _current: &Self) -> Result<(), String> {
         Ok(())
     }
 }

@@ -8,6 +8,7 @@
 // keep them recognisable.
 #![allow(clippy::needless_range_loop)]
 
+pub mod beam;
 pub mod constraints;
 pub mod dynamics;
 pub mod integrate;

@@ -175,3 +175,45 @@ fn momentum_is_conserved_on_a_free_floating_base() {
         );
     }
 }
+
+#[test]
+fn energy_and_momentum_are_conserved_with_flexible_links() {
+    let mut seq = Sequence(0x005e_ed0f_f1e4);
+    for (name, rigid_joints) in [("orbit9", false), ("lab9", true)] {
+        let mut description = arm(name);
+        for b in &mut description.bodies {
+            b.drive.joint_damping = 0.0;
+        }
+        let options = ModelOptions {
+            payload_mass: 1.0,
+            modes_per_direction: 2,
+            modal_damping: 0.0,
+            rigid_joints,
+            friction: false,
+        };
+        let model = ArmModel::new(&description, options, &multibody::beam::BeamModes).unwrap();
+        assert_eq!(model.total_modes(), 8);
+        let p = placement(&model, &mut seq);
+        let (e0, e1, m0, m1, violation) = run(&model, &p, 0.3);
+        let scale = e0.abs().max(1.0);
+        assert!(
+            ((e1 - e0) / scale).abs() < 1e-6,
+            "{name}: energy {e0} -> {e1}"
+        );
+        assert!(
+            violation < 1e-9,
+            "{name}: constraint violation {violation:e}"
+        );
+        if model.first_link == 1 {
+            let mscale = m0.iter().fold(1.0f64, |m, x| m.max(x.abs()));
+            for k in 0..6 {
+                assert!(
+                    (m1[k] - m0[k]).abs() < 1e-7 * mscale,
+                    "{name}: momentum[{k}] {} -> {}",
+                    m0[k],
+                    m1[k]
+                );
+            }
+        }
+    }
+}

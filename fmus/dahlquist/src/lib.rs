@@ -193,5 +193,3 @@ impl Model for Dahlquist {
         Ok(())
     }
 }
-
-fmi2::export_fmu!(Dahlquist);

@@ -448,7 +448,9 @@ impl<M: Model> Instance<M> {
         self.allowed(Function::SetFmuState)?;
         let core = self.own_snapshot(p, "FMUstate")?.core.clone();
         self.core = core;
-        self.outputs_stale = false;
+        // A state saved in initialization mode may have been saved between a set and a get:
+        // recalculate the outputs before the next get rather than trust them.
+        self.outputs_stale = self.core.state == State::InitializationMode;
         Ok(Status::Ok)
     }
 

@@ -21,6 +21,9 @@ struct Package {
     crate_dir: &'static str,
     /// Test models go to the test folder only.
     test_only: bool,
+    /// Folders of the source tree copied into `resources/` under the given name, for data
+    /// several FMUs share (the arm descriptions).
+    shared_resources: &'static [(&'static str, &'static str)],
     model_identifier: fn() -> &'static str,
     description: fn(&Path) -> Result<(String, String), String>,
 }
@@ -29,16 +32,18 @@ fn package<M: Model>(
     crate_name: &'static str,
     crate_dir: &'static str,
     test_only: bool,
+    shared_resources: &'static [(&'static str, &'static str)],
 ) -> Package {
     Package {
         crate_name,
         crate_dir,
         test_only,
+        shared_resources,
         model_identifier: || M::info().model_identifier,
         description: |resources| {
             let env = Environment {
                 instance_name: "fmu_pack".into(),
-                resource_dir: Some(resources.to_path_buf()),
+                resource_dir: resources.is_dir().then(|| resources.to_path_buf()),
             };
             let model = M::new(&env)?;
             let xml = fmi2::model_description_xml::<M>(&model)?;
@@ -50,11 +55,16 @@ fn package<M: Model>(
 }
 
 fn packages() -> Vec<Package> {
-    vec![package::<dahlquist::Dahlquist>(
-        "dahlquist",
-        "fmus/dahlquist",
-        true,
-    )]
+    const ARMS: &[(&str, &str)] = &[("fmus/arm/arms", "arms")];
+    vec![
+        package::<flex_arm_plant::FlexArmPlant>(
+            "flex_arm_plant",
+            "fmus/flex_arm_plant",
+            false,
+            ARMS,
+        ),
+        package::<dahlquist::Dahlquist>("dahlquist", "fmus/dahlquist", true, &[]),
+    ]
 }
 
 fn workspace_root() -> PathBuf {
@@ -95,7 +105,7 @@ fn write_fmu(root: &Path, target: &Path, p: &Package, out_dir: &Path) -> Result<
     let crate_dir = root.join(p.crate_dir);
     let resources = crate_dir.join("resources");
     let (xml, index) = (p.description)(&resources)?;
-    let library = target.join(format!("lib{}.so", p.crate_name));
+    let library = target.join(format!("lib{}_fmu.so", p.crate_name));
     let binary = std::fs::read(&library).map_err(|e| format!("{}: {e}", library.display()))?;
 
     std::fs::create_dir_all(out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
@@ -115,6 +125,14 @@ fn write_fmu(root: &Path, target: &Path, p: &Package, out_dir: &Path) -> Result<
     put("documentation/index.html", index.as_bytes())?;
     if resources.is_dir() {
         add_dir(&mut zip, &resources, "resources/", options)?;
+    }
+    for (source, name) in p.shared_resources {
+        add_dir(
+            &mut zip,
+            &root.join(source),
+            &format!("resources/{name}/"),
+            options,
+        )?;
     }
     let extra_docs = crate_dir.join("documentation");
     if extra_docs.is_dir() {
@@ -159,7 +177,7 @@ fn run() -> Result<(), String> {
         let mut cmd = Command::new(cargo);
         cmd.current_dir(&root).args(["build", "--release", "--lib"]);
         for p in &selected {
-            cmd.args(["-p", p.crate_name]);
+            cmd.args(["-p", &format!("{}_fmu", p.crate_name)]);
         }
         let status = cmd.status().map_err(|e| format!("cannot run cargo: {e}"))?;
         if !status.success() {

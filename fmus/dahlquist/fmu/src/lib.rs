@@ -1,0 +1,2 @@
+//! The FMI 2.0 Co-Simulation entry points of the `dahlquist` test model.
+fmi2::export_fmu!(dahlquist::Dahlquist);

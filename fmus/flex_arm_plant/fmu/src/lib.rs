@@ -1,0 +1,2 @@
+//! The FMI 2.0 Co-Simulation entry points of `flex_arm_plant`.
+fmi2::export_fmu!(flex_arm_plant::FlexArmPlant);

@@ -1,0 +1,446 @@
+//! `flex_arm_plant`: the 9-joint flexible space arm as an FMI 2.0 Co-Simulation FMU.
+//!
+//! A thin wrapper: the physics is the `multibody` crate (body coordinates, assumed modes,
+//! revolute-joint constraints, KKT / null-space solve, error-controlled integration); this
+//! crate binds it to the variables of DESIGN.md section 4.3.
+
+use arm::{ArmDescription, BaseKind};
+use fmi2::{get, set, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError, Variables};
+use multibody::integrate::{PlantState, StepInputs, Tolerances};
+use multibody::kinematics::Placement;
+use multibody::{ArmModel, Loads, ModelOptions, Solver, Stabilization};
+use nalgebra::{Rotation3, UnitQuaternion};
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+pub const JOINTS: usize = 9;
+/// Modal coordinates exposed: two booms × two bending directions × up to five modes.
+pub const MAX_MODES_PER_DIRECTION: i32 = 5;
+pub const MODAL_OUTPUTS: usize = 20;
+
+/// An output or output array: name, length (0: a scalar), unit, description, and how to
+/// read element i from the outputs.
+type OutputGroup = (
+    &'static str,
+    usize,
+    &'static str,
+    &'static str,
+    fn(&Outputs, usize) -> f64,
+);
+
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct Outputs {
+    pub q: [f64; JOINTS],
+    pub dq: [f64; JOINTS],
+    pub theta_m: [f64; JOINTS],
+    pub dtheta_m: [f64; JOINTS],
+    pub tau_joint: [f64; JOINTS],
+    pub ddq: [f64; JOINTS],
+    pub ee_pos: [f64; 3],
+    pub ee_quat: [f64; 4],
+    pub ee_vel: [f64; 6],
+    pub base_pos: [f64; 3],
+    pub base_quat: [f64; 4],
+    pub base_vel: [f64; 6],
+    pub modal_q: [f64; MODAL_OUTPUTS],
+    pub tip_deflection: [f64; 2],
+    pub energy: f64,
+    pub momentum: [f64; 6],
+    pub constraint_violation: f64,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct FlexArmPlant {
+    arm: String,
+    payload_mass: f64,
+    modal_damping: f64,
+    modes_per_direction: i32,
+    rigid_joints: bool,
+    friction: bool,
+    rtol: f64,
+    atol: f64,
+    solver: String,
+    q0: [f64; JOINTS],
+    dq0: [f64; JOINTS],
+    base_vel0: [f64; 6],
+    i_cmd: [f64; JOINTS],
+    f_ee: [f64; 6],
+    f_base: [f64; 6],
+    state: Option<PlantState>,
+    out: Outputs,
+    /// Not serialized: taken over from the instance on restore.
+    #[serde(skip)]
+    resource_dir: Option<PathBuf>,
+    /// Derived from the parameters at initialization; shared by the FMU states.
+    #[serde(skip)]
+    model: Option<Arc<ArmModel>>,
+}
+
+fn solver_of(name: &str) -> Result<Solver, String> {
+    match name {
+        "auto" => Ok(Solver::Auto),
+        "kkt" => Ok(Solver::Kkt),
+        "null_space" => Ok(Solver::NullSpace),
+        other => Err(format!("'{other}' is not one of: auto, kkt, null_space")),
+    }
+}
+
+fn positive(x: &f64) -> Result<(), String> {
+    if *x > 0.0 {
+        Ok(())
+    } else {
+        Err("must be positive".into())
+    }
+}
+
+impl FlexArmPlant {
+    fn options(&self, description: &ArmDescription) -> ModelOptions {
+        ModelOptions {
+            payload_mass: if self.payload_mass < 0.0 {
+                description.payload.mass
+            } else {
+                self.payload_mass
+            },
+            modes_per_direction: self.modes_per_direction as usize,
+            modal_damping: self.modal_damping,
+            rigid_joints: self.rigid_joints,
+            friction: self.friction,
+        }
+    }
+
+    /// The model and the initial state from the current parameters.
+    fn build(&self) -> Result<(Arc<ArmModel>, PlantState), String> {
+        let description = ArmDescription::load(&self.arm, self.resource_dir.as_deref())
+            .map_err(|e| format!("parameter 'arm': {e}"))?;
+        solver_of(&self.solver).map_err(|e| format!("parameter 'solver': {e}"))?;
+        let model = ArmModel::new(
+            &description,
+            self.options(&description),
+            &multibody::beam::BeamModes,
+        )
+        .map_err(|e| format!("arm '{}': {e}", self.arm))?;
+        let placement = Placement {
+            joint_angle: self.q0.to_vec(),
+            joint_rate: self.dq0.to_vec(),
+            base_twist: self.base_vel0,
+            ..Placement::default()
+        };
+        let c = model.place(&placement)?;
+        Ok((Arc::new(model), PlantState::new(&c, &self.q0)))
+    }
+
+    fn outputs(&self, model: &ArmModel, state: &PlantState) -> Result<Outputs, String> {
+        let c = state.coordinates();
+        let loads = Loads {
+            motor_current: state.current.clone(),
+            end_effector_wrench: self.f_ee,
+            base_wrench: self.f_base,
+        };
+        let solver = solver_of(&self.solver)?;
+        let stab = multibody::integrate::STABILIZATION;
+        let e = model.evaluate(
+            &c,
+            &loads,
+            &state.angle_reference,
+            solver,
+            Stabilization { ..stab },
+        )?;
+        let mut o = Outputs::default();
+        for j in 0..JOINTS {
+            o.q[j] = e.joint_angle[j];
+            o.dq[j] = e.joint_rate[j];
+            o.theta_m[j] = c.rotor_angle[j];
+            o.dtheta_m[j] = c.velocity[model.rotor_offset(j)];
+            o.tau_joint[j] = e.joint_torque[j];
+            o.ddq[j] = e.joint_acceleration[j];
+        }
+        let (ee, rotation) = model.end_effector(&c);
+        o.ee_pos = [ee[0], ee[1], ee[2]];
+        let quat =
+            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rotation));
+        o.ee_quat = [quat.w, quat.i, quat.j, quat.k];
+        o.ee_vel = model.end_effector_twist(&c);
+        if model.base_kind == BaseKind::FreeFloating {
+            let f = model.body_frame(&c, 0);
+            let q =
+                UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(f.rotation));
+            let w = f.rotation * f.angular_velocity;
+            o.base_pos = [f.origin[0], f.origin[1], f.origin[2]];
+            o.base_quat = [q.w, q.i, q.j, q.k];
+            o.base_vel = [
+                f.linear_velocity[0],
+                f.linear_velocity[1],
+                f.linear_velocity[2],
+                w[0],
+                w[1],
+                w[2],
+            ];
+        } else {
+            o.base_quat = [1.0, 0.0, 0.0, 0.0];
+        }
+        // Modal coordinates of the flexible bodies in chain order; with φ(L) = 1 a boom's tip
+        // deflection is the sum of its modal coordinates per direction.
+        let mut k = 0;
+        let mut boom = 0;
+        for (b, body) in model.bodies.iter().enumerate() {
+            let n = body.modal_count();
+            if n == 0 {
+                continue;
+            }
+            let (qf, _) = model.modal(&c, b);
+            for x in qf.iter() {
+                if k < MODAL_OUTPUTS {
+                    o.modal_q[k] = *x;
+                    k += 1;
+                }
+            }
+            let half = n / 2;
+            let y: f64 = qf.rows(0, half).sum();
+            let z: f64 = qf.rows(half, half).sum();
+            if boom < 2 {
+                o.tip_deflection[boom] = (y * y + z * z).sqrt();
+            }
+            boom += 1;
+        }
+        o.energy = model.energy(&c, &state.angle_reference);
+        o.momentum = model.momentum(&c);
+        o.constraint_violation = e.constraint_violation;
+        Ok(o)
+    }
+}
+
+impl Model for FlexArmPlant {
+    fn info() -> ModelInfo {
+        ModelInfo {
+            model_identifier: "flex_arm_plant",
+            description: "Constrained flexible multibody model of a 9-joint redundant space arm (assumed modes, revolute-joint constraints, KKT with null-space fallback), driven by motor currents",
+            version: env!("CARGO_PKG_VERSION"),
+            default_experiment: DefaultExperiment {
+                start_time: 0.0,
+                stop_time: 2.0,
+                step_size: 1e-3,
+                tolerance: None,
+            },
+            log_categories: &[],
+        }
+    }
+
+    fn declare(v: &mut Variables<Self>) {
+        v.string("arm", get!(arm))
+            .parameter(set!(arm))
+            .description("Arm description: orbit9 | lab9 | path of a TOML description file");
+        v.real("payload_mass", get!(payload_mass))
+            .parameter(set!(payload_mass))
+            .unit("kg")
+            .min(-1.0)
+            .description(
+                "Payload mass at the end effector; negative: the arm description's payload",
+            );
+        v.real("modal_damping", get!(modal_damping))
+            .parameter(set!(modal_damping))
+            .min(0.0)
+            .max(0.99)
+            .description("Modal damping ratio of the flexible links");
+        v.integer("modes_per_direction", get!(modes_per_direction))
+            .parameter(set!(modes_per_direction))
+            .min(0)
+            .max(MAX_MODES_PER_DIRECTION)
+            .description("Assumed modes per bending direction of each boom (0: rigid links)");
+        v.boolean("rigid_joints", get!(rigid_joints))
+            .parameter(set!(rigid_joints))
+            .description("Motor and link side locked (rotor as armature), no joint compliance");
+        v.boolean("friction", get!(friction))
+            .parameter(set!(friction))
+            .description("Viscous and smooth Coulomb friction on the motor side");
+        v.real("rtol", get!(rtol))
+            .parameter(set!(rtol))
+            .check(positive)
+            .max(0.1)
+            .description("Relative tolerance of the integrator");
+        v.real("atol", get!(atol))
+            .parameter(set!(atol))
+            .check(positive)
+            .description("Absolute tolerance of the integrator");
+        v.string("solver", get!(solver))
+            .parameter(set!(solver))
+            .check(|s: &String| solver_of(s).map(|_| ()))
+            .description("Acceleration solve: auto (KKT, null space where rank-deficient) | kkt | null_space");
+        for i in 0..JOINTS {
+            v.real(format!("q0[{}]", i + 1), get!(q0[i]))
+                .parameter(set!(q0[i]))
+                .unit("rad")
+                .description(format!("Initial angle of joint {}", i + 1));
+        }
+        for i in 0..JOINTS {
+            v.real(format!("dq0[{}]", i + 1), get!(dq0[i]))
+                .parameter(set!(dq0[i]))
+                .unit("rad/s")
+                .description(format!("Initial rate of joint {}", i + 1));
+        }
+        let twist = ["vx", "vy", "vz", "wx", "wy", "wz"];
+        for (i, component) in twist.iter().enumerate() {
+            let unit = if i < 3 { "m/s" } else { "rad/s" };
+            v.real(format!("base_vel0[{}]", i + 1), get!(base_vel0[i]))
+                .parameter(set!(base_vel0[i]))
+                .unit(unit)
+                .description(format!(
+                    "Initial base twist, {} (inertial frame; free-floating base only)",
+                    component
+                ));
+        }
+        for i in 0..JOINTS {
+            v.real(format!("i_cmd[{}]", i + 1), get!(i_cmd[i]))
+                .input(set!(i_cmd[i]))
+                .unit("A")
+                .description(format!("Motor current command of joint {} (amplifier saturates at the drive's maximum)", i + 1));
+        }
+        let wrench = ["Fx", "Fy", "Fz", "Mx", "My", "Mz"];
+        for (i, component) in wrench.iter().enumerate() {
+            let unit = if i < 3 { "N" } else { "N.m" };
+            v.real(format!("F_ee[{}]", i + 1), get!(f_ee[i]))
+                .input(set!(f_ee[i]))
+                .unit(unit)
+                .description(format!(
+                    "External wrench on the end effector, {} (inertial frame)",
+                    component
+                ));
+        }
+        for (i, component) in wrench.iter().enumerate() {
+            let unit = if i < 3 { "N" } else { "N.m" };
+            v.real(format!("F_base[{}]", i + 1), get!(f_base[i]))
+                .input(set!(f_base[i]))
+                .unit(unit)
+                .description(format!("Wrench on the base at its origin, {} (inertial frame; free-floating base only)", component));
+        }
+        let outputs: [OutputGroup; 17] = [
+            ("q", JOINTS, "rad", "Link-side angle of joint", |o, i| o.q[i]),
+            ("dq", JOINTS, "rad/s", "Link-side rate of joint", |o, i| o.dq[i]),
+            ("ddq", JOINTS, "rad/s2", "Link-side acceleration of joint", |o, i| o.ddq[i]),
+            ("theta_m", JOINTS, "rad", "Motor-side angle divided by the gear ratio, joint", |o, i| o.theta_m[i]),
+            ("dtheta_m", JOINTS, "rad/s", "Motor-side rate divided by the gear ratio, joint", |o, i| o.dtheta_m[i]),
+            ("tau_joint", JOINTS, "N.m", "Torque transmitted by joint", |o, i| o.tau_joint[i]),
+            ("ee_pos", 3, "m", "End-effector position (inertial frame), component", |o, i| o.ee_pos[i]),
+            ("ee_quat", 4, "1", "End-effector attitude quaternion (w, x, y, z), component", |o, i| o.ee_quat[i]),
+            ("ee_vel", 6, "", "End-effector twist (linear, angular; inertial frame), component", |o, i| o.ee_vel[i]),
+            ("base_pos", 3, "m", "Base position (inertial frame), component", |o, i| o.base_pos[i]),
+            ("base_quat", 4, "1", "Base attitude quaternion (w, x, y, z), component", |o, i| o.base_quat[i]),
+            ("base_vel", 6, "", "Base twist (linear, angular; inertial frame), component", |o, i| o.base_vel[i]),
+            ("modal_q", MODAL_OUTPUTS, "m", "Modal coordinate (boom 1 y, z modes, then boom 2; unused are 0)", |o, i| o.modal_q[i]),
+            ("tip_deflection", 2, "m", "Tip deflection of boom", |o, i| o.tip_deflection[i]),
+            ("momentum", 6, "", "Linear momentum, then angular momentum about the centre of mass (inertial frame), component", |o, i| o.momentum[i]),
+            ("energy", 0, "J", "Kinetic + strain + gravitational potential energy", |o, _| o.energy),
+            ("constraint_violation", 0, "1", "Largest position-level constraint residual (m, rad)", |o, _| o.constraint_violation),
+        ];
+        for (name, count, unit, text, read) in outputs {
+            let names: Vec<(String, usize)> = if count == 0 {
+                vec![(name.to_string(), 0)]
+            } else {
+                (0..count)
+                    .map(|i| (format!("{name}[{}]", i + 1), i))
+                    .collect()
+            };
+            for (full, i) in names {
+                let unit = match (name, i) {
+                    ("ee_vel" | "base_vel", 0..=2) => "m/s",
+                    ("ee_vel" | "base_vel", _) => "rad/s",
+                    ("momentum", 0..=2) => "N.s",
+                    ("momentum", _) => "N.m.s",
+                    _ => unit,
+                };
+                let description = if count == 0 {
+                    text.to_string()
+                } else {
+                    format!("{text} {}", i + 1)
+                };
+                let mut b = v.real(full, move |m: &Self| read(&m.out, i));
+                b.output().depends_on(&[]).description(description);
+                if unit != "1" {
+                    b.unit(unit);
+                }
+            }
+        }
+    }
+
+    fn new(env: &Environment) -> Result<Self, String> {
+        Ok(Self {
+            arm: "lab9".into(),
+            payload_mass: -1.0,
+            modal_damping: 0.01,
+            modes_per_direction: 2,
+            rigid_joints: false,
+            friction: true,
+            rtol: 1e-6,
+            atol: 1e-8,
+            solver: "auto".into(),
+            q0: [0.0; JOINTS],
+            dq0: [0.0; JOINTS],
+            base_vel0: [0.0; 6],
+            i_cmd: [0.0; JOINTS],
+            f_ee: [0.0; 6],
+            f_base: [0.0; 6],
+            state: None,
+            out: Outputs::default(),
+            resource_dir: env.resource_dir.clone(),
+            model: None,
+        })
+    }
+
+    fn calculate_initial_outputs(&mut self, _log: &Log) -> Result<(), String> {
+        let (model, state) = self.build()?;
+        let out = self.outputs(&model, &state)?;
+        self.out = out;
+        Ok(())
+    }
+
+    fn exit_initialization(&mut self, log: &Log) -> Result<(), String> {
+        let (model, state) = self.build()?;
+        let out = self.outputs(&model, &state)?;
+        log.info(
+            "logEvents",
+            &format!(
+                "arm {}: {} bodies, {} modal coordinates, {} constraints",
+                self.arm,
+                model.bodies.len(),
+                model.total_modes(),
+                model.constraint_count()
+            ),
+        );
+        self.out = out;
+        self.state = Some(state);
+        self.model = Some(model);
+        Ok(())
+    }
+
+    fn do_step(&mut self, _time: f64, step: f64, _log: &Log) -> Result<(), StepError> {
+        let (Some(model), Some(state)) = (self.model.clone(), self.state.as_ref()) else {
+            return Err(StepError::Error("the plant was not initialized".into()));
+        };
+        let inputs = StepInputs {
+            current_command: self.i_cmd.to_vec(),
+            end_effector_wrench: self.f_ee,
+            base_wrench: self.f_base,
+        };
+        let tol = Tolerances {
+            relative: self.rtol,
+            absolute: self.atol,
+        };
+        let solver = solver_of(&self.solver).map_err(StepError::Error)?;
+        let mut next = state.clone();
+        model
+            .advance(&mut next, step, &inputs, &tol, solver)
+            .map_err(StepError::Discard)?;
+        let out = self.outputs(&model, &next).map_err(StepError::Discard)?;
+        self.state = Some(next);
+        self.out = out;
+        Ok(())
+    }
+
+    fn after_restore(&mut self, current: &Self) -> Result<(), String> {
+        self.resource_dir = current.resource_dir.clone();
+        if self.state.is_some() {
+            self.model = Some(self.build()?.0);
+        }
+        Ok(())
+    }
+}

@@ -278,7 +278,7 @@ pub struct ChannelOutputs {
 }
 
 /// The runtime state of one channel. [`Channel::step`] does not allocate.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Channel {
     f_y: Filter,
     f_u_advanced: Filter,

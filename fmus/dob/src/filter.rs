@@ -15,7 +15,7 @@ use crate::poly::{split_conjugate_pairs, TransferFunction, Zpk};
 /// One second-order section
 /// `(b0 + b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2)`
 /// in transposed direct form II.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Biquad {
     /// Numerator `[b0, b1, b2]`.
     pub b: [f64; 3],
@@ -43,7 +43,7 @@ impl Biquad {
 }
 
 /// A causal discrete filter: `gain * z^-delay * prod(sections)`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Filter {
     sections: Vec<Biquad>,
     gain: f64,
@@ -293,7 +293,7 @@ impl Filter {
 /// A finite-impulse-response filter `sum_k coeffs[k] x(n - k)` with a
 /// history allocated at construction. Direct form is safe here: without
 /// feedback there is no pole to be sensitive.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Fir {
     coeffs: Vec<f64>,
     history: Vec<f64>,

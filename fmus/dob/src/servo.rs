@@ -274,7 +274,7 @@ pub fn design_servo(plant: &DiscretePlant, spec: &ServoSpec) -> Result<ServoDesi
 /// Use: `let v = servo.step(reference, measurement);` compute what is
 /// actually applied, then `servo.applied(u)` before the next step. Without
 /// the `applied` call the servo assumes `u = v` (no saturation).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Servo {
     reference_path: Fir,
     measurement_path: Fir,

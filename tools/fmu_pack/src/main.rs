@@ -43,7 +43,7 @@ fn package<M: Model>(
         description: |resources| {
             let env = Environment {
                 instance_name: "fmu_pack".into(),
-                resource_dir: resources.is_dir().then(|| resources.to_path_buf()),
+                resource_dir: Some(resources.to_path_buf()),
             };
             let model = M::new(&env)?;
             let xml = fmi2::model_description_xml::<M>(&model)?;
@@ -63,6 +63,7 @@ fn packages() -> Vec<Package> {
             false,
             ARMS,
         ),
+        package::<joint_dob::JointDob>("joint_dob", "fmus/joint_dob", false, ARMS),
         package::<dahlquist::Dahlquist>("dahlquist", "fmus/dahlquist", true, &[]),
     ]
 }
@@ -100,11 +101,40 @@ fn add_dir(
     Ok(())
 }
 
+/// Copies `dir` into `target` (a folder), recursively.
+fn copy_dir(dir: &Path, target: &Path) -> Result<(), String> {
+    std::fs::create_dir_all(target).map_err(|e| format!("{}: {e}", target.display()))?;
+    for entry in std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))? {
+        let entry = entry.map_err(|e| format!("{}: {e}", dir.display()))?;
+        let to = target.join(entry.file_name());
+        if entry.path().is_dir() {
+            copy_dir(&entry.path(), &to)?;
+        } else {
+            std::fs::copy(entry.path(), &to)
+                .map_err(|e| format!("{}: {e}", entry.path().display()))?;
+        }
+    }
+    Ok(())
+}
+
 fn write_fmu(root: &Path, target: &Path, p: &Package, out_dir: &Path) -> Result<PathBuf, String> {
     let id = (p.model_identifier)();
     let crate_dir = root.join(p.crate_dir);
-    let resources = crate_dir.join("resources");
-    let (xml, index) = (p.description)(&resources)?;
+    // The resources folder exactly as it ships, so that the start values written into the
+    // modelDescription come from the same files the FMU reads.
+    let staging = target.join("fmu-staging").join(id).join("resources");
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging).map_err(|e| format!("{}: {e}", staging.display()))?;
+    }
+    std::fs::create_dir_all(&staging).map_err(|e| format!("{}: {e}", staging.display()))?;
+    let own = crate_dir.join("resources");
+    if own.is_dir() {
+        copy_dir(&own, &staging)?;
+    }
+    for (source, name) in p.shared_resources {
+        copy_dir(&root.join(source), &staging.join(name))?;
+    }
+    let (xml, index) = (p.description)(&staging)?;
     let library = target.join(format!("lib{}_fmu.so", p.crate_name));
     let binary = std::fs::read(&library).map_err(|e| format!("{}: {e}", library.display()))?;
 
@@ -123,17 +153,7 @@ fn write_fmu(root: &Path, target: &Path, p: &Package, out_dir: &Path) -> Result<
     put("modelDescription.xml", xml.as_bytes())?;
     put(&format!("binaries/linux64/{id}.so"), &binary)?;
     put("documentation/index.html", index.as_bytes())?;
-    if resources.is_dir() {
-        add_dir(&mut zip, &resources, "resources/", options)?;
-    }
-    for (source, name) in p.shared_resources {
-        add_dir(
-            &mut zip,
-            &root.join(source),
-            &format!("resources/{name}/"),
-            options,
-        )?;
-    }
+    add_dir(&mut zip, &staging, "resources/", options)?;
     let extra_docs = crate_dir.join("documentation");
     if extra_docs.is_dir() {
         add_dir(&mut zip, &extra_docs, "documentation/", options)?;

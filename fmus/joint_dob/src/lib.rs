@@ -1,0 +1,442 @@
+//! `joint_dob`: nine independent joint channels, each a discrete disturbance observer in
+//! the current loop (the paper's section IV, Fig. 7) and a pole-placement joint servo with
+//! integral action (56)-(57), as an FMI 2.0 Co-Simulation FMU. The design and the runtime
+//! are the `dob` crate; this crate binds them to the variables of DESIGN.md section 5.
+//!
+//! Timing: during `fmi2DoStep(t, h)` each channel runs h / T_s samples with the inputs held
+//! at their values at t; the outputs hold the last sample's command. A Gauss-Seidel master
+//! that steps this FMU before the plant therefore gives the plant the command computed
+//! from its measurement at t.
+
+use arm::ArmDescription;
+use dob::channel::{Channel, ChannelDesign, ChannelInputs, ChannelParams, NominalPlant};
+use dob::DesignError;
+use fmi2::{get, set, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError, Variables};
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+pub const CHANNELS: usize = 9;
+
+/// Parameters of one channel's nominal model and design.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ChannelSettings {
+    pub inertia: f64,
+    pub viscous: f64,
+    pub torque_constant: f64,
+    pub gear_ratio: f64,
+    pub i_max: f64,
+    /// `"num | den"` (coefficients, highest power first); empty: the physical model.
+    pub nominal_tf: String,
+    pub cancelation_radius: f64,
+    pub qf_order: i32,
+    pub qf_cutoff: f64,
+    pub servo_bandwidth: f64,
+    pub servo_damping: f64,
+    pub observer_pole: f64,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct JointDob {
+    arm: String,
+    nominal_from_arm: bool,
+    sample_time: f64,
+    enable_dob: bool,
+    enable_servo: bool,
+    settings: Vec<ChannelSettings>,
+    q_ref: [f64; CHANNELS],
+    dq_ref: [f64; CHANNELS],
+    tau_ff: [f64; CHANNELS],
+    q_meas: [f64; CHANNELS],
+    i_cmd: [f64; CHANNELS],
+    d_hat: [f64; CHANNELS],
+    servo_u: [f64; CHANNELS],
+    /// Runtime state of the designed channels, and the K_t N and b_n each uses.
+    channels: Vec<Channel>,
+    torque_per_current: [f64; CHANNELS],
+    nominal_viscous: [f64; CHANNELS],
+    #[serde(skip)]
+    resource_dir: Option<PathBuf>,
+}
+
+fn parse_tf(text: &str) -> Result<(Vec<f64>, Vec<f64>), String> {
+    let (num, den) = text
+        .split_once('|')
+        .ok_or("expected 'numerator coefficients | denominator coefficients'")?;
+    let parse = |part: &str, what: &str| -> Result<Vec<f64>, String> {
+        let v: Result<Vec<f64>, _> = part.split_whitespace().map(str::parse::<f64>).collect();
+        let v = v.map_err(|e| format!("{what}: {e}"))?;
+        if v.is_empty() {
+            return Err(format!("{what} has no coefficients"));
+        }
+        Ok(v)
+    };
+    Ok((parse(num, "numerator")?, parse(den, "denominator")?))
+}
+
+/// The FMI name of the parameter a design error points to.
+fn parameter_name(design_name: &str, channel: usize) -> String {
+    let base = match design_name {
+        "q_filter_cutoff_hz" | "cutoff_hz" => "qf_cutoff",
+        "q_filter_order" | "order" => "qf_order",
+        "servo_bandwidth_hz" | "bandwidth_hz" => "servo_bandwidth",
+        "servo_damping" | "damping" => "servo_damping",
+        "observer_pole_hz" => "observer_pole",
+        "cancelation_radius" | "radius" => "cancelation_radius",
+        "sample_time" => return "T_s".to_string(),
+        "inertia" => "J_n",
+        "viscous" => "b_n",
+        "torque_constant" => "K_t",
+        "gear_ratio" => "N",
+        "i_max" => "i_max",
+        "num" | "den" | "b" | "a" => "nominal_tf",
+        other => other,
+    };
+    format!("{base}[{}]", channel + 1)
+}
+
+fn positive(x: &f64) -> Result<(), String> {
+    if *x > 0.0 {
+        Ok(())
+    } else {
+        Err("must be positive".into())
+    }
+}
+
+impl JointDob {
+    fn settings_from(arm: &ArmDescription) -> Vec<ChannelSettings> {
+        arm.bodies
+            .iter()
+            .map(|b| ChannelSettings {
+                inertia: b.drive.reflected_inertia(),
+                viscous: b.drive.reflected_viscous_friction(),
+                torque_constant: b.drive.torque_constant,
+                gear_ratio: b.drive.gear_ratio,
+                i_max: b.drive.max_current,
+                nominal_tf: String::new(),
+                cancelation_radius: 0.8,
+                qf_order: 3,
+                qf_cutoff: 20.0,
+                servo_bandwidth: 4.0,
+                servo_damping: 0.9,
+                observer_pole: 20.0,
+            })
+            .collect()
+    }
+
+    /// The designed channels, or an error naming the channel and the parameter.
+    fn design(&self) -> Result<(Vec<ChannelDesign>, Vec<ChannelSettings>), String> {
+        let mut used = self.settings.clone();
+        if self.nominal_from_arm {
+            let arm = ArmDescription::load(&self.arm, self.resource_dir.as_deref())
+                .map_err(|e| format!("parameter 'arm': {e}"))?;
+            for (u, from_arm) in used.iter_mut().zip(Self::settings_from(&arm)) {
+                u.inertia = from_arm.inertia;
+                u.viscous = from_arm.viscous;
+                u.torque_constant = from_arm.torque_constant;
+                u.gear_ratio = from_arm.gear_ratio;
+                u.i_max = from_arm.i_max;
+            }
+        }
+        let mut designs = Vec::with_capacity(CHANNELS);
+        for (i, s) in used.iter().enumerate() {
+            let plant = if s.nominal_tf.trim().is_empty() {
+                NominalPlant::Joint {
+                    inertia: s.inertia,
+                    viscous: s.viscous,
+                    torque_constant: s.torque_constant,
+                    gear_ratio: s.gear_ratio,
+                }
+            } else {
+                let (num, den) = parse_tf(&s.nominal_tf).map_err(|e| {
+                    format!("channel {}: parameter nominal_tf[{}]: {e}", i + 1, i + 1)
+                })?;
+                NominalPlant::Continuous { num, den }
+            };
+            let params = ChannelParams {
+                plant,
+                sample_time: self.sample_time,
+                cancelation_radius: s.cancelation_radius,
+                q_filter_order: s.qf_order.max(0) as usize,
+                q_filter_cutoff_hz: s.qf_cutoff,
+                servo_bandwidth_hz: s.servo_bandwidth,
+                servo_damping: s.servo_damping,
+                observer_pole_hz: s.observer_pole,
+                i_max: s.i_max,
+            };
+            let design = ChannelDesign::new(params).map_err(|e| match &e {
+                DesignError::InvalidParameter { name, .. } => format!(
+                    "channel {}: parameter {}: {e}",
+                    i + 1,
+                    parameter_name(name, i)
+                ),
+                _ => format!("channel {}: {e}", i + 1),
+            })?;
+            designs.push(design);
+        }
+        Ok((designs, used))
+    }
+
+    /// One sample of every channel with the held inputs.
+    fn sample(&mut self) {
+        for i in 0..CHANNELS {
+            let viscous_feedforward = if self.enable_servo {
+                self.nominal_viscous[i] * self.dq_ref[i]
+            } else {
+                0.0
+            };
+            let out = self.channels[i].step(&ChannelInputs {
+                q_ref: self.q_ref[i],
+                q_meas: self.q_meas[i],
+                i_ff: (self.tau_ff[i] + viscous_feedforward) / self.torque_per_current[i],
+                enable_dob: self.enable_dob,
+                enable_servo: self.enable_servo,
+            });
+            self.i_cmd[i] = out.i_cmd;
+            self.d_hat[i] = out.d_hat * self.torque_per_current[i];
+            self.servo_u[i] = out.servo_u;
+        }
+    }
+}
+
+impl Model for JointDob {
+    fn info() -> ModelInfo {
+        ModelInfo {
+            model_identifier: "joint_dob",
+            description: "Nine joint channels: discrete disturbance observer in the current loop (Q-filter design with cancelable/non-cancelable zero factorisation) and a pole-placement RST servo with integral action and anti-windup",
+            version: env!("CARGO_PKG_VERSION"),
+            default_experiment: DefaultExperiment {
+                start_time: 0.0,
+                stop_time: 1.0,
+                step_size: 1e-3,
+                tolerance: None,
+            },
+            log_categories: &[],
+        }
+    }
+
+    fn declare(v: &mut Variables<Self>) {
+        v.string("arm", get!(arm))
+            .parameter(set!(arm))
+            .description("Arm description whose joint drives give the nominal models: orbit9 | lab9 | path of a TOML file");
+        v.boolean("nominal_from_arm", get!(nominal_from_arm))
+            .parameter(set!(nominal_from_arm))
+            .description("Take J_n, b_n, K_t, N and i_max from the arm's drives (true) or from the parameters below (false)");
+        v.real("T_s", get!(sample_time))
+            .parameter(set!(sample_time))
+            .unit("s")
+            .check(positive)
+            .description("Sample time of the observers and servos; communication steps must be multiples of it");
+        v.boolean("enable_dob", get!(enable_dob))
+            .tunable_parameter(set!(enable_dob))
+            .description("Subtract the disturbance estimate from the current command");
+        v.boolean("enable_servo", get!(enable_servo))
+            .tunable_parameter(set!(enable_servo))
+            .description("Close the joint servo; false passes tau_ff through as current");
+        for i in 0..CHANNELS {
+            let n = i + 1;
+            v.real(format!("J_n[{n}]"), get!(settings[i].inertia))
+                .parameter(set!(settings[i].inertia))
+                .unit("kg.m2")
+                .check(positive)
+                .description(format!(
+                    "Nominal inertia seen at joint {n} (motor side, reflected)"
+                ));
+            v.real(format!("b_n[{n}]"), get!(settings[i].viscous))
+                .parameter(set!(settings[i].viscous))
+                .unit("N.m.s/rad")
+                .min(0.0)
+                .description(format!("Nominal viscous coefficient at joint {n}"));
+            v.real(format!("K_t[{n}]"), get!(settings[i].torque_constant))
+                .parameter(set!(settings[i].torque_constant))
+                .unit("N.m/A")
+                .check(positive)
+                .description(format!("Motor torque constant of joint {n}"));
+            v.real(format!("N[{n}]"), get!(settings[i].gear_ratio))
+                .parameter(set!(settings[i].gear_ratio))
+                .check(positive)
+                .description(format!("Gear ratio of joint {n}"));
+            v.real(format!("i_max[{n}]"), get!(settings[i].i_max))
+                .parameter(set!(settings[i].i_max))
+                .unit("A")
+                .check(positive)
+                .description(format!("Current limit of channel {n} (the servo's integrator does not wind up beyond it)"));
+            v.string(format!("nominal_tf[{n}]"), get!(settings[i].nominal_tf))
+                .parameter(set!(settings[i].nominal_tf))
+                .description(format!("General nominal model of channel {n}, current to angle, as 'num | den' (coefficients, highest power first); empty: K_t N / (s (J_n s + b_n))"));
+            v.real(format!("cancelation_radius[{n}]"), get!(settings[i].cancelation_radius))
+                .parameter(set!(settings[i].cancelation_radius))
+                .check(positive)
+                .max(1.0)
+                .description(format!("Zeros of channel {n}'s nominal model inside this radius (and away from the negative real axis) are cancelled by the Q-filter"));
+            v.integer(format!("qf_order[{n}]"), get!(settings[i].qf_order))
+                .parameter(set!(settings[i].qf_order))
+                .min(1)
+                .max(4)
+                .description(format!("Order of channel {n}'s Q-filter low-pass"));
+            v.real(format!("qf_cutoff[{n}]"), get!(settings[i].qf_cutoff))
+                .parameter(set!(settings[i].qf_cutoff))
+                .unit("Hz")
+                .check(positive)
+                .description(format!("Cut-off frequency of channel {n}'s Q-filter (below a quarter of the sampling rate)"));
+            v.real(
+                format!("servo_bandwidth[{n}]"),
+                get!(settings[i].servo_bandwidth),
+            )
+            .parameter(set!(settings[i].servo_bandwidth))
+            .unit("Hz")
+            .check(positive)
+            .description(format!(
+                "Natural frequency of channel {n}'s dominant closed-loop poles A_c"
+            ));
+            v.real(
+                format!("servo_damping[{n}]"),
+                get!(settings[i].servo_damping),
+            )
+            .parameter(set!(settings[i].servo_damping))
+            .check(positive)
+            .description(format!(
+                "Damping ratio of channel {n}'s dominant closed-loop poles A_c"
+            ));
+            v.real(
+                format!("observer_pole[{n}]"),
+                get!(settings[i].observer_pole),
+            )
+            .parameter(set!(settings[i].observer_pole))
+            .unit("Hz")
+            .check(positive)
+            .description(format!(
+                "Frequency of channel {n}'s fast real observer poles A_o"
+            ));
+        }
+        for i in 0..CHANNELS {
+            let n = i + 1;
+            v.real(format!("q_ref[{n}]"), get!(q_ref[i]))
+                .input(set!(q_ref[i]))
+                .unit("rad")
+                .description(format!("Reference angle of joint {n}"));
+            v.real(format!("dq_ref[{n}]"), get!(dq_ref[i]))
+                .input(set!(dq_ref[i]))
+                .unit("rad/s")
+                .description(format!("Reference rate of joint {n} (feeds forward the nominal viscous torque b_n dq_ref while the servo is on)"));
+            v.real(format!("tau_ff[{n}]"), get!(tau_ff[i]))
+                .input(set!(tau_ff[i]))
+                .unit("N.m")
+                .description(format!(
+                    "Feed-forward torque of joint {n} from the outer controller"
+                ));
+            v.real(format!("q_meas[{n}]"), get!(q_meas[i]))
+                .input(set!(q_meas[i]))
+                .unit("rad")
+                .description(format!(
+                    "Measured motor-side angle of joint {n} (divided by N)"
+                ));
+        }
+        for i in 0..CHANNELS {
+            let n = i + 1;
+            v.real(format!("i_cmd[{n}]"), get!(i_cmd[i]))
+                .output()
+                .discrete()
+                .depends_on(&[])
+                .unit("A")
+                .description(format!("Current command of joint {n}, saturated at i_max"));
+            v.real(format!("d_hat[{n}]"), get!(d_hat[i]))
+                .output()
+                .discrete()
+                .depends_on(&[])
+                .unit("N.m")
+                .description(format!(
+                    "Disturbance torque estimate of joint {n} (bounded)"
+                ));
+            v.real(format!("servo_u[{n}]"), get!(servo_u[i]))
+                .output()
+                .discrete()
+                .depends_on(&[])
+                .unit("A")
+                .description(format!("Servo share of the current command of joint {n}"));
+        }
+    }
+
+    fn new(env: &Environment) -> Result<Self, String> {
+        let arm = "lab9";
+        let description = ArmDescription::load(arm, env.resource_dir.as_deref())
+            .map_err(|e| format!("the default arm: {e}"))?;
+        Ok(Self {
+            arm: arm.into(),
+            nominal_from_arm: true,
+            sample_time: 1e-3,
+            enable_dob: true,
+            enable_servo: true,
+            settings: Self::settings_from(&description),
+            q_ref: [0.0; CHANNELS],
+            dq_ref: [0.0; CHANNELS],
+            tau_ff: [0.0; CHANNELS],
+            q_meas: [0.0; CHANNELS],
+            i_cmd: [0.0; CHANNELS],
+            d_hat: [0.0; CHANNELS],
+            servo_u: [0.0; CHANNELS],
+            channels: Vec::new(),
+            torque_per_current: [1.0; CHANNELS],
+            nominal_viscous: [0.0; CHANNELS],
+            resource_dir: env.resource_dir.clone(),
+        })
+    }
+
+    fn calculate_initial_outputs(&mut self, _log: &Log) -> Result<(), String> {
+        // Before the first sample the command is the feed-forward alone.
+        for i in 0..CHANNELS {
+            let s = &self.settings[i];
+            let limit = s.i_max;
+            self.i_cmd[i] =
+                (self.tau_ff[i] / (s.torque_constant * s.gear_ratio)).clamp(-limit, limit);
+            self.d_hat[i] = 0.0;
+            self.servo_u[i] = 0.0;
+        }
+        Ok(())
+    }
+
+    fn exit_initialization(&mut self, log: &Log) -> Result<(), String> {
+        let (designs, used) = self.design()?;
+        let mut channels = Vec::with_capacity(CHANNELS);
+        for (i, d) in designs.iter().enumerate() {
+            let mut ch = Channel::new(d);
+            ch.reset_at(self.q_meas[i]);
+            channels.push(ch);
+        }
+        for (i, u) in used.iter().enumerate() {
+            self.torque_per_current[i] = u.torque_constant * u.gear_ratio;
+            self.nominal_viscous[i] = u.viscous;
+        }
+        self.channels = channels;
+        log.info(
+            "logEvents",
+            &format!(
+                "designed {CHANNELS} channels at T_s = {} s (Q-filter cut-off of channel 1: {} Hz)",
+                self.sample_time, used[0].qf_cutoff
+            ),
+        );
+        self.calculate_initial_outputs(log)
+    }
+
+    fn do_step(&mut self, _time: f64, step: f64, _log: &Log) -> Result<(), StepError> {
+        if self.channels.len() != CHANNELS {
+            return Err(StepError::Error("the channels were not designed".into()));
+        }
+        let samples = step / self.sample_time;
+        let whole = samples.round();
+        if whole < 1.0 || (samples - whole).abs() > 1e-9 * whole.max(1.0) {
+            return Err(StepError::Error(format!(
+                "communication step {step} s is not a multiple of T_s = {} s",
+                self.sample_time
+            )));
+        }
+        for _ in 0..whole as usize {
+            self.sample();
+        }
+        Ok(())
+    }
+
+    fn after_restore(&mut self, current: &Self) -> Result<(), String> {
+        self.resource_dir = current.resource_dir.clone();
+        Ok(())
+    }
+}

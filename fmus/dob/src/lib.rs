@@ -48,3 +48,5 @@ pub mod servo;
 pub mod zoh;
 
 pub use error::DesignError;
+/// Complex numbers of frequency responses and roots.
+pub use nalgebra::Complex;

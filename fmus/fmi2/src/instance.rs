@@ -25,10 +25,12 @@ pub enum Refusal {
 
 pub type Outcome<T = ()> = Result<T, Refusal>;
 
-/// Two communication points are the same if they differ by less than this fraction of a
-/// step-size-independent scale (time itself, at least 1 s): masters that accumulate time and
-/// masters that compute `t0 + n h` then both agree with the FMU.
-const TIME_MATCH_RELATIVE: f64 = 1e-9;
+/// Two communication points are the same if they differ by less than this fraction of the
+/// step, plus a few units in the last place of the time itself: masters that accumulate
+/// time and masters that compute `t0 + n h` then both agree with the FMU, while a point
+/// even a small fraction of a step off is refused at any time scale.
+const TIME_MATCH_STEP_FRACTION: f64 = 1e-3;
+const TIME_MATCH_ULPS: f64 = 16.0;
 
 pub struct Instance<M: Model> {
     table: Variables<M>,
@@ -56,8 +58,9 @@ impl<M: Model> Drop for Instance<M> {
     }
 }
 
-fn time_matches(a: f64, b: f64) -> bool {
-    (a - b).abs() <= TIME_MATCH_RELATIVE * a.abs().max(b.abs()).max(1.0)
+fn time_matches(a: f64, b: f64, step: f64) -> bool {
+    let rounding = TIME_MATCH_ULPS * f64::EPSILON * a.abs().max(b.abs()).max(1.0);
+    (a - b).abs() <= TIME_MATCH_STEP_FRACTION * step + rounding
 }
 
 impl<M: Model> Instance<M> {
@@ -369,7 +372,7 @@ impl<M: Model> Instance<M> {
                 "communicationStepSize = {step} must be positive and finite"
             )));
         }
-        if !current.is_finite() || !time_matches(current, self.core.time) {
+        if !current.is_finite() || !time_matches(current, self.core.time, step) {
             return Err(Refusal::Error(format!(
                 "currentCommunicationPoint = {current} is not the current time {} of the FMU",
                 self.core.time
@@ -377,7 +380,7 @@ impl<M: Model> Instance<M> {
         }
         let end = current + step;
         if let Some(stop) = self.core.stop_time {
-            if end > stop && !time_matches(end, stop) {
+            if end > stop && !time_matches(end, stop, step) {
                 return Err(Refusal::Error(format!(
                     "a step to {end} passes the stop time {stop} given to fmi2SetupExperiment"
                 )));
@@ -509,10 +512,31 @@ impl<M: Model> Instance<M> {
         self.allowed(Function::DeSerializeFmuState)?;
         let mut core: Core<M> = snapshot::decode(&self.guid, bytes)
             .map_err(|e| Refusal::Error(format!("refused {} bytes: {e}", bytes.len())))?;
+        self.check_settable_values(&core.model)
+            .map_err(|e| Refusal::Error(format!("refused {} bytes: {e}", bytes.len())))?;
         core.model
             .after_restore(&self.core.model)
             .map_err(|e| Refusal::Error(format!("the restored state is inconsistent: {e}")))?;
         self.store(slot, core)
+    }
+
+    /// Every parameter and input of `model` within its declared range and accepted by its
+    /// check: restored bytes must describe a state that the setters could have produced.
+    fn check_settable_values(&self, model: &M) -> Result<(), String> {
+        use crate::variables::Binding;
+        for v in self.table.iter() {
+            let result = match &v.binding {
+                Binding::Real { access, .. } if access.set.is_some() => {
+                    accepts(access, &(access.get)(model))
+                }
+                Binding::Integer(a) if a.set.is_some() => accepts(a, &(a.get)(model)),
+                Binding::Boolean(a) if a.set.is_some() => accepts(a, &(a.get)(model)),
+                Binding::String(a) if a.set.is_some() => accepts(a, &(a.get)(model)),
+                _ => Ok(()),
+            };
+            result.map_err(|why| format!("'{}' in the state: {why}", v.name))?;
+        }
+        Ok(())
     }
 
     /// For the functions whose capability flag is false.

@@ -56,9 +56,11 @@ impl Logger {
         logger
     }
 
+    /// Every category but logAll, which is only switched by name: then switching off one
+    /// category after `loggingOn = true` silences it.
     fn set_all(&mut self, on: bool) {
         for (i, e) in self.enabled.iter_mut().enumerate() {
-            *e = on || i == ERROR || i == FATAL;
+            *e = i != ALL && (on || i == ERROR || i == FATAL);
         }
     }
 

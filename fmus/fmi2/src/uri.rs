@@ -27,7 +27,12 @@ fn percent_decode(text: &str) -> Result<String, String> {
 /// The local folder named by a `file` URI: `file:///abs/path`, `file://localhost/abs/path`
 /// or `file:/abs/path`, with percent-encoded characters decoded.
 pub fn resource_dir(uri: &str) -> Result<PathBuf, String> {
-    let Some(rest) = uri.strip_prefix("file:") else {
+    // URI schemes are case-insensitive (RFC 3986, 3.1).
+    let rest = match uri.get(..5) {
+        Some(scheme) if scheme.eq_ignore_ascii_case("file:") => Some(&uri[5..]),
+        _ => None,
+    };
+    let Some(rest) = rest else {
         return Err(format!(
             "resource location '{uri}' is not a file URI; only local resources are supported"
         ));
@@ -72,6 +77,10 @@ mod tests {
         );
         // Unencoded characters are taken as they are, as some masters send them.
         assert_eq!(resource_dir("file:///tmp/a b/ré/resources").unwrap(), want);
+        assert_eq!(
+            resource_dir("FILE:///tmp/a%20b/r%C3%A9/resources").unwrap(),
+            want
+        );
     }
 
     #[test]

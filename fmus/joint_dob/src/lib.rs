@@ -8,6 +8,8 @@
 //! that steps this FMU before the plant therefore gives the plant the command computed
 //! from its measurement at t.
 
+pub mod documentation;
+
 use arm::ArmDescription;
 use dob::channel::{Channel, ChannelDesign, ChannelInputs, ChannelParams, NominalPlant};
 use dob::DesignError;

@@ -15,6 +15,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 use zip::write::SimpleFileOptions;
 
+type ExtraDocumentation =
+    fn(&Path) -> Result<joint_dob::documentation::DocumentationSection, String>;
+
 /// One FMU this command can write.
 struct Package {
     crate_name: &'static str,
@@ -24,6 +27,8 @@ struct Package {
     /// Folders of the source tree copied into `resources/` under the given name, for data
     /// several FMUs share (the arm descriptions).
     shared_resources: &'static [(&'static str, &'static str)],
+    /// Model-specific documentation: an HTML section and the files it refers to.
+    extra_documentation: Option<ExtraDocumentation>,
     model_identifier: fn() -> &'static str,
     description: fn(&Path) -> Result<(String, String), String>,
 }
@@ -39,6 +44,7 @@ fn package<M: Model>(
         crate_dir,
         test_only,
         shared_resources,
+        extra_documentation: None,
         model_identifier: || M::info().model_identifier,
         description: |resources| {
             let env = Environment {
@@ -63,7 +69,10 @@ fn packages() -> Vec<Package> {
             false,
             ARMS,
         ),
-        package::<joint_dob::JointDob>("joint_dob", "fmus/joint_dob", false, ARMS),
+        Package {
+            extra_documentation: Some(joint_dob::documentation::design_documentation),
+            ..package::<joint_dob::JointDob>("joint_dob", "fmus/joint_dob", false, ARMS)
+        },
         package::<dahlquist::Dahlquist>("dahlquist", "fmus/dahlquist", true, &[]),
     ]
 }
@@ -134,7 +143,13 @@ fn write_fmu(root: &Path, target: &Path, p: &Package, out_dir: &Path) -> Result<
     for (source, name) in p.shared_resources {
         copy_dir(&root.join(source), &staging.join(name))?;
     }
-    let (xml, index) = (p.description)(&staging)?;
+    let (xml, mut index) = (p.description)(&staging)?;
+    let mut doc_files = Vec::new();
+    if let Some(extra) = p.extra_documentation {
+        let section = extra(&staging)?;
+        index = index.replace("</body>", &format!("{}</body>", section.html));
+        doc_files = section.files;
+    }
     let library = target.join(format!("lib{}_fmu.so", p.crate_name));
     let binary = std::fs::read(&library).map_err(|e| format!("{}: {e}", library.display()))?;
 
@@ -153,6 +168,9 @@ fn write_fmu(root: &Path, target: &Path, p: &Package, out_dir: &Path) -> Result<
     put("modelDescription.xml", xml.as_bytes())?;
     put(&format!("binaries/linux64/{id}.so"), &binary)?;
     put("documentation/index.html", index.as_bytes())?;
+    for (name, bytes) in &doc_files {
+        put(&format!("documentation/{name}"), bytes)?;
+    }
     add_dir(&mut zip, &staging, "resources/", options)?;
     let extra_docs = crate_dir.join("documentation");
     if extra_docs.is_dir() {

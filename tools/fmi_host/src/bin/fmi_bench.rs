@@ -1,7 +1,7 @@
 //! The Rust side of the step-cost benchmark: the time of one `fmi2DoStep` plus one
-//! `fmi2GetReal` of the ten outputs, called directly through the C API.
-//! `fmi_bench <extracted-fmu-dir> <model-identifier> <steps-per-round> <rounds>` prints one
-//! line per round: nanoseconds per step.
+//! `fmi2GetReal` of the given outputs, called directly through the C API.
+//! `fmi_bench <extracted-fmu-dir> <model-identifier> <steps-per-round> <rounds> <step-size>
+//! <output,output,...>` prints one line per round: nanoseconds per step.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -9,10 +9,8 @@ use std::time::Instant;
 
 fn run() -> Result<(), String> {
     let args: Vec<String> = std::env::args().collect();
-    if args.len() != 5 {
-        return Err(
-            "usage: fmi_bench <extracted-fmu-dir> <model-identifier> <steps> <rounds>".into(),
-        );
+    if args.len() != 7 {
+        return Err("usage: fmi_bench <extracted-fmu-dir> <model-identifier> <steps> <rounds> <step-size> <outputs>".into());
     }
     let dir = PathBuf::from(&args[1]);
     let steps: usize = args[3].parse().map_err(|e| format!("steps: {e}"))?;
@@ -21,11 +19,11 @@ fn run() -> Result<(), String> {
     let fmu = fmi_host::Fmu::load(&dir.join(format!("binaries/linux64/{}.so", args[2])))?;
     let guid = fmi_host::read_guid(&md)?;
     let uri = format!("file://{}", dir.join("resources").display());
-    let outputs: Vec<String> = (1..=10).map(|i| format!("x[{i}]")).collect();
+    let h: f64 = args[5].parse().map_err(|e| format!("step size: {e}"))?;
+    let outputs: Vec<String> = args[6].split(',').map(str::to_string).collect();
     let outputs = fmi_host::value_references(&md, &outputs)?;
     let mut slave = fmu.instantiate("bench", &guid, &uri, false)?;
     slave.initialize(0.0, None)?;
-    let h = 1e-6;
     let mut t = 0.0;
     let mut y = vec![0.0; outputs.len()];
     for _ in 0..rounds {

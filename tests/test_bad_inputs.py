@@ -1,0 +1,607 @@
+"""Refused calls: bad arguments (fmi2Error, the instance enters the error state, the model
+data stay as they were, fmi2SetFMUstate or fmi2Reset recover) and calls the state table
+does not allow (fmi2Error, nothing changes at all), plus fmi2Instantiate's refusals.
+
+Every bad-argument test runs the reference scenario (conftest.scenario_actions) up to an
+injection point, makes the bad call and then checks, with
+``conftest.assert_refused_with_error_state``, status, message, unchanged data, error state
+and a bit-identical continuation after each of the two recoveries.
+"""
+
+import ctypes as C
+import math
+import struct
+
+import pytest
+
+from conftest import (
+    ERROR,
+    H,
+    STOP,
+    assert_refused_with_error_state,
+    assert_refused_without_change,
+    step_time,
+)
+
+RECOVERIES = ["fmu_state", "reset"]
+
+# The time of the instance at each injection point of the scenario.
+TIME_AT = {"instantiated": 0.0, "initializationMode": 0.0, "stepComplete": step_time(4)}
+
+
+@pytest.fixture(params=RECOVERIES)
+def recovery(request):
+    return request.param
+
+
+@pytest.fixture
+def refused(make_dut, fmu, reference, recovery):
+    """``refused(phase, bad_call, function, *fragments)`` -> the Dut after the checks."""
+
+    def check(phase, bad_call, function, *fragments):
+        return assert_refused_with_error_state(
+            make_dut, fmu, reference, phase, recovery, bad_call, function, *fragments
+        )
+
+    return check
+
+
+@pytest.fixture
+def illegal(make_dut, fmu, reference):
+    def check(phase, bad_call, function, *fragments):
+        return assert_refused_without_change(make_dut, fmu, reference, phase, bad_call, function, *fragments)
+
+    return check
+
+
+def u32(*v):
+    return (C.c_uint * len(v))(*v)
+
+
+# --------------------------------------------------------------------------------------
+# NULL arrays with nvr > 0
+
+VALUE_TYPES = {
+    # function: (ctype of one value, a value reference of that type valid in stepComplete)
+    "fmi2GetReal": (C.c_double, "x[1]"),
+    "fmi2SetReal": (C.c_double, "u[1]"),
+    "fmi2GetInteger": (C.c_int, "steps_taken"),
+    "fmi2SetInteger": (C.c_int, "euler_substeps"),
+    "fmi2GetBoolean": (C.c_int, "hold"),
+    "fmi2SetBoolean": (C.c_int, "hold"),
+    "fmi2GetString": (C.c_char_p, "integrator"),
+    "fmi2SetString": (C.c_char_p, "integrator"),
+}
+
+
+def _values(function, ctype, n):
+    if ctype is C.c_char_p:
+        return (C.c_char_p * n)(*([b"exact"] * n))
+    if ctype is C.c_double:
+        return (C.c_double * n)(*([0.5] * n))
+    return (C.c_int * n)(*([1] * n))
+
+
+@pytest.mark.parametrize("function", sorted(VALUE_TYPES))
+def test_null_value_reference_array(refused, fmu, function):
+    ctype, _ = VALUE_TYPES[function]
+    refused(
+        "stepComplete",
+        lambda d: d.call(function, None, 2, _values(function, ctype, 2)),
+        function,
+        "vr[] is NULL",
+        "nvr = 2",
+    )
+
+
+@pytest.mark.parametrize("function", sorted(VALUE_TYPES))
+def test_null_value_array(refused, fmu, function):
+    _, name = VALUE_TYPES[function]
+    vr = fmu.vr[name]
+    refused(
+        "stepComplete",
+        lambda d: d.call(function, u32(vr, vr), 2, None),
+        function,
+        "value[] is NULL",
+        "nvr = 2",
+    )
+
+
+def test_null_string_element_in_set_string(refused, fmu):
+    refused(
+        "instantiated",
+        lambda d: d.call("fmi2SetString", u32(fmu.INTEGRATOR), 1, (C.c_char_p * 1)(None)),
+        "fmi2SetString",
+        "value[0] is NULL",
+    )
+
+
+def test_null_arrays_with_nvr_zero_are_accepted(dut, fmu):
+    """nvr = 0 with NULL arrays is a valid empty call (the standard allows it)."""
+    dut.must(dut.setup(0.0, STOP))
+    dut.must(dut.enter_init())
+    dut.must(dut.exit_init())
+    before = dut.core()
+    for function in VALUE_TYPES:
+        assert dut.call(function, None, 0, None) == 0, function
+    assert dut.core() == before
+
+
+# --------------------------------------------------------------------------------------
+# Unknown value references and wrong types
+
+
+@pytest.mark.parametrize(
+    "function, ctype",
+    [
+        ("fmi2SetReal", C.c_double),
+        ("fmi2GetReal", C.c_double),
+        ("fmi2GetInteger", C.c_int),
+        ("fmi2SetBoolean", C.c_int),
+        ("fmi2GetString", C.c_char_p),
+    ],
+)
+def test_unknown_value_reference(refused, fmu, function, ctype):
+    n_vars = len(fmu.md.modelVariables)
+    unknown = n_vars + 9990
+    refused(
+        "stepComplete",
+        lambda d: d.call(function, u32(unknown), 1, _values(function, ctype, 1)),
+        function,
+        f"unknown value reference {unknown}",
+    )
+
+
+def test_unknown_value_reference_after_valid_one_applies_nothing(refused, fmu):
+    """[u[1] (valid), unknown]: u[1] must not be set (checked via the unchanged FMU state)."""
+    unknown = 4_000_000_000
+    refused(
+        "stepComplete",
+        lambda d: d.call("fmi2SetReal", u32(fmu.U[0], unknown), 2, (C.c_double * 2)(123.0, 1.0)),
+        "fmi2SetReal",
+        f"unknown value reference {unknown}",
+    )
+
+
+@pytest.mark.parametrize(
+    "function, ctype, name, actual_type",
+    [
+        ("fmi2GetInteger", C.c_int, "k", "Real"),
+        ("fmi2GetReal", C.c_double, "steps_taken", "Integer"),
+        ("fmi2GetBoolean", C.c_int, "x[3]", "Real"),
+        ("fmi2GetString", C.c_char_p, "hold", "Boolean"),
+        ("fmi2SetReal", C.c_double, "integrator", "String"),
+        ("fmi2SetInteger", C.c_int, "u[2]", "Real"),
+        ("fmi2SetBoolean", C.c_int, "euler_substeps", "Integer"),
+        ("fmi2SetString", C.c_char_p, "x_max", "Real"),
+    ],
+)
+def test_wrong_type(refused, fmu, function, ctype, name, actual_type):
+    vr = fmu.vr[name]
+    refused(
+        "stepComplete",
+        lambda d: d.call(function, u32(vr), 1, _values(function, ctype, 1)),
+        function,
+        f"value reference {vr}",
+        f"'{name}'",
+        actual_type,
+    )
+
+
+# --------------------------------------------------------------------------------------
+# Values that are never accepted, out of range, or refused by the model's checks
+
+
+@pytest.mark.parametrize("value, reason", [(math.nan, "NaN"), (math.inf, "infinite"), (-math.inf, "infinite")])
+@pytest.mark.parametrize(
+    "phase, name",
+    [("instantiated", "k"), ("initializationMode", "x0[3]"), ("stepComplete", "u[1]"), ("stepComplete", "x_max")],
+)
+def test_non_finite_real(refused, fmu, phase, name, value, reason):
+    vr = fmu.vr[name]
+    refused(phase, lambda d: d.set_real([vr], [value]), "fmi2SetReal", f"'{name}'", reason)
+
+
+@pytest.mark.parametrize(
+    "names, values",
+    [
+        (["x_max", "u[1]"], [123.0, math.nan]),
+        (["u[1]", "u[2]", "u[3]"], [7.0, 8.0, math.inf]),
+        (["u[4]", "x_max"], [1.0, -5.0]),
+    ],
+    ids=["valid-then-NaN", "two-valid-then-inf", "valid-then-negative-x_max"],
+)
+def test_multi_value_set_real_with_one_bad_value_applies_none(refused, fmu, names, values):
+    vrs = [fmu.vr[n] for n in names]
+    refused("stepComplete", lambda d: d.set_real(vrs, values), "fmi2SetReal", f"'{names[-1]}'")
+
+
+@pytest.mark.parametrize("phase", ["instantiated", "initializationMode"])
+@pytest.mark.parametrize("value", [-1.0, 0.0, -0.0, -1e-300])
+def test_decay_rate_must_be_positive(refused, fmu, phase, value):
+    refused(phase, lambda d: d.set_real([fmu.K], [value]), "fmi2SetReal", "'k'", "must be positive")
+
+
+def test_x_max_must_be_positive(refused, fmu):
+    refused("stepComplete", lambda d: d.set_real([fmu.X_MAX], [0.0]), "fmi2SetReal", "'x_max'", "must be positive")
+
+
+@pytest.mark.parametrize(
+    "value, reason", [(0, "below the minimum 1"), (-3, "below the minimum 1"), (1_000_001, "above the maximum 1000000")]
+)
+def test_euler_substeps_out_of_range(refused, fmu, value, reason):
+    refused(
+        "instantiated", lambda d: d.set_integer([fmu.SUBSTEPS], [value]), "fmi2SetInteger", "'euler_substeps'", reason
+    )
+
+
+@pytest.mark.parametrize("value", ["rk4", "", "Exact", "exact "])
+def test_bad_integrator_string(refused, fmu, value):
+    refused(
+        "initializationMode",
+        lambda d: d.set_string([fmu.INTEGRATOR], [value]),
+        "fmi2SetString",
+        "'integrator'",
+        f"'{value}' is not one of",
+    )
+
+
+def test_non_utf8_string(refused, fmu):
+    refused(
+        "instantiated",
+        lambda d: d.call("fmi2SetString", u32(fmu.INTEGRATOR), 1, (C.c_char_p * 1)(b"\xff\xfeexact")),
+        "fmi2SetString",
+        "value[0]",
+        "UTF-8",
+    )
+
+
+# --------------------------------------------------------------------------------------
+# fmi2DoStep arguments
+
+
+@pytest.mark.parametrize("h", [0.0, -0.01, -0.0, math.nan, math.inf])
+def test_non_positive_or_non_finite_step_size(refused, h):
+    refused("stepComplete", lambda d: d.step(TIME_AT["stepComplete"], h), "fmi2DoStep", "communicationStepSize")
+
+
+@pytest.mark.parametrize(
+    "offset", [1e-3, -1e-3, -H, 1.0, math.nan], ids=["ahead", "behind", "one-step-back", "far-ahead", "NaN"]
+)
+def test_communication_point_is_not_the_current_time(refused, offset):
+    t = TIME_AT["stepComplete"] + offset
+    refused("stepComplete", lambda d: d.step(t, H), "fmi2DoStep", "currentCommunicationPoint", "current time")
+
+
+@pytest.mark.parametrize(
+    "t0, h, off",
+    [(1e5, 1e-5, -1), (1e5, 1e-5, +1), (172800.0, 1e-4, -1), (172800.0, 1e-4, +1)],
+    ids=["1e5s-10us-behind", "1e5s-10us-ahead", "2days-100us-behind", "2days-100us-ahead"],
+)
+def test_communication_point_one_step_off_at_large_time(make_dut, fmu, recovery, t0, h, off):
+    """A communication point a whole step away from the FMU's time is a mismatch at any
+    time: accepting it advances the model by h while the FMU's time stays where the master
+    says, so time and state silently drift apart. (These are ordinary step sizes at times
+    of a day or so: 10 kHz / 100 kHz, far above the 1e-11 s resolution of a double there.)"""
+
+    def start(d):
+        d.must(d.setup(t0, None))
+        d.must(d.enter_init())
+        d.must(d.exit_init())
+        d.must(d.step(t0, h))
+
+    def steps(d, n):
+        out = []
+        for i in range(1, n + 1):
+            d.must(d.step(t0 + i * h, h), f"step at t0 + {i} h")
+            out.append((d.get_real_bytes(fmu.X)[1], d.get_integer([fmu.STEPS])[1]))
+        return out
+
+    ref = make_dut(name="ref")
+    start(ref)
+    want = steps(ref, 3)
+
+    d = make_dut()
+    start(d)
+    saved = d.saved()
+    before = d.core()
+    mark = d.mark()
+    status = d.step(t0 + (1 + off) * h, h)
+    assert status == ERROR, (
+        f"fmi2DoStep(currentCommunicationPoint = FMU time {'+' if off > 0 else '-'} h) with h = {h} at "
+        f"t = {t0} returned {status}: steps_taken is now {d.get_integer([fmu.STEPS])[1]} while the "
+        f"FMU's time moved by {struct.unpack_from('<d', d.core()[1], 0)[0] - t0 - h:+.3g} s"
+    )
+    d.assert_logged(mark, ERROR, "fmi2DoStep", "currentCommunicationPoint")
+    assert d.core() == ("error", before[1])
+    if recovery == "fmu_state":
+        d.must(d.set_state(saved))
+    else:
+        d.must(d.reset())
+        start(d)
+    assert steps(d, 3) == want
+
+
+def test_step_past_stop_time(refused):
+    t = TIME_AT["stepComplete"]
+    refused("stepComplete", lambda d: d.step(t, STOP), "fmi2DoStep", "passes the stop time", "fmi2SetupExperiment")
+
+
+def test_step_exactly_to_stop_time_is_accepted(dut, fmu):
+    """Counterpart of test_step_past_stop_time: reaching stopTime (up to rounding) is fine."""
+    dut.must(dut.setup(0.0, 0.3))
+    dut.must(dut.enter_init())
+    dut.must(dut.exit_init())
+    t = 0.0
+    for _ in range(3):
+        dut.must(dut.step(t, 0.1))
+        t += 0.1  # 0.30000000000000004 after three steps: within the tolerance
+    assert dut.step(t, 0.1) == ERROR
+
+
+# --------------------------------------------------------------------------------------
+# fmi2SetupExperiment arguments
+
+
+@pytest.mark.parametrize(
+    "kwargs, fragment",
+    [
+        (dict(start=0.0, stop=-1.0), "stopTime"),
+        (dict(start=0.0, stop=math.nan), "stopTime"),
+        (dict(start=math.nan, stop=None), "startTime"),
+        (dict(start=math.inf, stop=None), "startTime"),
+        (dict(start=0.0, stop=None, tolerance=-1e-6), "tolerance"),
+        (dict(start=0.0, stop=None, tolerance=0.0), "tolerance"),
+    ],
+)
+def test_bad_setup_experiment_arguments(refused, kwargs, fragment):
+    refused("instantiated", lambda d: d.setup(**kwargs), "fmi2SetupExperiment", fragment)
+
+
+# --------------------------------------------------------------------------------------
+# fmi2SetDebugLogging arguments
+
+
+@pytest.mark.parametrize("categories", [["logBogus"], ["logEvents", "logBogus"], ["logall"]])
+def test_unknown_log_category(refused, categories):
+    refused(
+        "stepComplete",
+        lambda d: d.set_debug_logging(True, categories),
+        "fmi2SetDebugLogging",
+        f"unknown log category '{categories[-1]}'",
+    )
+
+
+def test_null_category_array(refused):
+    refused(
+        "stepComplete",
+        lambda d: d.call("fmi2SetDebugLogging", 1, 2, None),
+        "fmi2SetDebugLogging",
+        "categories[] is NULL",
+    )
+
+
+# --------------------------------------------------------------------------------------
+# Out-pointers of the FMU-state and status functions
+
+
+def test_get_fmu_state_null_out_pointer(refused):
+    refused("stepComplete", lambda d: d.call("fmi2GetFMUstate", None), "fmi2GetFMUstate", "FMUstate is NULL")
+
+
+def test_serialized_size_null_out_pointer(refused):
+    def bad(d):
+        p = d.saved()
+        return d.call("fmi2SerializedFMUstateSize", p, None)
+
+    refused("stepComplete", bad, "fmi2SerializedFMUstateSize", "size is NULL")
+
+
+@pytest.mark.parametrize("delta", [-1, 1])
+def test_serialize_with_wrong_buffer_size(refused, delta):
+    def bad(d):
+        p = d.saved()
+        s, n = d.serialized_size(p)
+        d.must(s)
+        buf = C.create_string_buffer(n + 1)
+        return d.call("fmi2SerializeFMUstate", p, buf, n + delta)
+
+    refused("stepComplete", bad, "fmi2SerializeFMUstate", "size =", "bytes")
+
+
+# --------------------------------------------------------------------------------------
+# Calls the state table does not allow now: fmi2Error, a message, and nothing changes
+
+
+def _set(kind, name, value):
+    def call(fmu):
+        vr = fmu.vr[name]
+        return lambda d: getattr(d, f"set_{kind}")([vr], [value])
+
+    return call
+
+
+def _plain(method, *args):
+    return lambda fmu: (lambda d: getattr(d, method)(*args))
+
+
+def _get(kind, name):
+    return lambda fmu: (lambda d: getattr(d, f"get_{kind}")([fmu.vr[name]])[0])
+
+
+def _status(method, kind):
+    return lambda fmu: (lambda d: getattr(d, method)(kind)[0])
+
+
+ILLEGAL = [
+    # (phase, call factory, function, fragments)
+    ("instantiated", _plain("step", 0.0, H), "fmi2DoStep", ["state instantiated"]),
+    ("initializationMode", _plain("step", 0.0, H), "fmi2DoStep", ["state initializationMode"]),
+    ("instantiated", _get("real", "x[1]"), "fmi2GetReal", ["state instantiated"]),
+    ("instantiated", _get("integer", "steps_taken"), "fmi2GetInteger", ["state instantiated"]),
+    ("instantiated", _get("boolean", "hold"), "fmi2GetBoolean", ["state instantiated"]),
+    ("instantiated", _get("string", "integrator"), "fmi2GetString", ["state instantiated"]),
+    ("initializationMode", _plain("setup", 0.0, STOP), "fmi2SetupExperiment", ["state initializationMode"]),
+    ("stepComplete", _plain("setup", 0.0, STOP), "fmi2SetupExperiment", ["state stepComplete"]),
+    ("initializationMode", _plain("enter_init"), "fmi2EnterInitializationMode", ["state initializationMode"]),
+    ("stepComplete", _plain("enter_init"), "fmi2EnterInitializationMode", ["state stepComplete"]),
+    ("instantiated", _plain("exit_init"), "fmi2ExitInitializationMode", ["state instantiated"]),
+    ("stepComplete", _plain("exit_init"), "fmi2ExitInitializationMode", ["state stepComplete"]),
+    ("instantiated", _plain("cancel_step"), "fmi2CancelStep", ["state instantiated"]),
+    ("initializationMode", _plain("cancel_step"), "fmi2CancelStep", ["state initializationMode"]),
+    ("stepComplete", _plain("cancel_step"), "fmi2CancelStep", ["state stepComplete"]),
+    ("instantiated", _plain("terminate"), "fmi2Terminate", ["state instantiated"]),
+    ("initializationMode", _plain("terminate"), "fmi2Terminate", ["state initializationMode"]),
+    ("stepComplete", _set("real", "k", 2.0), "fmi2SetReal", ["'k'", "fixed", "stepComplete"]),
+    ("stepComplete", _set("real", "x0[1]", 2.0), "fmi2SetReal", ["'x0[1]'", "stepComplete"]),
+    ("stepComplete", _set("integer", "euler_substeps", 4), "fmi2SetInteger", ["'euler_substeps'", "stepComplete"]),
+    ("stepComplete", _set("string", "integrator", "euler"), "fmi2SetString", ["'integrator'", "stepComplete"]),
+    ("instantiated", _set("real", "x[1]", 2.0), "fmi2SetReal", ["'x[1]'", "output"]),
+    ("initializationMode", _set("real", "x[2]", 2.0), "fmi2SetReal", ["'x[2]'", "output"]),
+    ("stepComplete", _set("real", "x[10]", 2.0), "fmi2SetReal", ["'x[10]'", "output"]),
+    ("stepComplete", _set("integer", "steps_taken", 3), "fmi2SetInteger", ["'steps_taken'", "output"]),
+    ("instantiated", _status("get_status", 0), "fmi2GetStatus", ["state instantiated"]),
+    ("initializationMode", _status("get_real_status", 2), "fmi2GetRealStatus", ["state initializationMode"]),
+    ("initializationMode", _status("get_boolean_status", 3), "fmi2GetBooleanStatus", ["state initializationMode"]),
+    ("instantiated", _status("get_integer_status", 0), "fmi2GetIntegerStatus", ["state instantiated"]),
+    ("instantiated", _status("get_string_status", 0), "fmi2GetStringStatus", ["state instantiated"]),
+]
+
+
+def _illegal_id(case):
+    phase, _, function, fragments = case
+    return f"{function}-in-{phase}-{fragments[0]}"
+
+
+@pytest.mark.parametrize("case", ILLEGAL, ids=[_illegal_id(c) for c in ILLEGAL])
+def test_illegal_call_sequence(illegal, fmu, case):
+    phase, factory, function, fragments = case
+    illegal(phase, factory(fmu), function, "illegal call sequence", *fragments)
+
+
+def test_illegal_set_in_a_multi_value_call_applies_nothing(illegal, fmu):
+    """[u[1] (settable), k (fixed after initialization)]: u[1] must not change either."""
+    illegal(
+        "stepComplete",
+        lambda d: d.set_real([fmu.U[0], fmu.K], [99.0, 2.0]),
+        "fmi2SetReal",
+        "illegal call sequence",
+        "'k'",
+    )
+
+
+# The capability flags are false: the functions exist and refuse without changing anything.
+UNSUPPORTED = {
+    "fmi2GetDirectionalDerivative": lambda fmu: (
+        lambda d: d.call(
+            "fmi2GetDirectionalDerivative",
+            u32(fmu.X[0]),
+            1,
+            u32(fmu.U[0]),
+            1,
+            (C.c_double * 1)(1.0),
+            (C.c_double * 1)(),
+        )
+    ),
+    "fmi2SetRealInputDerivatives": lambda fmu: (
+        lambda d: d.call(
+            "fmi2SetRealInputDerivatives", u32(fmu.U[0]), 1, (C.c_int * 1)(1), (C.c_double * 1)(1.0)
+        )
+    ),
+    "fmi2GetRealOutputDerivatives": lambda fmu: (
+        lambda d: d.call(
+            "fmi2GetRealOutputDerivatives", u32(fmu.X[0]), 1, (C.c_int * 1)(1), (C.c_double * 1)()
+        )
+    ),
+}
+
+
+@pytest.mark.parametrize("function", sorted(UNSUPPORTED))
+def test_unsupported_function_is_refused_without_change(illegal, fmu, function):
+    illegal("stepComplete", UNSUPPORTED[function](fmu), function, "not supported")
+
+
+def test_unsupported_function_declared_false_in_model_description(model_description):
+    cs = model_description.coSimulation
+    assert cs.providesDirectionalDerivative is False
+    assert cs.canInterpolateInputs is False
+    assert cs.maxOutputDerivativeOrder == 0
+    assert cs.canRunAsynchronuously is False
+
+
+# --------------------------------------------------------------------------------------
+# fmi2Instantiate refusals: NULL and a logged reason
+
+
+def _instantiate_refused(make_dut, fragments, **kwargs):
+    d = make_dut(**kwargs)
+    assert not d.instantiated, "fmi2Instantiate should have returned NULL"
+    hits = [r for r in d.log if r.status == ERROR and all(f in r.message for f in ["fmi2Instantiate", *fragments])]
+    assert hits, "no fmi2Error message with " + repr(fragments) + "; logged:\n" + (d.messages() or "  (nothing)")
+    # Nothing was broken: a correct instantiation right after works.
+    ok = make_dut()
+    assert ok.instantiated, ok.messages()
+    return hits[0]
+
+
+def test_instantiate_wrong_guid(make_dut, fmu):
+    wrong = fmu.guid[:-3] + ("0" if fmu.guid[-3] != "0" else "1") + fmu.guid[-2:]
+    assert wrong != fmu.guid
+    _instantiate_refused(make_dut, ["GUID", wrong, fmu.guid], guid=wrong)
+
+
+def test_instantiate_empty_guid(make_dut):
+    _instantiate_refused(make_dut, ["GUID"], guid="")
+
+
+def test_instantiate_null_guid(make_dut):
+    _instantiate_refused(make_dut, ["fmuGUID is NULL"], guid=None)
+
+
+@pytest.mark.parametrize("fmu_type", [0, 2, -1])
+def test_instantiate_not_co_simulation(make_dut, fmu_type):
+    _instantiate_refused(make_dut, [f"fmuType = {fmu_type}", "Co-Simulation"], fmu_type=fmu_type)
+
+
+@pytest.mark.parametrize(
+    "uri, fragments",
+    [
+        ("http://example.org/dahlquist/resources", ["not a file URI", "http://example.org/dahlquist/resources"]),
+        ("/plain/path/resources", ["not a file URI", "/plain/path/resources"]),
+        ("file://fileserver/share/resources", ["host 'fileserver'", "file://fileserver/share/resources"]),
+        ("file:relative/resources", ["no absolute path", "file:relative/resources"]),
+        ("file:///tmp/bad%2", ["percent escape", "/tmp/bad%2"]),
+        ("file:///tmp/%C3%28", ["UTF-8", "/tmp/%C3%28"]),
+    ],
+)
+def test_instantiate_bad_resource_uri(make_dut, uri, fragments):
+    _instantiate_refused(make_dut, fragments, resource_uri=uri)
+
+
+def test_instantiate_resource_folder_without_rate_file(make_dut, tmp_path):
+    rec = _instantiate_refused(make_dut, ["cannot read", "default_decay_rate.txt"], resource_uri=tmp_path.as_uri())
+    assert str(tmp_path / "default_decay_rate.txt") in rec.message
+
+
+def test_instantiate_without_resource_location(make_dut):
+    _instantiate_refused(make_dut, ["no resource location"], resource_uri=None)
+
+
+def test_instantiate_null_instance_name(make_dut):
+    _instantiate_refused(make_dut, ["instanceName is NULL"], name=None)
+
+
+def test_instantiate_null_callbacks_returns_null(fmu, shared_slave):
+    c = shared_slave._functions["fmi2Instantiate"](
+        b"x", 1, fmu.guid.encode(), fmu.resources.as_uri().encode(), None, 0, 0
+    )
+    assert c is None
+
+
+def test_null_instance_is_refused(shared_slave):
+    f = shared_slave._functions
+    assert f["fmi2DoStep"](None, 0.0, 0.1, 1) == ERROR
+    assert f["fmi2Reset"](None) == ERROR
+    assert f["fmi2GetReal"](None, None, 0, None) == ERROR
+    f["fmi2FreeInstance"](None)  # must not crash
+

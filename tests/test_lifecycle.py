@@ -8,6 +8,7 @@ import pytest
 
 from conftest import (
     DISCARD,
+    FATAL,
     DO_STEP_STATUS,
     ERROR,
     LAST_SUCCESSFUL_TIME,
@@ -267,3 +268,26 @@ def test_variable_step_sizes_follow_the_exact_solution(dut, fmu):
         x0, u = i + 1.0, 0.5 * i
         exact = x0 * math.exp(-k * t) + u / k * (1 - math.exp(-k * t))
         assert x[i] == pytest.approx(exact, rel=1e-12)
+
+
+def test_a_panic_in_the_model_becomes_fmi2Fatal_and_harms_no_other_instance(make_dut, fmu):
+    """The test model panics inside fmi2DoStep while panic_on_step is set: the layer catches
+    it, logs it on logStatusFatal and returns fmi2Fatal; the instance then refuses every call
+    but fmi2FreeInstance, and a second instance in the same process runs on unharmed."""
+    panicking, bystander = make_dut(), make_dut()
+    for d in (panicking, bystander):
+        d.must(d.setup())
+        d.must(d.enter_init())
+        d.must(d.exit_init())
+    mark = panicking.mark()
+    panicking.must(panicking.set_boolean([fmu.vr["panic_on_step"]], [1]))
+    assert panicking.step(0.0, 0.1) == FATAL
+    record = panicking.assert_logged(mark, FATAL, "fmi2DoStep", "internal error", "panic_on_step is set")
+    assert record.category == "logStatusFatal"
+    assert panicking.step(0.0, 0.1) == ERROR
+    assert panicking.get_real([fmu.X[0]])[0] == ERROR
+    assert panicking.reset() == ERROR
+    bystander.must(bystander.step(0.0, 0.1))
+    status, x = bystander.get_real([fmu.X[0]])
+    assert status == OK and x[0] != 0.0
+    panicking.free()

@@ -8,7 +8,9 @@
 //!   `euler_substeps` (Integer) substeps, to show the layer's String and Integer paths;
 //! - `hold` (Boolean input) freezes the states;
 //! - a step that would drive any |x_i| above `x_max` is discarded (`fmi2Discard`), the
-//!   model unchanged, so the master's recovery path can be tested.
+//!   model unchanged, so the master's recovery path can be tested;
+//! - `panic_on_step` (Boolean input) makes the next step panic, so that the tests can see
+//!   the layer turn a panic into `fmi2Fatal` instead of unwinding into the host.
 
 use fmi2::{get, set, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError, Variables};
 use serde::{Deserialize, Serialize};
@@ -25,6 +27,7 @@ pub struct Dahlquist {
     euler_substeps: i32,
     u: [f64; CHANNELS],
     hold: bool,
+    panic_on_step: bool,
     x: [f64; CHANNELS],
     steps_taken: i32,
 }
@@ -131,6 +134,9 @@ impl Model for Dahlquist {
         v.boolean("hold", get!(hold))
             .input(set!(hold))
             .description("While true, the states do not change");
+        v.boolean("panic_on_step", get!(panic_on_step))
+            .input(set!(panic_on_step))
+            .description("Test hook: while true, fmi2DoStep panics inside the model");
         for i in 0..CHANNELS {
             v.real(format!("x[{}]", i + 1), get!(x[i]))
                 .output()
@@ -156,6 +162,7 @@ impl Model for Dahlquist {
             euler_substeps: 1,
             u: [0.0; CHANNELS],
             hold: false,
+            panic_on_step: false,
             x: x0,
             steps_taken: 0,
         })
@@ -179,6 +186,9 @@ impl Model for Dahlquist {
     }
 
     fn do_step(&mut self, _time: f64, step: f64, _log: &Log) -> Result<(), StepError> {
+        if self.panic_on_step {
+            panic!("panic_on_step is set");
+        }
         let next = self.advance(step);
         if let Some(i) = next.iter().position(|x| x.is_nan() || x.abs() > self.x_max) {
             return Err(StepError::Discard(format!(

@@ -73,8 +73,20 @@ pub const STABILIZATION: Stabilization = Stabilization {
     beta: 5.0,
 };
 
-/// Residual the projection reaches after each accepted step (m, rad).
+/// Residual the projection reaches (m, rad).
 pub const PROJECTION_TOLERANCE: f64 = 1e-12;
+
+/// An accepted step is projected onto the constraint manifold only when its residual
+/// exceeds this; between projections Baumgarte's terms keep the drift small. Well below the
+/// 1e-9 the plant promises, and it saves the projection's cost on most steps.
+pub const PROJECTION_TRIGGER: f64 = 1e-10;
+
+/// One evaluation of the state derivative, with what the step control needs from it.
+struct Rate {
+    derivative: DVector<f64>,
+    joint_angle: Vec<f64>,
+    constraint_violation: f64,
+}
 
 struct Layout {
     np: usize,
@@ -126,7 +138,7 @@ impl ArmModel {
         angle_reference: &[f64],
         solver: Solver,
         report: &mut StepReport,
-    ) -> Result<DVector<f64>, String> {
+    ) -> Result<Rate, String> {
         let l = self.layout();
         let c = Coordinates {
             position: y.rows(0, l.np).into_owned(),
@@ -175,7 +187,11 @@ impl ArmModel {
             dy[l.np + l.nj + l.nv + j] = (command - current[j]) / drive.current_lag;
         }
         dy.rows_mut(l.np + l.nj, l.nv).copy_from(&e.acceleration);
-        Ok(dy)
+        Ok(Rate {
+            derivative: dy,
+            joint_angle: e.joint_angle,
+            constraint_violation: e.constraint_violation,
+        })
     }
 
     fn error_norm(
@@ -257,13 +273,23 @@ impl ArmModel {
         };
         let h_min = 1e-12 * duration.max(1.0);
         let mut k: Vec<DVector<f64>> = Vec::with_capacity(7);
+        // Dormand-Prince is "first same as last": the last stage of an accepted step is the
+        // first of the next one, unless a projection moved the state in between.
+        let mut first: Option<DVector<f64>> = None;
         while elapsed < duration {
             let last = h >= duration - elapsed - 1e-14 * duration;
             if last {
                 h = duration - elapsed;
             }
             k.clear();
-            k.push(self.rate(&y, inputs, &work.angle_reference, solver, &mut report)?);
+            match first.take() {
+                Some(k1) => k.push(k1),
+                None => k.push(
+                    self.rate(&y, inputs, &work.angle_reference, solver, &mut report)?
+                        .derivative,
+                ),
+            }
+            let mut final_stage = None;
             for stage in 1..7 {
                 let mut ys = y.clone();
                 for (i, ki) in k.iter().enumerate() {
@@ -271,8 +297,13 @@ impl ArmModel {
                         ys.axpy(h * A[stage][i], ki, 1.0);
                     }
                 }
-                k.push(self.rate(&ys, inputs, &work.angle_reference, solver, &mut report)?);
+                let r = self.rate(&ys, inputs, &work.angle_reference, solver, &mut report)?;
+                k.push(r.derivative.clone());
+                if stage == 6 {
+                    final_stage = Some(r);
+                }
             }
+            // The sixth stage's state is the 5th-order solution itself.
             let mut y_new = y.clone();
             for (i, ki) in k.iter().enumerate().take(6) {
                 if A[6][i] != 0.0 {
@@ -297,18 +328,25 @@ impl ArmModel {
                 (0.9 * norm.powf(-0.2)).clamp(0.2, 5.0)
             };
             if norm <= 1.0 {
+                let end = final_stage.expect("seven stages");
                 self.unpack(&y_new, &mut work);
                 let mut c = work.coordinates();
                 self.normalize_quaternions(&mut c);
-                report.constraint_violation =
-                    self.project(&mut c, &work.angle_reference, PROJECTION_TOLERANCE)?;
+                if end.constraint_violation > PROJECTION_TRIGGER {
+                    report.constraint_violation =
+                        self.project(&mut c, &work.angle_reference, PROJECTION_TOLERANCE)?;
+                    for j in 0..self.joint_count() {
+                        work.angle_reference[j] =
+                            self.joint_terms(&c, j, work.angle_reference[j]).angle;
+                    }
+                } else {
+                    report.constraint_violation = end.constraint_violation;
+                    work.angle_reference.copy_from_slice(&end.joint_angle);
+                    first = Some(end.derivative);
+                }
                 work.position.copy_from_slice(c.position.as_slice());
                 work.velocity.copy_from_slice(c.velocity.as_slice());
                 work.rotor_angle.copy_from_slice(c.rotor_angle.as_slice());
-                for j in 0..self.joint_count() {
-                    work.angle_reference[j] =
-                        self.joint_terms(&c, j, work.angle_reference[j]).angle;
-                }
                 y = self.pack(&work);
                 elapsed += h;
                 report.accepted += 1;

@@ -313,8 +313,11 @@ fn schur_solve(
         row_start.push(r);
         r += b.rows();
     }
-    // S = J M⁻¹ Jᵀ: only parts on the same body block interact.
+    // S = J M⁻¹ Jᵀ: only parts on the same body block interact. In a serial chain that
+    // makes S banded (a joint's rows meet only its neighbours'); the bandwidth is measured
+    // here and the factorisation below works inside the band.
     let mut schur = DMatrix::zeros(rows, rows);
+    let mut bandwidth = 0usize;
     let mut rhs = -gamma.clone();
     for (bi, block) in a.blocks.iter().enumerate() {
         for (col, jac) in &block.parts {
@@ -326,6 +329,10 @@ fn schur_solve(
             for (bj, other) in a.blocks.iter().enumerate() {
                 for (col2, jac2) in &other.parts {
                     if col2 == col {
+                        let lower = row_start[bi].min(row_start[bj]);
+                        let upper =
+                            (row_start[bi] + block.rows()).max(row_start[bj] + other.rows());
+                        bandwidth = bandwidth.max(upper - lower - 1);
                         let contribution = &jm * jac2.transpose();
                         let mut view = schur
                             .view_mut((row_start[bi], row_start[bj]), (block.rows(), other.rows()));
@@ -335,22 +342,7 @@ fn schur_solve(
             }
         }
     }
-    let max_diag = schur.diagonal().amax();
-    let chol = schur.clone().cholesky().ok_or(
-        "the constraint Jacobian is rank-deficient (Schur complement not positive definite)",
-    )?;
-    let min_pivot = chol
-        .l_dirty()
-        .diagonal()
-        .iter()
-        .fold(f64::INFINITY, |m, x| m.min(x * x));
-    if min_pivot < RANK_TOLERANCE * max_diag {
-        return Err(format!(
-            "the constraint Jacobian is numerically rank-deficient (pivot ratio {:.1e})",
-            min_pivot / max_diag
-        ));
-    }
-    let lambda = chol.solve(&rhs);
+    let lambda = banded_cholesky_solve(schur, bandwidth, rhs)?;
     // v̇ = M⁻¹ (F − Jᵀ λ)
     let mut reaction = a.force.clone();
     for (bi, block) in a.blocks.iter().enumerate() {
@@ -367,6 +359,58 @@ fn schur_solve(
             .copy_from(&(inv * reaction.rows(*col, w)));
     }
     Ok((acc, lambda))
+}
+
+/// Solves S x = b for the symmetric positive definite S whose entries vanish further than
+/// `bandwidth` from the diagonal: a Cholesky factorisation inside the band (n p² instead of
+/// n³/3 operations) with the rank test on its pivots.
+fn banded_cholesky_solve(
+    mut s: DMatrix<f64>,
+    bandwidth: usize,
+    mut b: DVector<f64>,
+) -> Result<DVector<f64>, String> {
+    let n = s.nrows();
+    let max_diag = s.diagonal().amax();
+    // Lower factor L in place (S = L Lᵀ), column by column.
+    for j in 0..n {
+        let first = j.saturating_sub(bandwidth);
+        let mut d = s[(j, j)];
+        for k in first..j {
+            d -= s[(j, k)] * s[(j, k)];
+        }
+        if d.is_nan() || d <= RANK_TOLERANCE * max_diag {
+            return Err(format!(
+                "the constraint Jacobian is numerically rank-deficient (pivot ratio {:.1e})",
+                d / max_diag
+            ));
+        }
+        let d = d.sqrt();
+        s[(j, j)] = d;
+        let last = (j + bandwidth).min(n - 1);
+        for i in j + 1..=last {
+            let mut v = s[(i, j)];
+            for k in i.saturating_sub(bandwidth).max(first)..j {
+                v -= s[(i, k)] * s[(j, k)];
+            }
+            s[(i, j)] = v / d;
+        }
+    }
+    // L y = b, then Lᵀ x = y.
+    for i in 0..n {
+        let mut v = b[i];
+        for k in i.saturating_sub(bandwidth)..i {
+            v -= s[(i, k)] * b[k];
+        }
+        b[i] = v / s[(i, i)];
+    }
+    for i in (0..n).rev() {
+        let mut v = b[i];
+        for k in i + 1..=(i + bandwidth).min(n - 1) {
+            v -= s[(k, i)] * b[k];
+        }
+        b[i] = v / s[(i, i)];
+    }
+    Ok(b)
 }
 
 fn dense_jacobian(a: &Assembled, columns: usize) -> DMatrix<f64> {

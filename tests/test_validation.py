@@ -44,7 +44,7 @@ def test_every_variable_is_described(model_description):
         + [f"x0[{i}]" for i in range(1, 11)]
         + ["x_max", "integrator", "euler_substeps"]
         + [f"u[{i}]" for i in range(1, 11)]
-        + ["hold"]
+        + ["hold", "panic_on_step"]
         + [f"x[{i}]" for i in range(1, 11)]
         + ["steps_taken"]
     )

@@ -185,6 +185,9 @@ impl ArmModel {
             angle_vp.push(terms.angle_velocity_product);
             blocks.push(terms.block);
         }
+        if let Some(anchor) = &self.end_effector_anchor {
+            blocks.push(self.anchor_block(c, anchor));
+        }
         Assembled {
             mass_blocks,
             force,
@@ -194,6 +197,28 @@ impl ArmModel {
             angle_parts,
             angle_vp,
             spring_torque,
+        }
+    }
+
+    /// The end-effector anchor r_9 + A_9 ū_ee − p = 0 (the last link is rigid).
+    fn anchor_block(&self, c: &Coordinates, anchor: &Vector3<f64>) -> ConstraintBlock {
+        let last = self.bodies.len() - 1;
+        let f = self.body_frame(c, last);
+        let u = self.ee_origin;
+        let w = f.angular_velocity;
+        let value = f.origin + f.rotation * u - anchor;
+        let mut jac = DMatrix::zeros(3, 6 + self.bodies[last].modal_count());
+        for i in 0..3 {
+            jac[(i, i)] = 1.0;
+        }
+        // d/dt (A ū) = A (ω̄ × ū) = −A ũ ω̄
+        jac.view_mut((0, 3), (3, 3))
+            .copy_from(&(-(f.rotation * crate::terms::skew(&u))));
+        let vp = f.rotation * w.cross(&w.cross(&u));
+        ConstraintBlock {
+            value: DVector::from_column_slice(value.as_slice()),
+            parts: vec![(self.velocity_offset[last], jac)],
+            velocity_product: DVector::from_column_slice(vp.as_slice()),
         }
     }
 

@@ -120,6 +120,10 @@ pub struct ArmModel {
     /// End-effector frame in the last link's frame.
     pub ee_origin: Vector3<f64>,
     pub ee_rotation: Matrix3<f64>,
+    /// A point of the inertial frame the end effector's origin is pinned to (a grasped fixed
+    /// handle): three more constraint rows, which make the Jacobian rank-deficient where the
+    /// arm is singular (stretched), so that the null-space method takes over.
+    pub end_effector_anchor: Option<Vector3<f64>>,
     /// Offsets of each body's coordinates in the velocity vector, and its size (6 + n).
     pub velocity_offset: Vec<usize>,
     pub position_offset: Vec<usize>,
@@ -277,6 +281,7 @@ impl ArmModel {
             first_link,
             ee_origin,
             ee_rotation,
+            end_effector_anchor: None,
             velocity_offset,
             position_offset,
             velocity_size: nv,

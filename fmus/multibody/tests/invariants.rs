@@ -217,3 +217,73 @@ fn energy_and_momentum_are_conserved_with_flexible_links() {
         }
     }
 }
+
+/// The end effector pinned to a fixed point with the arm stretched out (a singular pose):
+/// the constraint Jacobian is rank-deficient, so the KKT path refuses and the automatic
+/// solver runs on the null-space method; the motion (under gravity, from rest) keeps the
+/// end effector at the anchor, satisfies every constraint and conserves energy.
+#[test]
+fn a_redundant_constraint_runs_on_the_null_space_path() {
+    let mut description = arm("lab9");
+    for b in &mut description.bodies {
+        b.drive.joint_damping = 0.0;
+    }
+    let mut model = ArmModel::new(&description, rigid_options(true), &Rigid).unwrap();
+    let p = Placement {
+        joint_angle: vec![0.0; 9],
+        joint_rate: vec![0.0; 9],
+        ..Placement::default()
+    };
+    let c = model.place(&p).unwrap();
+    let anchor = model.end_effector(&c).0;
+    model.end_effector_anchor = Some(anchor);
+    let loads = Loads {
+        motor_current: vec![0.3; 9],
+        ..Loads::default()
+    };
+    let stab = Stabilization {
+        alpha: 0.0,
+        beta: 0.0,
+    };
+    let kkt = model.evaluate(&c, &loads, &p.joint_angle, Solver::Kkt, stab);
+    assert!(kkt.unwrap_err().contains("rank-deficient"));
+    let auto = model
+        .evaluate(&c, &loads, &p.joint_angle, Solver::Auto, stab)
+        .unwrap();
+    assert!(auto.used_null_space);
+
+    let mut state = PlantState::new(&c, &p.joint_angle);
+    let e0 = model.energy(&c, &p.joint_angle);
+    let inputs = StepInputs {
+        current_command: vec![0.0; 9],
+        ..StepInputs::default()
+    };
+    let tol = Tolerances {
+        relative: 1e-8,
+        absolute: 1e-10,
+    };
+    let mut null_space = 0;
+    for _ in 0..10 {
+        let r = model
+            .advance(&mut state, 0.01, &inputs, &tol, Solver::Auto)
+            .unwrap();
+        null_space += r.null_space_evaluations;
+        assert!(
+            r.constraint_violation < 1e-9,
+            "violation {:e}",
+            r.constraint_violation
+        );
+    }
+    let c1 = state.coordinates();
+    let drift = (model.end_effector(&c1).0 - anchor).norm();
+    assert!(drift < 1e-9, "end effector left its anchor by {drift:e} m");
+    let e1 = model.energy(&c1, &state.angle_reference);
+    assert!(
+        ((e1 - e0) / e0.abs().max(1.0)).abs() < 1e-6,
+        "energy {e0} -> {e1}"
+    );
+    assert!(
+        null_space > 0,
+        "the singular pose is solved by the null-space method"
+    );
+}

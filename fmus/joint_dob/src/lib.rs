@@ -35,12 +35,24 @@ pub struct ChannelSettings {
     pub servo_bandwidth: f64,
     pub servo_damping: f64,
     pub observer_pole: f64,
+    /// Which drive values were set explicitly: those override the arm's.
+    #[serde(default)]
+    pub overridden: DriveOverrides,
+}
+
+/// The drive values of one channel that were set through their parameters.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct DriveOverrides {
+    pub inertia: bool,
+    pub viscous: bool,
+    pub torque_constant: bool,
+    pub gear_ratio: bool,
+    pub i_max: bool,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct JointDob {
     arm: String,
-    nominal_from_arm: bool,
     sample_time: f64,
     enable_dob: bool,
     enable_servo: bool,
@@ -121,24 +133,42 @@ impl JointDob {
                 servo_bandwidth: 4.0,
                 servo_damping: 0.9,
                 observer_pole: 20.0,
+                overridden: DriveOverrides::default(),
             })
             .collect()
     }
 
-    /// The designed channels, or an error naming the channel and the parameter.
-    fn design(&self) -> Result<(Vec<ChannelDesign>, Vec<ChannelSettings>), String> {
+    /// The settings in effect: the parameters, with J_n, b_n, K_t, N and i_max taken from
+    /// the arm's drives unless they were set explicitly (DESIGN.md section 5: the nominal
+    /// models default to the arm's drives, explicit parameters override them).
+    fn effective_settings(&self) -> Result<Vec<ChannelSettings>, String> {
+        let arm = ArmDescription::load(&self.arm, self.resource_dir.as_deref())
+            .map_err(|e| format!("parameter 'arm': {e}"))?;
         let mut used = self.settings.clone();
-        if self.nominal_from_arm {
-            let arm = ArmDescription::load(&self.arm, self.resource_dir.as_deref())
-                .map_err(|e| format!("parameter 'arm': {e}"))?;
-            for (u, from_arm) in used.iter_mut().zip(Self::settings_from(&arm)) {
+        for (u, from_arm) in used.iter_mut().zip(Self::settings_from(&arm)) {
+            let o = &u.overridden;
+            if !o.inertia {
                 u.inertia = from_arm.inertia;
+            }
+            if !o.viscous {
                 u.viscous = from_arm.viscous;
+            }
+            if !o.torque_constant {
                 u.torque_constant = from_arm.torque_constant;
+            }
+            if !o.gear_ratio {
                 u.gear_ratio = from_arm.gear_ratio;
+            }
+            if !o.i_max {
                 u.i_max = from_arm.i_max;
             }
         }
+        Ok(used)
+    }
+
+    /// The designed channels, or an error naming the channel and the parameter.
+    fn design(&self) -> Result<(Vec<ChannelDesign>, Vec<ChannelSettings>), String> {
+        let used = self.effective_settings()?;
         let mut designs = Vec::with_capacity(CHANNELS);
         for (i, s) in used.iter().enumerate() {
             let plant = if s.nominal_tf.trim().is_empty() {
@@ -220,9 +250,6 @@ impl Model for JointDob {
         v.string("arm", get!(arm))
             .parameter(set!(arm))
             .description("Arm description whose joint drives give the nominal models: orbit9 | lab9 | path of a TOML file");
-        v.boolean("nominal_from_arm", get!(nominal_from_arm))
-            .parameter(set!(nominal_from_arm))
-            .description("Take J_n, b_n, K_t, N and i_max from the arm's drives (true) or from the parameters below (false)");
         v.real("T_s", get!(sample_time))
             .parameter(set!(sample_time))
             .unit("s")
@@ -237,31 +264,46 @@ impl Model for JointDob {
         for i in 0..CHANNELS {
             let n = i + 1;
             v.real(format!("J_n[{n}]"), get!(settings[i].inertia))
-                .parameter(set!(settings[i].inertia))
+                .parameter(move |m: &mut Self, x| {
+                    m.settings[i].inertia = x;
+                    m.settings[i].overridden.inertia = true;
+                })
                 .unit("kg.m2")
                 .check(positive)
                 .description(format!(
                     "Nominal inertia seen at joint {n} (motor side, reflected)"
                 ));
             v.real(format!("b_n[{n}]"), get!(settings[i].viscous))
-                .parameter(set!(settings[i].viscous))
+                .parameter(move |m: &mut Self, x| {
+                    m.settings[i].viscous = x;
+                    m.settings[i].overridden.viscous = true;
+                })
                 .unit("N.m.s/rad")
                 .min(0.0)
-                .description(format!("Nominal viscous coefficient at joint {n}"));
+                .description(format!("Nominal viscous coefficient at joint {n}; default: the arm drive's N^2 b_motor, a value set here overrides it"));
             v.real(format!("K_t[{n}]"), get!(settings[i].torque_constant))
-                .parameter(set!(settings[i].torque_constant))
+                .parameter(move |m: &mut Self, x| {
+                    m.settings[i].torque_constant = x;
+                    m.settings[i].overridden.torque_constant = true;
+                })
                 .unit("N.m/A")
                 .check(positive)
-                .description(format!("Motor torque constant of joint {n}"));
+                .description(format!("Motor torque constant of joint {n}; default: the arm drive's, a value set here overrides it"));
             v.real(format!("N[{n}]"), get!(settings[i].gear_ratio))
-                .parameter(set!(settings[i].gear_ratio))
+                .parameter(move |m: &mut Self, x| {
+                    m.settings[i].gear_ratio = x;
+                    m.settings[i].overridden.gear_ratio = true;
+                })
                 .check(positive)
-                .description(format!("Gear ratio of joint {n}"));
+                .description(format!("Gear ratio of joint {n}; default: the arm drive's, a value set here overrides it"));
             v.real(format!("i_max[{n}]"), get!(settings[i].i_max))
-                .parameter(set!(settings[i].i_max))
+                .parameter(move |m: &mut Self, x| {
+                    m.settings[i].i_max = x;
+                    m.settings[i].overridden.i_max = true;
+                })
                 .unit("A")
                 .check(positive)
-                .description(format!("Current limit of channel {n} (the servo's integrator does not wind up beyond it)"));
+                .description(format!("Current limit of channel {n} (the servo's integrator does not wind up beyond it); default: the arm drive's, a value set here overrides it"));
             v.string(format!("nominal_tf[{n}]"), get!(settings[i].nominal_tf))
                 .parameter(set!(settings[i].nominal_tf))
                 .description(format!("General nominal model of channel {n}, current to angle, as 'num | den' (coefficients, highest power first); empty: K_t N / (s (J_n s + b_n))"));
@@ -364,7 +406,6 @@ impl Model for JointDob {
             .map_err(|e| format!("the default arm: {e}"))?;
         Ok(Self {
             arm: arm.into(),
-            nominal_from_arm: true,
             sample_time: 1e-3,
             enable_dob: true,
             enable_servo: true,
@@ -384,9 +425,14 @@ impl Model for JointDob {
     }
 
     fn calculate_initial_outputs(&mut self, _log: &Log) -> Result<(), String> {
-        // Before the first sample the command is the feed-forward alone.
-        for i in 0..CHANNELS {
-            let s = &self.settings[i];
+        // Before the first sample the command is the feed-forward alone, scaled and limited
+        // with the drive values in effect (the arm's, unless set explicitly). An arm that
+        // cannot be loaded is reported by fmi2ExitInitializationMode; until then the
+        // parameters stand in.
+        let used = self
+            .effective_settings()
+            .unwrap_or_else(|_| self.settings.clone());
+        for (i, s) in used.iter().enumerate() {
             let limit = s.i_max;
             self.i_cmd[i] =
                 (self.tau_ff[i] / (s.torque_constant * s.gear_ratio)).clamp(-limit, limit);

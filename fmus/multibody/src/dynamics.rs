@@ -307,15 +307,11 @@ fn block_inverses(a: &Assembled) -> Result<Vec<(usize, DMatrix<f64>)>, String> {
         .collect()
 }
 
-fn block_of(inverses: &[(usize, DMatrix<f64>)], col: usize) -> &DMatrix<f64> {
-    let i = inverses
-        .binary_search_by_key(&col, |(c, _)| *c)
-        .expect("every constraint part starts at a mass block");
-    &inverses[i].1
-}
-
 /// Relative size of the smallest pivot below which the Schur complement counts as singular.
 const RANK_TOLERANCE: f64 = 1e-12;
+
+/// A constraint part on one mass block: its constraint block's index, J, and M_b⁻¹ Jᵀ.
+type PartOnBlock<'a> = (usize, &'a DMatrix<f64>, DMatrix<f64>);
 
 fn schur_solve(
     a: &Assembled,
@@ -344,26 +340,32 @@ fn schur_solve(
     let mut schur = DMatrix::zeros(rows, rows);
     let mut bandwidth = 0usize;
     let mut rhs = -gamma.clone();
+    // The constraint parts on each mass block, with Y = M_b⁻¹ Jᵀ for each (M_b⁻¹ is
+    // symmetric, so Y = (J M_b⁻¹)ᵀ).
+    let mut on_block: Vec<Vec<PartOnBlock>> = vec![Vec::new(); inverses.len()];
     for (bi, block) in a.blocks.iter().enumerate() {
         for (col, jac) in &block.parts {
-            let inv = block_of(&inverses, *col);
-            let jm = jac * inv;
+            let mb = inverses
+                .binary_search_by_key(col, |(c, _)| *c)
+                .expect("every constraint part starts at a mass block");
+            let inv = &inverses[mb].1;
+            let y = (jac * inv).transpose();
             let seg = jac * m_inv_f.rows(*col, jac.ncols());
             let mut target = rhs.rows_mut(row_start[bi], block.rows());
             target += seg;
-            for (bj, other) in a.blocks.iter().enumerate() {
-                for (col2, jac2) in &other.parts {
-                    if col2 == col {
-                        let lower = row_start[bi].min(row_start[bj]);
-                        let upper =
-                            (row_start[bi] + block.rows()).max(row_start[bj] + other.rows());
-                        bandwidth = bandwidth.max(upper - lower - 1);
-                        let contribution = &jm * jac2.transpose();
-                        let mut view = schur
-                            .view_mut((row_start[bi], row_start[bj]), (block.rows(), other.rows()));
-                        view += contribution;
-                    }
-                }
+            on_block[mb].push((bi, jac, y));
+        }
+    }
+    for parts in &on_block {
+        for (bi, jac, _) in parts {
+            for (bj, _, y) in parts {
+                let (ri, rj) = (a.blocks[*bi].rows(), a.blocks[*bj].rows());
+                let lower = row_start[*bi].min(row_start[*bj]);
+                let upper = (row_start[*bi] + ri).max(row_start[*bj] + rj);
+                bandwidth = bandwidth.max(upper - lower - 1);
+                schur
+                    .view_mut((row_start[*bi], row_start[*bj]), (ri, rj))
+                    .gemm(1.0, jac, y, 1.0);
             }
         }
     }

@@ -316,14 +316,19 @@ impl ArmModel {
                     err.axpy(h * E[i], ki, 1.0);
                 }
             }
-            let norm = Self::error_norm(&y, &y_new, &err, tolerances);
-            if !norm.is_finite() {
+            if y_new.iter().any(|x| !x.is_finite()) {
                 return Err(format!(
                     "the state became non-finite at t + {elapsed:.3e} s"
                 ));
             }
+            // A finite state with an infinite error norm (tolerances so small that the scaled
+            // error overflows) is a rejected step like any other.
+            let norm = Self::error_norm(&y, &y_new, &err, tolerances);
+            let norm = if norm.is_nan() { f64::INFINITY } else { norm };
             let factor = if norm == 0.0 {
                 5.0
+            } else if norm.is_infinite() {
+                0.2
             } else {
                 (0.9 * norm.powf(-0.2)).clamp(0.2, 5.0)
             };

@@ -722,3 +722,20 @@ def assert_refused_without_change(
     after = run_actions(dut, acts[at:])
     assert before_records + after == reference.records
     return dut
+
+
+def instances(fmu, slave):
+    """Body of a fixture that hands out raw instances of ``fmu`` (``make(**Dut kwargs)``),
+    each checked to have instantiated, all freed after the test: ``yield from instances(...)``."""
+    made: list[Dut] = []
+
+    def make(**kwargs) -> Dut:
+        kwargs.setdefault("slave", slave)
+        d = Dut(fmu, **kwargs)
+        assert d.instantiated, "fmi2Instantiate failed:\n" + d.messages()
+        made.append(d)
+        return d
+
+    yield make
+    for d in made:
+        d.free()

@@ -37,7 +37,7 @@ import pytest
 import scipy.linalg
 import scipy.signal
 
-from conftest import ERROR, OK, Dut
+from conftest import ERROR, OK, Dut, instances
 
 ROOT = Path(__file__).resolve().parent.parent
 FMUS = Path(os.environ.get("FLEXARM_FMUS", ROOT / "build" / "fmus"))
@@ -460,18 +460,7 @@ def jd_slave(jd):
 
 @pytest.fixture
 def make_jd(jd, jd_slave):
-    made: list[Dut] = []
-
-    def make(**kwargs) -> Dut:
-        kwargs.setdefault("slave", jd_slave)
-        d = Dut(jd, **kwargs)
-        assert d.instantiated, "fmi2Instantiate failed:\n" + d.messages()
-        made.append(d)
-        return d
-
-    yield make
-    for d in made:
-        d.free()
+    yield from instances(jd, jd_slave)
 
 
 def set_parameters(dut: Dut, params: dict) -> list[int]:

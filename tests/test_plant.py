@@ -38,7 +38,7 @@ import scipy.optimize
 import scipy.signal
 from fmpy.fmi2 import FMU2Slave
 
-from conftest import DISCARD, ERROR, LAST_SUCCESSFUL_TIME, OK, Dut, _LOGS
+from conftest import DISCARD, ERROR, LAST_SUCCESSFUL_TIME, OK, Dut, _LOGS, instances
 
 ROOT = Path(__file__).resolve().parent.parent
 FMUS = Path(os.environ.get("FLEXARM_FMUS", ROOT / "build" / "fmus"))
@@ -117,19 +117,7 @@ def plant_slave(plant):
 @pytest.fixture
 def make_dut(plant, plant_slave):
     """Factory of raw instances (``make_dut(logging_on=...)``), freed after the test."""
-    made: list[Dut] = []
-
-    def make(**kwargs) -> Dut:
-        kwargs.setdefault("slave", plant_slave)
-        d = Dut(plant, **kwargs)
-        assert d.instantiated, "fmi2Instantiate failed:\n" + d.messages()
-        made.append(d)
-        return d
-
-    yield make
-    for d in made:
-        d.free()
-        _LOGS.pop(d.env, None)
+    yield from instances(plant, plant_slave)
 
 
 def set_parameters(dut: Dut, params: dict) -> None:

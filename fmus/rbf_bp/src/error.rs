@@ -26,6 +26,9 @@ pub enum Error {
         /// The length that was passed.
         actual: usize,
     },
+    /// The [`crate::Workspace`] passed to inference belongs to a network of
+    /// other dimensions (no heap data, like [`Self::LengthMismatch`]).
+    WorkspaceMismatch,
     /// Gradient descent produced a non-finite SSE.
     Diverged {
         /// The epoch (iteration of Step 8) at which it happened.
@@ -117,6 +120,10 @@ impl fmt::Display for Error {
             } => write!(
                 f,
                 "`{argument}` has length {actual}, the network needs {expected}"
+            ),
+            Self::WorkspaceMismatch => write!(
+                f,
+                "the workspace was created for a network of other dimensions; use Network::workspace"
             ),
             Self::Diverged { epoch, sse } => write!(
                 f,

@@ -11,7 +11,7 @@
 //! - [`kmeans`]: deterministic k-means++ / Lloyd and widths from centre spacing.
 //! - [`network`]: the forward pass (27)-(30), allocation-free through a
 //!   [`Workspace`], and the exact gradient of the SSE (31).
-//! - [`train`]: Steps 1-8 with momentum (32)-(33), progress callback and an
+//! - [`mod@train`]: Steps 1-8 with momentum (32)-(33), progress callback and an
 //!   indicatif bar.
 //! - [`weights`]: the JSON file, refused on any inconsistency.
 //! - [`prng`], [`math`]: a seeded xoshiro256** and an fdlibm `exp`, so that

@@ -30,6 +30,7 @@ use crate::scaling::LinearScaling;
 
 /// Sizes of the four layers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Architecture {
     /// Network inputs (N_1 of (27) in the paper's notation for the input layer).
     pub inputs: usize,
@@ -307,10 +308,7 @@ impl Network {
         output: &mut [f64],
     ) -> Result<()> {
         if workspace.architecture != self.architecture {
-            return Err(invalid_parameter(
-                "workspace",
-                "was created for a network of other dimensions; use Network::workspace",
-            ));
+            return Err(Error::WorkspaceMismatch);
         }
         if input.len() != self.architecture.inputs {
             return Err(Error::LengthMismatch {

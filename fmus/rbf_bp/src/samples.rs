@@ -85,12 +85,14 @@ impl Samples {
 
     /// The pair `index`, or `None` past the end.
     pub fn get(&self, index: usize) -> Option<(&[f64], &[f64])> {
+        let input_start = index.checked_mul(self.input_dim)?;
+        let target_start = index.checked_mul(self.output_dim)?;
         let input = self
             .inputs
-            .get(index * self.input_dim..(index + 1) * self.input_dim)?;
+            .get(input_start..input_start.checked_add(self.input_dim)?)?;
         let target = self
             .targets
-            .get(index * self.output_dim..(index + 1) * self.output_dim)?;
+            .get(target_start..target_start.checked_add(self.output_dim)?)?;
         Some((input, target))
     }
 

@@ -23,6 +23,7 @@ pub const OUTPUT_SCALED_RANGE: (f64, f64) = (0.1, 0.9);
 /// An affine map per component from `[physical_min[i], physical_max[i]]` onto
 /// `[scaled_min, scaled_max]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct LinearScaling {
     /// Smallest value of each component in the training data (physical units).
     pub physical_min: Vec<f64>,

@@ -1,44 +1,69 @@
-//! Times one evaluation of the dynamics (a quick look while optimising; the benchmark
-//! proper is scripts/bench).
+//! The Rust side of the plant benchmark: the time of one evaluation of the dynamics
+//! (accelerations from state and inputs) on an arm with the default options.
+//! `eval_timing <arm> <evaluations> <rounds>` prints one line per round: microseconds per
+//! evaluation. scripts/bench runs it beside Pinocchio's ABA.
 use arm::ArmDescription;
 use multibody::integrate::STABILIZATION;
 use multibody::kinematics::Placement;
 use multibody::{ArmModel, Loads, ModelOptions, Solver};
-fn main() {
-    for (name, rigid) in [("orbit9", false), ("lab9", false), ("lab9", true)] {
-        let d = ArmDescription::load(name, Some(&arm::shipped_dir().join(".."))).unwrap();
-        let model = ArmModel::new(
-            &d,
-            ModelOptions {
-                payload_mass: 1.0,
-                rigid_joints: rigid,
-                ..ModelOptions::default()
-            },
-            &multibody::beam::BeamModes,
-        )
-        .unwrap();
-        let p = Placement {
-            joint_angle: vec![0.3, 0.5, -0.2, 0.4, 0.1, 0.7, -0.5, 0.2, 0.9],
-            joint_rate: vec![0.2; 9],
-            ..Placement::default()
-        };
-        let c = model.place(&p).unwrap();
-        let loads = Loads {
-            motor_current: vec![0.5; 9],
-            ..Loads::default()
-        };
-        let n = 2000;
+use std::process::ExitCode;
+
+fn run() -> Result<(), String> {
+    let args: Vec<String> = std::env::args().collect();
+    let (name, evaluations, rounds) = match args.as_slice() {
+        [_, name, n, r] => (
+            name.as_str(),
+            n.parse::<usize>().map_err(|e| e.to_string())?,
+            r.parse::<usize>().map_err(|e| e.to_string())?,
+        ),
+        _ => return Err("usage: eval_timing <arm> <evaluations> <rounds>".into()),
+    };
+    let d = ArmDescription::load(name, Some(&arm::shipped_dir().join("..")))
+        .map_err(|e| e.to_string())?;
+    let model = ArmModel::new(
+        &d,
+        ModelOptions {
+            payload_mass: d.payload.mass,
+            ..ModelOptions::default()
+        },
+        &multibody::beam::BeamModes,
+    )?;
+    let p = Placement {
+        joint_angle: vec![0.3, 0.5, -0.2, 0.4, 0.1, 0.7, -0.5, 0.2, 0.9],
+        joint_rate: vec![0.2; 9],
+        base_twist: [0.01, -0.02, 0.0, 0.001, 0.002, -0.001],
+        ..Placement::default()
+    };
+    let c = model.place(&p)?;
+    let loads = Loads {
+        motor_current: vec![0.5; 9],
+        ..Loads::default()
+    };
+    for _ in 0..rounds {
         let t = std::time::Instant::now();
-        for _ in 0..n {
-            std::hint::black_box(
-                model
-                    .evaluate(&c, &loads, &p.joint_angle, Solver::Kkt, STABILIZATION)
-                    .unwrap(),
-            );
+        for _ in 0..evaluations {
+            std::hint::black_box(model.evaluate(
+                &c,
+                &loads,
+                &p.joint_angle,
+                Solver::Auto,
+                STABILIZATION,
+            )?);
         }
         println!(
-            "{name} rigid_joints={rigid}: {:.1} us per evaluation",
-            t.elapsed().as_secs_f64() / n as f64 * 1e6
+            "{:.3}",
+            t.elapsed().as_secs_f64() / evaluations as f64 * 1e6
         );
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("eval_timing: {e}");
+            ExitCode::FAILURE
+        }
     }
 }

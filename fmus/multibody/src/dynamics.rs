@@ -483,7 +483,7 @@ fn null_space_solve(
         .count();
     // Range of Jᵀ: the first `rank` columns of U (ordered by nalgebra? sort to be sure).
     let mut order: Vec<usize> = (0..sigma.len()).collect();
-    order.sort_by(|&x, &y| sigma[y].partial_cmp(&sigma[x]).expect("finite"));
+    order.sort_by(|&x, &y| sigma[y].total_cmp(&sigma[x]));
     let range_cols: Vec<usize> = order[..rank].to_vec();
     let range = DMatrix::from_fn(n, rank, |r, c| u[(r, range_cols[c])]);
     // Null space of J = orthogonal complement of range(Jᵀ): from a QR of [range | I].

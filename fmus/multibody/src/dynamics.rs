@@ -299,6 +299,14 @@ fn block_inverses(a: &Assembled) -> Result<Vec<(usize, DMatrix<f64>)>, String> {
     a.mass_blocks
         .iter()
         .map(|(col, m)| {
+            // The rotors are 1×1 blocks: no factorisation needed.
+            if m.nrows() == 1 {
+                let x = m[(0, 0)];
+                if !(x > 0.0 && x.is_finite()) {
+                    return Err(format!("the rotor inertia at column {col} is not positive"));
+                }
+                return Ok((*col, DMatrix::from_element(1, 1, 1.0 / x)));
+            }
             let chol = m.clone().cholesky().ok_or_else(|| {
                 format!("the mass matrix block at column {col} is not positive definite")
             })?;

@@ -73,6 +73,12 @@ fn packages() -> Vec<Package> {
             extra_documentation: Some(joint_dob::documentation::design_documentation),
             ..package::<joint_dob::JointDob>("joint_dob", "fmus/joint_dob", false, ARMS)
         },
+        package::<nn_adaptive_ctrl::NnAdaptiveCtrl>(
+            "nn_adaptive_ctrl",
+            "fmus/nn_adaptive_ctrl",
+            false,
+            ARMS,
+        ),
         package::<dahlquist::Dahlquist>("dahlquist", "fmus/dahlquist", true, &[]),
     ]
 }

@@ -2,8 +2,8 @@
 //! the Lyapunov function (39), evaluated with the true mass matrix and the true payload
 //! parameters, does not increase (41), and the tracking error decays.
 
+use adaptive_control::{AdaptiveController, AdaptiveGains, JointReference};
 use arm::ArmDescription;
-use nn_adaptive_ctrl::{AdaptiveController, AdaptiveGains, JointReference};
 use rigid_arm::payload::PhysicalBounds;
 use rigid_arm::{DynamicParameters, JointVector, PayloadParameters, RigidArm};
 

@@ -1,0 +1,12 @@
+//! The laws of the outer controller of the paper's section III: Part B, the dynamics
+//! control strategy (adaptive law and switching term), the distributed PID baseline of
+//! Fig. 11, and the task-space reference generator of the experiments, in plain Rust over
+//! the controller's rigid model of the arm (`rigid_arm`). The `nn_adaptive_ctrl` FMU binds
+//! them to its variables.
+
+pub mod adaptive;
+pub mod pid;
+pub mod reference;
+
+pub use adaptive::{AdaptiveController, AdaptiveGains, AdaptiveOutput, JointReference};
+pub use pid::{JointPid, PidGains};

@@ -1,0 +1,145 @@
+//! The internal reference generator of the paper's experiment (section V): `hold` keeps the
+//! end effector at its start position while the redundant arm reciprocates in its null
+//! space (the water-bottle test), `track` moves the end effector back and forth along a
+//! straight line, `external` follows the `ee_ref_pos`/`ee_ref_vel` inputs. The joint-space
+//! reference comes from closed-loop inverse kinematics by damped least squares with a
+//! null-space term (`rigid_arm::ik`), integrated at the controller's step.
+
+use nalgebra::Vector3;
+use rigid_arm::{JointVector, RigidArm, Workspace};
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Scenario {
+    Hold,
+    Track,
+    External,
+}
+
+impl Scenario {
+    pub fn parse(name: &str) -> Result<Self, String> {
+        match name {
+            "hold" => Ok(Self::Hold),
+            "track" => Ok(Self::Track),
+            "external" => Ok(Self::External),
+            other => Err(format!("'{other}' is not one of: hold, track, external")),
+        }
+    }
+}
+
+/// Shape of the reference motion.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReferenceParameters {
+    /// Amplitude of the end effector's reciprocation along x (`track`), m.
+    pub amplitude: f64,
+    /// Period of the reciprocation (end effector or null space), s.
+    pub period: f64,
+    /// Amplitude of the null-space reciprocation of the joints (`hold`), rad.
+    pub null_amplitude: f64,
+    /// Gain of the closed-loop IK on the end-effector position error, 1/s.
+    pub ik_gain: f64,
+    /// Gain pulling the joints towards the null-space target, 1/s.
+    pub null_gain: f64,
+    /// Damping of the least-squares inverse, m.
+    pub damping: f64,
+}
+
+/// The generator's state: the joint reference and where the motion started.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReferenceGenerator {
+    pub scenario: Scenario,
+    pub parameters: ReferenceParameters,
+    pub start_position: Vector3<f64>,
+    pub start_joints: JointVector,
+    pub q: JointVector,
+    pub dq: JointVector,
+    pub ddq: JointVector,
+    pub time: f64,
+}
+
+/// The sign pattern of the null-space reciprocation: neighbouring joints move against each
+/// other, which the end-effector task then projects onto the self-motion manifold.
+fn null_pattern() -> JointVector {
+    JointVector::from_fn(|i, _| if i % 2 == 0 { 1.0 } else { -1.0 })
+}
+
+impl ReferenceGenerator {
+    pub fn new(
+        arm: &RigidArm,
+        ws: &mut Workspace,
+        scenario: Scenario,
+        parameters: ReferenceParameters,
+        q_start: &JointVector,
+    ) -> Result<Self, String> {
+        for (name, x) in [
+            ("period", parameters.period),
+            ("ik_gain", parameters.ik_gain),
+            ("null_gain", parameters.null_gain),
+            ("ik_damping", parameters.damping),
+        ] {
+            if !(x.is_finite() && x > 0.0) {
+                return Err(format!("parameter {name} = {x} must be positive"));
+            }
+        }
+        Ok(Self {
+            scenario,
+            start_position: arm.end_effector_position(ws, q_start),
+            start_joints: *q_start,
+            q: *q_start,
+            dq: JointVector::zeros(),
+            ddq: JointVector::zeros(),
+            time: 0.0,
+            parameters,
+        })
+    }
+
+    /// The desired end-effector position and velocity at `t`.
+    pub fn desired(
+        &self,
+        t: f64,
+        external: (&Vector3<f64>, &Vector3<f64>),
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let w = std::f64::consts::TAU / self.parameters.period;
+        match self.scenario {
+            Scenario::Hold => (self.start_position, Vector3::zeros()),
+            Scenario::Track => {
+                let a = self.parameters.amplitude;
+                (
+                    self.start_position + Vector3::x() * (a * (w * t).sin()),
+                    Vector3::x() * (a * w * (w * t).cos()),
+                )
+            }
+            Scenario::External => (*external.0, *external.1),
+        }
+    }
+
+    /// Advances the joint reference by `h` with closed-loop IK.
+    pub fn advance(
+        &mut self,
+        arm: &RigidArm,
+        ws: &mut Workspace,
+        h: f64,
+        external: (&Vector3<f64>, &Vector3<f64>),
+    ) -> Result<(), String> {
+        let t = self.time + h;
+        let (x_d, v_d) = self.desired(t, external);
+        let x = arm.end_effector_position(ws, &self.q);
+        let task = v_d + self.parameters.ik_gain * (x_d - x);
+        let w = std::f64::consts::TAU / self.parameters.period;
+        let null_target = match self.scenario {
+            Scenario::Hold => {
+                self.start_joints
+                    + null_pattern() * (self.parameters.null_amplitude * (w * t).sin())
+            }
+            _ => self.start_joints,
+        };
+        let null_velocity = self.parameters.null_gain * (null_target - self.q);
+        let dq =
+            arm.dls_joint_velocity(ws, &self.q, &task, &null_velocity, self.parameters.damping)?;
+        self.ddq = (dq - self.dq) / h;
+        self.dq = dq;
+        self.q += h * dq;
+        self.time = t;
+        Ok(())
+    }
+}

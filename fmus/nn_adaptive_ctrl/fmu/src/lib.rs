@@ -1,0 +1,2 @@
+//! The FMI 2.0 Co-Simulation entry points of `nn_adaptive_ctrl`.
+fmi2::export_fmu!(nn_adaptive_ctrl::NnAdaptiveCtrl);

@@ -609,7 +609,7 @@ def test_compliant_joint_damping_only_dissipates(free_floating):
 VIOLATION_RUNS = {
     # arm: (duration s, communication step s, current amplitude as a fraction of max_current)
     "lab9": (4.0, 0.005, 0.05),
-    "orbit9": (10.0, 0.005, 0.5),
+    "orbit9": (60.0, 0.005, 0.5),  # the 60 s manoeuvre
 }
 CURRENT_FREQUENCIES = np.array([0.3, 0.5, 0.7, 0.4, 0.9, 1.1, 1.3, 0.6, 1.7])  # Hz
 

@@ -1,0 +1,197 @@
+"""A co-simulation master on fmpy for the project's FMUs (DESIGN.md section 7).
+
+It loads the packaged FMUs, sets their parameters, wires them with a connection table
+("fmu.variable" -> "fmu.variable"), and steps them at a fixed communication step, either
+Gauss-Seidel (in the order given: each FMU sees the outputs the previous ones produced at t)
+or Jacobi (every FMU sees the outputs of t). It records the named signals at every step and
+fails with a MasterError naming the FMU, the call, the time and the FMU's logged messages.
+"""
+
+from __future__ import annotations
+
+import ctypes as C
+import itertools
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.logging import addLoggerProxy
+
+ROOT = Path(__file__).resolve().parent.parent
+FMUS = ROOT / "build" / "fmus"
+
+# DESIGN.md section 7: (from, to) for each wired signal.
+WIRING = (
+    [(f"plant.q[{i}]", f"controller.q[{i}]") for i in range(1, 10)]
+    + [(f"plant.dq[{i}]", f"controller.dq[{i}]") for i in range(1, 10)]
+    + [(f"plant.ee_pos[{i}]", f"controller.ee_pos[{i}]") for i in range(1, 4)]
+    + [(f"controller.{n}[{i}]", f"dob.{n}[{i}]") for n in ("q_ref", "dq_ref", "tau_ff") for i in range(1, 10)]
+    + [(f"plant.theta_m[{i}]", f"dob.q_meas[{i}]") for i in range(1, 10)]
+    + [(f"dob.i_cmd[{i}]", f"plant.i_cmd[{i}]") for i in range(1, 10)]
+)
+FMU_FILES = {"plant": "flex_arm_plant.fmu", "dob": "joint_dob.fmu", "controller": "nn_adaptive_ctrl.fmu"}
+
+
+class MasterError(RuntimeError):
+    """A failure of the co-simulation, with what the FMU said about it."""
+
+
+_LOGS: dict[int, list[str]] = {}
+_ENV_IDS = itertools.count(1)
+
+
+def _collect(env, instance, status, category, message):
+    _LOGS.setdefault(env, []).append(
+        f"[{(category or b'').decode(errors='replace')}] {(message or b'').decode(errors='replace')}")
+
+
+_LOGGER = fmi2CallbackLoggerTYPE(_collect)
+_LIBC = C.CDLL(None)
+_CALLOC = fmi2CallbackAllocateMemoryTYPE(_LIBC.calloc)
+_FREE = fmi2CallbackFreeMemoryTYPE(_LIBC.free)
+
+
+@dataclass
+class Unit:
+    name: str
+    slave: FMU2Slave
+    vr: dict[str, int]
+    types: dict[str, str]
+    env: int
+    callbacks: fmi2CallbackFunctions = field(repr=False)
+
+    def messages(self) -> str:
+        return "\n".join(_LOGS.get(self.env, [])[-20:]) or "(no messages)"
+
+    def call(self, what: str, t: float, f, *args):
+        try:
+            return f(*args)
+        except Exception as e:  # fmpy raises on any status above fmi2Warning
+            raise MasterError(f"FMU '{self.name}': {what} failed at t = {t:g} s: {e}\n"
+                              f"logged by the FMU:\n{self.messages()}") from None
+
+
+def load(name: str, path: Path) -> Unit:
+    if not path.is_file():
+        raise MasterError(f"FMU '{name}': {path} does not exist (run scripts/package)")
+    folder = extract(str(path))
+    md = read_model_description(folder)
+    env = next(_ENV_IDS)
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = _LOGGER
+    callbacks.allocateMemory = _CALLOC
+    callbacks.freeMemory = _FREE
+    callbacks.componentEnvironment = env
+    addLoggerProxy(C.byref(callbacks))
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName=name)
+    slave.instantiate(callbacks=callbacks)
+    return Unit(name, slave, {v.name: v.valueReference for v in md.modelVariables},
+                {v.name: v.type for v in md.modelVariables}, env, callbacks)
+
+
+class System:
+    """FMUs wired by a connection table and stepped at a fixed step."""
+
+    def __init__(self, fmus: dict[str, Path], connections, parameters: dict[str, dict] | None = None,
+                 order: list[str] | None = None, scheme: str = "gauss-seidel"):
+        if scheme not in ("gauss-seidel", "jacobi"):
+            raise MasterError(f"scheme '{scheme}' is not one of: gauss-seidel, jacobi")
+        self.scheme = scheme
+        self.order = order or list(fmus)
+        self.units = {name: load(name, Path(path)) for name, path in fmus.items()}
+        self.connections = [(self._ref(a), self._ref(b)) for a, b in connections]
+        self.t = 0.0
+        for name, values in (parameters or {}).items():
+            self._set_all(self.units[name], values, "setting parameters")
+        for u in self.units.values():
+            u.call("fmi2SetupExperiment", 0.0, u.slave.setupExperiment, None, 0.0)
+            u.call("fmi2EnterInitializationMode", 0.0, u.slave.enterInitializationMode)
+        for _ in range(2):  # outputs of initialization mode, then their consumers' outputs
+            self._propagate(self.order)
+        for u in self.units.values():
+            u.call("fmi2ExitInitializationMode", 0.0, u.slave.exitInitializationMode)
+
+    def _ref(self, text: str):
+        unit, _, variable = text.partition(".")
+        if unit not in self.units:
+            raise MasterError(f"connection '{text}': no FMU named '{unit}' (have {', '.join(self.units)})")
+        u = self.units[unit]
+        if variable not in u.vr:
+            raise MasterError(f"connection '{text}': FMU '{unit}' has no variable '{variable}'")
+        if u.types[variable] != "Real":
+            raise MasterError(f"connection '{text}': only Real variables are wired")
+        return unit, variable, u.vr[variable]
+
+    def _set_all(self, u: Unit, values: dict, what: str):
+        for name, value in values.items():
+            if name not in u.vr:
+                raise MasterError(f"FMU '{u.name}': {what}: no variable '{name}'")
+            setter = {"Real": u.slave.setReal, "Integer": u.slave.setInteger, "Boolean": u.slave.setBoolean,
+                      "String": u.slave.setString}[u.types[name]]
+            u.call(f"{what}: {name} = {value!r}", self.t, setter, [u.vr[name]], [value])
+
+    def _propagate(self, targets):
+        for (src, _, svr), (dst, _, dvr) in self.connections:
+            if dst in targets:
+                value = self.units[src].call("fmi2GetReal", self.t, self.units[src].slave.getReal, [svr])
+                self.units[dst].call("fmi2SetReal", self.t, self.units[dst].slave.setReal, [dvr], value)
+
+    def get(self, signal: str) -> float:
+        unit, _, vr = self._ref(signal)
+        return self.units[unit].call("fmi2GetReal", self.t, self.units[unit].slave.getReal, [vr])[0]
+
+    def step(self, h: float):
+        if self.scheme == "jacobi":
+            self._propagate(set(self.units))
+            for name in self.order:
+                u = self.units[name]
+                u.call("fmi2DoStep", self.t, u.slave.doStep, self.t, h)
+        else:
+            for name in self.order:
+                self._propagate({name})
+                u = self.units[name]
+                u.call("fmi2DoStep", self.t, u.slave.doStep, self.t, h)
+        self.t += h
+
+    def run(self, stop: float, step: float, record: list[str]) -> dict[str, np.ndarray]:
+        refs = [self._ref(r) for r in record]
+        n = int(round(stop / step))
+        out = np.zeros((n, len(refs)))
+        times = np.zeros(n)
+        for k in range(n):
+            self.step(step)
+            times[k] = self.t
+            for j, (unit, _, vr) in enumerate(refs):
+                out[k, j] = self.units[unit].slave.getReal([vr])[0]
+        return {"time": times, **{name: out[:, j] for j, name in enumerate(record)}}
+
+    def close(self):
+        for u in self.units.values():
+            try:
+                u.slave.terminate()
+            except Exception:
+                pass
+            u.slave.freeInstance()
+            _LOGS.pop(u.env, None)
+
+
+def three_fmus(arm: str, mode: str, scenario: str, q0, scheme: str = "gauss-seidel", fmus: Path = FMUS) -> System:
+    """The project's system of DESIGN.md section 7 for one configuration."""
+    q0_params = {f"q0[{i + 1}]": v for i, v in enumerate(q0)}
+    return System(
+        {name: fmus / f for name, f in FMU_FILES.items()},
+        WIRING,
+        {"plant": {"arm": arm, **q0_params}, "dob": {"arm": arm},
+         "controller": {"arm": arm, "mode": mode, "scenario": scenario}},
+        order=["controller", "dob", "plant"],
+        scheme=scheme,
+    )

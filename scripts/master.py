@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import ctypes as C
 import itertools
+import xml.etree.ElementTree as ET
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,15 +30,22 @@ from fmpy.logging import addLoggerProxy
 ROOT = Path(__file__).resolve().parent.parent
 FMUS = ROOT / "build" / "fmus"
 
-# DESIGN.md section 7: (from, to) for each wired signal.
-WIRING = (
-    [(f"plant.q[{i}]", f"controller.q[{i}]") for i in range(1, 10)]
-    + [(f"plant.dq[{i}]", f"controller.dq[{i}]") for i in range(1, 10)]
-    + [(f"plant.ee_pos[{i}]", f"controller.ee_pos[{i}]") for i in range(1, 4)]
-    + [(f"controller.{n}[{i}]", f"dob.{n}[{i}]") for n in ("q_ref", "dq_ref", "tau_ff") for i in range(1, 10)]
-    + [(f"plant.theta_m[{i}]", f"dob.q_meas[{i}]") for i in range(1, 10)]
-    + [(f"dob.i_cmd[{i}]", f"plant.i_cmd[{i}]") for i in range(1, 10)]
-)
+SYSTEMS = ROOT / "build" / "systems"
+
+
+def wiring_from_ssp(ssp: Path) -> list[tuple[str, str]]:
+    """The connections of an SSP system file as ("element.connector", "element.connector")
+    pairs: the packager writes DESIGN.md section 7's wiring once, into the .ssp files, and
+    the master reads it from there."""
+    if not ssp.is_file():
+        raise MasterError(f"{ssp} does not exist (run scripts/package)")
+    with zipfile.ZipFile(ssp) as z:
+        root = ET.fromstring(z.read("SystemStructure.ssd"))
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
+    return [(f"{c.get('startElement')}.{c.get('startConnector')}", f"{c.get('endElement')}.{c.get('endConnector')}")
+            for c in root.iterfind(".//ssd:Connection", ns)]
+
+
 FMU_FILES = {"plant": "flex_arm_plant.fmu", "dob": "joint_dob.fmu", "controller": "nn_adaptive_ctrl.fmu"}
 
 
@@ -187,9 +196,13 @@ class System:
 def three_fmus(arm: str, mode: str, scenario: str, q0, scheme: str = "gauss-seidel", fmus: Path = FMUS) -> System:
     """The project's system of DESIGN.md section 7 for one configuration."""
     q0_params = {f"q0[{i + 1}]": v for i, v in enumerate(q0)}
+    paths = {name: fmus / f for name, f in FMU_FILES.items()}
+    for name, path in paths.items():
+        if not path.is_file():
+            raise MasterError(f"FMU '{name}': {path} does not exist (run scripts/package)")
     return System(
-        {name: fmus / f for name, f in FMU_FILES.items()},
-        WIRING,
+        paths,
+        wiring_from_ssp(fmus.parent / "systems" / f"flexarm_{arm}.ssp"),
         {"plant": {"arm": arm, **q0_params}, "dob": {"arm": arm},
          "controller": {"arm": arm, "mode": mode, "scenario": scenario}},
         order=["controller", "dob", "plant"],

@@ -32,7 +32,8 @@ def record_list() -> list[str]:
 
 
 def plant_with_dob(arm: str, duration: float) -> None:
-    wiring = [(a, b) for a, b in master.WIRING if not a.startswith("controller") and not b.startswith("controller")]
+    wiring = [(a, b) for a, b in master.wiring_from_ssp(master.SYSTEMS / f"flexarm_{arm}.ssp")
+              if not a.startswith("controller") and not b.startswith("controller")]
     system = master.System({"plant": master.FMUS / "flex_arm_plant.fmu", "dob": master.FMUS / "joint_dob.fmu"},
                            wiring, {"plant": {"arm": arm, **{f"q0[{i}]": q for i, q in zip(JOINTS, Q0)}},
                                     "dob": {"arm": arm}}, order=["dob", "plant"])

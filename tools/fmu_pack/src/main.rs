@@ -7,6 +7,7 @@
 //! Usage: `fmu_pack [--out DIR] [--test-models DIR] [--no-build]`
 
 mod documentation;
+mod ssp;
 
 use fmi2::{Environment, Model};
 use std::fs::File;
@@ -239,6 +240,14 @@ fn run() -> Result<(), String> {
         let path =
             write_fmu(&root, &target, p, dir).map_err(|e| format!("{}: {e}", p.crate_name))?;
         println!("wrote {}", path.display());
+    }
+    // The system of the three FMUs, one SSP file per arm.
+    if selected.iter().filter(|p| !p.test_only).count() == 3 {
+        let systems = out_dir.parent().unwrap_or(&out_dir).join("systems");
+        for arm in arm::SHIPPED {
+            let path = ssp::write_ssp(arm, &out_dir, &systems)?;
+            println!("wrote {}", path.display());
+        }
     }
     Ok(())
 }

@@ -1,0 +1,84 @@
+"""The SSP 1.0 system files written by the packager (build/systems/flexarm_<arm>.ssp): the
+wiring of DESIGN.md section 7, and a second, independent master: libcosim
+(`CosimExecution.from_ssp_file`) runs the three FMUs from the file, and its trajectories
+equal those of the project's fmpy master with the same (Jacobi) scheme and step to 1e-9
+relative. libcosim is a pure Jacobi master that samples right after each step."""
+
+from __future__ import annotations
+
+import sys
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+from libcosimpy.CosimObserver import CosimObserver
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "scripts"))
+import master  # noqa: E402
+
+NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+      "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
+SIGNALS = [("plant", "ee_pos[1]"), ("plant", "ee_pos[3]"), ("plant", "q[2]"), ("plant", "tip_deflection[1]"),
+           ("controller", "tau_ff[2]"), ("controller", "q_ref[4]"), ("dob", "i_cmd[2]"), ("dob", "d_hat[4]")]
+
+
+@pytest.mark.parametrize("arm", ["lab9", "orbit9"])
+def test_the_system_file_holds_the_design_wiring(arm):
+    ssp = master.SYSTEMS / f"flexarm_{arm}.ssp"
+    with zipfile.ZipFile(ssp) as z:
+        names = set(z.namelist())
+        root = ET.fromstring(z.read("SystemStructure.ssd"))
+    assert {"SystemStructure.ssd", "resources/flex_arm_plant.fmu", "resources/joint_dob.fmu",
+            "resources/nn_adaptive_ctrl.fmu"} <= names
+    assert root.get("version") == "1.0"
+    connections = {(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+                   for c in root.iterfind(".//ssd:Connection", NS)}
+    # DESIGN.md section 7, written out here independently of the packager.
+    expected = set()
+    for i in range(1, 10):
+        expected |= {("plant", f"q[{i}]", "controller", f"q[{i}]"), ("plant", f"dq[{i}]", "controller", f"dq[{i}]"),
+                     ("plant", f"theta_m[{i}]", "dob", f"q_meas[{i}]"), ("dob", f"i_cmd[{i}]", "plant", f"i_cmd[{i}]")}
+        expected |= {("controller", f"{n}[{i}]", "dob", f"{n}[{i}]") for n in ("q_ref", "dq_ref", "tau_ff")}
+    expected |= {("plant", f"ee_pos[{i}]", "controller", f"ee_pos[{i}]") for i in range(1, 4)}
+    assert connections == expected
+    arms = {p.get("value") for p in root.iterfind(".//ssv:Parameter[@name='arm']/ssv:String", NS)}
+    assert arms == {arm}
+
+
+def libcosim_run(ssp: Path, steps: int, step: float):
+    log_output_level(CosimLogLevel.ERROR)
+    execution = CosimExecution.from_ssp_file(str(ssp), step_size=int(round(step * 1e9)))
+    index = {s.name.decode(): s.index for s in execution.slave_infos()}
+    refs = {}
+    for element, variable in SIGNALS:
+        by_name = {v.name.decode(): v.reference for v in execution.slave_variables(index[element])}
+        refs[(element, variable)] = by_name[variable]
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    rows = []
+    for _ in range(steps):
+        assert execution.step(1), "libcosim step failed"
+        rows.append([observer.last_real_values(index[e], [refs[(e, v)]])[0] for e, v in SIGNALS])
+    return np.array(rows)
+
+
+def test_libcosim_runs_the_ssp_file_like_the_fmpy_master():
+    steps, step = 200, 1e-3
+    ssp = master.SYSTEMS / "flexarm_lab9.ssp"
+    theirs = libcosim_run(ssp, steps, step)
+    system = master.three_fmus("lab9", "adaptive", "track", [0.0] * 9, scheme="jacobi")
+    try:
+        ours = system.run(steps * step, step, [f"{e}.{v}" for e, v in SIGNALS])
+    finally:
+        system.close()
+    for j, (e, v) in enumerate(SIGNALS):
+        a, b = theirs[:, j], ours[f"{e}.{v}"]
+        scale = max(np.abs(b).max(), 1e-12)
+        worst = float(np.abs(a - b).max() / scale)
+        assert worst < 1e-9, f"{e}.{v}: libcosim and the fmpy master differ by {worst:.1e} (relative)"
+    assert np.abs(ours["controller.tau_ff[2]"]).max() > 1.0, "the loop did not run"

@@ -1,0 +1,214 @@
+//! The system of DESIGN.md section 7 as an SSP 1.0 file: `SystemStructure.ssd` (the three
+//! FMUs, their connectors and connections, and the configuration's parameter set) and the
+//! FMUs under `resources/`. One file per arm configuration, so that masters without a
+//! parameter-set selector (libcosim) run each configuration as it is.
+
+use quick_xml::events::{BytesDecl, BytesEnd, BytesStart, Event};
+use quick_xml::Writer;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use zip::write::SimpleFileOptions;
+
+/// (element, FMU file) of the system.
+const COMPONENTS: [(&str, &str); 3] = [
+    ("controller", "nn_adaptive_ctrl.fmu"),
+    ("dob", "joint_dob.fmu"),
+    ("plant", "flex_arm_plant.fmu"),
+];
+
+/// The connections of DESIGN.md section 7: (from element, variable, to element, variable).
+pub fn connections() -> Vec<(&'static str, String, &'static str, String)> {
+    let mut c = Vec::new();
+    let joints = 1..=9;
+    for i in joints.clone() {
+        c.push(("plant", format!("q[{i}]"), "controller", format!("q[{i}]")));
+        c.push((
+            "plant",
+            format!("dq[{i}]"),
+            "controller",
+            format!("dq[{i}]"),
+        ));
+    }
+    for i in 1..=3 {
+        c.push((
+            "plant",
+            format!("ee_pos[{i}]"),
+            "controller",
+            format!("ee_pos[{i}]"),
+        ));
+    }
+    for name in ["q_ref", "dq_ref", "tau_ff"] {
+        for i in joints.clone() {
+            c.push((
+                "controller",
+                format!("{name}[{i}]"),
+                "dob",
+                format!("{name}[{i}]"),
+            ));
+        }
+    }
+    for i in joints.clone() {
+        c.push((
+            "plant",
+            format!("theta_m[{i}]"),
+            "dob",
+            format!("q_meas[{i}]"),
+        ));
+        c.push(("dob", format!("i_cmd[{i}]"), "plant", format!("i_cmd[{i}]")));
+    }
+    c
+}
+
+struct Doc(Writer<Vec<u8>>);
+
+impl Doc {
+    fn emit(&mut self, e: Event<'_>) {
+        self.0.write_event(e).expect("write to memory");
+    }
+    fn open(&mut self, tag: BytesStart<'_>) {
+        self.emit(Event::Start(tag));
+    }
+    fn empty(&mut self, tag: BytesStart<'_>) {
+        self.emit(Event::Empty(tag));
+    }
+    fn close(&mut self, name: &str) {
+        self.emit(Event::End(BytesEnd::new(name)));
+    }
+}
+
+fn tag<'a>(name: &'a str, attrs: &[(&str, &str)]) -> BytesStart<'a> {
+    let mut t = BytesStart::new(name);
+    for a in attrs {
+        t.push_attribute(*a);
+    }
+    t
+}
+
+/// The SystemStructure.ssd for `arm`, with the controller in `mode` and `scenario`.
+pub fn system_structure(arm: &str, mode: &str, scenario: &str) -> String {
+    let mut d = Doc(Writer::new_with_indent(Vec::new(), b' ', 2));
+    d.emit(Event::Decl(BytesDecl::new("1.0", Some("UTF-8"), None)));
+    d.open(tag(
+        "ssd:SystemStructureDescription",
+        &[
+            (
+                "xmlns:ssd",
+                "http://ssp-standard.org/SSP1/SystemStructureDescription",
+            ),
+            (
+                "xmlns:ssc",
+                "http://ssp-standard.org/SSP1/SystemStructureCommon",
+            ),
+            (
+                "xmlns:ssv",
+                "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+            ),
+            ("version", "1.0"),
+            ("name", &format!("flexarm_{arm}")),
+        ],
+    ));
+    d.open(tag("ssd:System", &[("name", &format!("flexarm_{arm}"))]));
+    d.open(tag("ssd:Elements", &[]));
+    let wiring = connections();
+    for (element, file) in COMPONENTS {
+        d.open(tag(
+            "ssd:Component",
+            &[
+                ("name", element),
+                ("type", "application/x-fmu-sharedlibrary"),
+                ("source", &format!("resources/{file}")),
+            ],
+        ));
+        d.open(tag("ssd:Connectors", &[]));
+        let mut seen: Vec<(String, &str)> = Vec::new();
+        for (from, fv, to, tv) in &wiring {
+            if *to == element && !seen.iter().any(|(n, _)| n == tv) {
+                seen.push((tv.clone(), "input"));
+            }
+            if *from == element && !seen.iter().any(|(n, _)| n == fv) {
+                seen.push((fv.clone(), "output"));
+            }
+        }
+        for (name, kind) in &seen {
+            d.open(tag("ssd:Connector", &[("name", name), ("kind", kind)]));
+            d.empty(tag("ssc:Real", &[]));
+            d.close("ssd:Connector");
+        }
+        d.close("ssd:Connectors");
+        let mut parameters = vec![("arm", arm)];
+        if element == "controller" {
+            parameters.push(("mode", mode));
+            parameters.push(("scenario", scenario));
+        }
+        d.open(tag("ssd:ParameterBindings", &[]));
+        d.open(tag("ssd:ParameterBinding", &[]));
+        d.open(tag("ssd:ParameterValues", &[]));
+        d.open(tag(
+            "ssv:ParameterSet",
+            &[("version", "1.0"), ("name", arm)],
+        ));
+        d.open(tag("ssv:Parameters", &[]));
+        for (name, value) in parameters {
+            d.open(tag("ssv:Parameter", &[("name", name)]));
+            d.empty(tag("ssv:String", &[("value", value)]));
+            d.close("ssv:Parameter");
+        }
+        d.close("ssv:Parameters");
+        d.close("ssv:ParameterSet");
+        d.close("ssd:ParameterValues");
+        d.close("ssd:ParameterBinding");
+        d.close("ssd:ParameterBindings");
+        d.close("ssd:Component");
+    }
+    d.close("ssd:Elements");
+    d.open(tag("ssd:Connections", &[]));
+    for (from, fv, to, tv) in &wiring {
+        d.empty(tag(
+            "ssd:Connection",
+            &[
+                ("startElement", from),
+                ("startConnector", fv),
+                ("endElement", to),
+                ("endConnector", tv),
+            ],
+        ));
+    }
+    d.close("ssd:Connections");
+    d.close("ssd:System");
+    d.empty(tag(
+        "ssd:DefaultExperiment",
+        &[("startTime", "0.0"), ("stopTime", "10.0")],
+    ));
+    d.close("ssd:SystemStructureDescription");
+    let mut bytes = d.0.into_inner();
+    bytes.push(b'\n');
+    String::from_utf8(bytes).expect("quick-xml writes UTF-8")
+}
+
+/// Writes `flexarm_<arm>.ssp` into `out_dir` with the FMUs from `fmu_dir`.
+pub fn write_ssp(arm: &str, fmu_dir: &Path, out_dir: &Path) -> Result<PathBuf, String> {
+    std::fs::create_dir_all(out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
+    let path = out_dir.join(format!("flexarm_{arm}.ssp"));
+    let file = std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut zip = zip::ZipWriter::new(file);
+    let options = SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated)
+        .last_modified_time(zip::DateTime::default());
+    zip.start_file("SystemStructure.ssd", options)
+        .map_err(|e| e.to_string())?;
+    zip.write_all(system_structure(arm, "adaptive", "track").as_bytes())
+        .map_err(|e| e.to_string())?;
+    for (_, file) in COMPONENTS {
+        let fmu = fmu_dir.join(file);
+        let bytes = std::fs::read(&fmu).map_err(|e| format!("{}: {e}", fmu.display()))?;
+        // The FMUs are already compressed archives.
+        zip.start_file(
+            format!("resources/{file}"),
+            options.compression_method(zip::CompressionMethod::Stored),
+        )
+        .map_err(|e| e.to_string())?;
+        zip.write_all(&bytes).map_err(|e| e.to_string())?;
+    }
+    zip.finish().map_err(|e| e.to_string())?;
+    Ok(path)
+}

@@ -22,11 +22,13 @@ import itertools
 import os
 import pathlib
 import struct
+import tomllib
 import zlib
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import fmpy
+import numpy as np
 import pytest
 from fmpy import calloc, free
 from fmpy.fmi2 import (
@@ -739,3 +741,71 @@ def instances(fmu, slave):
     yield make
     for d in made:
         d.free()
+
+
+# --------------------------------------------------------------------------------------
+# A test arm shared by the rigid-body suites
+
+ARMS = pathlib.Path(__file__).resolve().parent.parent / "fmus" / "arm" / "arms"
+
+
+def fmt(values) -> str:
+    return "[" + ", ".join(repr(float(v)) for v in values) + "]"
+
+
+def skewed_arm(path: pathlib.Path) -> pathlib.Path:
+    """lab9 with non-zero rpy everywhere, joint axes off the coordinate axes, centres of mass
+    off the x-axis, products of inertia, a tilted gravity, a rotated end effector and an
+    off-axis payload (used by test_urdf.py and test_rigid_arm.py)."""
+    rng = np.random.default_rng(42)
+    lines = []
+    for line in (ARMS / "lab9.toml").read_text().splitlines():
+        if line.startswith('name = "lab9"'):
+            line = 'name = "skewed"'
+        elif line.startswith("gravity = "):
+            line = "gravity = [1.25, -2.5, -9.5]"
+        elif line.startswith("joint = {"):
+            origin = line[line.index("origin = ") : line.index(", rpy")]
+            axis = rng.normal(size=3)
+            axis /= np.linalg.norm(axis)
+            line = f"joint = {{ {origin}, rpy = {fmt(rng.uniform(-1.0, 1.0, 3))}, axis = {fmt(axis)} }}"
+        elif line.startswith("inertial = {"):
+            inertial = tomllib.loads("t = " + line[len("inertial = ") :])["t"]
+            com = np.array(inertial["com"]) + rng.uniform(-0.02, 0.02, 3)
+            ixx, iyy, izz = inertial["inertia"][:3]
+            products = 0.1 * min(ixx, iyy, izz) * rng.uniform(-1.0, 1.0, 3)
+            line = (
+                f"inertial = {{ mass = {inertial['mass']!r}, com = {fmt(com)}, "
+                f"inertia = {fmt([ixx, iyy, izz, *products])} }}"
+            )
+        elif line.startswith("rpy = "):  # the end effector's
+            line = "rpy = [0.3, -0.7, 1.1]"
+        elif line.startswith("com = [0.0, 0.0, 0.1]"):  # the payload's
+            line = "com = [0.01, -0.02, 0.1]"
+        lines.append(line)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+class ExtractedFmu:
+    """An extracted FMU with the part of `Fmu`'s interface that `Dut` uses (the project's
+    FMUs other than the test model)."""
+
+    def __init__(self, unzipdir, md):
+        self.unzipdir = pathlib.Path(unzipdir)
+        self.md = md
+        self.guid = md.guid
+        self.var = {v.name: v for v in md.modelVariables}
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+
+    @property
+    def resources(self) -> pathlib.Path:
+        return self.unzipdir / "resources"
+
+    def slave(self, name="dut") -> FMU2Slave:
+        return FMU2Slave(
+            guid=self.md.guid,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            unzipDirectory=str(self.unzipdir),
+            instanceName=name,
+        )

@@ -32,12 +32,11 @@ from pathlib import Path
 import fmpy
 import fmpy.validation
 import numpy as np
-from fmpy.fmi2 import FMU2Slave
 import pytest
 import scipy.linalg
 import scipy.signal
 
-from conftest import ERROR, OK, Dut, instances
+from conftest import ERROR, OK, Dut, ExtractedFmu, instances
 
 ROOT = Path(__file__).resolve().parent.parent
 FMUS = Path(os.environ.get("FLEXARM_FMUS", ROOT / "build" / "fmus"))
@@ -419,29 +418,13 @@ def joint_dob_path() -> Path:
     return path
 
 
-class JointDobFmu:
+class JointDobFmu(ExtractedFmu):
     """An extracted joint_dob.fmu (enough of conftest.Fmu's interface for conftest.Dut)."""
 
     def __init__(self, unzipdir, md):
-        self.unzipdir = Path(unzipdir)
-        self.md = md
-        self.guid = md.guid
-        self.var = {v.name: v for v in md.modelVariables}
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        super().__init__(unzipdir, md)
         self.inputs = [self.vr[f"{n}[{i}]"] for n in ["q_ref", "dq_ref", "tau_ff", "q_meas"] for i in range(1, 10)]
         self.outputs = [self.vr[f"{n}[{i}]"] for n in ["i_cmd", "d_hat", "servo_u"] for i in range(1, 10)]
-
-    @property
-    def resources(self) -> Path:
-        return self.unzipdir / "resources"
-
-    def slave(self, name="dut") -> FMU2Slave:
-        return FMU2Slave(
-            guid=self.md.guid,
-            modelIdentifier=self.md.coSimulation.modelIdentifier,
-            unzipDirectory=str(self.unzipdir),
-            instanceName=name,
-        )
 
     def start(self, name: str) -> float:
         return float(self.var[name].start)

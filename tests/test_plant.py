@@ -36,9 +36,8 @@ import pytest
 import scipy.linalg
 import scipy.optimize
 import scipy.signal
-from fmpy.fmi2 import FMU2Slave
 
-from conftest import DISCARD, ERROR, LAST_SUCCESSFUL_TIME, OK, Dut, _LOGS, instances
+from conftest import DISCARD, ERROR, LAST_SUCCESSFUL_TIME, OK, Dut, ExtractedFmu, _LOGS, instances
 
 ROOT = Path(__file__).resolve().parent.parent
 FMUS = Path(os.environ.get("FLEXARM_FMUS", ROOT / "build" / "fmus"))
@@ -61,27 +60,8 @@ def plant_path() -> Path:
     return path
 
 
-class PlantFmu:
+class PlantFmu(ExtractedFmu):
     """An extracted flex_arm_plant.fmu (the part of conftest.Fmu's interface Dut uses)."""
-
-    def __init__(self, unzipdir, md):
-        self.unzipdir = Path(unzipdir)
-        self.md = md
-        self.guid = md.guid
-        self.var = {v.name: v for v in md.modelVariables}
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-
-    @property
-    def resources(self) -> Path:
-        return self.unzipdir / "resources"
-
-    def slave(self, name="dut") -> FMU2Slave:
-        return FMU2Slave(
-            guid=self.md.guid,
-            modelIdentifier=self.md.coSimulation.modelIdentifier,
-            unzipDirectory=str(self.unzipdir),
-            instanceName=name,
-        )
 
     def vrs(self, *names: str) -> list[int]:
         """Value references of variables and whole arrays: "q" is q[1..9], "ee_pos" ee_pos[1..3]."""

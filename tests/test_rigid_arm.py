@@ -32,6 +32,7 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
+from conftest import fmt, skewed_arm
 import pinocchio as pin
 import pytest
 
@@ -45,44 +46,6 @@ COUNT = 100
 def binary(name: str) -> Path:
     path = BIN / name
     assert path.is_file(), f"{path} missing: cargo build --release -p arm -p rigid_arm --bins"
-    return path
-
-
-def fmt(values) -> str:
-    return "[" + ", ".join(repr(float(v)) for v in values) + "]"
-
-
-def skewed_arm(path: Path) -> Path:
-    """lab9 with non-zero rpy everywhere, joint axes off the coordinate axes, centres of mass
-    off the x-axis, products of inertia, a tilted gravity, a rotated end effector and an
-    off-axis payload (the edit of test_urdf.py)."""
-    rng = np.random.default_rng(42)
-    lines = []
-    for line in (ARMS / "lab9.toml").read_text().splitlines():
-        if line.startswith('name = "lab9"'):
-            line = 'name = "skewed"'
-        elif line.startswith("gravity = "):
-            line = "gravity = [1.25, -2.5, -9.5]"
-        elif line.startswith("joint = {"):
-            origin = line[line.index("origin = ") : line.index(", rpy")]
-            axis = rng.normal(size=3)
-            axis /= np.linalg.norm(axis)
-            line = f"joint = {{ {origin}, rpy = {fmt(rng.uniform(-1.0, 1.0, 3))}, axis = {fmt(axis)} }}"
-        elif line.startswith("inertial = {"):
-            inertial = tomllib.loads("t = " + line[len("inertial = ") :])["t"]
-            com = np.array(inertial["com"]) + rng.uniform(-0.02, 0.02, 3)
-            ixx, iyy, izz = inertial["inertia"][:3]
-            products = 0.1 * min(ixx, iyy, izz) * rng.uniform(-1.0, 1.0, 3)
-            line = (
-                f"inertial = {{ mass = {inertial['mass']!r}, com = {fmt(com)}, "
-                f"inertia = {fmt([ixx, iyy, izz, *products])} }}"
-            )
-        elif line.startswith("rpy = "):  # the end effector's
-            line = "rpy = [0.3, -0.7, 1.1]"
-        elif line.startswith("com = [0.0, 0.0, 0.1]"):  # the payload's
-            line = "com = [0.01, -0.02, 0.1]"
-        lines.append(line)
-    path.write_text("\n".join(lines) + "\n")
     return path
 
 

@@ -29,6 +29,7 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
+from conftest import fmt, skewed_arm
 import pytest
 
 import pinocchio as pin
@@ -60,44 +61,6 @@ def run_arm_urdf(*args: str) -> subprocess.CompletedProcess:
 def load_toml(path: Path) -> dict:
     with open(path, "rb") as f:
         return tomllib.load(f)
-
-
-def skewed_arm(path: Path) -> Path:
-    """lab9 with what the shipped arms lack: non-zero rpy everywhere, joint axes off the
-    coordinate axes (Pinocchio's unaligned revolute joint), centres of mass off the x-axis,
-    products of inertia and a tilted gravity. Written by editing lab9's TOML text."""
-    rng = np.random.default_rng(42)
-    text = (ARMS / "lab9.toml").read_text()
-    lines = []
-    for line in text.splitlines():
-        if line.startswith('name = "lab9"'):
-            line = 'name = "skewed"'
-        elif line.startswith("gravity = "):
-            line = "gravity = [1.25, -2.5, -9.5]"
-        elif line.startswith("joint = {"):
-            origin = line[line.index("origin = ") : line.index(", rpy")]
-            rpy = rng.uniform(-1.0, 1.0, 3)
-            axis = rng.normal(size=3)
-            axis /= np.linalg.norm(axis)
-            line = f"joint = {{ {origin}, rpy = {fmt(rpy)}, axis = {fmt(axis)} }}"
-        elif line.startswith("inertial = {"):
-            inertial = tomllib.loads("t = " + line[len("inertial = ") :])["t"]
-            com = np.array(inertial["com"]) + rng.uniform(-0.02, 0.02, 3)
-            ixx, iyy, izz = inertial["inertia"][:3]
-            products = 0.1 * min(ixx, iyy, izz) * rng.uniform(-1.0, 1.0, 3)
-            mass = f"mass = {inertial['mass']!r}"
-            line = f"inertial = {{ {mass}, com = {fmt(com)}, inertia = {fmt([ixx, iyy, izz, *products])} }}"
-        elif line.startswith("rpy = "):  # the end effector's
-            line = "rpy = [0.3, -0.7, 1.1]"
-        elif line.startswith("com = [0.0, 0.0, 0.1]"):  # the payload's
-            line = "com = [0.01, -0.02, 0.1]"
-        lines.append(line)
-    path.write_text("\n".join(lines) + "\n")
-    return path
-
-
-def fmt(values) -> str:
-    return "[" + ", ".join(repr(float(v)) for v in values) + "]"
 
 
 class Export:

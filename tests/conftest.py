@@ -151,8 +151,32 @@ def make_callbacks(env_id: int, logger: str = "proxy") -> fmi2CallbackFunctions:
 # The FMU
 
 
+class ExtractedFmu:
+    """An extracted FMU with the part of `Fmu`'s interface that `Dut` uses (the project's
+    FMUs other than the test model)."""
+
+    def __init__(self, unzipdir, md):
+        self.unzipdir = pathlib.Path(unzipdir)
+        self.md = md
+        self.guid = md.guid
+        self.var = {v.name: v for v in md.modelVariables}
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+
+    @property
+    def resources(self) -> pathlib.Path:
+        return self.unzipdir / "resources"
+
+    def slave(self, name="dut") -> FMU2Slave:
+        return FMU2Slave(
+            guid=self.md.guid,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            unzipDirectory=str(self.unzipdir),
+            instanceName=name,
+        )
+
+
 @dataclass
-class Fmu:
+class Fmu(ExtractedFmu):
     """An extracted dahlquist.fmu: where it is and what its modelDescription says."""
 
     unzipdir: pathlib.Path
@@ -173,17 +197,6 @@ class Fmu:
         self.STEPS = self.vr["steps_taken"]
         self.guid = self.md.guid
 
-    @property
-    def resources(self) -> pathlib.Path:
-        return self.unzipdir / "resources"
-
-    def slave(self, name="dut") -> FMU2Slave:
-        return FMU2Slave(
-            guid=self.md.guid,
-            modelIdentifier=self.md.coSimulation.modelIdentifier,
-            unzipDirectory=str(self.unzipdir),
-            instanceName=name,
-        )
 
 
 _DEFAULT = object()
@@ -787,25 +800,10 @@ def skewed_arm(path: pathlib.Path) -> pathlib.Path:
     return path
 
 
-class ExtractedFmu:
-    """An extracted FMU with the part of `Fmu`'s interface that `Dut` uses (the project's
-    FMUs other than the test model)."""
-
-    def __init__(self, unzipdir, md):
-        self.unzipdir = pathlib.Path(unzipdir)
-        self.md = md
-        self.guid = md.guid
-        self.var = {v.name: v for v in md.modelVariables}
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-
-    @property
-    def resources(self) -> pathlib.Path:
-        return self.unzipdir / "resources"
-
-    def slave(self, name="dut") -> FMU2Slave:
-        return FMU2Slave(
-            guid=self.md.guid,
-            modelIdentifier=self.md.coSimulation.modelIdentifier,
-            unzipDirectory=str(self.unzipdir),
-            instanceName=name,
-        )
+def packaged_fmu(file_name: str) -> pathlib.Path:
+    """A project FMU in build/fmus (or FLEXARM_FMUS); fails with the command that builds it."""
+    default = pathlib.Path(__file__).resolve().parent.parent / "build" / "fmus"
+    path = pathlib.Path(os.environ.get("FLEXARM_FMUS", default)) / file_name
+    if not path.is_file():
+        pytest.fail(f"{path} missing: run scripts/package", pytrace=False)
+    return path

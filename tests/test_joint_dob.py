@@ -36,7 +36,7 @@ import pytest
 import scipy.linalg
 import scipy.signal
 
-from conftest import ERROR, OK, Dut, ExtractedFmu, instances
+from conftest import ERROR, OK, Dut, ExtractedFmu, packaged_fmu, instances
 
 ROOT = Path(__file__).resolve().parent.parent
 FMUS = Path(os.environ.get("FLEXARM_FMUS", ROOT / "build" / "fmus"))
@@ -412,10 +412,7 @@ def test_non_minimum_phase_zero_gives_an_all_pass():
 
 
 def joint_dob_path() -> Path:
-    path = FMUS / "joint_dob.fmu"
-    if not path.is_file():
-        pytest.fail(f"{path} missing: cd /work/main && scripts/package --test-models", pytrace=False)
-    return path
+    return packaged_fmu("joint_dob.fmu")
 
 
 class JointDobFmu(ExtractedFmu):

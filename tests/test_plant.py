@@ -37,7 +37,7 @@ import scipy.linalg
 import scipy.optimize
 import scipy.signal
 
-from conftest import DISCARD, ERROR, LAST_SUCCESSFUL_TIME, OK, Dut, ExtractedFmu, _LOGS, instances
+from conftest import DISCARD, ERROR, LAST_SUCCESSFUL_TIME, OK, Dut, ExtractedFmu, packaged_fmu, _LOGS, instances
 
 ROOT = Path(__file__).resolve().parent.parent
 FMUS = Path(os.environ.get("FLEXARM_FMUS", ROOT / "build" / "fmus"))
@@ -54,10 +54,7 @@ def arm_description(name: str) -> dict:
 
 
 def plant_path() -> Path:
-    path = FMUS / "flex_arm_plant.fmu"
-    if not path.is_file():
-        pytest.fail(f"{path} missing: cd /work/main && scripts/package", pytrace=False)
-    return path
+    return packaged_fmu("flex_arm_plant.fmu")
 
 
 class PlantFmu(ExtractedFmu):

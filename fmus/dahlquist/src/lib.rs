@@ -89,12 +89,7 @@ impl Model for Dahlquist {
             description:
                 "Ten Dahlquist test equations dx/dt = -k x + u (test model of the FMI layer)",
             version: env!("CARGO_PKG_VERSION"),
-            default_experiment: DefaultExperiment {
-                start_time: 0.0,
-                stop_time: 2.0,
-                step_size: 0.01,
-                tolerance: None,
-            },
+            default_experiment: DefaultExperiment::fixed_step(2.0, 0.01),
             log_categories: &[],
         }
     }

@@ -8,7 +8,7 @@ use arm::{ArmDescription, BaseKind};
 use fmi2::{get, set, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError, Variables};
 use multibody::integrate::{PlantState, StepInputs, Tolerances};
 use multibody::kinematics::Placement;
-use multibody::{ArmModel, Loads, ModelOptions, Solver, Stabilization};
+use multibody::{ArmModel, Loads, ModelOptions, Solver};
 use nalgebra::{Rotation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -138,13 +138,12 @@ impl FlexArmPlant {
             base_wrench: self.f_base,
         };
         let solver = solver_of(&self.solver)?;
-        let stab = multibody::integrate::STABILIZATION;
         let e = model.evaluate(
             &c,
             &loads,
             &state.angle_reference,
             solver,
-            Stabilization { ..stab },
+            multibody::integrate::STABILIZATION,
         )?;
         let mut o = Outputs::default();
         for j in 0..JOINTS {
@@ -203,8 +202,9 @@ impl FlexArmPlant {
             }
             boom += 1;
         }
-        o.energy = model.energy(&c, &state.angle_reference);
-        o.momentum = model.momentum(&c);
+        let invariants = model.invariants(&c, &e.joint_angle);
+        o.energy = invariants.energy;
+        o.momentum = invariants.momentum;
         o.constraint_violation = e.constraint_violation;
         Ok(o)
     }
@@ -216,12 +216,7 @@ impl Model for FlexArmPlant {
             model_identifier: "flex_arm_plant",
             description: "Constrained flexible multibody model of a 9-joint redundant space arm (assumed modes, revolute-joint constraints, KKT with null-space fallback), driven by motor currents",
             version: env!("CARGO_PKG_VERSION"),
-            default_experiment: DefaultExperiment {
-                start_time: 0.0,
-                stop_time: 2.0,
-                step_size: 1e-3,
-                tolerance: None,
-            },
+            default_experiment: DefaultExperiment::fixed_step(2.0, 1e-3),
             log_categories: &[],
         }
     }

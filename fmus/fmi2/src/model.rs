@@ -24,6 +24,18 @@ pub struct DefaultExperiment {
     pub tolerance: Option<f64>,
 }
 
+impl DefaultExperiment {
+    /// From t = 0 to `stop_time` at communication step `step_size`, no tolerance suggested.
+    pub const fn fixed_step(stop_time: f64, step_size: f64) -> Self {
+        Self {
+            start_time: 0.0,
+            stop_time,
+            step_size,
+            tolerance: None,
+        }
+    }
+}
+
 /// Where the instance lives.
 #[derive(Clone, Debug, Default)]
 pub struct Environment {

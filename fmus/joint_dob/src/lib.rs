@@ -236,12 +236,7 @@ impl Model for JointDob {
             model_identifier: "joint_dob",
             description: "Nine joint channels: discrete disturbance observer in the current loop (Q-filter design with cancelable/non-cancelable zero factorisation) and a pole-placement RST servo with integral action and anti-windup",
             version: env!("CARGO_PKG_VERSION"),
-            default_experiment: DefaultExperiment {
-                start_time: 0.0,
-                stop_time: 1.0,
-                step_size: 1e-3,
-                tolerance: None,
-            },
+            default_experiment: DefaultExperiment::fixed_step(1.0, 1e-3),
             log_categories: &[],
         }
     }

@@ -196,12 +196,7 @@ impl Model for NnAdaptiveCtrl {
             model_identifier: "nn_adaptive_ctrl",
             description: "Outer controller of the flexible arm: passivity-based adaptive control with a switching robust term (or the distributed PID baseline), with the hold/track reference generator",
             version: env!("CARGO_PKG_VERSION"),
-            default_experiment: DefaultExperiment {
-                start_time: 0.0,
-                stop_time: 2.0,
-                step_size: 1e-3,
-                tolerance: None,
-            },
+            default_experiment: DefaultExperiment::fixed_step(2.0, 1e-3),
             log_categories: &[],
         }
     }

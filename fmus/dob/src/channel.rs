@@ -264,8 +264,8 @@ pub struct ChannelOutputs {
     /// Current command, A, saturated at `±i_max`.
     pub i_cmd: f64,
     /// Disturbance estimate, A (an input-current disturbance: multiply by
-    /// `K_t N` for the joint torque). Always estimated (from the applied
-    /// current), subtracted only with `enable_dob`; clamped to
+    /// `K_t N` for the joint torque), of the load the feed-forward does not
+    /// account for. Always estimated (from the applied current), subtracted only with `enable_dob`; clamped to
     /// `±D_HAT_BOUND_FACTOR * i_max`.
     pub d_hat: f64,
     /// The servo's (unsaturated) output `v`, A; 0 with the servo disabled.
@@ -285,7 +285,8 @@ pub struct Channel {
     servo: Servo,
     i_max: f64,
     d_hat_bound: f64,
-    previous_applied: f64,
+    /// The applied current less the feed-forward, of the previous sample.
+    previous_unexplained: f64,
     last_q_ref: f64,
     last_q_meas: f64,
     last_i_ff: f64,
@@ -311,7 +312,7 @@ impl Channel {
             servo: design.servo_runtime.clone(),
             i_max: design.params.i_max,
             d_hat_bound: design.d_hat_bound(),
-            previous_applied: 0.0,
+            previous_unexplained: 0.0,
             last_q_ref: 0.0,
             last_q_meas: 0.0,
             last_i_ff: 0.0,
@@ -323,7 +324,7 @@ impl Channel {
         self.f_y.reset();
         self.f_u_advanced.reset();
         self.servo.reset();
-        self.previous_applied = 0.0;
+        self.previous_unexplained = 0.0;
         self.last_q_ref = 0.0;
         self.last_q_meas = 0.0;
         self.last_i_ff = 0.0;
@@ -346,8 +347,12 @@ impl Channel {
     }
 
     /// One sample of the channel:
-    /// `d_hat = F_y q_meas - F_u i_cmd` (the applied, saturated current, so
-    /// the estimate stays consistent while the actuator saturates),
+    /// `d_hat = F_y q_meas - F_u (i_cmd - i_ff)` (the applied, saturated
+    /// current, so the estimate stays consistent while the actuator
+    /// saturates, less the feed-forward: the outer controller's torque is its
+    /// model of the joint's load, so the observer estimates only what that
+    /// model misses, and `i_ff` keeps acting within the Q-filter's band
+    /// instead of being fought by the servo there),
     /// `i_cmd = sat(i_ff + v - d_hat)` with the terms switched by the flags,
     /// and the servo told the share of `i_cmd` it actually got (anti-windup).
     pub fn step(&mut self, inputs: &ChannelInputs) -> ChannelOutputs {
@@ -356,7 +361,7 @@ impl Channel {
         let q_meas = sanitize(inputs.q_meas, &mut self.last_q_meas, &mut input_fault);
         let i_ff = sanitize(inputs.i_ff, &mut self.last_i_ff, &mut input_fault);
 
-        let mut d_hat = self.f_y.step(q_meas) - self.f_u_advanced.step(self.previous_applied);
+        let mut d_hat = self.f_y.step(q_meas) - self.f_u_advanced.step(self.previous_unexplained);
         if !d_hat.is_finite() {
             // Only an overflow of the filter states (a measurement of ~1e300)
             // gets here; restart the observer rather than carry NaN forever.
@@ -386,7 +391,7 @@ impl Channel {
         if !self.servo.is_finite() {
             self.servo.reset();
         }
-        self.previous_applied = i_cmd;
+        self.previous_unexplained = i_cmd - i_ff;
 
         ChannelOutputs {
             i_cmd,
@@ -521,6 +526,50 @@ mod tests {
         assert!(open.q.last().unwrap().abs() > 10.0);
         // (the estimate itself is the same: it is always computed)
         assert!((open.d_hat.last().unwrap() - 0.8).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_feed_forward_is_the_known_part_of_the_load() {
+        // The outer controller feeds forward its model of the load: all of it
+        // (i_ff = -d) or 5/8 of it. The observer estimates only what the model
+        // misses, so d_hat -> d + i_ff, the command -> -d, the servo's share
+        // -> 0, and the joint reaches the reference as without the load.
+        let design = default_design();
+        for (i_ff, unexplained) in [(-0.8, 0.0), (-0.5, 0.3)] {
+            let mut plant = JointSimulation::new(0.05, 0.02, 1e-3);
+            let mut channel = Channel::new(&design);
+            let mut last = None;
+            let mut q = 0.0;
+            for _ in 0..10_000 {
+                q = plant.output();
+                let out = channel.step(&ChannelInputs {
+                    q_ref: 0.5,
+                    q_meas: q,
+                    i_ff,
+                    enable_dob: true,
+                    enable_servo: true,
+                });
+                plant.apply(out.i_cmd + 0.8);
+                last = Some(out);
+            }
+            let out = last.unwrap();
+            assert!((q - 0.5).abs() < 1e-9, "i_ff {i_ff}: q = {q}");
+            assert!(
+                (out.d_hat - unexplained).abs() < 1e-9,
+                "i_ff {i_ff}: d_hat = {}",
+                out.d_hat
+            );
+            assert!(
+                (out.i_cmd + 0.8).abs() < 1e-9,
+                "i_ff {i_ff}: i_cmd = {}",
+                out.i_cmd
+            );
+            assert!(
+                out.servo_u.abs() < 1e-9,
+                "i_ff {i_ff}: servo_u = {}",
+                out.servo_u
+            );
+        }
     }
 
     #[test]

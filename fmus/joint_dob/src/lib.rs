@@ -361,7 +361,7 @@ impl Model for JointDob {
                 .input(set!(tau_ff[i]))
                 .unit("N.m")
                 .description(format!(
-                    "Feed-forward torque of joint {n} from the outer controller"
+                    "Feed-forward torque of joint {n} from the outer controller: its model of the joint's load, so the observer estimates only the rest"
                 ));
             v.real(format!("q_meas[{n}]"), get!(q_meas[i]))
                 .input(set!(q_meas[i]))
@@ -384,7 +384,7 @@ impl Model for JointDob {
                 .depends_on(&[])
                 .unit("N.m")
                 .description(format!(
-                    "Disturbance torque estimate of joint {n} (bounded)"
+                    "Estimate of the disturbance torque of joint {n} that tau_ff does not account for (bounded)"
                 ));
             v.real(format!("servo_u[{n}]"), get!(servo_u[i]))
                 .output()

@@ -56,6 +56,11 @@ pub struct NnAdaptiveCtrl {
     theta_hat: [f64; 10],
     lyapunov: f64,
     ee_err: [f64; 3],
+    joint_compensation: bool,
+    /// Per joint: the drive's torsional stiffness and the rotor inertia seen at the joint,
+    /// from the arm description at initialisation.
+    joint_stiffness: [f64; JOINTS],
+    reflected_inertia: [f64; JOINTS],
     law: Option<Law>,
     reference: Option<ReferenceGenerator>,
     #[serde(skip)]
@@ -180,9 +185,19 @@ impl NnAdaptiveCtrl {
         if torque.iter().any(|x| !x.is_finite()) {
             return Err("the control torque is not finite".into());
         }
-        self.tau_ff.copy_from_slice(torque.as_slice());
-        self.q_ref.copy_from_slice(r.q.as_slice());
-        self.dq_ref.copy_from_slice(r.dq.as_slice());
+        for i in 0..JOINTS {
+            if self.joint_compensation {
+                // The joint servo positions the motor side; the link side lags it by the
+                // spring's deflection, which carries the torque less the rotor's own
+                // inertia torque (the rigid model's armature).
+                let spring_torque = torque[i] - self.reflected_inertia[i] * r.ddq[i];
+                self.q_ref[i] = r.q[i] + spring_torque / self.joint_stiffness[i];
+            } else {
+                self.q_ref[i] = r.q[i];
+            }
+            self.tau_ff[i] = torque[i];
+            self.dq_ref[i] = r.dq[i];
+        }
         for k in 0..3 {
             self.ee_err[k] = self.ee_pos[k] - x_d[k];
         }
@@ -285,6 +300,9 @@ impl Model for NnAdaptiveCtrl {
                 b.unit(unit);
             }
         }
+        v.boolean("joint_compensation", get!(joint_compensation))
+            .parameter(set!(joint_compensation))
+            .description("Flexible-joint compensation of the joint interface: q_ref is the motor-side position that deflects the joint spring by the commanded torque (q_d + tau/k), less the rotor's inertia torque; off for a plant with rigid joints");
         v.real("rho", get!(rho))
             .parameter(set!(rho))
             .unit("N.m")
@@ -415,6 +433,9 @@ impl Model for NnAdaptiveCtrl {
             theta_hat: [0.0; 10],
             lyapunov: 0.0,
             ee_err: [0.0; 3],
+            joint_compensation: true,
+            joint_stiffness: [f64::INFINITY; JOINTS],
+            reflected_inertia: [0.0; JOINTS],
             law: None,
             reference: None,
             resource_dir: env.resource_dir.clone(),
@@ -446,6 +467,10 @@ impl Model for NnAdaptiveCtrl {
             &q0,
         )?;
         let mut next = self.clone();
+        for (i, body) in description.bodies.iter().enumerate().take(JOINTS) {
+            next.joint_stiffness[i] = body.drive.joint_stiffness;
+            next.reflected_inertia[i] = body.drive.reflected_inertia();
+        }
         next.model = Some(Arc::new(model));
         next.law = Some(law);
         next.reference = Some(reference);

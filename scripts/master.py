@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ctypes as C
 import itertools
+import time
 import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass, field
@@ -24,6 +25,8 @@ from fmpy.fmi2 import (
     fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
+    fmi2Real,
+    fmi2ValueReference,
 )
 from fmpy.logging import addLoggerProxy
 
@@ -47,6 +50,10 @@ def wiring_from_ssp(ssp: Path) -> list[tuple[str, str]]:
 
 
 FMU_FILES = {"plant": "flex_arm_plant.fmu", "dob": "joint_dob.fmu", "controller": "nn_adaptive_ctrl.fmu"}
+
+
+def _vrs(values: list[int]):
+    return (fmi2ValueReference * len(values))(*values)
 
 
 class MasterError(RuntimeError):
@@ -118,7 +125,17 @@ class System:
         self.order = order or list(fmus)
         self.units = {name: load(name, Path(path)) for name, path in fmus.items()}
         self.connections = [(self._ref(a), self._ref(b)) for a, b in connections]
+        grouped: dict[tuple[str, str], tuple[list[int], list[int]]] = {}
+        for (src, _, svr), (dst, _, dvr) in self.connections:
+            svrs, dvrs = grouped.setdefault((src, dst), ([], []))
+            svrs.append(svr)
+            dvrs.append(dvr)
+        # one fmi2GetReal and one fmi2SetReal per pair of connected FMUs, through one buffer
+        self.links = {pair: (_vrs(svrs), _vrs(dvrs), (fmi2Real * len(svrs))())
+                      for pair, (svrs, dvrs) in grouped.items()}
         self.t = 0.0
+        # wall time spent in each FMU's fmi2DoStep, to tell which one limits a run
+        self.step_seconds = {name: 0.0 for name in self.units}
         for name, values in (parameters or {}).items():
             self._set_all(self.units[name], values, "setting parameters")
         for u in self.units.values():
@@ -149,10 +166,12 @@ class System:
             u.call(f"{what}: {name} = {value!r}", self.t, setter, [u.vr[name]], [value])
 
     def _propagate(self, targets):
-        for (src, _, svr), (dst, _, dvr) in self.connections:
+        for (src, dst), (svrs, dvrs, buffer) in self.links.items():
             if dst in targets:
-                value = self.units[src].call("fmi2GetReal", self.t, self.units[src].slave.getReal, [svr])
-                self.units[dst].call("fmi2SetReal", self.t, self.units[dst].slave.setReal, [dvr], value)
+                a, b = self.units[src], self.units[dst]
+                a.call("fmi2GetReal", self.t, a.slave.fmi2GetReal, a.slave.component, svrs, len(svrs), buffer)
+                b.call("fmi2SetReal", self.t, b.slave.fmi2SetReal, b.slave.component, dvrs, len(dvrs), buffer)
+
 
     def get(self, signal: str) -> float:
         unit, _, vr = self._ref(signal)
@@ -162,25 +181,40 @@ class System:
         if self.scheme == "jacobi":
             self._propagate(set(self.units))
             for name in self.order:
-                u = self.units[name]
-                u.call("fmi2DoStep", self.t, u.slave.doStep, self.t, h)
+                self._do_step(name, h)
         else:
             for name in self.order:
                 self._propagate({name})
-                u = self.units[name]
-                u.call("fmi2DoStep", self.t, u.slave.doStep, self.t, h)
+                self._do_step(name, h)
         self.t += h
 
-    def run(self, stop: float, step: float, record: list[str]) -> dict[str, np.ndarray]:
+    def _do_step(self, name: str, h: float):
+        u = self.units[name]
+        start = time.perf_counter()
+        u.call("fmi2DoStep", self.t, u.slave.doStep, self.t, h)
+        self.step_seconds[name] += time.perf_counter() - start
+
+    def run(self, stop: float, step: float, record: list[str], progress=None) -> dict[str, np.ndarray]:
         refs = [self._ref(r) for r in record]
+        # one fmi2GetReal per FMU and step, for all its recorded variables
+        groups: dict[str, tuple[list[int], list[int]]] = {}
+        for j, (unit, _, vr) in enumerate(refs):
+            columns, vrs = groups.setdefault(unit, ([], []))
+            columns.append(j)
+            vrs.append(vr)
+        reads = [(self.units[unit], columns, _vrs(vrs), (fmi2Real * len(vrs))())
+                 for unit, (columns, vrs) in groups.items()]
         n = int(round(stop / step))
         out = np.zeros((n, len(refs)))
         times = np.zeros(n)
         for k in range(n):
             self.step(step)
             times[k] = self.t
-            for j, (unit, _, vr) in enumerate(refs):
-                out[k, j] = self.units[unit].slave.getReal([vr])[0]
+            for u, columns, vrs, buffer in reads:
+                u.call("fmi2GetReal", self.t, u.slave.fmi2GetReal, u.slave.component, vrs, len(vrs), buffer)
+                out[k, columns] = buffer
+            if progress is not None:
+                progress(k + 1, n)
         return {"time": times, **{name: out[:, j] for j, name in enumerate(record)}}
 
     def close(self):

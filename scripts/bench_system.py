@@ -22,7 +22,8 @@ STEP = 1e-3
 
 
 def fmpy_round(seconds: float):
-    system = master.three_fmus("orbit9", "adaptive", "track", [0.0] * 9, scheme="jacobi")
+    # the SSP file's configuration (track), as libcosim runs it
+    system = master.three_fmus("orbit9", scheme="jacobi")
     try:
         start = time.perf_counter()
         system.run(seconds, STEP, ["plant.ee_pos[1]", "controller.ee_err[1]"])

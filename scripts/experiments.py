@@ -1,7 +1,7 @@
 """The paper's experiment (section V; DESIGN.md section 8) on the project's three FMUs: the
 `hold` and `track` scenarios on `lab9` and `orbit9` with the controllers `pid` (+ DOB),
 `adaptive` (DOB off) and `nn_adaptive` + DOB, stepped by the fmpy master (scripts/master.py).
-The matrix and its tuning are in scripts/experiments.toml. Writes, under build/report/: one
+The matrix and its tuning are in systems/flexarm.toml. Writes, under build/report/: one
 CSV per run, PNG plots in the style of the paper's Figs. 9-12, summary.md, summary.json and
 index.html (the report page).
 
@@ -15,9 +15,7 @@ import argparse
 import csv
 import html
 import json
-import subprocess
 import sys
-import tempfile
 import time
 import tomllib
 from dataclasses import dataclass
@@ -28,9 +26,8 @@ import numpy as np
 import master
 
 ROOT = Path(__file__).resolve().parent.parent
-CONFIG = ROOT / "scripts" / "experiments.toml"
+CONFIG = ROOT / "systems" / "flexarm.toml"
 REPORT = ROOT / "build" / "report"
-ARM_URDF = ROOT / "target" / "release" / "arm_urdf"
 JOINTS = range(1, 10)
 PAPER = {"adaptive": (6.4, 5.7), "nn_adaptive": (3.0, 2.6)}  # peak error x, y in mm (section V)
 PAPER_RATIO = 0.47
@@ -40,23 +37,6 @@ QUICK_DURATION = 2.0
 def load_config(path: Path = CONFIG) -> dict:
     with path.open("rb") as f:
         return tomllib.load(f)
-
-
-def joint_inertias(arm: str, q0) -> np.ndarray:
-    """M_ii at q0: the diagonal of the rigid-equivalent arm's joint-space mass matrix (rotor
-    armature included, base fixed), from Pinocchio on the URDF the project exports."""
-    import pinocchio as pin
-
-    if not ARM_URDF.is_file():
-        raise master.MasterError(f"{ARM_URDF} does not exist (cargo build --release -p arm --bins)")
-    with tempfile.TemporaryDirectory() as folder:
-        urdf = Path(folder) / f"{arm}.urdf"
-        subprocess.run([str(ARM_URDF), arm, str(urdf)], check=True, capture_output=True)
-        armature = json.loads((Path(folder) / f"{arm}.armature.json").read_text())
-        model = pin.buildModelFromUrdf(str(urdf))
-    for j in JOINTS:
-        model.armature[model.joints[model.getJointId(f"joint{j}")].idx_v] = armature[f"joint{j}"]
-    return np.diag(pin.crba(model, model.createData(), np.asarray(q0, dtype=float))).copy()
 
 
 @dataclass
@@ -72,27 +52,15 @@ class Run:
         return f"{self.arm}_{self.scenario}_{self.controller}"
 
 
-def parameters(config: dict, run: Run, inertia: np.ndarray) -> dict[str, dict]:
-    """The start values of the three FMUs for one run, from the tuning rule of the config."""
-    gains, arm = config["gains"], config["arms"][run.arm]
+def parameters(config: dict, run: Run) -> dict[str, dict]:
+    """The start values of the three FMUs for one run: the arm's tuned configuration from its
+    SSP file (written by the packager from systems/flexarm.toml), with this run's controller
+    and scenario."""
     law = config["controllers"][run.controller]
-    per_joint = lambda name, values: {f"{name}[{j}]": float(v) for j, v in zip(JOINTS, values)}  # noqa: E731
-    damping = gains["damping_rate"] * inertia
-    stiffness = gains["lambda"] * damping
-    controller = {
-        "arm": run.arm, "mode": law["mode"], "scenario": run.scenario,
-        **{k: float(v) for k, v in arm[run.scenario].items()},
-        "adaptation_rate": gains["adaptation_rate"], "rho": arm["rho"], "eta": gains["eta"],
-        **per_joint("Lambda", np.full(9, gains["lambda"])), **per_joint("E", damping),
-        **per_joint("Kp", stiffness), **per_joint("Kd", damping),
-        **per_joint("Ki", gains["integral_rate"] * stiffness),
-    }
-    q0 = config["run"]["q0"]
-    return {
-        "plant": {"arm": run.arm, **per_joint("q0", q0)},
-        "dob": {"arm": run.arm, "enable_dob": bool(law["enable_dob"]), **per_joint("J_n", inertia)},
-        "controller": controller,
-    }
+    values = master.parameters_from_ssp(master.SYSTEMS / f"flexarm_{run.arm}.ssp")
+    values["controller"].update({"mode": law["mode"], "scenario": run.scenario})
+    values["dob"]["enable_dob"] = bool(law["enable_dob"])
+    return values
 
 
 def record_list(wiring) -> list[str]:
@@ -113,11 +81,11 @@ def modal_signals(system: master.System) -> list[str]:
                   key=lambda s: int(s.split("[")[1].rstrip("]")))
 
 
-def simulate(config: dict, run: Run, inertia: np.ndarray, progress=None) -> dict[str, np.ndarray]:
+def simulate(config: dict, run: Run, progress=None) -> dict[str, np.ndarray]:
     """One run through the fmpy master; the recorded signals by name, with "time"."""
     wiring = master.wiring_from_ssp(master.SYSTEMS / f"flexarm_{run.arm}.ssp")
     paths = {name: master.FMUS / f for name, f in master.FMU_FILES.items()}
-    system = master.System(paths, wiring, parameters(config, run, inertia),
+    system = master.System(paths, wiring, parameters(config, run),
                            order=["controller", "dob", "plant"], scheme=config["run"]["scheme"])
     try:
         record = record_list(wiring) + modal_signals(system)
@@ -277,7 +245,7 @@ reciprocates in its null space (<em>hold</em>), and the end effector reciprocati
 (RBF-BP network + adaptive law + DOB). The paper's figures: adaptive alone 6.4 mm (x) and
 5.7 mm (y) peak, network + DOB 3.0 and 2.6 mm, a ratio of about {PAPER_RATIO}.
 Co-simulation: fmpy master, {html.escape(config['run']['scheme'])}, step {config['run']['step'] * 1e3:g} ms.
-Tuning: scripts/experiments.toml. Wall time per run: {html.escape(walls)}.</p>
+Tuning: systems/flexarm.toml (the parameter sets of build/systems/flexarm_&lt;arm&gt;.ssp). Wall time per run: {html.escape(walls)}.</p>
 {md_table(table)}
 {''.join(sections)}
 </body></html>
@@ -316,7 +284,6 @@ def main(argv=None) -> int:
                     return 2
                 runs.append(Run(arm, scenario, controller, duration, min(a["startup"], duration)))
     steps = sum(int(round(r.duration / config["run"]["step"])) for r in runs)
-    inertias = {arm: joint_inertias(arm, config["run"]["q0"]) for arm in {r.arm for r in runs}}
     summary: dict[str, dict] = {}
     results: dict[str, dict] = {}
     wall: dict[str, float] = {}
@@ -332,7 +299,7 @@ def main(argv=None) -> int:
                         done[0] = k
 
                 start = time.perf_counter()
-                result = simulate(config, run, inertias[run.arm], progress)
+                result = simulate(config, run, progress)
                 wall[run.name] = time.perf_counter() - start
                 write_csv(out / f"{run.name}.csv", result)
                 key = f"{run.arm}/{run.scenario}"

@@ -227,18 +227,42 @@ class System:
             _LOGS.pop(u.env, None)
 
 
-def three_fmus(arm: str, mode: str, scenario: str, q0, scheme: str = "gauss-seidel", fmus: Path = FMUS) -> System:
-    """The project's system of DESIGN.md section 7 for one configuration."""
-    q0_params = {f"q0[{i + 1}]": v for i, v in enumerate(q0)}
+def parameters_from_ssp(ssp: Path) -> dict[str, dict]:
+    """The start values of each element's parameter set in an SSP system file, typed."""
+    if not ssp.is_file():
+        raise MasterError(f"{ssp} does not exist (run scripts/package)")
+    with zipfile.ZipFile(ssp) as z:
+        root = ET.fromstring(z.read("SystemStructure.ssd"))
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+          "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
+    kinds = {"Real": float, "Integer": int, "Boolean": lambda v: v == "true", "String": str}
+    out: dict[str, dict] = {}
+    for component in root.iterfind(".//ssd:Component", ns):
+        values = out.setdefault(component.get("name"), {})
+        for p in component.iterfind(".//ssv:Parameter", ns):
+            for kind, convert in kinds.items():
+                v = p.find(f"ssv:{kind}", ns)
+                if v is not None:
+                    values[p.get("name")] = convert(v.get("value"))
+    return out
+
+
+def three_fmus(arm: str, mode: str | None = None, scenario: str | None = None, q0=None,
+               scheme: str = "gauss-seidel", fmus: Path = FMUS, overrides: dict[str, dict] | None = None) -> System:
+    """The project's system of DESIGN.md section 7 for one arm, with the start values of its
+    SSP file (the tuned configuration of systems/flexarm.toml), optionally changed."""
     paths = {name: fmus / f for name, f in FMU_FILES.items()}
     for name, path in paths.items():
         if not path.is_file():
             raise MasterError(f"FMU '{name}': {path} does not exist (run scripts/package)")
-    return System(
-        paths,
-        wiring_from_ssp(fmus.parent / "systems" / f"flexarm_{arm}.ssp"),
-        {"plant": {"arm": arm, **q0_params}, "dob": {"arm": arm},
-         "controller": {"arm": arm, "mode": mode, "scenario": scenario}},
-        order=["controller", "dob", "plant"],
-        scheme=scheme,
-    )
+    ssp = fmus.parent / "systems" / f"flexarm_{arm}.ssp"
+    parameters = parameters_from_ssp(ssp)
+    if mode is not None:
+        parameters["controller"]["mode"] = mode
+    if scenario is not None:
+        parameters["controller"]["scenario"] = scenario
+    if q0 is not None:
+        parameters["plant"].update({f"q0[{i + 1}]": v for i, v in enumerate(q0)})
+    for element, values in (overrides or {}).items():
+        parameters[element].update(values)
+    return System(paths, wiring_from_ssp(ssp), parameters, order=["controller", "dob", "plant"], scheme=scheme)

@@ -74,7 +74,7 @@ def test_the_report_is_written(quick_report):
 
 def test_a_run_repeated_from_scratch_is_bit_identical(quick_report):
     run = experiments.Run("lab9", "track", CONTROLLERS[-1], experiments.QUICK_DURATION, 1.0)
-    again = experiments.simulate(CONFIG, run, experiments.joint_inertias("lab9", CONFIG["run"]["q0"]))
+    again = experiments.simulate(CONFIG, run)
     first = read_csv(quick_report / f"{run.name}.csv")
     assert set(again) == set(first)
     for name in first:

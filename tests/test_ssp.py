@@ -71,7 +71,7 @@ def test_libcosim_runs_the_ssp_file_like_the_fmpy_master():
     steps, step = 200, 1e-3
     ssp = master.SYSTEMS / "flexarm_lab9.ssp"
     theirs = libcosim_run(ssp, steps, step)
-    system = master.three_fmus("lab9", "adaptive", "track", [0.0] * 9, scheme="jacobi")
+    system = master.three_fmus("lab9", scheme="jacobi")  # the file's own configuration
     try:
         ours = system.run(steps * step, step, [f"{e}.{v}" for e, v in SIGNALS])
     finally:
@@ -82,3 +82,38 @@ def test_libcosim_runs_the_ssp_file_like_the_fmpy_master():
         worst = float(np.abs(a - b).max() / scale)
         assert worst < 1e-9, f"{e}.{v}: libcosim and the fmpy master differ by {worst:.1e} (relative)"
     assert np.abs(ours["controller.tau_ff[2]"]).max() > 1.0, "the loop did not run"
+
+
+@pytest.mark.parametrize("arm", ["lab9", "orbit9"])
+def test_the_parameter_sets_follow_the_tuning_rule_with_pinocchios_inertias(arm, tmp_path):
+    """systems/flexarm.toml's rule: J_n = M_ii(q0), E = damping_rate M_ii, Kd = E,
+    Kp = lambda E, Ki = integral_rate Kp; M from Pinocchio's crba on the exported URDF with
+    the rotors' armature (fixed base), independently of the packager's rigid_arm CRBA."""
+    import json
+    import subprocess
+    import tomllib
+
+    import pinocchio as pin
+
+    config = tomllib.loads((ROOT / "systems" / "flexarm.toml").read_text())
+    values = master.parameters_from_ssp(master.SYSTEMS / f"flexarm_{arm}.ssp")
+    urdf = tmp_path / f"{arm}.urdf"
+    subprocess.run([str(ROOT / "target" / "release" / "arm_urdf"), arm, str(urdf)], check=True, capture_output=True)
+    model = pin.buildModelFromUrdf(str(urdf))
+    armature = json.loads((tmp_path / f"{arm}.armature.json").read_text())
+    for j in range(1, 10):
+        model.armature[model.joints[model.getJointId(f"joint{j}")].idx_v] = armature[f"joint{j}"]
+    q0 = np.array([values["plant"][f"q0[{j}]"] for j in range(1, 10)])
+    assert list(q0) == config["run"]["q0"]
+    inertia = np.diag(pin.crba(model, model.createData(), q0))
+    g = config["gains"]
+    rule = {("dob", "J_n"): 1.0, ("controller", "E"): g["damping_rate"], ("controller", "Kd"): g["damping_rate"],
+            ("controller", "Kp"): g["lambda"] * g["damping_rate"],
+            ("controller", "Ki"): g["integral_rate"] * g["lambda"] * g["damping_rate"]}
+    worst = 0.0
+    for (element, name), factor in rule.items():
+        ours = np.array([values[element][f"{name}[{j}]"] for j in range(1, 10)])
+        worst = max(worst, float(np.max(np.abs(ours - factor * inertia) / (factor * inertia))))
+    assert worst < 1e-9, f"{arm}: parameter sets differ from the rule on Pinocchio's M_ii by {worst:.1e}"
+    assert all(values["controller"][f"Lambda[{j}]"] == g["lambda"] for j in range(1, 10))
+    print(f"{arm}: J_n, E, Kp, Ki, Kd = rule x Pinocchio's M_ii to {worst:.1e} (relative)")

@@ -8,6 +8,7 @@
 
 mod documentation;
 mod ssp;
+mod system_config;
 
 use fmi2::{Environment, Model};
 use std::fs::File;
@@ -244,8 +245,9 @@ fn run() -> Result<(), String> {
     // The system of the three FMUs, one SSP file per arm.
     if selected.iter().filter(|p| !p.test_only).count() == 3 {
         let systems = out_dir.parent().unwrap_or(&out_dir).join("systems");
+        let config = system_config::SystemConfig::load(&root.join("systems").join("flexarm.toml"))?;
         for arm in arm::SHIPPED {
-            let path = ssp::write_ssp(arm, &out_dir, &systems)?;
+            let path = ssp::write_ssp(arm, &config, &out_dir, &systems)?;
             println!("wrote {}", path.display());
         }
     }

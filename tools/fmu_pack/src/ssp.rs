@@ -1,7 +1,10 @@
 //! The system of DESIGN.md section 7 as an SSP 1.0 file: `SystemStructure.ssd` (the three
-//! FMUs, their connectors and connections, and the configuration's parameter set) and the
-//! FMUs under `resources/`. One file per arm configuration, so that masters without a
-//! parameter-set selector (libcosim) run each configuration as it is.
+//! FMUs, their connectors and connections, and the configuration's parameter set, from
+//! `systems/flexarm.toml`) and the FMUs under `resources/`. One file per arm configuration,
+//! so that masters without a parameter-set selector (libcosim) run each configuration as it is.
+
+use crate::system_config::{Parameters, SystemConfig, Value};
+use std::collections::BTreeMap;
 
 use quick_xml::events::{BytesDecl, BytesEnd, BytesStart, Event};
 use quick_xml::Writer;
@@ -84,8 +87,8 @@ fn tag<'a>(name: &'a str, attrs: &[(&str, &str)]) -> BytesStart<'a> {
     t
 }
 
-/// The SystemStructure.ssd for `arm`, with the controller in `mode` and `scenario`.
-pub fn system_structure(arm: &str, mode: &str, scenario: &str) -> String {
+/// The SystemStructure.ssd for `arm`, each element with its start values.
+pub fn system_structure(arm: &str, parameters: &BTreeMap<&'static str, Parameters>) -> String {
     let mut d = Doc(Writer::new_with_indent(Vec::new(), b' ', 2));
     d.emit(Event::Decl(BytesDecl::new("1.0", Some("UTF-8"), None)));
     d.open(tag(
@@ -135,11 +138,6 @@ pub fn system_structure(arm: &str, mode: &str, scenario: &str) -> String {
             d.close("ssd:Connector");
         }
         d.close("ssd:Connectors");
-        let mut parameters = vec![("arm", arm)];
-        if element == "controller" {
-            parameters.push(("mode", mode));
-            parameters.push(("scenario", scenario));
-        }
         d.open(tag("ssd:ParameterBindings", &[]));
         d.open(tag("ssd:ParameterBinding", &[]));
         d.open(tag("ssd:ParameterValues", &[]));
@@ -148,9 +146,15 @@ pub fn system_structure(arm: &str, mode: &str, scenario: &str) -> String {
             &[("version", "1.0"), ("name", arm)],
         ));
         d.open(tag("ssv:Parameters", &[]));
-        for (name, value) in parameters {
+        for (name, value) in parameters.get(element).into_iter().flatten() {
             d.open(tag("ssv:Parameter", &[("name", name)]));
-            d.empty(tag("ssv:String", &[("value", value)]));
+            let (kind, text) = match value {
+                // `{:?}` writes the shortest string that reads back to the same f64.
+                Value::Real(x) => ("ssv:Real", format!("{x:?}")),
+                Value::Boolean(b) => ("ssv:Boolean", b.to_string()),
+                Value::String(text) => ("ssv:String", text.clone()),
+            };
+            d.empty(tag(kind, &[("value", &text)]));
             d.close("ssv:Parameter");
         }
         d.close("ssv:Parameters");
@@ -185,8 +189,15 @@ pub fn system_structure(arm: &str, mode: &str, scenario: &str) -> String {
     String::from_utf8(bytes).expect("quick-xml writes UTF-8")
 }
 
-/// Writes `flexarm_<arm>.ssp` into `out_dir` with the FMUs from `fmu_dir`.
-pub fn write_ssp(arm: &str, fmu_dir: &Path, out_dir: &Path) -> Result<PathBuf, String> {
+/// Writes `flexarm_<arm>.ssp` into `out_dir` with the FMUs from `fmu_dir` and the start
+/// values of `config`.
+pub fn write_ssp(
+    arm: &str,
+    config: &SystemConfig,
+    fmu_dir: &Path,
+    out_dir: &Path,
+) -> Result<PathBuf, String> {
+    let parameters = config.parameters(arm)?;
     std::fs::create_dir_all(out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
     let path = out_dir.join(format!("flexarm_{arm}.ssp"));
     let file = std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;
@@ -196,7 +207,7 @@ pub fn write_ssp(arm: &str, fmu_dir: &Path, out_dir: &Path) -> Result<PathBuf, S
         .last_modified_time(zip::DateTime::default());
     zip.start_file("SystemStructure.ssd", options)
         .map_err(|e| e.to_string())?;
-    zip.write_all(system_structure(arm, "adaptive", "track").as_bytes())
+    zip.write_all(system_structure(arm, &parameters).as_bytes())
         .map_err(|e| e.to_string())?;
     for (_, file) in COMPONENTS {
         let fmu = fmu_dir.join(file);

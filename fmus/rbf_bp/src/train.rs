@@ -12,7 +12,8 @@
 //! - Steps 6-7: back-propagation through every layer (see [`crate::network`])
 //!   and gradient descent with momentum, the generalisation of (32)-(33):
 //!   `Δw(t) = μ Δw(t−1) − α ∂E_batch/∂w / batch_len`, `w += Δw`. The mean over
-//!   the batch keeps `α` meaningful for any batch size. Centres and widths use
+//!   the batch keeps `α` meaningful for any batch size; `α` may fall linearly over the
+//!   epochs (`final_learning_rate_fraction`). Centres and widths use
 //!   `α × rbf_learning_rate_scale` (0 keeps the k-means placement, as a classic
 //!   RBF network would), and widths are kept at or above [`MIN_WIDTH`].
 //! - Step 8: stop when `E` of the whole set after an epoch is at most
@@ -48,6 +49,12 @@ pub struct TrainingConfig {
     pub target_sse: f64,
     /// Learning rate α of (33), positive.
     pub learning_rate: f64,
+    /// The learning rate falls linearly from `learning_rate` in the first epoch to
+    /// `learning_rate × final_learning_rate_fraction` in epoch `max_epochs`, in (0, 1];
+    /// 1 keeps it constant. A smaller step late in training lets the weights settle below
+    /// the noise floor that a constant stochastic step leaves. Linear so that only
+    /// IEEE-exact operations are involved and training stays reproducible bit for bit.
+    pub final_learning_rate_fraction: f64,
     /// Momentum μ in `[0, 1)`.
     pub momentum: f64,
     /// Samples per update; `None` is one full batch per epoch.
@@ -70,6 +77,7 @@ impl Default for TrainingConfig {
             max_epochs: 10_000,
             target_sse: 1e-3,
             learning_rate: 0.5,
+            final_learning_rate_fraction: 1.0,
             momentum: 0.9,
             batch_size: Some(8),
             rbf_learning_rate_scale: 1.0,
@@ -93,6 +101,15 @@ impl TrainingConfig {
             return Err(invalid_parameter(
                 "learning_rate",
                 format!("{} is not a finite positive number", self.learning_rate),
+            ));
+        }
+        if !(self.final_learning_rate_fraction.is_finite()
+            && self.final_learning_rate_fraction > 0.0
+            && self.final_learning_rate_fraction <= 1.0)
+        {
+            return Err(invalid_parameter(
+                "final_learning_rate_fraction",
+                format!("{} is not in (0, 1]", self.final_learning_rate_fraction),
             ));
         }
         if !(self.momentum.is_finite() && (0.0..1.0).contains(&self.momentum)) {
@@ -276,6 +293,13 @@ pub fn train(
         if batch_size < sample_count {
             batch_order_rng.shuffle(&mut order);
         }
+        let progress = if config.max_epochs > 1 {
+            (epochs - 1) as f64 / (config.max_epochs - 1) as f64
+        } else {
+            0.0
+        };
+        let learning_rate =
+            config.learning_rate * (1.0 - (1.0 - config.final_learning_rate_fraction) * progress);
         for batch in order.chunks(batch_size) {
             gradient.fill_zero();
             for &sample in batch {
@@ -288,7 +312,7 @@ pub fn train(
                     &mut gradient,
                 );
             }
-            let step = config.learning_rate / batch.len() as f64;
+            let step = learning_rate / batch.len() as f64;
             for group in ParameterGroup::ALL {
                 let group_step = match group {
                     ParameterGroup::Centres | ParameterGroup::Widths => {

@@ -60,6 +60,11 @@ pub struct Weights {
     pub output_weights: Vec<Vec<f64>>,
     /// `outputs` biases.
     pub output_biases: Vec<f64>,
+    /// What the network was trained on, in the caller's own schema (for example the task
+    /// family a controller may use it for); not interpreted here, absent if the caller
+    /// stored none. Optional, so files without it keep `format_version` 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub metadata: Option<Value>,
 }
 
 /// Splits a row-major buffer into rows.
@@ -120,7 +125,8 @@ fn first_non_finite(name: &str, values: &[f64]) -> Option<String> {
         .map(|index| format!("{name}[{index}]"))
 }
 
-/// The first `null` below `value` as a JSON path, ignoring the text fields
+/// The first `null` below `value` as a JSON path, ignoring the text fields and the
+/// caller's `metadata`
 /// (serde_json writes NaN and infinities as `null`, so in a number field it
 /// means a non-finite value was saved).
 fn first_null(value: &Value, path: &mut String) -> bool {
@@ -140,7 +146,10 @@ fn first_null(value: &Value, path: &mut String) -> bool {
         Value::Object(fields) => {
             for (key, item) in fields {
                 if path.is_empty()
-                    && matches!(key.as_str(), "arm_hash" | "input_names" | "output_names")
+                    && matches!(
+                        key.as_str(),
+                        "arm_hash" | "input_names" | "output_names" | "metadata"
+                    )
                 {
                     continue;
                 }
@@ -187,6 +196,7 @@ impl Weights {
             hidden_biases: parameters.hidden_biases.clone(),
             output_weights: to_rows(&parameters.output_weights, dimensions.hidden_units),
             output_biases: parameters.output_biases.clone(),
+            metadata: None,
         }
     }
 

@@ -92,6 +92,40 @@ fn the_same_seed_gives_bit_identical_weights_and_another_seed_does_not() {
 }
 
 #[test]
+fn a_falling_learning_rate_is_reproducible_and_settles_lower_than_a_constant_one() {
+    let samples = common::grid_samples(7, -1.5, 0.5);
+    let architecture = Architecture {
+        rbf_units: 9,
+        hidden_units: 6,
+        ..ARCHITECTURE
+    };
+    let config = |fraction| TrainingConfig {
+        max_epochs: 400,
+        target_sse: 0.0,
+        learning_rate: 2.0,
+        final_learning_rate_fraction: fraction,
+        ..TrainingConfig::default()
+    };
+    let constant = train(architecture, &samples, &config(1.0), |_, _| {}).expect("training runs");
+    let falling = train(architecture, &samples, &config(0.05), |_, _| {}).expect("training runs");
+    let again = train(architecture, &samples, &config(0.05), |_, _| {}).expect("training runs");
+    assert_eq!(
+        common::parameter_bits(&falling.network),
+        common::parameter_bits(&again.network)
+    );
+    assert_ne!(
+        common::parameter_bits(&falling.network),
+        common::parameter_bits(&constant.network)
+    );
+    assert!(
+        falling.report.final_sse < constant.report.final_sse,
+        "falling {} vs constant {}",
+        falling.report.final_sse,
+        constant.report.final_sse
+    );
+}
+
+#[test]
 fn full_batch_training_is_reproducible_and_descends() {
     let samples = common::grid_samples(6, -1.0, 0.4);
     let architecture = Architecture {
@@ -171,7 +205,21 @@ fn training_stops_as_soon_as_the_target_is_met() {
 #[test]
 fn refuses_bad_configuration_and_data_naming_the_parameter() {
     let samples = common::grid_samples(4, -1.0, 0.5);
-    let cases: [(&str, TrainingConfig); 6] = [
+    let cases: [(&str, TrainingConfig); 8] = [
+        (
+            "final_learning_rate_fraction",
+            TrainingConfig {
+                final_learning_rate_fraction: 0.0,
+                ..TrainingConfig::default()
+            },
+        ),
+        (
+            "final_learning_rate_fraction",
+            TrainingConfig {
+                final_learning_rate_fraction: 1.5,
+                ..TrainingConfig::default()
+            },
+        ),
         (
             "learning_rate",
             TrainingConfig {

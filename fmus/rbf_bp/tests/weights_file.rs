@@ -129,6 +129,30 @@ fn a_saved_and_loaded_network_gives_bit_identical_outputs() {
 }
 
 #[test]
+fn caller_metadata_round_trips_and_files_without_it_still_load() {
+    let directory = temporary_directory("metadata");
+    let trained = trained_network();
+    let mut weights = Weights::from_network(&trained.network, &trained.report, arm_hash());
+    let path = directory.join("plain.json");
+    weights.save(&path).expect("save");
+    // No metadata: the field is not written at all (files of before the field load alike).
+    assert!(!std::fs::read_to_string(&path).unwrap().contains("metadata"));
+    assert_eq!(
+        Weights::load(&path, &arm_hash()).expect("load").metadata,
+        None
+    );
+
+    // Metadata is the caller's: kept as written, a null in it is not a non-finite weight.
+    weights.metadata =
+        Some(serde_json::json!({"task": "hold", "period": [2.0, 8.0], "note": null}));
+    let path = directory.join("with_metadata.json");
+    weights.save(&path).expect("save");
+    let loaded = Weights::load(&path, &arm_hash()).expect("load");
+    assert_eq!(loaded.metadata, weights.metadata);
+    assert_eq!(loaded, weights);
+}
+
+#[test]
 fn load_refuses_a_missing_file() {
     let directory = temporary_directory("missing");
     let path = directory.join("absent.json");

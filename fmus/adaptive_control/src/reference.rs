@@ -113,6 +113,20 @@ impl ReferenceGenerator {
         }
     }
 
+    /// The joints' target in the null space at `t`: the start pose, reciprocating with
+    /// `null_amplitude` in `hold`. The IK pulls the joints towards it within the self-motion
+    /// manifold; the trainer of the neural network uses the same target.
+    pub fn null_space_target(&self, t: f64) -> JointVector {
+        let w = std::f64::consts::TAU / self.parameters.period;
+        match self.scenario {
+            Scenario::Hold => {
+                self.start_joints
+                    + null_pattern() * (self.parameters.null_amplitude * (w * t).sin())
+            }
+            _ => self.start_joints,
+        }
+    }
+
     /// Advances the joint reference by `h` with closed-loop IK.
     pub fn advance(
         &mut self,
@@ -125,14 +139,7 @@ impl ReferenceGenerator {
         let (x_d, v_d) = self.desired(t, external);
         let x = arm.end_effector_position(ws, &self.q);
         let task = v_d + self.parameters.ik_gain * (x_d - x);
-        let w = std::f64::consts::TAU / self.parameters.period;
-        let null_target = match self.scenario {
-            Scenario::Hold => {
-                self.start_joints
-                    + null_pattern() * (self.parameters.null_amplitude * (w * t).sin())
-            }
-            _ => self.start_joints,
-        };
+        let null_target = self.null_space_target(t);
         let null_velocity = self.parameters.null_gain * (null_target - self.q);
         let dq =
             arm.dls_joint_velocity(ws, &self.q, &task, &null_velocity, self.parameters.damping)?;

@@ -18,6 +18,8 @@ use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use std::sync::Arc;
 
+pub mod network;
+
 pub const JOINTS: usize = 9;
 
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -63,6 +63,11 @@ fn package<M: Model>(
 
 fn packages() -> Vec<Package> {
     const ARMS: &[(&str, &str)] = &[("fmus/arm/arms", "arms")];
+    // The controller also ships the trained networks of the shipped arms (tools/train).
+    const CONTROLLER: &[(&str, &str)] = &[
+        ("fmus/arm/arms", "arms"),
+        ("fmus/nn_adaptive_ctrl/weights", "weights"),
+    ];
     vec![
         package::<flex_arm_plant::FlexArmPlant>(
             "flex_arm_plant",
@@ -78,7 +83,7 @@ fn packages() -> Vec<Package> {
             "nn_adaptive_ctrl",
             "fmus/nn_adaptive_ctrl",
             false,
-            ARMS,
+            CONTROLLER,
         ),
         package::<dahlquist::Dahlquist>("dahlquist", "fmus/dahlquist", true, &[]),
     ]

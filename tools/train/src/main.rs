@@ -1,0 +1,191 @@
+//! `train`: generates the samples of the nn_adaptive_ctrl network from the plant's model
+//! along the task family, trains the RBF-BP network with a fixed seed (a progress bar per
+//! arm shows the current SSE), reports the error on held-out samples, and writes the
+//! weights with the arm description's hash.
+//!
+//! Usage: `train [--arm lab9|orbit9|all] [--seed N] [--epochs N] [--out DIR]
+//! [--rbf-units N] [--hidden-units N] [--learning-rate X] [--final-learning-rate-fraction X] [--batch-size N]`
+//! (default: both shipped arms, seed 1, into fmus/nn_adaptive_ctrl/weights/, which the
+//! packager puts into the FMU's resources/weights/). The arms train in parallel threads.
+
+use arm::ArmDescription;
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+use train::{
+    empty_samples, physical_target_range, relative_error, task_family, train_arm, TaskGrid,
+    TrainingSettings,
+};
+
+struct Options {
+    arms: Vec<String>,
+    settings: TrainingSettings,
+    out: PathBuf,
+}
+
+fn parse() -> Result<Option<Options>, String> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .ancestors()
+        .nth(2)
+        .expect("tools/train is two levels below the workspace root")
+        .to_path_buf();
+    let mut options = Options {
+        arms: arm::SHIPPED.iter().map(|s| s.to_string()).collect(),
+        settings: TrainingSettings::default(),
+        out: root.join("fmus/nn_adaptive_ctrl/weights"),
+    };
+    let mut args = std::env::args().skip(1);
+    while let Some(arg) = args.next() {
+        let mut value = |name: &str| args.next().ok_or(format!("{name} needs a value"));
+        let settings = &mut options.settings;
+        match arg.as_str() {
+            "--arm" => {
+                let arm = value("--arm")?;
+                options.arms = if arm == "all" {
+                    options.arms
+                } else {
+                    vec![arm]
+                };
+            }
+            "--seed" => settings.config.seed = number(&arg, value(&arg)?)?,
+            "--epochs" => settings.config.max_epochs = number(&arg, value(&arg)?)?,
+            "--rbf-units" => settings.rbf_units = number(&arg, value(&arg)?)?,
+            "--hidden-units" => settings.hidden_units = number(&arg, value(&arg)?)?,
+            "--learning-rate" => settings.config.learning_rate = number(&arg, value(&arg)?)?,
+            "--final-learning-rate-fraction" => {
+                settings.config.final_learning_rate_fraction = number(&arg, value(&arg)?)?
+            }
+            "--batch-size" => settings.config.batch_size = Some(number(&arg, value(&arg)?)?),
+            "--out" => options.out = PathBuf::from(value("--out")?),
+            "-h" | "--help" => {
+                println!("usage: train [--arm lab9|orbit9|all] [--seed N] [--epochs N] [--out DIR] [--rbf-units N] [--hidden-units N] [--learning-rate X] [--final-learning-rate-fraction X] [--batch-size N]");
+                return Ok(None);
+            }
+            other => return Err(format!("unknown argument '{other}' (try --help)")),
+        }
+    }
+    Ok(Some(options))
+}
+
+/// `text` as a number, or an error naming the option.
+fn number<T: std::str::FromStr>(option: &str, text: String) -> Result<T, String>
+where
+    T::Err: std::fmt::Display,
+{
+    text.parse().map_err(|e| format!("{option} {text}: {e}"))
+}
+
+fn run_arm(name: &str, options: &Options, bar: ProgressBar) -> Result<String, String> {
+    let description =
+        ArmDescription::load(name, arm::shipped_dir().parent()).map_err(|e| e.to_string())?;
+    let family = task_family();
+    let started = Instant::now();
+    let generator = train::SampleGenerator::new(&description, family.clone())?;
+    let training_grid = TaskGrid::training(&family);
+    let held_out_grid = TaskGrid::held_out(&family);
+    let mut samples = empty_samples();
+    bar.set_length((training_grid.len() + held_out_grid.len()) as u64);
+    bar.set_message(format!("{name}: samples"));
+    generator.generate(&training_grid, &mut samples, |done| {
+        bar.set_position(done as u64)
+    })?;
+    let mut held_out = empty_samples();
+    generator.generate(&held_out_grid, &mut held_out, |done| {
+        bar.set_position((training_grid.len() + done) as u64)
+    })?;
+    let sampled = started.elapsed().as_secs_f64();
+    let settings = &options.settings;
+    bar.set_length(settings.config.max_epochs as u64);
+    bar.set_position(0);
+    let target = settings.config.target_sse;
+    let stride = (settings.config.max_epochs / 1000).max(1);
+    let training_started = Instant::now();
+    let weights = train_arm(&description, &family, &samples, settings, |epoch, sse| {
+        bar.set_position(epoch as u64);
+        if epoch % stride == 0 {
+            bar.set_message(format!("{name}: SSE {sse:.4e} (target {target:.1e})"));
+        }
+    })?;
+    let trained = training_started.elapsed().as_secs_f64();
+    let network = weights.to_network().map_err(|e| e.to_string())?;
+    let (low, high) = physical_target_range(&samples);
+    let error = relative_error(&network, &held_out, &low, &high)?;
+    let train_error = relative_error(&network, &samples, &low, &high)?;
+    std::fs::create_dir_all(&options.out).map_err(|e| format!("{}: {e}", options.out.display()))?;
+    let path = options.out.join(format!("{name}.json"));
+    weights.save(&path).map_err(|e| e.to_string())?;
+    bar.finish_with_message(format!(
+        "{name}: SSE {:.4e} after {} epochs",
+        weights.final_sse, weights.training_epochs
+    ));
+    Ok(format!(
+        "{name}: {} training and {} held-out samples in {sampled:.1} s, training {trained:.1} s ({} epochs, SSE {:.4e}); mean relative error training {:.4} %, held-out {:.4} % (q_d {:.4} %, dq_d {:.4} %, ddq_d {:.4} %, tau {:.4} %; largest {:.3} %); wrote {}",
+        samples.len(),
+        held_out.len(),
+        weights.training_epochs,
+        weights.final_sse,
+        100.0 * train_error.mean,
+        100.0 * error.mean,
+        100.0 * error.by_group[0],
+        100.0 * error.by_group[1],
+        100.0 * error.by_group[2],
+        100.0 * error.by_group[3],
+        100.0 * error.max,
+        path.display()
+    ))
+}
+
+fn run() -> Result<(), String> {
+    let Some(options) = parse()? else {
+        return Ok(());
+    };
+    let bars = MultiProgress::new();
+    let style = ProgressStyle::with_template("[{elapsed_precise}] {wide_bar} {pos}/{len} {msg}")
+        .unwrap_or_else(|_| ProgressStyle::default_bar());
+    let started = Instant::now();
+    let reports: Vec<Result<String, String>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = options
+            .arms
+            .iter()
+            .map(|name| {
+                let bar = bars.add(ProgressBar::new(1).with_style(style.clone()));
+                let options = &options;
+                scope.spawn(move || run_arm(name, options, bar))
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err("a training thread panicked".into()))
+            })
+            .collect()
+    });
+    let mut failed = false;
+    for report in reports {
+        match report {
+            Ok(line) => println!("{line}"),
+            Err(e) => {
+                eprintln!("train: {e}");
+                failed = true;
+            }
+        }
+    }
+    println!("total {:.1} s", started.elapsed().as_secs_f64());
+    if failed {
+        Err("training failed".into())
+    } else {
+        Ok(())
+    }
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("train: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,94 @@
+//! The flexible quasi-static inverse model against independent references: in the rigid
+//! limit (no modes) its torques equal the controller's rigid-body RNEA (`rigid_arm`,
+//! itself checked against Pinocchio), and on the flexible lab9 it finds the gravity sag
+//! that the rigid model cannot see. (That the corrected joint path puts the deflected end
+//! effector on the path is checked by `train` itself, sample by sample, to 1e-8 m.)
+
+use arm::ArmDescription;
+use multibody::ModelOptions;
+use rigid_arm::JointVector;
+use train::inverse_model::FlexibleInverseModel;
+use train::START_POSE;
+
+fn description(name: &str) -> ArmDescription {
+    ArmDescription::load(name, arm::shipped_dir().parent()).expect("shipped description")
+}
+
+/// A deterministic spread of states (a small LCG, not the code under test).
+fn states(count: usize) -> Vec<(JointVector, JointVector, JointVector)> {
+    let mut seed: u64 = 12345;
+    let mut next = move || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    };
+    (0..count)
+        .map(|_| {
+            let q = JointVector::from_fn(|i, _| START_POSE[i] + 0.5 * next());
+            let dq = JointVector::from_fn(|_, _| 0.3 * next());
+            let ddq = JointVector::from_fn(|_, _| 0.5 * next());
+            (q, dq, ddq)
+        })
+        .collect()
+}
+
+#[test]
+fn without_modes_the_torques_equal_the_rigid_newton_euler_torques() {
+    for name in arm::SHIPPED {
+        let arm = description(name);
+        let mut fixed = arm.clone();
+        fixed.base.kind = arm::BaseKind::Fixed;
+        let options = ModelOptions {
+            payload_mass: arm.payload.mass,
+            modes_per_direction: 0,
+            rigid_joints: true,
+            friction: false,
+            ..ModelOptions::default()
+        };
+        let model =
+            FlexibleInverseModel::with_options(&arm, &fixed, options, &multibody::beam::BeamModes)
+                .expect("model");
+        assert_eq!(model.modal_count(), 0);
+        let mut ws = model.rigid.workspace();
+        for (q, dq, ddq) in states(10) {
+            let state = model
+                .quasi_static(&q, &dq, &ddq, None, &mut None)
+                .expect("solve");
+            let rigid = model.rigid.rnea(&mut ws, &q, &dq, &ddq);
+            let scale = rigid.amax().max(1.0);
+            assert!(
+                (state.torque - rigid).amax() <= 1e-7 * scale,
+                "{name}: flexible-model torque {:?} vs RNEA {:?}",
+                state.torque.as_slice(),
+                rigid.as_slice()
+            );
+            let ee = model.rigid.end_effector_position(&mut ws, &q);
+            assert!((state.end_effector - ee).norm() < 1e-9);
+        }
+    }
+}
+
+#[test]
+fn the_booms_of_lab9_sag_under_gravity_by_centimetres() {
+    let arm = description("lab9");
+    let model = FlexibleInverseModel::new(&arm, &multibody::beam::BeamModes).expect("model");
+    let q = JointVector::from_column_slice(&START_POSE);
+    let zero = JointVector::zeros();
+    let state = model
+        .quasi_static(&q, &zero, &zero, None, &mut None)
+        .expect("static solve");
+    let mut ws = model.rigid.workspace();
+    let rigid_ee = model.rigid.end_effector_position(&mut ws, &q);
+    let sag = state.end_effector - rigid_ee;
+    // Gravity is along -z: the end effector drops, by centimetres on these thin tubes
+    // (boom tip deflection g / ω₁² of about 6 mm, amplified by the boom's end slope over
+    // the outer arm), and hardly moves sideways.
+    assert!(sag[2] < -0.01 && sag[2] > -0.1, "sag {:?}", sag.as_slice());
+    assert!(sag[1].abs() < 1e-6, "sideways sag {:?}", sag.as_slice());
+    // The static torques differ from the rigid gravity torques only by what the deflection
+    // changes: a few per cent at the shoulder.
+    let gravity = model.rigid.generalized_gravity(&mut ws, &q);
+    assert!((state.torque[1] - gravity[1]).abs() < 0.05 * gravity[1].abs());
+    assert!(state.modal.iter().any(|x| x.abs() > 0.0));
+}

@@ -1,13 +1,18 @@
-"""The nn_adaptive_ctrl FMU (modes pid and adaptive so far): a valid modelDescription, the
-refusals of unknown or unavailable modes and bad gains, and the reference generator's
-hold scenario keeping the end effector of its own rigid model still while the joints
-reciprocate in the null space."""
+"""The nn_adaptive_ctrl FMU: a valid modelDescription, the refusals of unknown modes and bad
+gains, the reference generator's hold scenario keeping the end effector of its own rigid
+model still while the joints reciprocate in the null space, and mode nn_adaptive: it
+initialises with the shipped weights, refuses weights of another arm, corrupt or missing
+weights and tasks outside the trained family at initialisation, naming the file or the
+variable, and runs a track manoeuvre against the plant with a bounded end-effector error."""
 
 from __future__ import annotations
 
 import os
 import subprocess
 from pathlib import Path
+
+import shutil
+import sys
 
 import fmpy
 import numpy as np
@@ -16,6 +21,11 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
+
+from conftest import ERROR, OK, Dut, ExtractedFmu
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
+import master  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 FMU = Path(os.environ.get("FLEXARM_FMUS", ROOT / "build" / "fmus")) / "nn_adaptive_ctrl.fmu"
@@ -49,8 +59,8 @@ def test_model_description_is_valid(md):
     assert {"lyapunov", "ee_err[1]", "theta_hat[10]", "ee_ref_pos[3]", "ee_pos[3]"} <= names
 
 
-@pytest.mark.parametrize("value", ["nn_adaptive", "mpc"])
-def test_unavailable_modes_are_refused(unzipped, md, value):
+@pytest.mark.parametrize("value", ["mpc", "NN_adaptive", ""])
+def test_unknown_modes_are_refused(unzipped, md, value):
     s, vr = slave(unzipped, md)
     with pytest.raises(FMICallException):
         s.setString([vr["mode"]], [value])
@@ -106,3 +116,121 @@ def test_hold_reference_keeps_the_end_effector_still_while_the_joints_move(unzip
     assert np.allclose(start, q0, atol=1e-12), "the reference starts at the measured pose"
     assert moved > 0.05, f"the null-space reciprocation moved the joints by only {moved} rad"
     assert drift < 1e-3, f"the end effector of the reference moved by {drift * 1e3:.3f} mm"
+
+
+# ---------------------------------------------------------------------------------------
+# Mode nn_adaptive
+
+START_POSE = [0.0, 0.4, 0.0, -0.8, 0.0, 0.0, 0.4, 0.0, 0.0]  # the trained task family's
+
+
+@pytest.fixture
+def ctrl_copy(md, tmp_path):
+    """A private extracted copy of the controller FMU whose resources a test may edit."""
+    folder = fmpy.extract(str(FMU), unzipdir=str(tmp_path / "ctrl"))
+    return ExtractedFmu(folder, md)
+
+
+def initialise(fmu: ExtractedFmu, q0=START_POSE, **values):
+    """A Dut in nn_adaptive mode through exitInitializationMode; returns it, the status of
+    exitInitializationMode and the log mark before it."""
+    d = Dut(fmu, slave=fmu.slave())
+    strings = {"mode": "nn_adaptive", "arm": "lab9", "scenario": "track"}
+    strings.update({k: v for k, v in values.items() if isinstance(v, str)})
+    for name, value in strings.items():
+        d.must(d.set_string([fmu.vr[name]], [value]), f"set {name}")
+    for name, value in values.items():
+        if not isinstance(value, str):
+            d.must(d.set_real([fmu.vr[name]], [value]), f"set {name}")
+    d.must(d.setup(0.0), "setup")
+    d.must(d.enter_init(), "enter init")
+    d.must(d.set_real([fmu.vr[f"q[{i}]"] for i in range(1, 10)], q0), "set q")
+    mark = d.mark()
+    return d, d.exit_init(), mark
+
+
+@pytest.mark.parametrize("arm", ["lab9", "orbit9"])
+@pytest.mark.parametrize("scenario", ["hold", "track"])
+def test_nn_adaptive_initialises_with_the_shipped_weights(ctrl_copy, arm, scenario):
+    d, status, mark = initialise(ctrl_copy, arm=arm, scenario=scenario)
+    try:
+        assert status == OK, d.messages(mark)
+        names = [f"q_ref[{i}]" for i in range(1, 10)] + [f"tau_ff[{i}]" for i in range(1, 10)]
+        status, values = d.get_real([ctrl_copy.vr[n] for n in names])
+        assert status == OK
+        q_ref, tau = np.array(values[:9]), np.array(values[9:])
+        assert np.all(np.isfinite(tau))
+        # The network's reference at phase 0 is the start pose corrected for the sag of the
+        # booms (lab9: centimetres at the end effector, hundredths of a radian at the joints).
+        assert np.abs(q_ref - START_POSE).max() < 0.1, q_ref
+    finally:
+        d.free()
+
+
+def exit_init_error(fmu, **values):
+    d, status, mark = initialise(fmu, **values)
+    try:
+        assert status == ERROR, f"exitInitializationMode returned {status}"
+        return d.messages(mark)
+    finally:
+        d.free()
+
+
+def test_weights_of_another_arm_are_refused_naming_the_file(ctrl_copy):
+    weights = ctrl_copy.resources / "weights"
+    shutil.copy(weights / "orbit9.json", weights / "lab9.json")
+    log = exit_init_error(ctrl_copy)
+    assert str(weights / "lab9.json") in log, log
+    assert "trained for arm description" in log and "retrain" in log, log
+
+
+def test_corrupt_weights_are_refused_naming_the_file(ctrl_copy):
+    path = ctrl_copy.resources / "weights" / "lab9.json"
+    path.write_text(path.read_text()[:500])
+    log = exit_init_error(ctrl_copy)
+    assert str(path) in log and "malformed JSON" in log, log
+
+
+def test_missing_weights_are_refused_naming_the_file(ctrl_copy):
+    path = ctrl_copy.resources / "weights" / "lab9.json"
+    path.unlink()
+    log = exit_init_error(ctrl_copy)
+    assert str(path) in log and "cannot be accessed" in log, log
+
+
+@pytest.mark.parametrize("values, fragment", [
+    ({"period": 20.0}, "parameter 'period' = 20"),
+    ({"amplitude": 0.5}, "parameter 'amplitude' = 0.5"),
+    ({"scenario": "hold", "null_amplitude": 0.6}, "parameter 'null_amplitude' = 0.6"),
+    ({"scenario": "external"}, "scenario 'external'"),
+])
+def test_tasks_outside_the_trained_family_are_refused_naming_the_parameter(ctrl_copy, values, fragment):
+    log = exit_init_error(ctrl_copy, **values)
+    assert fragment in log, log
+
+
+def test_a_start_pose_the_network_was_not_trained_for_is_refused(ctrl_copy):
+    q0 = list(START_POSE)
+    q0[3] += 0.1
+    log = exit_init_error(ctrl_copy, q0=q0)
+    assert "input 'q[4]'" in log and "start pose" in log, log
+
+
+def test_nn_adaptive_tracks_against_the_plant_with_a_bounded_error():
+    """The three FMUs of DESIGN.md section 7 (fmpy master, Gauss-Seidel at 1 ms) on lab9 in
+    the track scenario for 0.5 s: the run completes and the end-effector error stays
+    bounded, as in mode adaptive."""
+    errors = {}
+    for mode in ("adaptive", "nn_adaptive"):
+        system = master.three_fmus("lab9", mode, "track", START_POSE)
+        try:
+            out = system.run(0.5, 1e-3, [f"controller.ee_err[{i}]" for i in range(1, 4)])
+        finally:
+            system.close()
+        err = np.linalg.norm(np.column_stack([out[f"controller.ee_err[{i}]"] for i in range(1, 4)]), axis=1)
+        assert np.all(np.isfinite(err)), mode
+        errors[mode] = float(err.max())
+    print(f"largest end-effector error over 0.5 s: {errors}")
+    # Measured 75 mm for nn_adaptive and 78 mm for adaptive (the loop with the DOB is not
+    # tuned yet, README); most of it is the start, where the booms sag under gravity.
+    assert errors["nn_adaptive"] < 0.085, errors

@@ -1,8 +1,10 @@
 //! `nn_adaptive_ctrl`: the outer controller as an FMI 2.0 Co-Simulation FMU (DESIGN.md
-//! section 6). Modes `pid` (the distributed PID baseline) and `adaptive` (Part B: the
-//! passivity-based adaptive law with the switching term); the RBF-BP network of Part A
-//! (`nn_adaptive`) is not in this build yet and is refused by name. Scenarios `hold`,
-//! `track` (internal reference generator) and `external` (the `ee_ref_*` inputs).
+//! section 6). Modes `pid` (the distributed PID baseline), `adaptive` (Part B: the
+//! passivity-based adaptive law with the switching term) and `nn_adaptive` (Parts A + B:
+//! the adaptive law tracking the joint reference of the trained RBF-BP network, with the
+//! network's flexible-arm feedforward, see [`network`]). Scenarios `hold`, `track`
+//! (internal reference generator) and `external` (the `ee_ref_*` inputs; not with
+//! `nn_adaptive`).
 //!
 //! Timing: `fmi2DoStep(t, h)` computes the torque from the measurements at t and the
 //! reference at t (both held over the step), updates the payload estimate over h, and
@@ -26,6 +28,7 @@ pub const JOINTS: usize = 9;
 enum Law {
     Pid(JointPid),
     Adaptive(AdaptiveController),
+    NnAdaptive(network::NnAdaptiveLaw),
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -76,9 +79,10 @@ fn positive(x: &f64) -> Result<(), String> {
 
 fn mode_check(s: &str) -> Result<(), String> {
     match s {
-        "pid" | "adaptive" => Ok(()),
-        "nn_adaptive" => Err("nn_adaptive needs the trained RBF-BP network, which this build does not ship yet; use pid or adaptive".into()),
-        other => Err(format!("'{other}' is not one of: pid, adaptive")),
+        "pid" | "adaptive" | "nn_adaptive" => Ok(()),
+        other => Err(format!(
+            "'{other}' is not one of: pid, adaptive, nn_adaptive"
+        )),
     }
 }
 
@@ -97,7 +101,7 @@ impl NnAdaptiveCtrl {
                 integral: JointVector::from_column_slice(&self.ki),
                 derivative: JointVector::from_column_slice(&self.kd),
             })?)),
-            "adaptive" => {
+            "adaptive" | "nn_adaptive" => {
                 let gains = AdaptiveGains {
                     lambda: JointVector::from_column_slice(&self.lambda),
                     damping: JointVector::from_column_slice(&self.e_gain),
@@ -109,16 +113,50 @@ impl NnAdaptiveCtrl {
                 let initial =
                     PayloadParameters::from_description(description, description.payload.mass)?
                         .dynamic_parameters();
-                Ok(Law::Adaptive(AdaptiveController::new(
-                    gains,
-                    initial,
-                    PhysicalBounds::default(),
-                )?))
+                let adaptive = AdaptiveController::new(gains, initial, PhysicalBounds::default())?;
+                if self.mode == "nn_adaptive" {
+                    return self
+                        .nn_adaptive_law(adaptive, description)
+                        .map(Law::NnAdaptive);
+                }
+                Ok(Law::Adaptive(adaptive))
             }
             other => Err(mode_check(other)
                 .err()
                 .unwrap_or_else(|| format!("unknown mode '{other}'"))),
         }
+    }
+
+    /// The trained network of this arm from the FMU's resources (network::weights_path).
+    fn load_network(&self, description: &ArmDescription) -> Result<network::JointNetwork, String> {
+        let dir = self
+            .resource_dir
+            .as_deref()
+            .ok_or("the FMU was given no resources folder, where the network's weights are")?;
+        network::JointNetwork::load(
+            &network::weights_path(dir, &description.name),
+            &description.content_hash(),
+        )
+    }
+
+    fn nn_adaptive_law(
+        &self,
+        adaptive: AdaptiveController,
+        description: &ArmDescription,
+    ) -> Result<network::NnAdaptiveLaw, String> {
+        let network = self.load_network(description)?;
+        let task = network::TaskParameters {
+            scenario: Scenario::parse(&self.scenario)?,
+            amplitude: self.amplitude,
+            null_amplitude: self.null_amplitude,
+            period: self.period,
+        };
+        network.check_task(&task.task(), &JointVector::from_column_slice(&self.q))?;
+        Ok(network::NnAdaptiveLaw {
+            adaptive,
+            network: Some(Arc::new(network)),
+            task,
+        })
     }
 
     fn external(&self) -> (Vector3<f64>, Vector3<f64>) {
@@ -148,7 +186,15 @@ impl NnAdaptiveCtrl {
             ddq: reference.ddq,
         };
         let (p, v) = self.external();
-        let (x_d, _) = reference.desired(reference.time, (&p, &v));
+        let (x_d, v_d) = reference.desired(reference.time, (&p, &v));
+        // nn_adaptive: the network's joint reference replaces the online IK's, and its
+        // flexible-arm torque corrects the rigid feedforward (network::NnAdaptiveLaw).
+        let (r, network_torque) = match &self.law {
+            Some(Law::NnAdaptive(law)) => {
+                law.joint_reference(&model, &mut ws, reference.time, &x_d, &v_d)?
+            }
+            _ => (r, JointVector::zeros()),
+        };
         let torque = match self
             .law
             .as_mut()
@@ -164,7 +210,8 @@ impl NnAdaptiveCtrl {
                 self.lyapunov = 0.0;
                 tau
             }
-            Law::Adaptive(ctrl) => {
+            Law::Adaptive(ctrl)
+            | Law::NnAdaptive(network::NnAdaptiveLaw { adaptive: ctrl, .. }) => {
                 let out = ctrl.evaluate(&model, &mut ws, &q, &dq, &r);
                 let m = model.crba(&mut ws, &q);
                 let reference_theta = model.payload_parameters();
@@ -176,7 +223,7 @@ impl NnAdaptiveCtrl {
                 for (k, x) in ctrl.estimate.iter().enumerate() {
                     self.theta_hat[k] = *x;
                 }
-                out.torque
+                out.torque + network_torque
             }
         };
         if torque.iter().any(|x| !x.is_finite()) {
@@ -210,7 +257,7 @@ impl Model for NnAdaptiveCtrl {
         v.string("mode", get!(mode))
             .parameter(set!(mode))
             .check(|s: &String| mode_check(s))
-            .description("Control law: pid | adaptive (nn_adaptive: not in this build)");
+            .description("Control law: pid | adaptive | nn_adaptive (the adaptive law on the trained network's joint reference and flexible-arm feedforward; needs resources/weights/<arm>.json and scenario hold or track)");
         v.string("scenario", get!(scenario))
             .parameter(set!(scenario))
             .check(|s: &String| Scenario::parse(s).map(|_| ()))
@@ -484,7 +531,14 @@ impl Model for NnAdaptiveCtrl {
     fn after_restore(&mut self, current: &Self) -> Result<(), String> {
         self.resource_dir = current.resource_dir.clone();
         if self.reference.is_some() {
-            self.model = Some(Arc::new(self.rigid_model()?.0));
+            let (model, description) = self.rigid_model()?;
+            self.model = Some(Arc::new(model));
+            if matches!(self.law, Some(Law::NnAdaptive(_))) {
+                let network = Arc::new(self.load_network(&description)?);
+                if let Some(Law::NnAdaptive(law)) = &mut self.law {
+                    law.network = Some(network);
+                }
+            }
         }
         Ok(())
     }

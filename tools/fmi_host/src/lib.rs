@@ -107,6 +107,7 @@ api! {
     terminate: b"fmi2Terminate" = fn(Component) -> c_int;
     get_real: b"fmi2GetReal" = fn(Component, *const u32, usize, *mut f64) -> c_int;
     set_real: b"fmi2SetReal" = fn(Component, *const u32, usize, *const f64) -> c_int;
+    set_string: b"fmi2SetString" = fn(Component, *const u32, usize, *const *const c_char) -> c_int;
     do_step: b"fmi2DoStep" = fn(Component, f64, f64, c_int) -> c_int;
     get_state: b"fmi2GetFMUstate" = fn(Component, *mut *mut c_void) -> c_int;
     set_state: b"fmi2SetFMUstate" = fn(Component, *mut c_void) -> c_int;
@@ -221,6 +222,19 @@ impl Slave<'_> {
         // SAFETY: both slices have vrs.len() elements.
         check("fmi2SetReal", unsafe {
             (self.fmu.api.set_real)(self.c, vrs.as_ptr(), vrs.len(), values.as_ptr())
+        })
+    }
+
+    pub fn set_string(&mut self, vrs: &[u32], values: &[&str]) -> Result<(), String> {
+        assert_eq!(vrs.len(), values.len());
+        let owned: Vec<std::ffi::CString> = values
+            .iter()
+            .map(|v| std::ffi::CString::new(*v).map_err(|e| format!("fmi2SetString: {e}")))
+            .collect::<Result<_, _>>()?;
+        let pointers: Vec<*const c_char> = owned.iter().map(|v| v.as_ptr()).collect();
+        // SAFETY: both slices have vrs.len() elements; the strings outlive the call.
+        check("fmi2SetString", unsafe {
+            (self.fmu.api.set_string)(self.c, vrs.as_ptr(), vrs.len(), pointers.as_ptr())
         })
     }
 

@@ -234,3 +234,39 @@ def test_nn_adaptive_tracks_against_the_plant_with_a_bounded_error():
     # Measured 75 mm for nn_adaptive and 78 mm for adaptive (the loop with the DOB is not
     # tuned yet, README); most of it is the start, where the booms sag under gravity.
     assert errors["nn_adaptive"] < 0.085, errors
+
+
+def test_a_restored_nn_adaptive_state_continues_identically(ctrl_copy):
+    """The network is not part of the FMU state (it is reloaded from the resources on
+    restore): a serialized state, restored into a fresh instance, continues bit for bit."""
+    d, status, mark = initialise(ctrl_copy, scenario="hold")
+    outputs = [ctrl_copy.vr[f"tau_ff[{i}]"] for i in range(1, 10)] + [ctrl_copy.vr[f"q_ref[{i}]"] for i in range(1, 10)]
+    other = None
+    try:
+        assert status == OK, d.messages(mark)
+        t, h = 0.0, 1e-3
+        for _ in range(20):
+            d.must(d.step(t, h), "step")
+            t += h
+        status, state = d.get_state()
+        d.must(status, "get state")
+        status, blob = d.serialize(state)
+        d.must(status, "serialize")
+        d.free_state(state)
+        expected = []
+        for k in range(20):
+            d.must(d.step(t + k * h, h), "step")
+            expected.append(d.get_real(outputs)[1])
+        other, status, mark = initialise(ctrl_copy, scenario="hold")
+        assert status == OK
+        status, restored = other.deserialize(blob)
+        other.must(status, "deserialize")
+        other.must(other.set_state(restored), "set state")
+        other.free_state(restored)
+        for k in range(20):
+            other.must(other.step(t + k * h, h), "step after restore")
+            assert other.get_real(outputs)[1] == expected[k], k
+    finally:
+        d.free()
+        if other is not None:
+            other.free()

@@ -199,8 +199,7 @@ impl SampleGenerator {
         amplitude: f64,
         grid: &TaskGrid,
     ) -> Result<Vec<RigidPoint>, String> {
-        // A unit period: then t = phase / 2π·... and the generator's functions of ω t are
-        // evaluated at the phase directly.
+        // With the period 2π, ω = 1: the generator's functions of ω t take the phase.
         let unit = Task {
             scenario,
             amplitude,

@@ -426,3 +426,90 @@ impl NnAdaptiveLaw {
         ))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped(arm: &str) -> (PathBuf, String) {
+        let crate_dir = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let description = arm::ArmDescription::load(arm, Some(&crate_dir.join("../arm")))
+            .expect("shipped description");
+        (weights_path(crate_dir, arm), description.content_hash())
+    }
+
+    #[test]
+    fn outputs_carry_the_rates_per_phase_and_the_angular_frequency_is_multiplied_back() {
+        let reference = NetworkReference {
+            q: JointVector::from_fn(|i, _| i as f64),
+            dq: JointVector::from_fn(|i, _| 0.5 * i as f64),
+            ddq: JointVector::from_fn(|i, _| -0.25 * i as f64),
+            torque: JointVector::from_fn(|i, _| 10.0 + i as f64),
+        };
+        let w = 2.0;
+        let outputs = reference.to_outputs(w);
+        assert_eq!(outputs[JOINTS + 2], 0.5 * 2.0 / w);
+        assert_eq!(outputs[2 * JOINTS + 2], -0.25 * 2.0 / (w * w));
+        assert_eq!(NetworkReference::from_outputs(&outputs, w), reference);
+        assert_eq!(output_names().len(), OUTPUTS);
+        assert_eq!(INPUT_NAMES[ANGULAR_FREQUENCY_INPUT], "angular_frequency");
+    }
+
+    #[test]
+    fn the_input_has_the_phase_and_only_the_scenarios_own_amplitude() {
+        let x = Vector3::new(1.0, 2.0, 3.0);
+        let v = Vector3::new(0.1, 0.0, 0.0);
+        let hold = Task {
+            scenario: Scenario::Hold,
+            amplitude: 0.05,
+            null_amplitude: 0.2,
+            period: 4.0,
+        };
+        let input = network_input(&hold, 1.0, &x, &v);
+        // A quarter period: phase π/2.
+        assert!((input[6] - 1.0).abs() < 1e-15 && input[7].abs() < 1e-15);
+        assert_eq!(&input[8..], &[0.0, 0.0, 0.2, std::f64::consts::TAU / 4.0]);
+        let track = Task {
+            scenario: Scenario::Track,
+            ..hold
+        };
+        assert_eq!(
+            &network_input(&track, 1.0, &x, &v)[8..11],
+            &[1.0, 0.05, 0.0]
+        );
+        assert_eq!(&input[..6], &[1.0, 2.0, 3.0, 0.1, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn the_shipped_weights_load_and_a_foreign_layout_is_refused_naming_the_file() {
+        let (path, hash) = shipped("lab9");
+        let network = JointNetwork::load(&path, &hash).expect("shipped weights");
+        let start = JointVector::from_column_slice(&network.task_family().start_pose);
+        let task = Task {
+            scenario: Scenario::Track,
+            amplitude: 0.05,
+            null_amplitude: 0.2,
+            period: 4.0,
+        };
+        network
+            .check_task(&task, &start)
+            .expect("the FMU's defaults are in the family");
+        let too_fast = Task {
+            period: 1.0,
+            ..task
+        };
+        let error = network.check_task(&too_fast, &start).unwrap_err();
+        assert!(error.contains("'period' = 1"), "{error}");
+
+        let mut weights = Weights::load(&path, &hash).expect("shipped weights");
+        weights.input_names.swap(0, 1);
+        let copy = std::env::temp_dir().join(format!("nn_layout_{}.json", std::process::id()));
+        weights.save(&copy).expect("save");
+        let error = JointNetwork::load(&copy, &hash).unwrap_err();
+        let _ = std::fs::remove_file(&copy);
+        assert!(
+            error.contains(&copy.display().to_string()) && error.contains("retrain"),
+            "{error}"
+        );
+    }
+}

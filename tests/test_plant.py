@@ -16,6 +16,10 @@ that status codes are returned, not raised).
 5. Bad inputs: NaN / infinite inputs, a current beyond the amplifier's limit, impossible
    tolerances (fmi2Discard), a missing or malformed arm description.
 6. The `solver` parameter: KKT and null-space solutions give the same trajectories.
+7. `start_in_equilibrium`: lab9 started in its static equilibrium and held with the holding
+   currents stays at rest (the undeformed start does not); a horizontal cantilever's static
+   tip deflection under its weight and a tip mass against Euler-Bernoulli and against the
+   Ritz solution on its modes; without gravity the start is the undeformed one, bit for bit.
 
 The FMU is taken from the folder in FLEXARM_FMUS (default build/fmus); build it with
 `scripts/package`. The whole file runs in well under a minute on two cores.
@@ -33,6 +37,7 @@ import fmpy
 import fmpy.validation
 import numpy as np
 import pytest
+import scipy.integrate
 import scipy.linalg
 import scipy.optimize
 import scipy.signal
@@ -116,6 +121,19 @@ def set_parameters(dut: Dut, params: dict) -> None:
         else:
             s = dut.set_string(vr, [str(value)])
         dut.must(s, f"setting {name} = {value!r}")
+
+
+def initialise(dut: Dut, params: dict) -> tuple[int, int]:
+    """Sets the parameters and initialises at t = 0: the status of the initialisation (that of
+    the first of fmi2EnterInitializationMode, fmi2ExitInitializationMode that is not fmi2OK)
+    and the log mark from before it."""
+    set_parameters(dut, params)
+    dut.must(dut.setup(0.0), "fmi2SetupExperiment")
+    mark = dut.mark()
+    status = dut.enter_init()
+    if status == OK:
+        status = dut.exit_init()
+    return status, mark
 
 
 class Plant:
@@ -205,6 +223,7 @@ PARAMETERS = {
     "modes_per_direction": ("Integer", 0, None),
     "rigid_joints": ("Boolean", 0, None),
     "friction": ("Boolean", 0, None),
+    "start_in_equilibrium": ("Boolean", 0, None),
     "rtol": ("Real", 0, None),
     "atol": ("Real", 0, None),
     "solver": ("String", 0, None),
@@ -321,8 +340,8 @@ def drive(rotor_inertia: float) -> str:
     )
 
 
-def cantilever_toml(path: Path) -> Path:
-    """Fixed base, no gravity. Body 1 is the beam (a uniform Euler-Bernoulli beam along x,
+def cantilever_toml(path: Path, gravity: float = 0.0, bending_stiffness: float = BEAM_EI) -> Path:
+    """Fixed base, no gravity (or `gravity` m/s^2 along -z). Body 1 is the beam (a uniform Euler-Bernoulli beam along x,
     EI equal in y and z) on joint 1 (axis z) with a rotor of armature 1e8 kg m^2; bodies 2..9
     are point-like masses (centres on their joint axes, moments 1e-6 kg m^2) stacked at the
     tip x = L, on free joints with alternating axes. The end-effector frame is body 9's frame,
@@ -341,7 +360,7 @@ def cantilever_toml(path: Path) -> Path:
     lines = [
         'name = "cantilever"',
         'description = "Clamped-free beam with a tip mass (test fixture of test_plant.py)"',
-        "gravity = [0.0, 0.0, 0.0]",
+        f"gravity = [0.0, 0.0, {-gravity!r}]",
         "[base]",
         'kind = "fixed"',
         "[base.inertial]",
@@ -355,7 +374,7 @@ def cantilever_toml(path: Path) -> Path:
         f"inertial = {{ mass = {m!r}, com = [{BEAM_L / 2!r}, 0.0, 0.0], "
         f"inertia = [1e-6, {m * BEAM_L**2 / 12!r}, {m * BEAM_L**2 / 12!r}, 0.0, 0.0, 0.0] }}",
         f"flexible = {{ length = {BEAM_L!r}, mass_per_length = {BEAM_RHO!r}, "
-        f"bending_stiffness_y = {BEAM_EI!r}, bending_stiffness_z = {BEAM_EI!r} }}",
+        f"bending_stiffness_y = {bending_stiffness!r}, bending_stiffness_z = {bending_stiffness!r} }}",
     ]
     axes = ["[1.0, 0.0, 0.0]", "[0.0, 1.0, 0.0]", "[0.0, 0.0, 1.0]"]
     for i in range(2, JOINTS + 1):
@@ -693,12 +712,7 @@ def test_impossible_tolerances_discard_the_step(make_dut, rtol, atol):
 def test_missing_arm_file_is_an_error_naming_the_file(make_dut, tmp_path):
     missing = tmp_path / "no_such_dir" / "arm.toml"
     dut = make_dut()
-    set_parameters(dut, {"arm": str(missing)})
-    dut.must(dut.setup(0.0), "fmi2SetupExperiment")
-    mark = dut.mark()
-    status = dut.enter_init()
-    if status == OK:
-        status = dut.exit_init()
+    status, mark = initialise(dut, {"arm": str(missing)})
     assert status == ERROR, f"initialisation with a missing arm file returned {status}"
     dut.assert_logged(mark, ERROR, str(missing), "No such file")
 
@@ -719,12 +733,7 @@ def test_malformed_arm_file_is_an_error_naming_file_and_problem(make_dut, tmp_pa
     path = tmp_path / f"{case}.toml"
     path.write_text(bad)
     dut = make_dut()
-    set_parameters(dut, {"arm": str(path)})
-    dut.must(dut.setup(0.0), "fmi2SetupExperiment")
-    mark = dut.mark()
-    status = dut.enter_init()
-    if status == OK:
-        status = dut.exit_init()
+    status, mark = initialise(dut, {"arm": str(path)})
     assert status == ERROR, f"initialisation with {case} returned {status}"
     dut.assert_logged(mark, ERROR, str(path), *problem)
     # Fixed: after fmi2Reset the same instance initialises with a valid description.
@@ -767,3 +776,150 @@ def test_kkt_and_null_space_solvers_give_the_same_trajectory(make_dut, arm):
             if name == "ddq":
                 first = np.abs(a[0] - b[0]).max() / max(np.abs(a[0]).max(), 1e-300)
                 assert first < 1e-9, f"{arm}: ddq at t = 0, kkt vs {solver}: {first:.1e}"
+
+
+# --------------------------------------------------------------------------------------
+# 7. Starting in static equilibrium
+
+
+REST_T, REST_H = 1.0, 1e-3  # s
+REST_OUTPUTS = ["ee_pos", "q", "dq", "theta_m", "tau_joint", "modal_q", "constraint_violation"]
+
+
+def holding_currents(arm: str, tau_joint: np.ndarray) -> np.ndarray:
+    """The motor currents that pass the joint torques on: tau / (N K_t)."""
+    drives = [b["drive"] for b in arm_description(arm)["bodies"]]
+    return np.array([t / (d["gear_ratio"] * d["torque_constant"]) for t, d in zip(tau_joint, drives)])
+
+
+@pytest.mark.parametrize("pose", ["stretched", "bent"])
+def test_lab9_started_in_equilibrium_stays_at_rest_under_the_holding_currents(make_dut, plant, pose):
+    """Default lab9 (2 modes, compliant joints, friction, payload): started in its static
+    equilibrium (the default) with i_cmd = tau_joint(0) / (N K_t), nothing moves for 1 s: the
+    end effector stays within 1e-6 m, the joint rates within 1e-5 rad/s. At t = 0 the booms
+    are deflected, the springs wound up by tau / k, q is q0 exactly and the constraints hold
+    to 1e-12. The undeformed start under the same currents drops and rings (centimetres):
+    the test can fail."""
+    assert plant.var["start_in_equilibrium"].start in ("true", True), "start_in_equilibrium must default to true"
+    q0 = [0.0] * JOINTS if pose == "stretched" else LAB9_POSE["q0"]
+    stiffness = np.array([b["drive"]["joint_stiffness"] for b in arm_description("lab9")["bodies"]])
+    drift = {}
+    currents = None
+    for start_in_equilibrium in (True, False):
+        p = Plant(make_dut(), {"arm": "lab9", "q0": q0, "start_in_equilibrium": start_in_equilibrium}, REST_OUTPUTS)
+        first = p.read()
+        if start_in_equilibrium:
+            tau = first[p.columns["tau_joint"]]
+            currents = holding_currents("lab9", tau)
+            assert np.array_equal(first[p.columns["q"]], np.array(q0)) or np.max(np.abs(first[p.columns["q"]] - q0)) < 1e-14
+            wind_up = first[p.columns["theta_m"]] - first[p.columns["q"]]
+            assert np.allclose(wind_up, tau / stiffness, rtol=1e-9, atol=1e-15), f"theta_m - q = {wind_up}, tau / k = {tau / stiffness}"
+            assert abs(tau[1]) > 10.0, f"joint 2 carries {tau[1]} N m: no gravity load?"
+            assert np.max(np.abs(first[p.columns["modal_q"]])) > 1e-3, "the booms are not deflected"
+            assert first[p.columns["constraint_violation"]][0] < 1e-12
+        p.set("i_cmd", currents)
+        rec = p.run(round(REST_T / REST_H), REST_H)
+        ee = p.col(rec, "ee_pos")
+        drift[start_in_equilibrium] = (
+            float(np.max(np.linalg.norm(ee - ee[0], axis=1))),
+            float(np.max(np.abs(p.col(rec, "dq")))),
+            float(np.max(p.col(rec, "constraint_violation"))),
+        )
+    moved, rate, violation = drift[True]
+    print(f"lab9 {pose}: at rest over {REST_T} s: end effector {moved:.1e} m, joint rates {rate:.1e} rad/s, "
+          f"violation {violation:.1e}; undeformed start: end effector {drift[False][0]:.1e} m, joint rates {drift[False][1]:.1e} rad/s")
+    assert moved < 1e-6, f"end effector moved by {moved:.1e} m from the equilibrium start"
+    assert rate < 1e-5, f"joint rates up to {rate:.1e} rad/s from the equilibrium start"
+    assert violation < 1e-9
+    assert drift[False][0] > 1e-3 and drift[False][1] > 0.1, f"the undeformed start hardly moved: {drift[False]}"
+
+
+def test_a_pose_the_motors_cannot_hold_is_an_initialisation_error(make_dut):
+    """A pose the motors cannot hold against gravity (lab9 stretched with a 5 kg payload:
+    joint 2 would need more than its 6 A) is refused at initialisation, naming the parameter
+    and the joint; with start_in_equilibrium = false the same pose starts."""
+    dut = make_dut()
+    status, mark = initialise(dut, {"arm": "lab9", "payload_mass": 5.0})
+    assert status == ERROR, f"initialisation returned {status}"
+    dut.assert_logged(mark, ERROR, "start_in_equilibrium", "joint 2", "max_current")
+    Plant(make_dut(), {"arm": "lab9", "payload_mass": 5.0, "start_in_equilibrium": False}, ["q"])
+
+
+def test_equilibrium_that_cannot_be_found_is_an_initialisation_error_naming_the_parameter(make_dut, tmp_path):
+    """A beam so soft (EI = 1e-4 N m^2) that its static sag would be 90 km: the linear modal
+    model has a solution on paper, but at that size the accelerations round to 1e-2 and
+    Newton's method cannot reach rest. fmi2ExitInitializationMode returns fmi2Error and the
+    message names the parameter; with start_in_equilibrium = false the arm starts."""
+    path = cantilever_toml(tmp_path / "soft.toml", gravity=9.81, bending_stiffness=1e-4)
+    params = {"arm": str(path), "payload_mass": 0.0, "rigid_joints": True, "friction": False}
+    dut = make_dut()
+    status, mark = initialise(dut, params)
+    assert status == ERROR, f"initialisation returned {status}"
+    dut.assert_logged(mark, ERROR, "start_in_equilibrium", "static equilibrium was not found")
+    Plant(make_dut(), {**params, "start_in_equilibrium": False}, ["q"])
+
+
+def ritz_static_tip_deflection(modes: int, gravity: float) -> float:
+    """The static tip deflection of the beam with a point tip mass on the first `modes`
+    clamped-free modes (phi(L) = 1): K q = f with K = diag(omega_i^2) rho L / 4 (see
+    ritz_frequencies) and f_i = rho g int phi_i dx + M g phi_i(L), tip = sum q_i."""
+    beta = clamped_free_beta_l(modes) / BEAM_L
+    omega2 = (beta * BEAM_L) ** 4 * BEAM_EI / (BEAM_RHO * BEAM_L**4)
+    force = []
+    for b in beta:
+        sigma = (np.cosh(b * BEAM_L) + np.cos(b * BEAM_L)) / (np.sinh(b * BEAM_L) + np.sin(b * BEAM_L))
+        shape = lambda x, b=b, sigma=sigma: np.cosh(b * x) - np.cos(b * x) - sigma * (np.sinh(b * x) - np.sin(b * x))
+        integral = scipy.integrate.quad(shape, 0.0, BEAM_L, epsabs=1e-14, epsrel=1e-14)[0] / shape(BEAM_L)
+        force.append(BEAM_RHO * gravity * integral + TIP_MASS * gravity)
+    return float(np.sum(np.array(force) / (omega2 * BEAM_RHO * BEAM_L / 4)))
+
+
+def test_cantilever_static_deflection_under_gravity_is_the_euler_bernoulli_one(make_dut, tmp_path):
+    """The cantilever of section 2, horizontal, under gravity (9.81 m/s^2 along -z) and
+    started in equilibrium: its static tip deflection (the z modal coordinates summed,
+    phi(L) = 1) against the uniform cantilever under self-weight plus tip load,
+    w = q L^4 / (8 EI) + P L^3 / (3 EI) = 45.0 mm. The assumed modes are a Ritz basis, so the
+    deflection comes out smaller and converges from below as modes are added (measured
+    -1.8 %, -0.36 %, -0.10 % with 1, 2, 3 modes: the truncation error), and it equals the
+    Ritz solution on the same modes computed here to 1e-9 (measured 2e-12). Nothing bends in y, and the beam
+    stays where it started (undamped: any imbalance would ring)."""
+    g = 9.81
+    path = cantilever_toml(tmp_path / "cantilever_gravity.toml", gravity=g)
+    exact = BEAM_RHO * g * BEAM_L**4 / (8 * BEAM_EI) + TIP_MASS * g * BEAM_L**3 / (3 * BEAM_EI)
+    errors, ritz_differences = [], []
+    for modes in (1, 2, 3):
+        params = {"arm": str(path), "payload_mass": 0.0, "modal_damping": 0.0, "modes_per_direction": modes,
+                  "rigid_joints": True, "friction": False}
+        p = Plant(make_dut(), params, ["modal_q", "constraint_violation", "tau_joint"])
+        rec = p.run(100, 1e-3)
+        modal = p.col(rec, "modal_q")
+        y, z = modal[:, :modes].sum(axis=1), modal[:, modes : 2 * modes].sum(axis=1)
+        deflection = -z[0]  # gravity along -z
+        ritz = ritz_static_tip_deflection(modes, g)
+        assert abs(deflection - ritz) < 1e-9 * ritz, f"{modes} modes: {deflection} m, Ritz solution {ritz} m"
+        assert np.max(np.abs(y)) < 1e-12, "the beam bent sideways"
+        assert np.max(np.abs(z - z[0])) < 1e-9 * deflection, f"{modes} modes: the tip moved by {np.max(np.abs(z - z[0])):.1e} m"
+        assert np.max(p.col(rec, "constraint_violation")) < 1e-9
+        errors.append((deflection - exact) / exact)
+        ritz_differences.append((deflection - ritz) / ritz)
+    print("cantilever static tip deflection, relative error for 1, 2, 3 modes:", ", ".join(f"{e:.2e}" for e in errors),
+          "; relative difference to the Ritz solution:", ", ".join(f"{e:.1e}" for e in ritz_differences))
+    assert all(e < 0 for e in errors), f"deflection above Euler-Bernoulli: {errors}"
+    assert abs(errors[0]) > abs(errors[1]) > abs(errors[2]), f"errors do not shrink with modes: {errors}"
+    assert abs(errors[0]) < 0.02 and abs(errors[1]) < 0.004 and abs(errors[2]) < 0.0011, errors
+
+
+ZERO_G_OUTPUTS = STATE_OUTPUTS + ["ee_quat", "base_pos", "base_quat", "base_vel", "tip_deflection", "ddq", "momentum", "constraint_violation"]
+
+
+def test_without_gravity_the_equilibrium_start_is_the_undeformed_start_bit_for_bit(make_dut):
+    """orbit9 (zero gravity, payload): at rest nothing loads the arm, so start_in_equilibrium
+    changes nothing: the outputs at t = 0 and along 0.1 s under currents, with initial joint
+    rates and base twist, are identical to those of the undeformed start."""
+    records = []
+    for start_in_equilibrium in (True, False):
+        params = {"arm": "orbit9", "q0": ORBIT_Q0, "dq0": ORBIT_DQ0, "base_vel0": ORBIT_TWIST,
+                  "start_in_equilibrium": start_in_equilibrium}
+        p = Plant(make_dut(), params, ZERO_G_OUTPUTS)
+        records.append(p.run(10, 0.01, lambda k, t: p.set("i_cmd", 0.5 * np.sin(3 * t + np.arange(9)))))
+    assert np.array_equal(records[0], records[1]), "the equilibrium start differs from the undeformed one without gravity"

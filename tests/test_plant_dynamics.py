@@ -73,9 +73,10 @@ def random_states(floating: bool, count: int, seed: int):
     return states
 
 
-def probe(name: str, states, solver: str):
+def probe(name: str, states, solver: str, rigid_joints: bool = True, equilibrium: bool = False):
     request = {"arm": name, "payload_mass": PAYLOAD[name], "modes_per_direction": 0,
-               "rigid_joints": True, "friction": False, "solver": solver, "states": states}
+               "rigid_joints": rigid_joints, "friction": False, "solver": solver, "states": states,
+               "equilibrium": equilibrium}
     out = subprocess.run([str(binary("dynamics_probe"))], input=json.dumps(request), capture_output=True,
                          text=True, check=True)
     return json.loads(out.stdout)["results"]
@@ -131,3 +132,28 @@ def test_transmitted_torque_is_the_applied_torque_minus_the_rotor_inertia(refere
     for s, r in zip(states, results):
         expected = np.array(s["tau"]) - armature * np.array(r["ddq"])
         assert np.allclose(r["joint_torque"], expected, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("rigid_joints", [True, False], ids=["rigid_joints", "compliant_joints"])
+def test_static_equilibrium_torques_are_pinocchios_gravity_torques(reference, rigid_joints):
+    """The static equilibrium of the rigid arm (what start_in_equilibrium holds it with) at
+    random poses: its joint torques are Pinocchio's generalized gravity g(q) to 1e-9 N m
+    relative, whether the gear passes them on (rigid joints) or the wound-up springs carry
+    them (compliant joints). On the free-floating orbit9 (no gravity) both are zero."""
+    name, floating, model = reference
+    states = random_states(floating, 20, seed=13)
+    results = probe(name, states, "auto", rigid_joints=rigid_joints, equilibrium=True)
+    data = model.createData()
+    worst, largest = 0.0, 0.0
+    for s, r in zip(states, results):
+        if floating:
+            w, x, y, z = s["base_quaternion"]
+            q = np.concatenate([s["base_position"], [x, y, z, w], s["q"]])
+            expected = pin.computeGeneralizedGravity(model, data, q)[6:]
+        else:
+            expected = pin.computeGeneralizedGravity(model, data, np.array(s["q"]))
+        scale = max(1.0, np.max(np.abs(expected)))
+        worst = max(worst, np.max(np.abs(np.array(r["static_joint_torque"]) - expected)) / scale)
+        largest = max(largest, np.max(np.abs(expected)))
+    assert worst < 1e-9, f"{name}: static joint torques differ from pin.computeGeneralizedGravity by {worst:.1e} (relative)"
+    assert floating or largest > 10.0, f"{name}: gravity torques of only {largest} N m: not a test"

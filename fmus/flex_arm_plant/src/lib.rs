@@ -58,6 +58,7 @@ pub struct FlexArmPlant {
     modes_per_direction: i32,
     rigid_joints: bool,
     friction: bool,
+    start_in_equilibrium: bool,
     rtol: f64,
     atol: f64,
     solver: String,
@@ -109,25 +110,54 @@ impl FlexArmPlant {
         }
     }
 
-    /// The model and the initial state from the current parameters.
-    fn build(&self) -> Result<(Arc<ArmModel>, PlantState), String> {
+    /// The model from the current parameters.
+    fn build_model(&self) -> Result<ArmModel, String> {
         let description = ArmDescription::load(&self.arm, self.resource_dir.as_deref())
             .map_err(|e| format!("parameter 'arm': {e}"))?;
         solver_of(&self.solver).map_err(|e| format!("parameter 'solver': {e}"))?;
-        let model = ArmModel::new(
+        ArmModel::new(
             &description,
             self.options(&description),
             &multibody::beam::BeamModes,
         )
-        .map_err(|e| format!("arm '{}': {e}", self.arm))?;
+        .map_err(|e| format!("arm '{}': {e}", self.arm))
+    }
+
+    /// The model and the initial state from the current parameters.
+    fn build(&self) -> Result<(Arc<ArmModel>, PlantState), String> {
+        let model = self.build_model()?;
         let placement = Placement {
             joint_angle: self.q0.to_vec(),
             joint_rate: self.dq0.to_vec(),
             base_twist: self.base_vel0,
             ..Placement::default()
         };
-        let c = model.place(&placement)?;
-        Ok((Arc::new(model), PlantState::new(&c, &self.q0)))
+        let state = if self.start_in_equilibrium {
+            let eq = model
+                .static_equilibrium(&placement)
+                .map_err(|e| format!("parameter 'start_in_equilibrium': {e}"))?;
+            for (j, (joint, current)) in model.joints.iter().zip(&eq.holding_current).enumerate() {
+                if current.abs() > joint.drive.max_current {
+                    return Err(format!(
+                        "parameter 'start_in_equilibrium': joint {} needs {current:.3} A to hold \
+                         the start pose q0 against gravity, more than its max_current {} A; \
+                         choose another q0 or set start_in_equilibrium = false",
+                        j + 1,
+                        joint.drive.max_current
+                    ));
+                }
+            }
+            // The initial rates, if any, move the deflected arm as a whole (modal rates zero).
+            let c = model.place_deformed(&placement, &eq.deformation)?;
+            let mut state = PlantState::new(&c, &self.q0);
+            // The amplifiers already deliver the holding current: with i_cmd equal to it the
+            // motors are in equilibrium too, and the arm stays at rest.
+            state.current.copy_from_slice(&eq.holding_current);
+            state
+        } else {
+            PlantState::new(&model.place(&placement)?, &self.q0)
+        };
+        Ok((Arc::new(model), state))
     }
 
     fn outputs(&self, model: &ArmModel, state: &PlantState) -> Result<Outputs, String> {
@@ -248,6 +278,9 @@ impl Model for FlexArmPlant {
         v.boolean("friction", get!(friction))
             .parameter(set!(friction))
             .description("Viscous and smooth Coulomb friction on the motor side");
+        v.boolean("start_in_equilibrium", get!(start_in_equilibrium))
+            .parameter(set!(start_in_equilibrium))
+            .description("Start at q0 in static equilibrium under gravity and payload: booms at their static deflection, joint springs wound up (theta_m = q0 + tau/k), amplifier currents at the holding current tau_joint/(N K_t) (apply it as i_cmd to stay at rest); false: undeformed, unloaded start");
         v.real("rtol", get!(rtol))
             .parameter(set!(rtol))
             .check(positive)
@@ -365,6 +398,7 @@ impl Model for FlexArmPlant {
             modes_per_direction: 2,
             rigid_joints: false,
             friction: true,
+            start_in_equilibrium: true,
             rtol: 1e-6,
             atol: 1e-8,
             solver: "auto".into(),
@@ -434,7 +468,8 @@ impl Model for FlexArmPlant {
     fn after_restore(&mut self, current: &Self) -> Result<(), String> {
         self.resource_dir = current.resource_dir.clone();
         if self.state.is_some() {
-            self.model = Some(self.build()?.0);
+            // The restored state is complete: only the model is rebuilt, not the start.
+            self.model = Some(Arc::new(self.build_model()?));
         }
         Ok(())
     }

@@ -16,6 +16,7 @@ pub mod invariants;
 pub mod kinematics;
 pub mod model;
 pub mod state;
+pub mod statics;
 pub mod terms;
 
 pub use dynamics::{Evaluation, Loads, Solver, Stabilization};

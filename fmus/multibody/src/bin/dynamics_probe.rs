@@ -7,7 +7,9 @@
 //! the twist is inertial: linear velocity of the base origin, then angular velocity);
 //! answer `{"results": [{"ddq": [..9], "base_linear_acceleration": [3] (inertial),
 //! "base_angular_acceleration": [3] (base axes), "joint_torque": [..9],
-//! "used_null_space": bool}]}`.
+//! "used_null_space": bool}]}`. With `"equilibrium": true` in the request each answer also
+//! has `"static_joint_torque": [..9]`, the joint torques of the static equilibrium at `q`
+//! (the state's rates and torques are not used for it).
 
 use arm::ArmDescription;
 use multibody::kinematics::Placement;
@@ -26,6 +28,8 @@ struct Request {
     friction: bool,
     #[serde(default)]
     solver: Option<String>,
+    #[serde(default)]
+    equilibrium: bool,
     states: Vec<State>,
 }
 
@@ -53,6 +57,8 @@ struct Answer {
     base_angular_acceleration: [f64; 3],
     joint_torque: Vec<f64>,
     used_null_space: bool,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    static_joint_torque: Option<Vec<f64>>,
 }
 
 fn run() -> Result<(), String> {
@@ -111,12 +117,18 @@ fn run() -> Result<(), String> {
         } else {
             ([0.0; 3], [0.0; 3])
         };
+        let static_joint_torque = if request.equilibrium {
+            Some(model.static_equilibrium(&placement)?.joint_torque)
+        } else {
+            None
+        };
         results.push(Answer {
             ddq: e.joint_acceleration,
             base_linear_acceleration: lin,
             base_angular_acceleration: ang,
             joint_torque: e.joint_torque,
             used_null_space: e.used_null_space,
+            static_joint_torque,
         });
     }
     let out = serde_json::json!({ "results": results });

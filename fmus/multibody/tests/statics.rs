@@ -42,17 +42,19 @@ fn at(angles: &[f64], rates: &[f64]) -> Placement {
     }
 }
 
-/// Largest |Φ̇| of the joint constraints: the velocity-level residual.
+/// Largest |Φ̇| of the joint constraints, J v summed over the Jacobian's parts: the
+/// velocity-level residual.
 fn constraint_rate(model: &ArmModel, c: &multibody::Coordinates, angles: &[f64]) -> f64 {
-    (0..model.joint_count())
-        .map(|j| {
-            model
-                .joint_terms(c, j, angles[j])
-                .block
-                .rate(&c.velocity)
-                .amax()
-        })
-        .fold(0.0, f64::max)
+    let mut worst: f64 = 0.0;
+    for (j, angle) in angles.iter().enumerate() {
+        let block = model.joint_terms(c, j, *angle).block;
+        let mut rate = DVector::zeros(block.value.len());
+        for (column, jacobian) in &block.parts {
+            rate += jacobian * c.velocity.rows(*column, jacobian.ncols());
+        }
+        worst = worst.max(rate.amax());
+    }
+    worst
 }
 
 #[test]

@@ -183,7 +183,9 @@ def ratios(summary: dict) -> dict:
     out = {}
     for key, runs in summary.items():
         if "nn_adaptive" in runs and "adaptive" in runs:
-            out[key] = {axis: runs["nn_adaptive"][axis]["peak"] / runs["adaptive"][axis]["peak"] for axis in "xy"}
+            # None where the baseline has no error at all (track is planar in x-z: y stays 0)
+            out[key] = {axis: (runs["nn_adaptive"][axis]["peak"] / runs["adaptive"][axis]["peak"]
+                               if runs["adaptive"][axis]["peak"] > 1e-6 else None) for axis in "xy"}
     return out
 
 
@@ -201,7 +203,8 @@ def markdown(summary: dict, config: dict) -> str:
               "| arm | scenario | ratio x (nn_adaptive + DOB / adaptive) | ratio y | paper |", "| --- | --- | --- | --- | --- |"]
     for key, r in ratios(summary).items():
         arm, scenario = key.split("/")
-        lines.append(f"| {arm} | {scenario} | {r['x']:.2f} | {r['y']:.2f} | {PAPER['nn_adaptive'][0] / PAPER['adaptive'][0]:.2f}"
+        show = lambda v: "n/a (no error)" if v is None else f"{v:.2f}"  # noqa: E731
+        lines.append(f"| {arm} | {scenario} | {show(r['x'])} | {show(r['y'])} | {PAPER['nn_adaptive'][0] / PAPER['adaptive'][0]:.2f}"
                      f" / {PAPER['nn_adaptive'][1] / PAPER['adaptive'][1]:.2f} (6.4/5.7 mm to 3.0/2.6 mm) |")
     return "\n".join(lines) + "\n"
 

@@ -89,6 +89,7 @@ def test_hold_reference_keeps_the_end_effector_still_while_the_joints_move(unzip
     space, while the end effector of that reference, computed by Pinocchio from the URDF
     export, stays within 1 mm of its start."""
     s, vr = slave(unzipped, md, scenario="hold", mode="pid")
+    s.setBoolean([vr["anchor_at_measured"]], [False])  # no plant: the rigid model's end effector
     q0 = [0.0, 0.4, 0.0, -0.8, 0.0, 0.0, 0.4, 0.0, 0.0]
     q_in = [vr[f"q[{i}]"] for i in range(1, 10)]
     q_ref = [vr[f"q_ref[{i}]"] for i in range(1, 10)]
@@ -152,7 +153,9 @@ def initialise(fmu: ExtractedFmu, q0=START_POSE, **values):
 @pytest.mark.parametrize("arm", ["lab9", "orbit9"])
 @pytest.mark.parametrize("scenario", ["hold", "track"])
 def test_nn_adaptive_initialises_with_the_shipped_weights(ctrl_copy, arm, scenario):
-    d, status, mark = initialise(ctrl_copy, arm=arm, scenario=scenario)
+    # tasks inside each arm's trained family (orbit9 moves slower: tools/train task_family)
+    task = {"lab9": {}, "orbit9": {"period": 20.0, "null_amplitude": 0.02, "amplitude": 0.2}}[arm]
+    d, status, mark = initialise(ctrl_copy, arm=arm, scenario=scenario, **task)
     try:
         assert status == OK, d.messages(mark)
         names = [f"q_ref[{i}]" for i in range(1, 10)] + [f"tau_ff[{i}]" for i in range(1, 10)]
@@ -200,6 +203,7 @@ def test_missing_weights_are_refused_naming_the_file(ctrl_copy):
 
 @pytest.mark.parametrize("values, fragment", [
     ({"period": 20.0}, "parameter 'period' = 20"),
+    ({"period": 1.0}, "parameter 'period' = 1"),
     ({"amplitude": 0.5}, "parameter 'amplitude' = 0.5"),
     ({"scenario": "hold", "null_amplitude": 0.6}, "parameter 'null_amplitude' = 0.6"),
     ({"scenario": "external"}, "scenario 'external'"),
@@ -218,8 +222,8 @@ def test_a_start_pose_the_network_was_not_trained_for_is_refused(ctrl_copy):
 
 def test_nn_adaptive_tracks_against_the_plant_with_a_bounded_error():
     """The three FMUs of DESIGN.md section 7 (fmpy master, Gauss-Seidel at 1 ms) on lab9 in
-    the track scenario for 0.5 s: the run completes and the end-effector error stays
-    bounded, as in mode adaptive."""
+    the track scenario for 0.5 s: the run completes, and the end-effector error stays
+    bounded, far below mode adaptive's."""
     errors = {}
     for mode in ("adaptive", "nn_adaptive"):
         system = master.three_fmus("lab9", mode, "track", START_POSE)
@@ -231,9 +235,12 @@ def test_nn_adaptive_tracks_against_the_plant_with_a_bounded_error():
         assert np.all(np.isfinite(err)), mode
         errors[mode] = float(err.max())
     print(f"largest end-effector error over 0.5 s: {errors}")
-    # Measured 75 mm for nn_adaptive and 78 mm for adaptive (the loop with the DOB is not
-    # tuned yet, README); most of it is the start, where the booms sag under gravity.
-    assert errors["nn_adaptive"] < 0.085, errors
+    # Measured 5.6 mm for nn_adaptive and 87 mm for adaptive (systems/flexarm.toml's tuning,
+    # plant at rest in equilibrium): adaptive's rigid model does not know that the booms sag
+    # (about 40 mm, twice that once its IK has lowered the arm onto the task point); the
+    # network trained on the plant's flexible model does.
+    assert errors["nn_adaptive"] < 0.01, errors
+    assert errors["nn_adaptive"] < 0.2 * errors["adaptive"], errors
 
 
 def test_a_restored_nn_adaptive_state_continues_identically(ctrl_copy):

@@ -62,6 +62,7 @@ pub struct NnAdaptiveCtrl {
     lyapunov: f64,
     ee_err: [f64; 3],
     joint_compensation: bool,
+    anchor_at_measured: bool,
     /// Per joint: the drive's torsional stiffness and the rotor inertia seen at the joint,
     /// from the arm description at initialisation.
     joint_stiffness: [f64; JOINTS],
@@ -349,6 +350,9 @@ impl Model for NnAdaptiveCtrl {
                 b.unit(unit);
             }
         }
+        v.boolean("anchor_at_measured", get!(anchor_at_measured))
+            .parameter(set!(anchor_at_measured))
+            .description("hold and track start at the measured end-effector position ee_pos at initialisation (on: where a flexible arm at rest really is; off: where the rigid model puts it for the measured joint angles)");
         v.boolean("joint_compensation", get!(joint_compensation))
             .parameter(set!(joint_compensation))
             .description("Flexible-joint compensation of the joint interface: q_ref is the motor-side position that deflects the joint spring by the commanded torque (q_d + tau/k), less the rotor's inertia torque; off for a plant with rigid joints");
@@ -483,6 +487,7 @@ impl Model for NnAdaptiveCtrl {
             lyapunov: 0.0,
             ee_err: [0.0; 3],
             joint_compensation: true,
+            anchor_at_measured: true,
             joint_stiffness: [f64::INFINITY; JOINTS],
             reflected_inertia: [0.0; JOINTS],
             law: None,
@@ -501,7 +506,7 @@ impl Model for NnAdaptiveCtrl {
             .map_err(|e| format!("mode {}: {e}", self.mode))?;
         let mut ws = model.workspace();
         let q0 = JointVector::from_column_slice(&self.q);
-        let reference = ReferenceGenerator::new(
+        let mut reference = ReferenceGenerator::new(
             &model,
             &mut ws,
             scenario,
@@ -515,6 +520,11 @@ impl Model for NnAdaptiveCtrl {
             },
             &q0,
         )?;
+        if self.anchor_at_measured && scenario != Scenario::External {
+            // A flexible arm at rest is not where the rigid model puts it (lab9's booms sag
+            // by about 40 mm): the task starts where the end effector is.
+            reference.start_position = Vector3::from(self.ee_pos);
+        }
         let mut next = self.clone();
         for (i, body) in description.bodies.iter().enumerate().take(JOINTS) {
             next.joint_stiffness[i] = body.drive.joint_stiffness;

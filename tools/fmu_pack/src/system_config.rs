@@ -28,6 +28,7 @@ pub struct RunSection {
 
 #[derive(Debug, Deserialize)]
 pub struct Gains {
+    pub null_gain: f64,
     pub lambda: f64,
     pub damping_rate: f64,
     pub adaptation_rate: f64,
@@ -116,6 +117,7 @@ impl SystemConfig {
             ("amplitude", section.amplitude),
             ("period", section.period),
             ("null_amplitude", section.null_amplitude),
+            ("null_gain", g.null_gain),
             ("adaptation_rate", g.adaptation_rate),
             ("rho", section.rho),
             ("eta", g.eta),

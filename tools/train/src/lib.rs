@@ -42,14 +42,21 @@ use rigid_arm::{IkOptions, JointVector};
 /// singularity.
 pub const START_POSE: [f64; 9] = [0.0, 0.4, 0.0, -0.8, 0.0, 0.0, 0.4, 0.0, 0.0];
 
-/// The task family the shipped networks are trained on.
-pub fn task_family() -> TaskFamily {
+/// The task family the shipped network of `arm` is trained on: lab9 at the bench's pace;
+/// orbit9 at the pace its 1500 N m joints allow on a 15 m arm (systems/flexarm.toml runs
+/// 0.02 rad and 0.2 m at 20 s), slower and with smaller joint motions.
+pub fn task_family(arm: &str) -> TaskFamily {
+    let (track_amplitude, hold_null_amplitude, period) = match arm {
+        "orbit9" => ([0.05, 0.4], [0.005, 0.05], [10.0, 40.0]),
+        // (0.1 m along x from the sagging end effector leaves lab9's workspace)
+        _ => ([0.01, 0.08], [0.05, 0.3], [2.0, 8.0]),
+    };
     TaskFamily {
         start_pose: START_POSE,
         start_pose_tolerance: 1e-3,
-        track_amplitude: [0.01, 0.1],
-        hold_null_amplitude: [0.05, 0.3],
-        period: [2.0, 8.0],
+        track_amplitude,
+        hold_null_amplitude,
+        period,
     }
 }
 
@@ -208,13 +215,21 @@ impl SampleGenerator {
         };
         let mut ws = self.model.rigid.workspace();
         let q0 = JointVector::from_column_slice(&self.family.start_pose);
-        let generator = ReferenceGenerator::new(
+        let mut generator = ReferenceGenerator::new(
             &self.model.rigid,
             &mut ws,
             scenario,
             generator_parameters(&unit),
             &q0,
         )?;
+        // The task starts where the plant's end effector is at rest in the start pose (the
+        // plant starts in static equilibrium, and the controller anchors the task at the
+        // measured end effector): the deflected arm's, not the rigid model's.
+        let rest = JointVector::zeros();
+        generator.start_position = self
+            .model
+            .quasi_static(&q0, &rest, &rest, None, &mut None)?
+            .end_effector;
         let none = Vector3::zeros();
         let at = |phase: f64| {
             let (x, v) = generator.desired(phase, (&none, &none));

@@ -79,7 +79,7 @@ where
 fn run_arm(name: &str, options: &Options, bar: ProgressBar) -> Result<String, String> {
     let description =
         ArmDescription::load(name, arm::shipped_dir().parent()).map_err(|e| e.to_string())?;
-    let family = task_family();
+    let family = task_family(name);
     let started = Instant::now();
     let generator = train::SampleGenerator::new(&description, family.clone())?;
     let training_grid = TaskGrid::training(&family);

@@ -19,12 +19,12 @@ fn check(name: &str, bound: f64) {
     let loaded = JointNetwork::load(&path, &description.content_hash()).expect("shipped weights");
     assert_eq!(
         loaded.task_family(),
-        &task_family(),
+        &task_family(name),
         "{name}: trained on another task family"
     );
     let network = rbf_bp::Network::load(&path, &description.content_hash()).expect("network");
-    let generator = SampleGenerator::new(&description, task_family()).expect("generator");
-    let grid = TaskGrid::held_out(&task_family());
+    let generator = SampleGenerator::new(&description, task_family(name)).expect("generator");
+    let grid = TaskGrid::held_out(&task_family(name));
     let mut held_out = empty_samples();
     generator
         .generate(&grid, &mut held_out, |_| {})
@@ -57,11 +57,11 @@ fn check(name: &str, bound: f64) {
 #[test]
 fn lab9_network_on_held_out_samples() {
     // Measured 0.1677 % (README).
-    check("lab9", 0.0018);
+    check("lab9", 0.0016);
 }
 
 #[test]
 fn orbit9_network_on_held_out_samples() {
     // Measured 0.1215 % (README).
-    check("orbit9", 0.0013);
+    check("orbit9", 0.0011);
 }

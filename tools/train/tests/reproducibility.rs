@@ -5,7 +5,7 @@ use arm::ArmDescription;
 use train::{empty_samples, task_family, train_arm, SampleGenerator, TaskGrid, TrainingSettings};
 
 fn small_grid() -> TaskGrid {
-    let family = task_family();
+    let family = task_family("lab9");
     TaskGrid {
         track_amplitudes: vec![family.track_amplitude[1]],
         hold_null_amplitudes: vec![family.hold_null_amplitude[1]],
@@ -24,8 +24,14 @@ fn weights_bytes(seed: u64, samples: &rbf_bp::Samples, description: &ArmDescript
     settings.config.seed = seed;
     settings.config.max_epochs = 30;
     settings.config.target_sse = 0.0;
-    let weights =
-        train_arm(description, &task_family(), samples, &settings, |_, _| {}).expect("training");
+    let weights = train_arm(
+        description,
+        &task_family("lab9"),
+        samples,
+        &settings,
+        |_, _| {},
+    )
+    .expect("training");
     let path = std::env::temp_dir().join(format!(
         "train-reproducibility-{}-{seed}-{}.json",
         std::process::id(),
@@ -47,7 +53,7 @@ fn rand_suffix() -> u64 {
 fn the_same_seed_gives_the_same_weights_file_bytes() {
     let description =
         ArmDescription::load("lab9", arm::shipped_dir().parent()).expect("lab9 description");
-    let generator = SampleGenerator::new(&description, task_family()).expect("generator");
+    let generator = SampleGenerator::new(&description, task_family("lab9")).expect("generator");
     let mut samples = empty_samples();
     generator
         .generate(&small_grid(), &mut samples, |_| {})

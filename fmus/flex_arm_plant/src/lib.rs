@@ -6,9 +6,9 @@
 
 use arm::{ArmDescription, BaseKind};
 use fmi2::{get, set, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError, Variables};
-use multibody::integrate::{PlantState, StepInputs, Tolerances};
+use multibody::integrate::{Integrator, PlantState, StepInputs, Tolerances};
 use multibody::kinematics::Placement;
-use multibody::{ArmModel, Loads, ModelOptions, Solver};
+use multibody::{ArmModel, Coordinates, Loads, ModelOptions, Solver, Workspace};
 use nalgebra::{Rotation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -75,6 +75,42 @@ pub struct FlexArmPlant {
     /// Derived from the parameters at initialization; shared by the FMU states.
     #[serde(skip)]
     model: Option<Arc<ArmModel>>,
+    /// The integrator's and the outputs' buffers: not part of the state, not copied into
+    /// FMU states, made again on the first step after a restore.
+    #[serde(skip)]
+    buffers: Scratch,
+}
+
+/// What a step works in, so that it allocates nothing.
+#[derive(Debug)]
+struct Buffers {
+    integrator: Integrator,
+    inputs: StepInputs,
+    coordinates: Coordinates,
+}
+
+impl Buffers {
+    fn new(model: &ArmModel) -> Self {
+        Self {
+            integrator: model.integrator(),
+            inputs: StepInputs {
+                current_command: vec![0.0; JOINTS],
+                ..StepInputs::default()
+            },
+            coordinates: Coordinates::zeros(model),
+        }
+    }
+}
+
+/// Buffers that a clone (an FMU state) does not carry: they hold no state, and copying
+/// them would only cost time and memory.
+#[derive(Debug, Default)]
+struct Scratch(Option<Box<Buffers>>);
+
+impl Clone for Scratch {
+    fn clone(&self) -> Self {
+        Self(None)
+    }
 }
 
 fn solver_of(name: &str) -> Result<Solver, String> {
@@ -130,22 +166,18 @@ impl FlexArmPlant {
         Ok((Arc::new(model), PlantState::new(&c, &self.q0)))
     }
 
-    fn outputs(&self, model: &ArmModel, state: &PlantState) -> Result<Outputs, String> {
-        let c = state.coordinates();
-        let loads = Loads {
-            motor_current: state.current.clone(),
-            end_effector_wrench: self.f_ee,
-            base_wrench: self.f_base,
-        };
-        let solver = solver_of(&self.solver)?;
-        let e = model.evaluate(
-            &c,
-            &loads,
-            &state.angle_reference,
-            solver,
-            multibody::integrate::STABILIZATION,
-        )?;
-        let mut o = Outputs::default();
+    /// The outputs at `state` from the evaluation of the dynamics there that `ws` holds
+    /// (with the inputs of the step to it).
+    fn write_outputs(
+        o: &mut Outputs,
+        model: &ArmModel,
+        state: &PlantState,
+        ws: &mut Workspace,
+        c: &mut Coordinates,
+    ) {
+        state.coordinates_into(c);
+        let c = &*c;
+        let e = &ws.evaluation;
         for j in 0..JOINTS {
             o.q[j] = e.joint_angle[j];
             o.dq[j] = e.joint_rate[j];
@@ -154,14 +186,14 @@ impl FlexArmPlant {
             o.tau_joint[j] = e.joint_torque[j];
             o.ddq[j] = e.joint_acceleration[j];
         }
-        let (ee, rotation) = model.end_effector(&c);
+        let (ee, rotation) = model.end_effector(c);
         o.ee_pos = [ee[0], ee[1], ee[2]];
         let quat =
             UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rotation));
         o.ee_quat = [quat.w, quat.i, quat.j, quat.k];
-        o.ee_vel = model.end_effector_twist(&c);
+        o.ee_vel = model.end_effector_twist(c);
         if model.base_kind == BaseKind::FreeFloating {
-            let f = model.body_frame(&c, 0);
+            let f = model.body_frame(c, 0);
             let q =
                 UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(f.rotation));
             let w = f.rotation * f.angular_velocity;
@@ -187,7 +219,7 @@ impl FlexArmPlant {
             if n == 0 {
                 continue;
             }
-            let (qf, _) = model.modal(&c, b);
+            let (qf, _) = model.modal(c, b);
             for x in qf.iter() {
                 if k < MODAL_OUTPUTS {
                     o.modal_q[k] = *x;
@@ -202,11 +234,38 @@ impl FlexArmPlant {
             }
             boom += 1;
         }
-        let invariants = model.invariants(&c, &e.joint_angle);
+        o.constraint_violation = e.constraint_violation;
+        let invariants = model.invariants_with(ws, c, &o.q);
         o.energy = invariants.energy;
         o.momentum = invariants.momentum;
-        o.constraint_violation = e.constraint_violation;
-        Ok(o)
+    }
+
+    /// The outputs at `state` from a new evaluation of the dynamics (at initialization).
+    fn outputs(
+        &self,
+        model: &ArmModel,
+        state: &PlantState,
+        buffers: &mut Buffers,
+    ) -> Result<Outputs, String> {
+        state.coordinates_into(&mut buffers.coordinates);
+        let loads = Loads {
+            motor_current: state.current.clone(),
+            end_effector_wrench: self.f_ee,
+            base_wrench: self.f_base,
+        };
+        let solver = solver_of(&self.solver)?;
+        let ws = buffers.integrator.dynamics();
+        model.evaluate_with(
+            ws,
+            &buffers.coordinates,
+            &loads,
+            &state.angle_reference,
+            solver,
+            multibody::integrate::STABILIZATION,
+        )?;
+        let mut out = Outputs::default();
+        Self::write_outputs(&mut out, model, state, ws, &mut buffers.coordinates);
+        Ok(out)
     }
 }
 
@@ -378,19 +437,21 @@ impl Model for FlexArmPlant {
             out: Outputs::default(),
             resource_dir: env.resource_dir.clone(),
             model: None,
+            buffers: Scratch::default(),
         })
     }
 
     fn calculate_initial_outputs(&mut self, _log: &Log) -> Result<(), String> {
         let (model, state) = self.build()?;
-        let out = self.outputs(&model, &state)?;
+        let out = self.outputs(&model, &state, &mut Buffers::new(&model))?;
         self.out = out;
         Ok(())
     }
 
     fn exit_initialization(&mut self, log: &Log) -> Result<(), String> {
         let (model, state) = self.build()?;
-        let out = self.outputs(&model, &state)?;
+        let mut buffers = Box::new(Buffers::new(&model));
+        let out = self.outputs(&model, &state, &mut buffers)?;
         log.info(
             "logEvents",
             &format!(
@@ -404,30 +465,34 @@ impl Model for FlexArmPlant {
         self.out = out;
         self.state = Some(state);
         self.model = Some(model);
+        self.buffers = Scratch(Some(buffers));
         Ok(())
     }
 
     fn do_step(&mut self, _time: f64, step: f64, _log: &Log) -> Result<(), StepError> {
-        let (Some(model), Some(state)) = (self.model.clone(), self.state.as_ref()) else {
+        let (Some(model), Some(state)) = (self.model.as_deref(), self.state.as_mut()) else {
             return Err(StepError::Error("the plant was not initialized".into()));
         };
-        let inputs = StepInputs {
-            current_command: self.i_cmd.to_vec(),
-            end_effector_wrench: self.f_ee,
-            base_wrench: self.f_base,
-        };
+        let buffers = self
+            .buffers
+            .0
+            .get_or_insert_with(|| Box::new(Buffers::new(model)));
+        let inputs = &mut buffers.inputs;
+        inputs.current_command.copy_from_slice(&self.i_cmd);
+        inputs.end_effector_wrench = self.f_ee;
+        inputs.base_wrench = self.f_base;
         let tol = Tolerances {
             relative: self.rtol,
             absolute: self.atol,
         };
         let solver = solver_of(&self.solver).map_err(StepError::Error)?;
-        let mut next = state.clone();
         model
-            .advance(&mut next, step, &inputs, &tol, solver)
+            .advance_with(&mut buffers.integrator, state, step, inputs, &tol, solver)
             .map_err(StepError::Discard)?;
-        let out = self.outputs(&model, &next).map_err(StepError::Discard)?;
-        self.state = Some(next);
-        self.out = out;
+        // The integrator ends with the evaluation at the new state: the outputs need no
+        // evaluation of their own.
+        let ws = buffers.integrator.dynamics();
+        Self::write_outputs(&mut self.out, model, state, ws, &mut buffers.coordinates);
         Ok(())
     }
 

@@ -39,10 +39,13 @@ fn run() -> Result<(), String> {
         motor_current: vec![0.5; 9],
         ..Loads::default()
     };
+    // The buffers are made once, as the integrator does.
+    let mut ws = model.workspace();
     for _ in 0..rounds {
         let t = std::time::Instant::now();
         for _ in 0..evaluations {
-            std::hint::black_box(model.evaluate(
+            std::hint::black_box(model.evaluate_with(
+                &mut ws,
                 &c,
                 &loads,
                 &p.joint_angle,

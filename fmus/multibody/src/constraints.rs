@@ -12,10 +12,11 @@
 use crate::model::{ArmModel, JointModel};
 use crate::state::{BodyFrame, Coordinates};
 use crate::terms::skew;
-use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut, Matrix3, Vector3};
 
 /// One block of constraint rows: its residual, its Jacobian split into the column ranges
-/// of the bodies (and rotors) it involves, and its velocity-product term.
+/// of the bodies (and rotors) it involves, and its velocity-product term. The storage is
+/// sized once for the model; the evaluations overwrite the values.
 #[derive(Clone, Debug)]
 pub struct ConstraintBlock {
     pub value: DVector<f64>,
@@ -26,25 +27,37 @@ pub struct ConstraintBlock {
 }
 
 impl ConstraintBlock {
+    /// Storage for `rows` rows on the (first column, width) ranges `parts`.
+    pub fn new(rows: usize, parts: &[(usize, usize)]) -> Self {
+        Self {
+            value: DVector::zeros(rows),
+            parts: parts
+                .iter()
+                .map(|&(col, width)| (col, DMatrix::zeros(rows, width)))
+                .collect(),
+            velocity_product: DVector::zeros(rows),
+        }
+    }
+
     pub fn rows(&self) -> usize {
         self.value.len()
     }
 
-    pub fn rate(&self, velocity: &DVector<f64>) -> DVector<f64> {
-        let mut r = DVector::zeros(self.rows());
+    /// Φ̇ = J v, written into `out`.
+    pub fn rate_into(&self, velocity: &DVector<f64>, mut out: DVectorViewMut<f64>) {
+        out.fill(0.0);
         for (offset, jac) in &self.parts {
-            r += jac * velocity.rows(*offset, jac.ncols());
+            out.gemv(1.0, jac, &velocity.rows(*offset, jac.ncols()), 1.0);
         }
-        r
     }
 }
 
 /// The parent side of a joint: the inertial frame, or a body.
-struct Side {
+struct Side<'a> {
     frame: BodyFrame,
     body: Option<usize>,
-    qf: DVector<f64>,
-    qf_dot: DVector<f64>,
+    qf: DVectorView<'a, f64>,
+    qf_dot: DVectorView<'a, f64>,
 }
 
 /// A scalar (A_p x_p)·(A_c y_c) between a (deformable) parent vector and a child vector,
@@ -52,12 +65,23 @@ struct Side {
 struct DotTerm {
     value: f64,
     parent_omega: Vector3<f64>,
-    parent_modal: DVector<f64>,
+    /// The parent's modal row is (x0 × Y_p)ᵀ Θ: this is x0 × Y_p (zero on a rigid parent).
+    parent_slope_weight: Vector3<f64>,
     child_omega: Vector3<f64>,
     velocity_product: f64,
 }
 
+impl DotTerm {
+    /// The row's entry on the parent's modal coordinate k.
+    fn parent_modal(&self, slope: &DMatrix<f64>, k: usize) -> f64 {
+        (0..3)
+            .map(|a| slope[(a, k)] * self.parent_slope_weight[a])
+            .sum()
+    }
+}
+
 /// Everything measured across one joint.
+#[derive(Clone, Debug)]
 pub struct JointTerms {
     pub block: ConstraintBlock,
     /// Joint angle measured from the parent's joint frame, unwrapped near `reference`.
@@ -68,13 +92,29 @@ pub struct JointTerms {
     pub angle_velocity_product: f64,
 }
 
-fn wrap(angle: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
-    angle - two_pi * ((angle + std::f64::consts::PI) / two_pi).floor()
+/// The angle atan2(s, c) plus the whole turns that bring it nearest to `reference`. It
+/// depends on the reference only through the number of turns, so references that differ
+/// by rounding give the same bits (a step continued from a restored state repeats the
+/// uninterrupted one exactly).
+fn unwrapped_angle(s: f64, c: f64, reference: f64) -> f64 {
+    let principal = s.atan2(c);
+    let turns = ((reference - principal) / std::f64::consts::TAU).round();
+    principal + std::f64::consts::TAU * turns
+}
+
+/// A 3×n matrix times an n-vector, as a fixed-size vector.
+fn times(m: &DMatrix<f64>, v: &DVectorView<f64>) -> Vector3<f64> {
+    let mut out = Vector3::zeros();
+    for k in 0..m.ncols() {
+        for a in 0..3 {
+            out[a] += m[(a, k)] * v[k];
+        }
+    }
+    out
 }
 
 impl ArmModel {
-    fn side(&self, c: &Coordinates, body: Option<usize>) -> Side {
+    fn side<'a>(&self, c: &'a Coordinates, body: Option<usize>) -> Side<'a> {
         match body {
             None => Side {
                 frame: BodyFrame {
@@ -84,8 +124,8 @@ impl ArmModel {
                     angular_velocity: Vector3::zeros(),
                 },
                 body: None,
-                qf: DVector::zeros(0),
-                qf_dot: DVector::zeros(0),
+                qf: c.position.rows(0, 0),
+                qf_dot: c.velocity.rows(0, 0),
             },
             Some(b) => {
                 let (qf, qf_dot) = self.modal(c, b);
@@ -99,6 +139,15 @@ impl ArmModel {
         }
     }
 
+    /// The slope matrix Θ of joint's attachment when the parent's modes are active.
+    fn slope(joint: &JointModel, parent_modes: usize) -> Option<&DMatrix<f64>> {
+        joint
+            .attachment
+            .as_ref()
+            .filter(|a| parent_modes > 0 && a.slope.ncols() == parent_modes)
+            .map(|a| &a.slope)
+    }
+
     fn dot_term(
         joint: &JointModel,
         parent: &Side,
@@ -106,16 +155,10 @@ impl ArmModel {
         x0: &Vector3<f64>,
         y_child: &Vector3<f64>,
     ) -> DotTerm {
-        let (theta, theta_dot, slope) = match &joint.attachment {
-            Some(a) if parent.qf.len() == a.slope.ncols() => {
-                let s = &a.slope;
-                (
-                    Vector3::from_iterator((s * &parent.qf).iter().copied()),
-                    Vector3::from_iterator((s * &parent.qf_dot).iter().copied()),
-                    Some(s),
-                )
-            }
-            _ => (Vector3::zeros(), Vector3::zeros(), None),
+        let slope = Self::slope(joint, parent.qf.len());
+        let (theta, theta_dot) = match slope {
+            Some(s) => (times(s, &parent.qf), times(s, &parent.qf_dot)),
+            None => (Vector3::zeros(), Vector3::zeros()),
         };
         let ap = &parent.frame.rotation;
         let ac = &child.rotation;
@@ -131,36 +174,63 @@ impl ArmModel {
         let y_dot = ac * wc.cross(y_child);
         let x_vp = ap * (wp.cross(&wp.cross(&x_p)) + 2.0 * wp.cross(&x_p_dot));
         let y_vp = ac * wc.cross(&wc.cross(y_child));
-        let parent_modal = match slope {
-            // d/dt x_p = (Θ q̇_f) × x0, so the row is (x0 × Y_p)ᵀ Θ.
-            Some(s) => {
-                s.transpose() * DVector::from_iterator(3, x0.cross(&y_in_parent).iter().copied())
-            }
-            None => DVector::zeros(0),
-        };
         DotTerm {
             value: x.dot(&y),
             parent_omega: x_p.cross(&y_in_parent),
-            parent_modal,
+            // d/dt x_p = (Θ q̇_f) × x0, so the row is (x0 × Y_p)ᵀ Θ.
+            parent_slope_weight: x0.cross(&y_in_parent),
             child_omega: y_child.cross(&x_in_child),
             velocity_product: x_vp.dot(&y) + 2.0 * x_dot.dot(&y_dot) + x.dot(&y_vp),
+        }
+    }
+
+    /// Storage for the terms of joint `j`: a 5-row block on the parent (if it is a body)
+    /// and the child, and the angle's rows on the same columns.
+    pub fn new_joint_terms(&self, j: usize) -> JointTerms {
+        let joint = &self.joints[j];
+        let mut columns = Vec::with_capacity(2);
+        if let Some(pb) = joint.parent {
+            columns.push((self.velocity_offset[pb], 6 + self.bodies[pb].modal_count()));
+        }
+        columns.push((
+            self.velocity_offset[joint.child],
+            6 + self.bodies[joint.child].modal_count(),
+        ));
+        JointTerms {
+            block: ConstraintBlock::new(5, &columns),
+            angle: 0.0,
+            angle_rate: 0.0,
+            angle_parts: columns
+                .iter()
+                .map(|&(col, width)| (col, DVector::zeros(width)))
+                .collect(),
+            angle_velocity_product: 0.0,
         }
     }
 
     /// The constraint rows and the angle of joint `j`; `reference` is an angle near the
     /// expected one (the last accepted value) for unwrapping beyond ±π.
     pub fn joint_terms(&self, c: &Coordinates, j: usize, reference: f64) -> JointTerms {
+        let mut terms = self.new_joint_terms(j);
+        self.fill_joint_terms(c, j, reference, &mut terms);
+        terms
+    }
+
+    /// [`Self::joint_terms`] into storage made by [`Self::new_joint_terms`].
+    pub fn fill_joint_terms(&self, c: &Coordinates, j: usize, reference: f64, t: &mut JointTerms) {
         let joint = &self.joints[j];
         let parent = self.side(c, joint.parent);
         let child = self.body_frame(c, joint.child);
         let np = parent.qf.len();
-        let (shape_q, shape_qdot, shape) = match &joint.attachment {
-            Some(a) if np == a.shape.ncols() => (
-                Vector3::from_iterator((&a.shape * &parent.qf).iter().copied()),
-                Vector3::from_iterator((&a.shape * &parent.qf_dot).iter().copied()),
-                Some(&a.shape),
-            ),
-            _ => (Vector3::zeros(), Vector3::zeros(), None),
+        let shape = joint
+            .attachment
+            .as_ref()
+            .filter(|a| np > 0 && a.shape.ncols() == np)
+            .map(|a| &a.shape);
+        let slope = Self::slope(joint, np);
+        let (shape_q, shape_qdot) = match shape {
+            Some(s) => (times(s, &parent.qf), times(s, &parent.qf_dot)),
+            None => (Vector3::zeros(), Vector3::zeros()),
         };
         let ap = &parent.frame.rotation;
         let wp = &parent.frame.angular_velocity;
@@ -178,111 +248,91 @@ impl ArmModel {
         let cos_term = Self::dot_term(joint, &parent, &child, &e1, &joint.b1);
         let sin_term = Self::dot_term(joint, &parent, &child, &e2, &joint.b1);
 
-        let child_width = 6 + self.bodies[joint.child].modal_count();
-        let child_col = self.velocity_offset[joint.child];
-        let mut child_jac = DMatrix::zeros(5, child_width);
-        for i in 0..3 {
-            child_jac[(i, i)] = 1.0;
-        }
-        for (row, t) in [(3, &att1), (4, &att2)] {
-            for k in 0..3 {
-                child_jac[(row, 3 + k)] = t.child_omega[k];
+        let block = &mut t.block;
+        let child_part = block.parts.len() - 1;
+        {
+            let child_jac = &mut block.parts[child_part].1;
+            child_jac.fill(0.0);
+            for i in 0..3 {
+                child_jac[(i, i)] = 1.0;
+            }
+            for (row, term) in [(3, &att1), (4, &att2)] {
+                for k in 0..3 {
+                    child_jac[(row, 3 + k)] = term.child_omega[k];
+                }
             }
         }
-        let mut parts = Vec::with_capacity(2);
-        if let Some(pb) = parent.body {
-            let width = 6 + np;
-            let mut parent_jac = DMatrix::zeros(5, width);
+        if parent.body.is_some() {
+            let parent_jac = &mut block.parts[0].1;
+            parent_jac.fill(0.0);
             for i in 0..3 {
                 parent_jac[(i, i)] = -1.0;
             }
             parent_jac
-                .view_mut((0, 3), (3, 3))
+                .fixed_view_mut::<3, 3>(0, 3)
                 .copy_from(&(ap * skew(&u_joint)));
             if let Some(s) = shape {
-                parent_jac.view_mut((0, 6), (3, np)).copy_from(&(-(ap * s)));
+                for k in 0..np {
+                    let column = ap * Vector3::new(s[(0, k)], s[(1, k)], s[(2, k)]);
+                    for a in 0..3 {
+                        parent_jac[(a, 6 + k)] = -column[a];
+                    }
+                }
             }
-            for (row, t) in [(3, &att1), (4, &att2)] {
+            for (row, term) in [(3, &att1), (4, &att2)] {
                 for k in 0..3 {
-                    parent_jac[(row, 3 + k)] = t.parent_omega[k];
+                    parent_jac[(row, 3 + k)] = term.parent_omega[k];
                 }
-                for k in 0..t.parent_modal.len() {
-                    parent_jac[(row, 6 + k)] = t.parent_modal[k];
+                if let Some(s) = slope {
+                    for k in 0..np {
+                        parent_jac[(row, 6 + k)] = term.parent_modal(s, k);
+                    }
                 }
             }
-            parts.push((self.velocity_offset[pb], parent_jac));
         }
-        parts.push((child_col, child_jac));
-        let value = DVector::from_vec(vec![
-            pos_value[0],
-            pos_value[1],
-            pos_value[2],
-            att1.value,
-            att2.value,
-        ]);
-        let velocity_product = DVector::from_vec(vec![
-            pos_vp[0],
-            pos_vp[1],
-            pos_vp[2],
-            att1.velocity_product,
-            att2.velocity_product,
-        ]);
+        for i in 0..3 {
+            block.value[i] = pos_value[i];
+            block.velocity_product[i] = pos_vp[i];
+        }
+        block.value[3] = att1.value;
+        block.value[4] = att2.value;
+        block.velocity_product[3] = att1.velocity_product;
+        block.velocity_product[4] = att2.velocity_product;
 
         // Joint angle q = atan2(s, c) and its derivatives.
         let (s, co) = (sin_term.value, cos_term.value);
         let rho2 = s * s + co * co;
-        let angle = reference + wrap(s.atan2(co) - reference);
-        let row = |t: &DotTerm, parent: bool| -> DVector<f64> {
-            if parent {
-                let mut r = DVector::zeros(6 + np);
-                for k in 0..3 {
-                    r[3 + k] = t.parent_omega[k];
-                }
-                for k in 0..t.parent_modal.len() {
-                    r[6 + k] = t.parent_modal[k];
-                }
-                r
-            } else {
-                let mut r = DVector::zeros(child_width);
-                for k in 0..3 {
-                    r[3 + k] = t.child_omega[k];
-                }
-                r
-            }
-        };
-        let mut angle_parts = Vec::with_capacity(2);
+        t.angle = unwrapped_angle(s, co, reference);
+        // d(atan2)/dv = (c ds − s dc) / ρ²: the angle's row on each part, and the rates of
+        // the sine and cosine terms.
         let mut s_rate = 0.0;
         let mut c_rate = 0.0;
-        if let Some(pb) = parent.body {
-            let rs = row(&sin_term, true);
-            let rc = row(&cos_term, true);
-            let col = self.velocity_offset[pb];
-            let v = c.velocity.rows(col, 6 + np);
-            s_rate += rs.dot(&v);
-            c_rate += rc.dot(&v);
-            angle_parts.push((col, (co * rs - s * rc) / rho2));
+        for (part, (col, row)) in t.angle_parts.iter_mut().enumerate() {
+            let on_parent = part == 0 && parent.body.is_some();
+            row.fill(0.0);
+            let v = c.velocity.rows(*col, row.len());
+            for k in 0..3 {
+                let (rs, rc) = if on_parent {
+                    (sin_term.parent_omega[k], cos_term.parent_omega[k])
+                } else {
+                    (sin_term.child_omega[k], cos_term.child_omega[k])
+                };
+                s_rate += rs * v[3 + k];
+                c_rate += rc * v[3 + k];
+                row[3 + k] = (co * rs - s * rc) / rho2;
+            }
+            if let (true, Some(sl)) = (on_parent, slope) {
+                for k in 0..np {
+                    let (rs, rc) = (sin_term.parent_modal(sl, k), cos_term.parent_modal(sl, k));
+                    s_rate += rs * v[6 + k];
+                    c_rate += rc * v[6 + k];
+                    row[6 + k] = (co * rs - s * rc) / rho2;
+                }
+            }
         }
-        let rs = row(&sin_term, false);
-        let rc = row(&cos_term, false);
-        let v = c.velocity.rows(child_col, child_width);
-        s_rate += rs.dot(&v);
-        c_rate += rc.dot(&v);
-        angle_parts.push((child_col, (co * rs - s * rc) / rho2));
-        let angle_rate = (co * s_rate - s * c_rate) / rho2;
-        let angle_velocity_product =
-            (co * sin_term.velocity_product - s * cos_term.velocity_product) / rho2
-                - 2.0 * angle_rate * (co * c_rate + s * s_rate) / rho2;
-
-        JointTerms {
-            block: ConstraintBlock {
-                value,
-                parts,
-                velocity_product,
-            },
-            angle,
-            angle_rate,
-            angle_parts,
-            angle_velocity_product,
-        }
+        t.angle_rate = (co * s_rate - s * c_rate) / rho2;
+        t.angle_velocity_product = (co * sin_term.velocity_product - s * cos_term.velocity_product)
+            / rho2
+            - 2.0 * t.angle_rate * (co * c_rate + s * s_rate) / rho2;
     }
 }

@@ -4,10 +4,13 @@
 //! factored) or, when the constraint Jacobian is rank-deficient, by the null-space method
 //! (24)-(25) with a numerical rank test.
 
-use crate::constraints::ConstraintBlock;
+use crate::constraints::{ConstraintBlock, JointTerms};
+use crate::linalg::{
+    add_product, banded_cholesky_solve, cholesky_in_place, cholesky_solve_in_place,
+};
 use crate::model::ArmModel;
 use crate::state::Coordinates;
-use crate::terms::{body_inertia, gravity_force, mass_matrix, quadratic_velocity};
+use crate::terms::{add_gravity_force, body_inertia, mass_matrix, quadratic_velocity, BodyInertia};
 use nalgebra::{DMatrix, DVector, Vector3};
 
 /// Which method solves the acceleration-level equations.
@@ -40,7 +43,7 @@ pub struct Stabilization {
 }
 
 /// The result of one evaluation of the dynamics.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct Evaluation {
     /// v̇ (bodies, then rotors).
     pub acceleration: DVector<f64>,
@@ -55,18 +58,6 @@ pub struct Evaluation {
     pub used_null_space: bool,
 }
 
-struct Assembled {
-    /// Diagonal blocks of M: (first column, block).
-    mass_blocks: Vec<(usize, DMatrix<f64>)>,
-    force: DVector<f64>,
-    blocks: Vec<ConstraintBlock>,
-    joint_angle: Vec<f64>,
-    joint_rate: Vec<f64>,
-    angle_parts: Vec<Vec<(usize, DVector<f64>)>>,
-    angle_vp: Vec<f64>,
-    spring_torque: Vec<f64>,
-}
-
 fn friction_torque(d: &arm::Drive, joint_rate: f64) -> f64 {
     // Viscous + smooth Coulomb on the motor side, seen at the joint (times N).
     let motor_rate = d.gear_ratio * joint_rate;
@@ -75,154 +66,367 @@ fn friction_torque(d: &arm::Drive, joint_rate: f64) -> f64 {
             + d.coulomb_friction * (motor_rate / d.coulomb_velocity).tanh())
 }
 
+/// Which constraint block sits at a place of the row order.
+#[derive(Clone, Copy, Debug)]
+enum BlockId {
+    /// The 5 rows of joint j.
+    Joint(usize),
+    /// The gear row θ_m − q = 0 of joint j (rigid joints).
+    Gear(usize),
+    /// The end-effector anchor's 3 rows.
+    Anchor,
+}
+
+/// The buffers of an evaluation of the dynamics (Pinocchio's `Data`): sized once for a
+/// model by [`ArmModel::workspace`], so that evaluations, projections and integrator
+/// steps allocate nothing. The results of the last evaluation are in `evaluation`.
+#[derive(Clone, Debug)]
+pub struct Workspace {
+    inertia: Vec<BodyInertia>,
+    /// Diagonal blocks of M, bodies then rotors: (first column, block), sorted by column.
+    mass_blocks: Vec<(usize, DMatrix<f64>)>,
+    /// Cholesky factors of `mass_blocks` (lower triangles).
+    factors: Vec<DMatrix<f64>>,
+    force: DVector<f64>,
+    set: ConstraintSet,
+    /// For every part of every constraint block (in row order), the mass block it lies on.
+    part_block: Vec<Vec<usize>>,
+    /// The constraint parts on each mass block: (index in `order`, part).
+    on_block: Vec<Vec<(usize, usize)>>,
+    /// M_b⁻¹ Jᵀ for every part, indexed like `part_block`.
+    m_inv_jt: Vec<Vec<DMatrix<f64>>>,
+    /// S = J M⁻¹ Jᵀ: only entries within `bandwidth` of the diagonal are used.
+    schur: DMatrix<f64>,
+    /// A copy of S for the projection's dense fallback.
+    schur_saved: DMatrix<f64>,
+    bandwidth: usize,
+    /// Right-hand side of the Schur system, then its solution (λ or μ).
+    multipliers: DVector<f64>,
+    /// γ of (22), and constraint residuals or rates for the projection.
+    rows: DVector<f64>,
+    m_inv_f: DVector<f64>,
+    /// The mass-weighted correction of the projection.
+    correction: DVector<f64>,
+    pub evaluation: Evaluation,
+}
+
+/// The constraint blocks of a model, and their row order.
+#[derive(Clone, Debug)]
+struct ConstraintSet {
+    joints: Vec<JointTerms>,
+    gears: Vec<ConstraintBlock>,
+    anchor: Option<ConstraintBlock>,
+    /// The blocks in row order, and their first rows.
+    order: Vec<BlockId>,
+    row_start: Vec<usize>,
+}
+
+impl ConstraintSet {
+    fn block(&self, id: BlockId) -> &ConstraintBlock {
+        match id {
+            BlockId::Joint(j) => &self.joints[j].block,
+            BlockId::Gear(j) => &self.gears[j],
+            BlockId::Anchor => self.anchor.as_ref().expect("the model has an anchor"),
+        }
+    }
+
+    fn blocks(&self) -> impl Iterator<Item = &ConstraintBlock> + '_ {
+        self.order.iter().map(|&id| self.block(id))
+    }
+}
+
+impl Workspace {
+    fn constraint_rows(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// The buffers of body `b`'s inertia quantities and mass matrix block.
+    pub(crate) fn body_buffers(&mut self, b: usize) -> (&mut BodyInertia, &mut DMatrix<f64>) {
+        (&mut self.inertia[b], &mut self.mass_blocks[b].1)
+    }
+
+    /// The diagonal block of the body or rotor whose coordinates start at `col`.
+    fn mass_block_at(&self, col: usize) -> usize {
+        self.mass_blocks
+            .binary_search_by_key(&col, |(c, _)| *c)
+            .expect("every constraint part starts at a mass block")
+    }
+}
+
 impl ArmModel {
-    fn assemble(&self, c: &Coordinates, loads: &Loads, angle_reference: &[f64]) -> Assembled {
-        let nv = self.velocity_size + self.joint_count();
-        let mut force = DVector::zeros(nv);
-        let mut mass_blocks = Vec::with_capacity(self.bodies.len() + self.joint_count());
+    /// The buffers of the dynamics for this model (with its current anchor).
+    pub fn workspace(&self) -> Workspace {
+        let nj = self.joint_count();
+        let nv = self.velocity_size + nj;
+        let inertia = self
+            .bodies
+            .iter()
+            .map(|b| BodyInertia::new(b.modal_count()))
+            .collect();
+        let mut mass_blocks = Vec::with_capacity(self.bodies.len() + nj);
+        for (b, body) in self.bodies.iter().enumerate() {
+            let w = 6 + body.modal_count();
+            mass_blocks.push((self.velocity_offset[b], DMatrix::zeros(w, w)));
+        }
+        for j in 0..nj {
+            mass_blocks.push((self.rotor_offset(j), DMatrix::zeros(1, 1)));
+        }
+        let factors = mass_blocks.iter().map(|(_, m)| m.clone()).collect();
+        let joints: Vec<JointTerms> = (0..nj).map(|j| self.new_joint_terms(j)).collect();
+        let mut gears = Vec::new();
+        let mut order = Vec::new();
+        for (j, terms) in joints.iter().enumerate() {
+            if self.options.rigid_joints {
+                let mut columns: Vec<(usize, usize)> = terms
+                    .angle_parts
+                    .iter()
+                    .map(|(col, row)| (*col, row.len()))
+                    .collect();
+                columns.push((self.rotor_offset(j), 1));
+                gears.push(ConstraintBlock::new(1, &columns));
+                order.push(BlockId::Gear(j));
+            }
+            order.push(BlockId::Joint(j));
+        }
+        let last = self.bodies.len() - 1;
+        let anchor = self.end_effector_anchor.map(|_| {
+            order.push(BlockId::Anchor);
+            ConstraintBlock::new(
+                3,
+                &[(
+                    self.velocity_offset[last],
+                    6 + self.bodies[last].modal_count(),
+                )],
+            )
+        });
+        let mut ws = Workspace {
+            inertia,
+            mass_blocks,
+            factors,
+            force: DVector::zeros(nv),
+            set: ConstraintSet {
+                joints,
+                gears,
+                anchor,
+                order,
+                row_start: Vec::new(),
+            },
+            part_block: Vec::new(),
+            on_block: Vec::new(),
+            m_inv_jt: Vec::new(),
+            schur: DMatrix::zeros(0, 0),
+            schur_saved: DMatrix::zeros(0, 0),
+            bandwidth: 0,
+            multipliers: DVector::zeros(0),
+            rows: DVector::zeros(0),
+            m_inv_f: DVector::zeros(nv),
+            correction: DVector::zeros(nv),
+            evaluation: Evaluation {
+                acceleration: DVector::zeros(nv),
+                joint_angle: vec![0.0; nj],
+                joint_rate: vec![0.0; nj],
+                joint_acceleration: vec![0.0; nj],
+                joint_torque: vec![0.0; nj],
+                constraint_violation: 0.0,
+                used_null_space: false,
+            },
+        };
+        // The structure of the Schur complement: which parts meet on which mass block. In a
+        // serial chain S is banded (a joint's rows meet only its neighbours'); the
+        // bandwidth follows from the structure alone.
+        let mut row_start = Vec::with_capacity(ws.set.order.len());
+        let mut part_block = Vec::with_capacity(ws.set.order.len());
+        let mut m_inv_jt = Vec::with_capacity(ws.set.order.len());
+        let mut on_block = vec![Vec::new(); ws.mass_blocks.len()];
+        let mut rows = 0;
+        for (bi, &id) in ws.set.order.iter().enumerate() {
+            let block = ws.set.block(id);
+            row_start.push(rows);
+            rows += block.rows();
+            let mut blocks_of_parts = Vec::with_capacity(block.parts.len());
+            let mut ys = Vec::with_capacity(block.parts.len());
+            for (pi, (col, jac)) in block.parts.iter().enumerate() {
+                let mb = ws.mass_block_at(*col);
+                blocks_of_parts.push(mb);
+                on_block[mb].push((bi, pi));
+                ys.push(DMatrix::zeros(jac.ncols(), jac.nrows()));
+            }
+            part_block.push(blocks_of_parts);
+            m_inv_jt.push(ys);
+        }
+        let mut bandwidth = 0;
+        for parts in &on_block {
+            for &(bi, _) in parts {
+                for &(bj, _) in parts {
+                    let (ri, rj) = (
+                        ws.set.block(ws.set.order[bi]).rows(),
+                        ws.set.block(ws.set.order[bj]).rows(),
+                    );
+                    let lower = row_start[bi].min(row_start[bj]);
+                    let upper = (row_start[bi] + ri).max(row_start[bj] + rj);
+                    bandwidth = bandwidth.max(upper - lower - 1);
+                }
+            }
+        }
+        ws.set.row_start = row_start;
+        ws.part_block = part_block;
+        ws.on_block = on_block;
+        ws.m_inv_jt = m_inv_jt;
+        ws.schur = DMatrix::zeros(rows, rows);
+        ws.schur_saved = DMatrix::zeros(rows, rows);
+        ws.bandwidth = bandwidth;
+        ws.multipliers = DVector::zeros(rows);
+        ws.rows = DVector::zeros(rows);
+        ws
+    }
+
+    /// Mass blocks, forces (with `loads`; `None`: no motor or external loads) and
+    /// constraint blocks at `c`, into `ws`.
+    fn assemble(
+        &self,
+        ws: &mut Workspace,
+        c: &Coordinates,
+        loads: Option<&Loads>,
+        angle_reference: &[f64],
+    ) {
+        assert_eq!(
+            ws.set.anchor.is_some(),
+            self.end_effector_anchor.is_some(),
+            "the workspace was made for another model"
+        );
         for (b, body) in self.bodies.iter().enumerate() {
             let frame = self.body_frame(c, b);
             let (qf, qf_dot) = self.modal(c, b);
-            let bi = body_inertia(body, &qf);
+            let bi = &mut ws.inertia[b];
+            body_inertia(body, &qf, bi);
+            mass_matrix(body, bi, &frame.rotation, &mut ws.mass_blocks[b].1);
+            let o = self.velocity_offset[b];
             let width = 6 + body.modal_count();
-            let mut m = DMatrix::zeros(width, width);
-            mass_matrix(body, &bi, &frame.rotation, &mut m);
-            let mut qv = DVector::zeros(width);
+            let mut q = ws.force.rows_mut(o, width);
             quadratic_velocity(
                 body,
-                &bi,
+                bi,
                 &frame.rotation,
                 &frame.angular_velocity,
                 &qf_dot,
-                &mut qv,
+                q.rows_mut(0, width),
             );
-            let mut q = -qv;
-            gravity_force(body, &bi, &frame.rotation, &self.gravity, &mut q);
+            q.neg_mut();
+            add_gravity_force(
+                body,
+                bi,
+                &frame.rotation,
+                &self.gravity,
+                q.rows_mut(0, width),
+            );
             if let Some(modes) = &body.modes {
-                let elastic = &modes.stiffness * &qf + &modes.damping * &qf_dot;
-                let mut tail = q.rows_mut(6, body.modal_count());
-                tail -= elastic;
+                let mut tail = q.rows_mut(6, modes.count);
+                tail.gemv(-1.0, &modes.stiffness, &qf, 1.0);
+                tail.gemv(-1.0, &modes.damping, &qf_dot, 1.0);
             }
-            let o = self.velocity_offset[b];
-            force.rows_mut(o, width).copy_from(&q);
-            mass_blocks.push((o, m));
         }
-        // External wrenches.
-        let last = self.bodies.len() - 1;
-        let ee_frame = self.body_frame(c, last);
-        let f = Vector3::new(
-            loads.end_effector_wrench[0],
-            loads.end_effector_wrench[1],
-            loads.end_effector_wrench[2],
-        );
-        let t = Vector3::new(
-            loads.end_effector_wrench[3],
-            loads.end_effector_wrench[4],
-            loads.end_effector_wrench[5],
-        );
-        let o = self.velocity_offset[last];
-        let moment = self.ee_origin.cross(&(ee_frame.rotation.transpose() * f))
-            + ee_frame.rotation.transpose() * t;
-        for k in 0..3 {
-            force[o + k] += f[k];
-            force[o + 3 + k] += moment[k];
-        }
-        if self.base_kind == arm::BaseKind::FreeFloating {
-            let base = self.body_frame(c, 0);
-            let w = &loads.base_wrench;
-            let moment = base.rotation.transpose() * Vector3::new(w[3], w[4], w[5]);
+        if let Some(loads) = loads {
+            // External wrenches.
+            let last = self.bodies.len() - 1;
+            let ee_frame = self.body_frame(c, last);
+            let w = &loads.end_effector_wrench;
+            let f = Vector3::new(w[0], w[1], w[2]);
+            let t = Vector3::new(w[3], w[4], w[5]);
+            let o = self.velocity_offset[last];
+            let moment = self.ee_origin.cross(&(ee_frame.rotation.transpose() * f))
+                + ee_frame.rotation.transpose() * t;
             for k in 0..3 {
-                force[k] += w[k];
-                force[3 + k] += moment[k];
+                ws.force[o + k] += f[k];
+                ws.force[o + 3 + k] += moment[k];
+            }
+            if self.base_kind == arm::BaseKind::FreeFloating {
+                let base = self.body_frame(c, 0);
+                let w = &loads.base_wrench;
+                let moment = base.rotation.transpose() * Vector3::new(w[3], w[4], w[5]);
+                for k in 0..3 {
+                    ws.force[k] += w[k];
+                    ws.force[3 + k] += moment[k];
+                }
             }
         }
 
-        let mut blocks = Vec::with_capacity(2 * self.joint_count());
-        let mut joint_angle = Vec::with_capacity(self.joint_count());
-        let mut joint_rate = Vec::with_capacity(self.joint_count());
-        let mut angle_parts = Vec::with_capacity(self.joint_count());
-        let mut angle_vp = Vec::with_capacity(self.joint_count());
-        let mut spring_torque = vec![0.0; self.joint_count()];
+        let nb = self.bodies.len();
         for (j, joint) in self.joints.iter().enumerate() {
-            let terms = self.joint_terms(c, j, angle_reference[j]);
+            let terms = &mut ws.set.joints[j];
+            self.fill_joint_terms(c, j, angle_reference[j], terms);
             let d = &joint.drive;
             let rotor = self.rotor_offset(j);
             let rotor_rate = c.velocity[rotor];
-            let mut rotor_force = d.gear_ratio * d.torque_constant * loads.motor_current[j];
+            let mut rotor_force = match loads {
+                Some(l) => d.gear_ratio * d.torque_constant * l.motor_current[j],
+                None => 0.0,
+            };
             if self.options.friction {
                 rotor_force -= friction_torque(d, rotor_rate);
             }
+            let mut spring_torque = 0.0;
             if self.options.rigid_joints {
                 // θ_m − q = 0: the rotor is geared rigidly to the link.
-                let mut parts: Vec<(usize, DMatrix<f64>)> = terms
-                    .angle_parts
-                    .iter()
-                    .map(|(col, row)| {
-                        (*col, -DMatrix::from_row_slice(1, row.len(), row.as_slice()))
-                    })
-                    .collect();
-                parts.push((rotor, DMatrix::from_element(1, 1, 1.0)));
-                blocks.push(ConstraintBlock {
-                    value: DVector::from_element(1, c.rotor_angle[j] - terms.angle),
-                    parts,
-                    velocity_product: DVector::from_element(1, -terms.angle_velocity_product),
-                });
+                let gear = &mut ws.set.gears[j];
+                let rotor_part = gear.parts.len() - 1;
+                for (part, (_, row)) in terms.angle_parts.iter().enumerate() {
+                    let jac = &mut gear.parts[part].1;
+                    for k in 0..row.len() {
+                        jac[(0, k)] = -row[k];
+                    }
+                }
+                gear.parts[rotor_part].1[(0, 0)] = 1.0;
+                gear.value[0] = c.rotor_angle[j] - terms.angle;
+                gear.velocity_product[0] = -terms.angle_velocity_product;
             } else {
                 let tau = d.joint_stiffness * (c.rotor_angle[j] - terms.angle)
                     + d.joint_damping * (rotor_rate - terms.angle_rate);
-                spring_torque[j] = tau;
+                spring_torque = tau;
                 rotor_force -= tau;
                 for (col, row) in &terms.angle_parts {
-                    let mut seg = force.rows_mut(*col, row.len());
-                    seg += tau * row;
+                    ws.force.rows_mut(*col, row.len()).axpy(tau, row, 1.0);
                 }
             }
-            force[rotor] += rotor_force;
-            mass_blocks.push((rotor, DMatrix::from_element(1, 1, d.reflected_inertia())));
-            joint_angle.push(terms.angle);
-            joint_rate.push(terms.angle_rate);
-            angle_parts.push(terms.angle_parts);
-            angle_vp.push(terms.angle_velocity_product);
-            blocks.push(terms.block);
+            ws.force[rotor] = rotor_force;
+            ws.mass_blocks[nb + j].1[(0, 0)] = d.reflected_inertia();
+            let e = &mut ws.evaluation;
+            e.joint_angle[j] = terms.angle;
+            e.joint_rate[j] = terms.angle_rate;
+            e.joint_torque[j] = spring_torque;
         }
-        if let Some(anchor) = &self.end_effector_anchor {
-            blocks.push(self.anchor_block(c, anchor));
-        }
-        Assembled {
-            mass_blocks,
-            force,
-            blocks,
-            joint_angle,
-            joint_rate,
-            angle_parts,
-            angle_vp,
-            spring_torque,
+        if let (Some(anchor), Some(block)) = (&self.end_effector_anchor, ws.set.anchor.as_mut()) {
+            self.fill_anchor_block(c, anchor, block);
         }
     }
 
     /// The end-effector anchor r_9 + A_9 ū_ee − p = 0 (the last link is rigid).
-    fn anchor_block(&self, c: &Coordinates, anchor: &Vector3<f64>) -> ConstraintBlock {
+    fn fill_anchor_block(
+        &self,
+        c: &Coordinates,
+        anchor: &Vector3<f64>,
+        block: &mut ConstraintBlock,
+    ) {
         let last = self.bodies.len() - 1;
         let f = self.body_frame(c, last);
         let u = self.ee_origin;
         let w = f.angular_velocity;
         let value = f.origin + f.rotation * u - anchor;
-        let mut jac = DMatrix::zeros(3, 6 + self.bodies[last].modal_count());
+        let jac = &mut block.parts[0].1;
+        jac.fill(0.0);
         for i in 0..3 {
             jac[(i, i)] = 1.0;
         }
         // d/dt (A ū) = A (ω̄ × ū) = −A ũ ω̄
-        jac.view_mut((0, 3), (3, 3))
+        jac.fixed_view_mut::<3, 3>(0, 3)
             .copy_from(&(-(f.rotation * crate::terms::skew(&u))));
         let vp = f.rotation * w.cross(&w.cross(&u));
-        ConstraintBlock {
-            value: DVector::from_column_slice(value.as_slice()),
-            parts: vec![(self.velocity_offset[last], jac)],
-            velocity_product: DVector::from_column_slice(vp.as_slice()),
+        for i in 0..3 {
+            block.value[i] = value[i];
+            block.velocity_product[i] = vp[i];
         }
     }
 
-    /// v̇ and the joint quantities at `c`.
+    /// v̇ and the joint quantities at `c` (allocates its buffers; see [`Self::evaluate_with`]).
     pub fn evaluate(
         &self,
         c: &Coordinates,
@@ -231,233 +435,178 @@ impl ArmModel {
         solver: Solver,
         stabilization: Stabilization,
     ) -> Result<Evaluation, String> {
-        let a = self.assemble(c, loads, angle_reference);
-        let rows: usize = a.blocks.iter().map(ConstraintBlock::rows).sum();
-        let mut gamma = DVector::zeros(rows);
+        let mut ws = self.workspace();
+        self.evaluate_with(&mut ws, c, loads, angle_reference, solver, stabilization)?;
+        Ok(ws.evaluation)
+    }
+
+    /// v̇ and the joint quantities at `c`, into `ws.evaluation`. Allocates nothing on the
+    /// KKT path.
+    pub fn evaluate_with<'w>(
+        &self,
+        ws: &'w mut Workspace,
+        c: &Coordinates,
+        loads: &Loads,
+        angle_reference: &[f64],
+        solver: Solver,
+        stabilization: Stabilization,
+    ) -> Result<&'w Evaluation, String> {
+        self.assemble(ws, c, Some(loads), angle_reference);
         let mut violation: f64 = 0.0;
-        let mut r = 0;
-        for block in &a.blocks {
-            let rate = block.rate(&c.velocity);
-            for i in 0..block.rows() {
-                gamma[r + i] = -block.velocity_product[i]
-                    - 2.0 * stabilization.alpha * rate[i]
+        for k in 0..ws.set.order.len() {
+            let (start, id) = (ws.set.row_start[k], ws.set.order[k]);
+            let rows = ws.set.block(id).rows();
+            // Φ̇ first, then γ − 2α Φ̇ − β² Φ in place.
+            let mut gamma = ws.rows.rows_mut(start, rows);
+            let block = ws.set.block(id);
+            block.rate_into(&c.velocity, gamma.rows_mut(0, rows));
+            for i in 0..rows {
+                gamma[i] = -block.velocity_product[i]
+                    - 2.0 * stabilization.alpha * gamma[i]
                     - stabilization.beta * stabilization.beta * block.value[i];
                 violation = violation.max(block.value[i].abs());
             }
-            r += block.rows();
         }
-        let (acceleration, multipliers, used_null_space) = match solver {
+        let used_null_space = match solver {
             Solver::NullSpace => {
-                let (acc, lambda) = null_space_solve(&a, &gamma)?;
-                (acc, lambda, true)
+                null_space_solve(ws)?;
+                true
             }
-            Solver::Kkt | Solver::Auto => match schur_solve(&a, &gamma) {
-                Ok((acc, lambda)) => (acc, lambda, false),
+            Solver::Kkt | Solver::Auto => match schur_solve(ws) {
+                Ok(()) => false,
                 Err(e) if solver == Solver::Kkt => return Err(e),
                 Err(_) => {
-                    let (acc, lambda) = null_space_solve(&a, &gamma)?;
-                    (acc, lambda, true)
+                    null_space_solve(ws)?;
+                    true
                 }
             },
         };
-        let mut joint_acceleration = Vec::with_capacity(self.joint_count());
-        for (parts, vp) in a.angle_parts.iter().zip(&a.angle_vp) {
-            let mut q_ddot = *vp;
-            for (col, row) in parts {
-                q_ddot += row.dot(&acceleration.rows(*col, row.len()));
+        let e = &mut ws.evaluation;
+        for (j, terms) in ws.set.joints.iter().enumerate() {
+            let mut q_ddot = terms.angle_velocity_product;
+            for (col, row) in &terms.angle_parts {
+                q_ddot += row.dot(&e.acceleration.rows(*col, row.len()));
             }
-            joint_acceleration.push(q_ddot);
+            e.joint_acceleration[j] = q_ddot;
         }
-        let joint_torque = if self.options.rigid_joints {
+        if self.options.rigid_joints {
             // The multiplier of each rotor's gear constraint is the torque it passes on.
-            let mut torques = Vec::with_capacity(self.joint_count());
-            let mut r = 0;
-            for block in &a.blocks {
-                if block.rows() == 1 {
-                    torques.push(multipliers[r]);
+            for (k, id) in ws.set.order.iter().enumerate() {
+                if let BlockId::Gear(j) = *id {
+                    e.joint_torque[j] = ws.multipliers[ws.set.row_start[k]];
                 }
-                r += block.rows();
             }
-            torques
-        } else {
-            a.spring_torque.clone()
-        };
-        Ok(Evaluation {
-            acceleration,
-            joint_angle: a.joint_angle,
-            joint_rate: a.joint_rate,
-            joint_acceleration,
-            joint_torque,
-            constraint_violation: violation,
-            used_null_space,
-        })
+        }
+        e.constraint_violation = violation;
+        e.used_null_space = used_null_space;
+        Ok(&ws.evaluation)
     }
 }
 
-/// Factors of the diagonal blocks of M, by first column.
-fn block_inverses(a: &Assembled) -> Result<Vec<(usize, DMatrix<f64>)>, String> {
-    a.mass_blocks
-        .iter()
-        .map(|(col, m)| {
-            // The rotors are 1×1 blocks: no factorisation needed.
-            if m.nrows() == 1 {
-                let x = m[(0, 0)];
-                if !(x > 0.0 && x.is_finite()) {
-                    return Err(format!("the rotor inertia at column {col} is not positive"));
-                }
-                return Ok((*col, DMatrix::from_element(1, 1, 1.0 / x)));
-            }
-            let chol = m.clone().cholesky().ok_or_else(|| {
+/// Factors the diagonal blocks of M into `ws.factors`.
+fn factor_mass_blocks(ws: &mut Workspace) -> Result<(), String> {
+    for ((col, m), factor) in ws.mass_blocks.iter().zip(ws.factors.iter_mut()) {
+        factor.copy_from(m);
+        if !cholesky_in_place(factor) {
+            return Err(if m.nrows() == 1 {
+                format!("the rotor inertia at column {col} is not positive")
+            } else {
                 format!("the mass matrix block at column {col} is not positive definite")
-            })?;
-            Ok((*col, chol.inverse()))
-        })
-        .collect()
+            });
+        }
+    }
+    Ok(())
 }
 
-/// Relative size of the smallest pivot below which the Schur complement counts as singular.
-const RANK_TOLERANCE: f64 = 1e-12;
-
-/// A constraint part on one mass block: its constraint block's index, J, and M_b⁻¹ Jᵀ.
-type PartOnBlock<'a> = (usize, &'a DMatrix<f64>, DMatrix<f64>);
-
-fn schur_solve(
-    a: &Assembled,
-    gamma: &DVector<f64>,
-) -> Result<(DVector<f64>, DVector<f64>), String> {
-    let inverses = block_inverses(a)?;
-    let m_inv_f = {
-        let mut x = DVector::zeros(a.force.len());
-        for (col, inv) in &inverses {
-            let w = inv.nrows();
-            x.rows_mut(*col, w)
-                .copy_from(&(inv * a.force.rows(*col, w)));
-        }
-        x
-    };
-    let rows: usize = a.blocks.iter().map(ConstraintBlock::rows).sum();
-    let mut row_start = Vec::with_capacity(a.blocks.len());
-    let mut r = 0;
-    for b in &a.blocks {
-        row_start.push(r);
-        r += b.rows();
-    }
-    // S = J M⁻¹ Jᵀ: only parts on the same body block interact. In a serial chain that
-    // makes S banded (a joint's rows meet only its neighbours'); the bandwidth is measured
-    // here and the factorisation below works inside the band.
-    let mut schur = DMatrix::zeros(rows, rows);
-    let mut bandwidth = 0usize;
-    let mut rhs = -gamma.clone();
-    // The constraint parts on each mass block, with Y = M_b⁻¹ Jᵀ for each (M_b⁻¹ is
-    // symmetric, so Y = (J M_b⁻¹)ᵀ).
-    let mut on_block: Vec<Vec<PartOnBlock>> = vec![Vec::new(); inverses.len()];
-    for (bi, block) in a.blocks.iter().enumerate() {
-        for (col, jac) in &block.parts {
-            let mb = inverses
-                .binary_search_by_key(col, |(c, _)| *c)
-                .expect("every constraint part starts at a mass block");
-            let inv = &inverses[mb].1;
-            let y = (jac * inv).transpose();
-            let seg = jac * m_inv_f.rows(*col, jac.ncols());
-            let mut target = rhs.rows_mut(row_start[bi], block.rows());
-            target += seg;
-            on_block[mb].push((bi, jac, y));
-        }
-    }
-    for parts in &on_block {
-        for (bi, jac, _) in parts {
-            for (bj, _, y) in parts {
-                let (ri, rj) = (a.blocks[*bi].rows(), a.blocks[*bj].rows());
-                let lower = row_start[*bi].min(row_start[*bj]);
-                let upper = (row_start[*bi] + ri).max(row_start[*bj] + rj);
-                bandwidth = bandwidth.max(upper - lower - 1);
-                schur
-                    .view_mut((row_start[*bi], row_start[*bj]), (ri, rj))
-                    .gemm(1.0, jac, y, 1.0);
+/// Factors M, forms Y = M_b⁻¹ Jᵀ for every constraint part and the lower band of
+/// S = J M⁻¹ Jᵀ (only parts on the same mass block interact).
+fn form_schur_complement(ws: &mut Workspace) -> Result<(), String> {
+    factor_mass_blocks(ws)?;
+    for k in 0..ws.set.order.len() {
+        let parts = &ws.set.block(ws.set.order[k]).parts;
+        for (p, (_, jac)) in parts.iter().enumerate() {
+            let factor = &ws.factors[ws.part_block[k][p]];
+            let y = &mut ws.m_inv_jt[k][p];
+            y.tr_copy_from(jac);
+            for r in 0..y.ncols() {
+                cholesky_solve_in_place(factor, y.column_mut(r));
             }
         }
     }
-    let lambda = banded_cholesky_solve(schur, bandwidth, rhs)?;
-    // v̇ = M⁻¹ (F − Jᵀ λ)
-    let mut reaction = a.force.clone();
-    for (bi, block) in a.blocks.iter().enumerate() {
-        let l = lambda.rows(row_start[bi], block.rows());
-        for (col, jac) in &block.parts {
-            let mut seg = reaction.rows_mut(*col, jac.ncols());
-            seg -= jac.transpose() * l;
-        }
-    }
-    let mut acc = DVector::zeros(a.force.len());
-    for (col, inv) in &inverses {
-        let w = inv.nrows();
-        acc.rows_mut(*col, w)
-            .copy_from(&(inv * reaction.rows(*col, w)));
-    }
-    Ok((acc, lambda))
-}
-
-/// Solves S x = b for the symmetric positive definite S whose entries vanish further than
-/// `bandwidth` from the diagonal: a Cholesky factorisation inside the band (n p² instead of
-/// n³/3 operations) with the rank test on its pivots.
-fn banded_cholesky_solve(
-    mut s: DMatrix<f64>,
-    bandwidth: usize,
-    mut b: DVector<f64>,
-) -> Result<DVector<f64>, String> {
-    let n = s.nrows();
-    let max_diag = s.diagonal().amax();
-    // Lower factor L in place (S = L Lᵀ), column by column.
-    for j in 0..n {
-        let first = j.saturating_sub(bandwidth);
-        let mut d = s[(j, j)];
-        for k in first..j {
-            d -= s[(j, k)] * s[(j, k)];
-        }
-        if d.is_nan() || d <= RANK_TOLERANCE * max_diag {
-            return Err(format!(
-                "the constraint Jacobian is numerically rank-deficient (pivot ratio {:.1e})",
-                d / max_diag
-            ));
-        }
-        let d = d.sqrt();
-        s[(j, j)] = d;
-        let last = (j + bandwidth).min(n - 1);
-        for i in j + 1..=last {
-            let mut v = s[(i, j)];
-            for k in i.saturating_sub(bandwidth).max(first)..j {
-                v -= s[(i, k)] * s[(j, k)];
+    ws.schur.fill(0.0);
+    for parts in &ws.on_block {
+        for &(bi, pi) in parts {
+            for &(bj, pj) in parts {
+                // The factorisation reads the lower triangle only.
+                if ws.set.row_start[bi] < ws.set.row_start[bj] {
+                    continue;
+                }
+                let jac = &ws.set.block(ws.set.order[bi]).parts[pi].1;
+                let y = &ws.m_inv_jt[bj][pj];
+                add_product(
+                    &mut ws.schur,
+                    ws.set.row_start[bi],
+                    ws.set.row_start[bj],
+                    jac,
+                    y,
+                );
             }
-            s[(i, j)] = v / d;
         }
     }
-    // L y = b, then Lᵀ x = y.
-    for i in 0..n {
-        let mut v = b[i];
-        for k in i.saturating_sub(bandwidth)..i {
-            v -= s[(i, k)] * b[k];
-        }
-        b[i] = v / s[(i, i)];
-    }
-    for i in (0..n).rev() {
-        let mut v = b[i];
-        for k in i + 1..=(i + bandwidth).min(n - 1) {
-            v -= s[(k, i)] * b[k];
-        }
-        b[i] = v / s[(i, i)];
-    }
-    Ok(b)
+    Ok(())
 }
 
-fn dense_jacobian(a: &Assembled, columns: usize) -> DMatrix<f64> {
-    let rows: usize = a.blocks.iter().map(ConstraintBlock::rows).sum();
-    let mut j = DMatrix::zeros(rows, columns);
-    let mut r = 0;
-    for block in &a.blocks {
+/// Δ = Σ Y μ over the constraint parts: M⁻¹ Jᵀ μ, into `ws.correction`.
+fn add_m_inv_jt_times(ws: &mut Workspace, scale: f64, out_is_acceleration: bool) {
+    for k in 0..ws.set.order.len() {
+        let rows = ws.set.block(ws.set.order[k]).rows();
+        let mu = ws.multipliers.rows(ws.set.row_start[k], rows);
+        let parts = &ws.set.block(ws.set.order[k]).parts;
+        for (p, (col, _)) in parts.iter().enumerate() {
+            let y = &ws.m_inv_jt[k][p];
+            let target = if out_is_acceleration {
+                &mut ws.evaluation.acceleration
+            } else {
+                &mut ws.correction
+            };
+            target.rows_mut(*col, y.nrows()).gemv(scale, y, &mu, 1.0);
+        }
+    }
+}
+
+/// The KKT system (23) through the Schur complement of the block-diagonal M:
+/// S λ = J M⁻¹ F − γ, v̇ = M⁻¹ F − M⁻¹ Jᵀ λ.
+fn schur_solve(ws: &mut Workspace) -> Result<(), String> {
+    form_schur_complement(ws)?;
+    ws.m_inv_f.copy_from(&ws.force);
+    for ((col, m), factor) in ws.mass_blocks.iter().zip(&ws.factors) {
+        cholesky_solve_in_place(factor, ws.m_inv_f.rows_mut(*col, m.nrows()));
+    }
+    for k in 0..ws.set.order.len() {
+        let start = ws.set.row_start[k];
+        let block = ws.set.block(ws.set.order[k]);
+        let rows = block.rows();
+        let mut rhs = ws.multipliers.rows_mut(start, rows);
+        rhs.copy_from(&ws.rows.rows(start, rows));
+        rhs.neg_mut();
         for (col, jac) in &block.parts {
-            let mut view = j.view_mut((r, *col), (block.rows(), jac.ncols()));
+            rhs.gemv(1.0, jac, &ws.m_inv_f.rows(*col, jac.ncols()), 1.0);
+        }
+    }
+    let (bandwidth, rows) = (ws.bandwidth, ws.constraint_rows());
+    banded_cholesky_solve(&mut ws.schur, bandwidth, ws.multipliers.rows_mut(0, rows))?;
+    ws.evaluation.acceleration.copy_from(&ws.m_inv_f);
+    add_m_inv_jt_times(ws, -1.0, true);
+    Ok(())
+}
+
+fn dense_jacobian(ws: &Workspace, columns: usize) -> DMatrix<f64> {
+    let mut j = DMatrix::zeros(ws.constraint_rows(), columns);
+    for (k, block) in ws.set.blocks().enumerate() {
+        for (col, jac) in &block.parts {
+            let mut view = j.view_mut((ws.set.row_start[k], *col), (block.rows(), jac.ncols()));
             view += jac;
         }
-        r += block.rows();
     }
     j
 }
@@ -468,14 +617,13 @@ const NULL_SPACE_TOLERANCE: f64 = 1e-10;
 /// The null-space method (24)-(25): with the SVD J = U Σ Vᵀ and the numerical rank k, the
 /// admissible accelerations are v̇ = v̇_p + Z z, v̇_p = J⁺ γ, Z = the last n − k columns of V,
 /// and z solves the reduced (positive definite) system Zᵀ M Z z = Zᵀ (F − M v̇_p).
-fn null_space_solve(
-    a: &Assembled,
-    gamma: &DVector<f64>,
-) -> Result<(DVector<f64>, DVector<f64>), String> {
-    let n = a.force.len();
-    let j = dense_jacobian(a, n);
+/// Dense, and it allocates (the SVD): the fallback where the KKT path cannot go.
+fn null_space_solve(ws: &mut Workspace) -> Result<(), String> {
+    let n = ws.force.len();
+    let gamma = &ws.rows;
+    let j = dense_jacobian(ws, n);
     let mut m = DMatrix::zeros(n, n);
-    for (col, block) in &a.mass_blocks {
+    for (col, block) in &ws.mass_blocks {
         let w = block.nrows();
         m.view_mut((*col, *col), (w, w)).copy_from(block);
     }
@@ -508,39 +656,49 @@ fn null_space_solve(
         vp += coeff * range.column(k);
     }
     let reduced = z.transpose() * &m * &z;
-    let rhs = z.transpose() * (&a.force - &m * &vp);
+    let rhs = z.transpose() * (&ws.force - &m * &vp);
     let chol = reduced
         .cholesky()
         .ok_or("the reduced mass matrix Zᵀ M Z is not positive definite")?;
     let acc = vp + &z * chol.solve(&rhs);
     // Multipliers from Jᵀ λ = F − M v̇ in the least-squares sense.
-    let residual = &a.force - &m * &acc;
-    let mut lambda = DVector::zeros(j.nrows());
+    let residual = &ws.force - &m * &acc;
+    ws.multipliers.fill(0.0);
     for &c in &range_cols {
         let coeff = u.column(c).dot(&residual) / sigma[c];
-        lambda += coeff * vt.row(c).transpose();
+        ws.multipliers += coeff * vt.row(c).transpose();
     }
-    Ok((acc, lambda))
+    ws.evaluation.acceleration.copy_from(&acc);
+    Ok(())
 }
 
-/// Δ = M⁻¹ Jᵀ (J M⁻¹ Jᵀ)⁻¹ r: the smallest correction, in the kinetic-energy metric, that
-/// changes the constraint rows by r.
-fn mass_weighted_correction(a: &Assembled, r: &DVector<f64>) -> Result<DVector<f64>, String> {
-    let inverses = block_inverses(a)?;
-    let rows: usize = a.blocks.iter().map(ConstraintBlock::rows).sum();
-    let j = dense_jacobian(a, a.force.len());
-    let mut m_inv_jt = DMatrix::zeros(a.force.len(), rows);
-    for (col, inv) in &inverses {
-        let w = inv.nrows();
-        let seg = inv * j.columns(*col, w).transpose();
-        m_inv_jt.view_mut((*col, 0), (w, rows)).copy_from(&seg);
+/// Δ = M⁻¹ Jᵀ (J M⁻¹ Jᵀ)⁻¹ r for r in `ws.rows`: the smallest correction, in the
+/// kinetic-energy metric, that changes the constraint rows by r; into `ws.correction`.
+/// Through the banded Schur complement; where the Jacobian is rank-deficient, through a
+/// dense LU of S (which allocates).
+fn mass_weighted_correction(ws: &mut Workspace) -> Result<(), String> {
+    form_schur_complement(ws)?;
+    // The lower band of S, kept for the dense fallback: the factorisation overwrites it.
+    ws.multipliers.copy_from(&ws.rows);
+    let rows = ws.constraint_rows();
+    let bandwidth = ws.bandwidth;
+    ws.schur_saved.copy_from(&ws.schur);
+    if banded_cholesky_solve(&mut ws.schur, bandwidth, ws.multipliers.rows_mut(0, rows)).is_err() {
+        let mut full = ws.schur_saved.clone();
+        for i in 0..rows {
+            for k in 0..i {
+                full[(k, i)] = full[(i, k)];
+            }
+        }
+        let mu = full
+            .lu()
+            .solve(&ws.rows)
+            .ok_or("the constraint Jacobian is singular; cannot project")?;
+        ws.multipliers.copy_from(&mu);
     }
-    let schur = &j * &m_inv_jt;
-    let mu = schur
-        .lu()
-        .solve(r)
-        .ok_or("the constraint Jacobian is singular; cannot project")?;
-    Ok(m_inv_jt * mu)
+    ws.correction.fill(0.0);
+    add_m_inv_jt_times(ws, 1.0, false);
+    Ok(())
 }
 
 impl ArmModel {
@@ -553,38 +711,50 @@ impl ArmModel {
         angle_reference: &[f64],
         tolerance: f64,
     ) -> Result<f64, String> {
-        let loads = Loads {
-            motor_current: vec![0.0; self.joint_count()],
-            ..Loads::default()
-        };
+        self.project_with(&mut self.workspace(), c, angle_reference, tolerance)
+    }
+
+    /// [`Self::project`] with the buffers `ws`.
+    pub fn project_with(
+        &self,
+        ws: &mut Workspace,
+        c: &mut Coordinates,
+        angle_reference: &[f64],
+        tolerance: f64,
+    ) -> Result<f64, String> {
         let mut violation = f64::INFINITY;
         for _ in 0..8 {
-            let a = self.assemble(c, &loads, angle_reference);
-            let residual = DVector::from_iterator(
-                a.blocks.iter().map(ConstraintBlock::rows).sum(),
-                a.blocks.iter().flat_map(|b| b.value.iter().copied()),
-            );
-            violation = residual.amax();
+            self.assemble(ws, c, None, angle_reference);
+            for k in 0..ws.set.order.len() {
+                let start = ws.set.row_start[k];
+                let block = ws.set.block(ws.set.order[k]);
+                let rows = block.rows();
+                let residual = &block.value;
+                ws.rows.rows_mut(start, rows).copy_from(residual);
+            }
+            violation = ws.rows.amax();
             if violation <= tolerance {
                 break;
             }
-            let delta = mass_weighted_correction(&a, &residual)?;
-            self.displace(c, &(-delta));
+            mass_weighted_correction(ws)?;
+            ws.correction.neg_mut();
+            self.displace(c, &ws.correction);
         }
         if violation > tolerance {
             return Err(format!(
                 "constraint projection did not converge (residual {violation:.2e})"
             ));
         }
-        let a = self.assemble(c, &loads, angle_reference);
-        let rate = DVector::from_iterator(
-            a.blocks.iter().map(ConstraintBlock::rows).sum(),
-            a.blocks
-                .iter()
-                .flat_map(|b| b.rate(&c.velocity).iter().copied().collect::<Vec<_>>()),
-        );
-        let delta = mass_weighted_correction(&a, &rate)?;
-        c.velocity -= delta;
+        self.assemble(ws, c, None, angle_reference);
+        for k in 0..ws.set.order.len() {
+            let start = ws.set.row_start[k];
+            let id = ws.set.order[k];
+            let rows = ws.set.block(id).rows();
+            let target = ws.rows.rows_mut(start, rows);
+            ws.set.block(id).rate_into(&c.velocity, target);
+        }
+        mass_weighted_correction(ws)?;
+        c.velocity -= &ws.correction;
         Ok(violation)
     }
 

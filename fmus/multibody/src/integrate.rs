@@ -1,10 +1,11 @@
 //! Time integration inside one communication step: an embedded Runge-Kutta pair of
 //! Dormand and Prince (5th order with a 4th-order error estimate) with step-size control,
-//! ending exactly at the requested time. After every accepted step the quaternions are
-//! normalised and positions and velocities projected onto the constraint manifold, so the
-//! position-level violation stays at the projection tolerance.
+//! ending exactly at the requested time. When an accepted step leaves a constraint residual
+//! or a quaternion norm error above a trigger, the quaternions are normalised and
+//! positions and velocities projected onto the constraint manifold, so the position-level
+//! violation stays below 1e-9.
 
-use crate::dynamics::{Loads, Solver, Stabilization};
+use crate::dynamics::{Evaluation, Loads, Solver, Stabilization, Workspace};
 use crate::model::ArmModel;
 use crate::state::Coordinates;
 use nalgebra::{DVector, Quaternion};
@@ -42,6 +43,23 @@ impl PlantState {
             rotor_angle: DVector::from_column_slice(&self.rotor_angle),
         }
     }
+
+    /// [`Self::coordinates`] into `c` (of the same model).
+    pub fn coordinates_into(&self, c: &mut Coordinates) {
+        c.position.copy_from_slice(&self.position);
+        c.velocity.copy_from_slice(&self.velocity);
+        c.rotor_angle.copy_from_slice(&self.rotor_angle);
+    }
+
+    /// Overwrites `self` with `other` (of the same model) without reallocating.
+    fn copy_from(&mut self, other: &PlantState) {
+        self.position.copy_from_slice(&other.position);
+        self.velocity.copy_from_slice(&other.velocity);
+        self.rotor_angle.copy_from_slice(&other.rotor_angle);
+        self.current.copy_from_slice(&other.current);
+        self.angle_reference.copy_from_slice(&other.angle_reference);
+        self.next_step = other.next_step;
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -51,7 +69,7 @@ pub struct Tolerances {
 }
 
 /// Inputs held constant over a communication step.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct StepInputs {
     pub current_command: Vec<f64>,
     pub end_effector_wrench: [f64; 6],
@@ -81,11 +99,88 @@ pub const PROJECTION_TOLERANCE: f64 = 1e-12;
 /// 1e-9 the plant promises, and it saves the projection's cost on most steps.
 pub const PROJECTION_TRIGGER: f64 = 1e-10;
 
-/// One evaluation of the state derivative, with what the step control needs from it.
-struct Rate {
-    derivative: DVector<f64>,
-    joint_angle: Vec<f64>,
-    constraint_violation: f64,
+/// The Dormand-Prince tableau. The dynamics do not depend on time explicitly, so the
+/// nodes c_i are not needed.
+const A: [[f64; 6]; 7] = [
+    [0.0; 6],
+    [1.0 / 5.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0, 0.0],
+    [44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0, 0.0, 0.0, 0.0],
+    [
+        19372.0 / 6561.0,
+        -25360.0 / 2187.0,
+        64448.0 / 6561.0,
+        -212.0 / 729.0,
+        0.0,
+        0.0,
+    ],
+    [
+        9017.0 / 3168.0,
+        -355.0 / 33.0,
+        46732.0 / 5247.0,
+        49.0 / 176.0,
+        -5103.0 / 18656.0,
+        0.0,
+    ],
+    [
+        35.0 / 384.0,
+        0.0,
+        500.0 / 1113.0,
+        125.0 / 192.0,
+        -2187.0 / 6784.0,
+        11.0 / 84.0,
+    ],
+];
+/// 5th-order weights are A[6]; the error weights are b5 − b4.
+const E: [f64; 7] = [
+    71.0 / 57600.0,
+    0.0,
+    -71.0 / 16695.0,
+    71.0 / 1920.0,
+    -17253.0 / 339200.0,
+    22.0 / 525.0,
+    -1.0 / 40.0,
+];
+
+/// The buffers of the integrator for one model, made once by [`ArmModel::integrator`]: with
+/// them a step allocates nothing. They also carry the derivative at the end of the last
+/// step ("first same as last"), which is the first stage of the next step when it starts
+/// from that state with the same inputs, and the evaluation of the dynamics there.
+#[derive(Clone, Debug)]
+pub struct Integrator {
+    dynamics: Workspace,
+    coordinates: Coordinates,
+    loads: Loads,
+    /// Packed state (positions, rotor angles, velocities, currents) at the step's start,
+    /// the 5th-order solution, a stage's state, and the error estimate.
+    y: DVector<f64>,
+    y_new: DVector<f64>,
+    y_stage: DVector<f64>,
+    error: DVector<f64>,
+    /// The stage derivatives k_1..k_7; k_1 = f(y) at the top of every step.
+    stages: [DVector<f64>; 7],
+    work: PlantState,
+    /// Whether `stages[0]` and `dynamics.evaluation` belong to the state
+    /// `first_stage_state` with the inputs `first_stage_inputs` and `first_stage_solver`.
+    first_stage_valid: bool,
+    first_stage_state: DVector<f64>,
+    first_stage_inputs: StepInputs,
+    first_stage_solver: Solver,
+}
+
+impl Integrator {
+    /// The evaluation of the dynamics at the state the last successful
+    /// [`ArmModel::advance_with`] ended in (with the currents of that state and the step's
+    /// wrenches): the accelerations and joint quantities at the communication point.
+    pub fn evaluation(&self) -> &Evaluation {
+        &self.dynamics.evaluation
+    }
+
+    /// The dynamics buffers, for other computations between steps (the invariants). Using
+    /// them does not disturb the next step.
+    pub fn dynamics(&mut self) -> &mut Workspace {
+        &mut self.dynamics
+    }
 }
 
 struct Layout {
@@ -109,15 +204,41 @@ impl ArmModel {
         }
     }
 
-    fn pack(&self, s: &PlantState) -> DVector<f64> {
+    /// The buffers of the integrator for this model.
+    pub fn integrator(&self) -> Integrator {
         let l = self.layout();
-        let mut y = DVector::zeros(l.len());
+        let zeros = || DVector::zeros(l.len());
+        let c = Coordinates::zeros(self);
+        Integrator {
+            dynamics: self.workspace(),
+            work: PlantState::new(&c, &vec![0.0; l.nj]),
+            coordinates: c,
+            loads: Loads {
+                motor_current: vec![0.0; l.nj],
+                ..Loads::default()
+            },
+            y: zeros(),
+            y_new: zeros(),
+            y_stage: zeros(),
+            error: zeros(),
+            stages: std::array::from_fn(|_| zeros()),
+            first_stage_valid: false,
+            first_stage_state: zeros(),
+            first_stage_inputs: StepInputs {
+                current_command: vec![0.0; l.nj],
+                ..StepInputs::default()
+            },
+            first_stage_solver: Solver::Auto,
+        }
+    }
+
+    fn pack(&self, s: &PlantState, y: &mut DVector<f64>) {
+        let l = self.layout();
         y.rows_mut(0, l.np).copy_from_slice(&s.position);
         y.rows_mut(l.np, l.nj).copy_from_slice(&s.rotor_angle);
         y.rows_mut(l.np + l.nj, l.nv).copy_from_slice(&s.velocity);
         y.rows_mut(l.np + l.nj + l.nv, l.nj)
             .copy_from_slice(&s.current);
-        y
     }
 
     fn unpack(&self, y: &DVector<f64>, s: &mut PlantState) {
@@ -130,33 +251,45 @@ impl ArmModel {
             .copy_from_slice(y.rows(l.np + l.nj + l.nv, l.nj).as_slice());
     }
 
-    /// ẏ = f(y) for the packed state.
+    fn unpack_coordinates(&self, y: &DVector<f64>, c: &mut Coordinates) {
+        let l = self.layout();
+        c.position.copy_from(&y.rows(0, l.np));
+        c.rotor_angle.copy_from(&y.rows(l.np, l.nj));
+        c.velocity.copy_from(&y.rows(l.np + l.nj, l.nv));
+    }
+
+    fn pack_coordinates(&self, c: &Coordinates, y: &mut DVector<f64>) {
+        let l = self.layout();
+        y.rows_mut(0, l.np).copy_from(&c.position);
+        y.rows_mut(l.np, l.nj).copy_from(&c.rotor_angle);
+        y.rows_mut(l.np + l.nj, l.nv).copy_from(&c.velocity);
+    }
+
+    /// ẏ = f(y) for the packed state, into `dy`; the evaluation stays in `dynamics`.
+    #[allow(clippy::too_many_arguments)]
     fn rate(
         &self,
+        dynamics: &mut Workspace,
+        c: &mut Coordinates,
+        loads: &mut Loads,
         y: &DVector<f64>,
         inputs: &StepInputs,
         angle_reference: &[f64],
         solver: Solver,
         report: &mut StepReport,
-    ) -> Result<Rate, String> {
+        dy: &mut DVector<f64>,
+    ) -> Result<(), String> {
         let l = self.layout();
-        let c = Coordinates {
-            position: y.rows(0, l.np).into_owned(),
-            rotor_angle: y.rows(l.np, l.nj).into_owned(),
-            velocity: y.rows(l.np + l.nj, l.nv).into_owned(),
-        };
+        self.unpack_coordinates(y, c);
         let current = y.rows(l.np + l.nj + l.nv, l.nj);
-        let loads = Loads {
-            motor_current: current.iter().copied().collect(),
-            end_effector_wrench: inputs.end_effector_wrench,
-            base_wrench: inputs.base_wrench,
-        };
-        let e = self.evaluate(&c, &loads, angle_reference, solver, STABILIZATION)?;
+        loads.motor_current.copy_from_slice(current.as_slice());
+        loads.end_effector_wrench = inputs.end_effector_wrench;
+        loads.base_wrench = inputs.base_wrench;
+        let e = self.evaluate_with(dynamics, c, loads, angle_reference, solver, STABILIZATION)?;
         report.evaluations += 1;
         if e.used_null_space {
             report.null_space_evaluations += 1;
         }
-        let mut dy = DVector::zeros(l.len());
         for (b, body) in self.bodies.iter().enumerate() {
             let p = self.position_offset[b];
             let v = self.velocity_offset[b];
@@ -187,11 +320,28 @@ impl ArmModel {
             dy[l.np + l.nj + l.nv + j] = (command - current[j]) / drive.current_lag;
         }
         dy.rows_mut(l.np + l.nj, l.nv).copy_from(&e.acceleration);
-        Ok(Rate {
-            derivative: dy,
-            joint_angle: e.joint_angle,
-            constraint_violation: e.constraint_violation,
-        })
+        Ok(())
+    }
+
+    /// k_1 = f(y) at the start of a step, into `it.stages[0]`.
+    fn first_stage(
+        &self,
+        it: &mut Integrator,
+        inputs: &StepInputs,
+        solver: Solver,
+        report: &mut StepReport,
+    ) -> Result<(), String> {
+        self.rate(
+            &mut it.dynamics,
+            &mut it.coordinates,
+            &mut it.loads,
+            &it.y,
+            inputs,
+            &it.work.angle_reference,
+            solver,
+            report,
+            &mut it.stages[0],
+        )
     }
 
     fn error_norm(
@@ -210,6 +360,7 @@ impl ArmModel {
     }
 
     /// Advances `state` by `duration` with inputs held. On error the state is unchanged.
+    /// Allocates its buffers; see [`Self::advance_with`].
     pub fn advance(
         &self,
         state: &mut PlantState,
@@ -218,112 +369,93 @@ impl ArmModel {
         tolerances: &Tolerances,
         solver: Solver,
     ) -> Result<StepReport, String> {
-        // The dynamics do not depend on time explicitly, so the nodes c_i are not needed.
-        const A: [[f64; 6]; 7] = [
-            [0.0; 6],
-            [1.0 / 5.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-            [3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0, 0.0],
-            [44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0, 0.0, 0.0, 0.0],
-            [
-                19372.0 / 6561.0,
-                -25360.0 / 2187.0,
-                64448.0 / 6561.0,
-                -212.0 / 729.0,
-                0.0,
-                0.0,
-            ],
-            [
-                9017.0 / 3168.0,
-                -355.0 / 33.0,
-                46732.0 / 5247.0,
-                49.0 / 176.0,
-                -5103.0 / 18656.0,
-                0.0,
-            ],
-            [
-                35.0 / 384.0,
-                0.0,
-                500.0 / 1113.0,
-                125.0 / 192.0,
-                -2187.0 / 6784.0,
-                11.0 / 84.0,
-            ],
-        ];
-        // 5th-order weights are A[6]; the error weights are b5 − b4.
-        const E: [f64; 7] = [
-            71.0 / 57600.0,
-            0.0,
-            -71.0 / 16695.0,
-            71.0 / 1920.0,
-            -17253.0 / 339200.0,
-            22.0 / 525.0,
-            -1.0 / 40.0,
-        ];
+        self.advance_with(
+            &mut self.integrator(),
+            state,
+            duration,
+            inputs,
+            tolerances,
+            solver,
+        )
+    }
+
+    /// [`Self::advance`] with the buffers `it` (made by [`Self::integrator`] for this
+    /// model): allocates nothing on the KKT path. Afterwards `it.evaluation()` is the
+    /// evaluation of the dynamics at the new state.
+    pub fn advance_with(
+        &self,
+        it: &mut Integrator,
+        state: &mut PlantState,
+        duration: f64,
+        inputs: &StepInputs,
+        tolerances: &Tolerances,
+        solver: Solver,
+    ) -> Result<StepReport, String> {
         if !(duration.is_finite() && duration > 0.0) {
             return Err(format!("step duration {duration} must be positive"));
         }
-        let mut work = state.clone();
         let mut report = StepReport::default();
-        let mut y = self.pack(&work);
+        it.work.copy_from(state);
+        self.pack(&it.work, &mut it.y);
+        // Dormand-Prince is "first same as last": the last stage of an accepted step is the
+        // first of the next one, unless a projection moved the state in between; across
+        // calls it still is when the state and the inputs are those it was computed for.
+        let reusable = it.first_stage_valid
+            && it.first_stage_solver == solver
+            && it.first_stage_inputs == *inputs
+            && it.first_stage_state == it.y;
+        // Until this call succeeds, the buffers hold nothing reusable.
+        it.first_stage_valid = false;
+        if !reusable {
+            self.first_stage(it, inputs, solver, &mut report)?;
+        }
         let mut elapsed = 0.0;
-        let mut h = if work.next_step > 0.0 {
-            work.next_step.min(duration)
+        let mut h = if it.work.next_step > 0.0 {
+            it.work.next_step.min(duration)
         } else {
             duration.min(1e-3)
         };
         let h_min = 1e-12 * duration.max(1.0);
-        let mut k: Vec<DVector<f64>> = Vec::with_capacity(7);
-        // Dormand-Prince is "first same as last": the last stage of an accepted step is the
-        // first of the next one, unless a projection moved the state in between.
-        let mut first: Option<DVector<f64>> = None;
         while elapsed < duration {
             let last = h >= duration - elapsed - 1e-14 * duration;
             if last {
                 h = duration - elapsed;
             }
-            k.clear();
-            match first.take() {
-                Some(k1) => k.push(k1),
-                None => k.push(
-                    self.rate(&y, inputs, &work.angle_reference, solver, &mut report)?
-                        .derivative,
-                ),
-            }
-            let mut final_stage = None;
             for stage in 1..7 {
-                let mut ys = y.clone();
-                for (i, ki) in k.iter().enumerate() {
+                it.y_stage.copy_from(&it.y);
+                for i in 0..stage {
                     if A[stage][i] != 0.0 {
-                        ys.axpy(h * A[stage][i], ki, 1.0);
+                        it.y_stage.axpy(h * A[stage][i], &it.stages[i], 1.0);
                     }
                 }
-                let r = self.rate(&ys, inputs, &work.angle_reference, solver, &mut report)?;
-                k.push(r.derivative.clone());
-                if stage == 6 {
-                    final_stage = Some(r);
-                }
+                self.rate(
+                    &mut it.dynamics,
+                    &mut it.coordinates,
+                    &mut it.loads,
+                    &it.y_stage,
+                    inputs,
+                    &it.work.angle_reference,
+                    solver,
+                    &mut report,
+                    &mut it.stages[stage],
+                )?;
             }
-            // The sixth stage's state is the 5th-order solution itself.
-            let mut y_new = y.clone();
-            for (i, ki) in k.iter().enumerate().take(6) {
-                if A[6][i] != 0.0 {
-                    y_new.axpy(h * A[6][i], ki, 1.0);
-                }
-            }
-            let mut err = DVector::zeros(y.len());
-            for (i, ki) in k.iter().enumerate() {
+            // The seventh stage's state is the 5th-order solution itself.
+            std::mem::swap(&mut it.y_new, &mut it.y_stage);
+            it.error.fill(0.0);
+            for (i, ki) in it.stages.iter().enumerate() {
                 if E[i] != 0.0 {
-                    err.axpy(h * E[i], ki, 1.0);
+                    it.error.axpy(h * E[i], ki, 1.0);
                 }
             }
-            if y_new.iter().any(|x| !x.is_finite()) {
+            if it.y_new.iter().any(|x| !x.is_finite()) {
                 return Err(format!(
                     "the state became non-finite at t + {elapsed:.3e} s"
                 ));
             }
             // A finite state with an infinite error norm (tolerances so small that the scaled
             // error overflows) is a rejected step like any other.
-            let norm = Self::error_norm(&y, &y_new, &err, tolerances);
+            let norm = Self::error_norm(&it.y, &it.y_new, &it.error, tolerances);
             let norm = if norm.is_nan() { f64::INFINITY } else { norm };
             let factor = if norm == 0.0 {
                 5.0
@@ -333,30 +465,40 @@ impl ArmModel {
                 (0.9 * norm.powf(-0.2)).clamp(0.2, 5.0)
             };
             if norm <= 1.0 {
-                let end = final_stage.expect("seven stages");
-                self.unpack(&y_new, &mut work);
-                let mut c = work.coordinates();
-                self.normalize_quaternions(&mut c);
-                if end.constraint_violation > PROJECTION_TRIGGER {
-                    report.constraint_violation =
-                        self.project(&mut c, &work.angle_reference, PROJECTION_TOLERANCE)?;
-                    for j in 0..self.joint_count() {
-                        work.angle_reference[j] =
-                            self.joint_terms(&c, j, work.angle_reference[j]).angle;
-                    }
+                std::mem::swap(&mut it.y, &mut it.y_new);
+                let end_violation = it.dynamics.evaluation.constraint_violation;
+                // The dynamics read the quaternions normalised, so their norm drift is
+                // invisible to the motion; it is removed, like the constraint drift, only
+                // when it grows past the trigger. Otherwise the state stays exactly the one
+                // the last stage was evaluated at, and that stage is the next step's first.
+                let quaternion_drift = self.quaternion_drift(&it.y);
+                if end_violation > PROJECTION_TRIGGER || quaternion_drift > PROJECTION_TRIGGER {
+                    self.normalize_quaternions(&mut it.y);
+                    self.unpack_coordinates(&it.y, &mut it.coordinates);
+                    report.constraint_violation = if end_violation > PROJECTION_TRIGGER {
+                        let residual = self.project_with(
+                            &mut it.dynamics,
+                            &mut it.coordinates,
+                            &it.work.angle_reference,
+                            PROJECTION_TOLERANCE,
+                        )?;
+                        self.pack_coordinates(&it.coordinates, &mut it.y);
+                        residual
+                    } else {
+                        end_violation
+                    };
+                    self.first_stage(it, inputs, solver, &mut report)?;
                 } else {
-                    report.constraint_violation = end.constraint_violation;
-                    work.angle_reference.copy_from_slice(&end.joint_angle);
-                    first = Some(end.derivative);
+                    report.constraint_violation = end_violation;
+                    it.stages.swap(0, 6);
                 }
-                work.position.copy_from_slice(c.position.as_slice());
-                work.velocity.copy_from_slice(c.velocity.as_slice());
-                work.rotor_angle.copy_from_slice(c.rotor_angle.as_slice());
-                y = self.pack(&work);
+                it.work
+                    .angle_reference
+                    .copy_from_slice(&it.dynamics.evaluation.joint_angle);
                 elapsed += h;
                 report.accepted += 1;
                 if !last {
-                    work.next_step = h * factor;
+                    it.work.next_step = h * factor;
                 }
                 h *= factor;
             } else {
@@ -369,14 +511,31 @@ impl ArmModel {
                 }
             }
         }
-        *state = work;
+        self.unpack(&it.y, &mut it.work);
+        state.copy_from(&it.work);
+        it.first_stage_state.copy_from(&it.y);
+        let held = &mut it.first_stage_inputs;
+        held.current_command
+            .copy_from_slice(&inputs.current_command);
+        held.end_effector_wrench = inputs.end_effector_wrench;
+        held.base_wrench = inputs.base_wrench;
+        it.first_stage_solver = solver;
+        it.first_stage_valid = true;
         Ok(report)
     }
 
-    fn normalize_quaternions(&self, c: &mut Coordinates) {
+    /// The largest deviation of a quaternion's norm from 1.
+    fn quaternion_drift(&self, y: &DVector<f64>) -> f64 {
+        self.position_offset
+            .iter()
+            .map(|&p| (y.rows(p + 3, 4).norm() - 1.0).abs())
+            .fold(0.0, f64::max)
+    }
+
+    fn normalize_quaternions(&self, y: &mut DVector<f64>) {
         for &p in &self.position_offset {
-            let q = crate::state::quaternion_at(&c.position, p);
-            crate::state::set_quaternion(&mut c.position, p, &q);
+            let norm = y.rows(p + 3, 4).norm();
+            y.rows_mut(p + 3, 4).unscale_mut(norm);
         }
     }
 }

@@ -1,10 +1,11 @@
 //! Energy and momentum of the arm: the invariants the tests check the dynamics against, and
 //! outputs of the plant. One pass over the bodies gives both.
 
+use crate::dynamics::Workspace;
 use crate::model::ArmModel;
 use crate::state::Coordinates;
-use crate::terms::{body_inertia, mass_matrix};
-use nalgebra::{DMatrix, Vector3};
+use crate::terms::{body_inertia, mass_matrix, modal_first_moment_times};
+use nalgebra::Vector3;
 
 /// Energy, J, and momentum (linear, then angular about the centre of mass; inertial frame).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -19,6 +20,16 @@ impl ArmModel {
     /// springs. The rotors' spin is relative to their joints (Spong's simplified model): it
     /// carries kinetic energy but no momentum of its own.
     pub fn invariants(&self, c: &Coordinates, joint_angle: &[f64]) -> Invariants {
+        self.invariants_with(&mut self.workspace(), c, joint_angle)
+    }
+
+    /// [`Self::invariants`] with the buffers `ws` (overwrites its mass blocks).
+    pub fn invariants_with(
+        &self,
+        ws: &mut Workspace,
+        c: &Coordinates,
+        joint_angle: &[f64],
+    ) -> Invariants {
         let mut energy = 0.0;
         let mut mass = 0.0;
         let mut moment = Vector3::zeros();
@@ -28,14 +39,13 @@ impl ArmModel {
         for (b, body) in self.bodies.iter().enumerate() {
             let f = self.body_frame(c, b);
             let (qf, qf_dot) = self.modal(c, b);
-            let bi = body_inertia(body, &qf);
-            let w = 6 + body.modal_count();
-            let mut m = DMatrix::zeros(w, w);
-            mass_matrix(body, &bi, &f.rotation, &mut m);
-            let v = c.velocity.rows(self.velocity_offset[b], w);
-            energy += 0.5 * v.dot(&(&m * v));
+            let (bi, m) = ws.body_buffers(b);
+            body_inertia(body, &qf, bi);
+            mass_matrix(body, bi, &f.rotation, m);
+            let v = c.velocity.rows(self.velocity_offset[b], m.nrows());
+            energy += 0.5 * quadratic_form(m, &v);
             if let Some(modes) = &body.modes {
-                energy += 0.5 * qf.dot(&(&modes.stiffness * &qf));
+                energy += 0.5 * quadratic_form(&modes.stiffness, &qf);
             }
             let first_moment = f.rotation * bi.first_moment;
             let centre_moment = body.mass * f.origin + first_moment;
@@ -43,16 +53,16 @@ impl ArmModel {
             mass += body.mass;
             moment += centre_moment;
             let omega = &f.angular_velocity;
-            let deformation =
-                Vector3::from_iterator((&bi.modal_first_moment * &qf_dot).iter().copied());
+            let deformation = modal_first_moment_times(body, &qf_dot);
             // ∫ρ ṙ_P = m ṙ + A (ω × S_t + ∫ρ S q̇_f)
             let relative = f.rotation * (omega.cross(&bi.first_moment) + deformation);
             linear += body.mass * f.linear_velocity + relative;
-            let own = Vector3::from_iterator(
-                (bi.inertia * omega + &bi.rotation_modal * &qf_dot)
-                    .iter()
-                    .copied(),
-            );
+            let mut own = bi.inertia * omega;
+            for k in 0..qf_dot.len() {
+                for a in 0..3 {
+                    own[a] += bi.rotation_modal[(a, k)] * qf_dot[k];
+                }
+            }
             angular += body.mass * f.origin.cross(&f.linear_velocity)
                 + f.origin.cross(&relative)
                 + first_moment.cross(&f.linear_velocity)
@@ -93,4 +103,15 @@ impl ArmModel {
         // The joint angles enter only the energy.
         self.invariants(c, &vec![0.0; self.joint_count()]).momentum
     }
+}
+
+/// xᵀ A x.
+fn quadratic_form(a: &nalgebra::DMatrix<f64>, x: &nalgebra::DVectorView<f64>) -> f64 {
+    let mut sum = 0.0;
+    for i in 0..x.len() {
+        for j in 0..x.len() {
+            sum += x[i] * a[(i, j)] * x[j];
+        }
+    }
+    sum
 }

@@ -14,10 +14,11 @@ pub mod dynamics;
 pub mod integrate;
 pub mod invariants;
 pub mod kinematics;
+pub mod linalg;
 pub mod model;
 pub mod state;
 pub mod terms;
 
-pub use dynamics::{Evaluation, Loads, Solver, Stabilization};
+pub use dynamics::{Evaluation, Loads, Solver, Stabilization, Workspace};
 pub use model::{ArmModel, ModelOptions};
 pub use state::Coordinates;

@@ -3,7 +3,7 @@
 //! angular velocity ω̄ in body axes, q̇_f; then one rotor angle rate per joint).
 
 use crate::model::ArmModel;
-use nalgebra::{DVector, Matrix3, Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{DVector, DVectorView, Matrix3, Quaternion, UnitQuaternion, Vector3};
 
 /// The mechanical state: positions and velocities in body coordinates, plus the rotor
 /// angles (motor side, divided by the gear ratio) of the joint drives.
@@ -72,14 +72,15 @@ impl ArmModel {
         self.velocity_size + j
     }
 
-    /// Modal coordinates and rates of `body` (empty for a rigid body).
-    pub fn modal(&self, c: &Coordinates, body: usize) -> (DVector<f64>, DVector<f64>) {
+    /// Modal coordinates and rates of `body` (empty for a rigid body), as views into `c`.
+    pub fn modal<'a>(
+        &self,
+        c: &'a Coordinates,
+        body: usize,
+    ) -> (DVectorView<'a, f64>, DVectorView<'a, f64>) {
         let n = self.bodies[body].modal_count();
         let p = self.position_offset[body] + 7;
         let v = self.velocity_offset[body] + 6;
-        (
-            c.position.rows(p, n).into_owned(),
-            c.velocity.rows(v, n).into_owned(),
-        )
+        (c.position.rows(p, n), c.velocity.rows(v, n))
     }
 }

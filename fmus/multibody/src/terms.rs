@@ -10,28 +10,20 @@
 //! which this module evaluates from the modal integrals (no integration at run time).
 
 use crate::model::BodyModel;
-use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut, Matrix3, Vector3};
 
 pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     v.cross_matrix()
 }
 
-fn levi_civita(a: usize, b: usize, c: usize) -> f64 {
-    match (a, b, c) {
-        (0, 1, 2) | (1, 2, 0) | (2, 0, 1) => 1.0,
-        (0, 2, 1) | (2, 1, 0) | (1, 0, 2) => -1.0,
-        _ => 0.0,
-    }
-}
-
-/// The deformation-dependent inertia quantities of one body.
+/// The deformation-dependent inertia quantities of one body, in storage sized once for
+/// its modal count and overwritten at every evaluation.
+#[derive(Clone, Debug)]
 pub struct BodyInertia {
     /// ∫ρ u: first moment about the body origin, body axes.
     pub first_moment: Vector3<f64>,
     /// ∫ρ ũᵀũ: inertia about the body origin, body axes.
     pub inertia: Matrix3<f64>,
-    /// ∫ρ S (3×n).
-    pub modal_first_moment: DMatrix<f64>,
     /// ∫ρ ũ S (3×n).
     pub rotation_modal: DMatrix<f64>,
     /// ∫ρ SᵀS (n×n).
@@ -40,57 +32,76 @@ pub struct BodyInertia {
     pub position_shape: [[DVector<f64>; 3]; 3],
 }
 
-pub fn body_inertia(body: &BodyModel, qf: &DVector<f64>) -> BodyInertia {
-    let n = body.modal_count();
-    let empty = || DVector::<f64>::zeros(n);
-    let mut g: [[DVector<f64>; 3]; 3] = std::array::from_fn(|_| std::array::from_fn(|_| empty()));
-    let mut first_moment = body.first_moment;
+impl BodyInertia {
+    pub fn new(modal_count: usize) -> Self {
+        let n = modal_count;
+        Self {
+            first_moment: Vector3::zeros(),
+            inertia: Matrix3::zeros(),
+            rotation_modal: DMatrix::zeros(3, n),
+            modal_mass: DMatrix::zeros(n, n),
+            position_shape: std::array::from_fn(|_| std::array::from_fn(|_| DVector::zeros(n))),
+        }
+    }
+}
+
+/// ∫ρ S q̇_f (or any modal vector): the modal first moment times `v`, in body axes.
+pub fn modal_first_moment_times(body: &BodyModel, v: &DVectorView<f64>) -> Vector3<f64> {
+    match &body.modes {
+        Some(m) => {
+            let mut out = Vector3::zeros();
+            for j in 0..m.count {
+                for a in 0..3 {
+                    out[a] += m.first_moment[(a, j)] * v[j];
+                }
+            }
+            out
+        }
+        None => Vector3::zeros(),
+    }
+}
+
+/// The inertia quantities of `body` at modal coordinates `qf`, written into `bi`.
+pub fn body_inertia(body: &BodyModel, qf: &DVectorView<f64>, bi: &mut BodyInertia) {
     let mut second = body.second_moment;
-    let mut modal_first_moment = DMatrix::zeros(3, n);
-    let mut modal_mass = DMatrix::zeros(n, n);
+    bi.first_moment = body.first_moment;
     if let Some(m) = &body.modes {
-        first_moment += &m.first_moment * qf;
-        modal_first_moment.copy_from(&m.first_moment);
+        bi.first_moment += modal_first_moment_times(body, qf);
+        bi.modal_mass.fill(0.0);
         for k in 0..3 {
-            modal_mass += &m.shape_products[k][k];
+            bi.modal_mass += &m.shape_products[k][k];
             for l in 0..3 {
                 // ∫ρ u_k S_l = ∫ρ u0_k S_l + q_fᵀ ∫ρ S_kᵀ S_l
-                g[k][l] = &m.position_shape[k][l] + m.shape_products[k][l].transpose() * qf;
+                let g = &mut bi.position_shape[k][l];
+                g.copy_from(&m.position_shape[k][l]);
+                g.gemv_tr(1.0, &m.shape_products[k][l], qf, 1.0);
             }
         }
         for k in 0..3 {
             for l in 0..3 {
                 // ∫ρ u_k u_l = E0 + u0_k·S_l q + u0_l·S_k q + qᵀ S_kᵀS_l q
-                second[(k, l)] += m.position_shape[k][l].dot(qf)
-                    + m.position_shape[l][k].dot(qf)
-                    + qf.dot(&(&m.shape_products[k][l] * qf));
-            }
-        }
-    }
-    let inertia = Matrix3::identity() * second.trace() - second;
-    let mut rotation_modal = DMatrix::zeros(3, n);
-    for j in 0..n {
-        for a in 0..3 {
-            let mut sum = 0.0;
-            for b in 0..3 {
-                for c in 0..3 {
-                    let e = levi_civita(a, b, c);
-                    if e != 0.0 {
-                        sum += e * g[b][c][j];
+                let sp = &m.shape_products[k][l];
+                let mut quadratic = 0.0;
+                for a in 0..m.count {
+                    let mut row = 0.0;
+                    for b in 0..m.count {
+                        row += sp[(a, b)] * qf[b];
                     }
+                    quadratic += qf[a] * row;
                 }
+                second[(k, l)] +=
+                    m.position_shape[k][l].dot(qf) + m.position_shape[l][k].dot(qf) + quadratic;
             }
-            rotation_modal[(a, j)] = sum;
+        }
+        // (∫ρ ũ S)_a = ε_abc ∫ρ u_b S_c
+        for j in 0..m.count {
+            let g = &bi.position_shape;
+            bi.rotation_modal[(0, j)] = g[1][2][j] - g[2][1][j];
+            bi.rotation_modal[(1, j)] = g[2][0][j] - g[0][2][j];
+            bi.rotation_modal[(2, j)] = g[0][1][j] - g[1][0][j];
         }
     }
-    BodyInertia {
-        first_moment,
-        inertia,
-        modal_first_moment,
-        rotation_modal,
-        modal_mass,
-        position_shape: g,
-    }
+    bi.inertia = Matrix3::identity() * second.trace() - second;
 }
 
 /// The body's mass matrix in (ṙ, ω̄, q̇_f), (7)-(8), written into `m` ((6+n)²).
@@ -100,43 +111,53 @@ pub fn mass_matrix(
     rotation: &Matrix3<f64>,
     m: &mut DMatrix<f64>,
 ) {
-    let n = body.modal_count();
     m.fill(0.0);
     for i in 0..3 {
         m[(i, i)] = body.mass;
     }
     let m_rtheta = -rotation * skew(&bi.first_moment);
-    m.view_mut((0, 3), (3, 3)).copy_from(&m_rtheta);
-    m.view_mut((3, 0), (3, 3)).copy_from(&m_rtheta.transpose());
-    m.view_mut((3, 3), (3, 3)).copy_from(&bi.inertia);
-    if n > 0 {
-        let m_rf = rotation * &bi.modal_first_moment;
-        m.view_mut((0, 6), (3, n)).copy_from(&m_rf);
-        m.view_mut((6, 0), (n, 3)).copy_from(&m_rf.transpose());
-        m.view_mut((3, 6), (3, n)).copy_from(&bi.rotation_modal);
-        m.view_mut((6, 3), (n, 3))
-            .copy_from(&bi.rotation_modal.transpose());
+    m.fixed_view_mut::<3, 3>(0, 3).copy_from(&m_rtheta);
+    m.fixed_view_mut::<3, 3>(3, 0)
+        .copy_from(&m_rtheta.transpose());
+    m.fixed_view_mut::<3, 3>(3, 3).copy_from(&bi.inertia);
+    if let Some(modes) = &body.modes {
+        let n = modes.count;
+        for j in 0..n {
+            // A ∫ρ S: the rotated modal first moment, and ∫ρ ũ S.
+            let s = Vector3::new(
+                modes.first_moment[(0, j)],
+                modes.first_moment[(1, j)],
+                modes.first_moment[(2, j)],
+            );
+            let rs = rotation * s;
+            for a in 0..3 {
+                m[(a, 6 + j)] = rs[a];
+                m[(6 + j, a)] = rs[a];
+                m[(3 + a, 6 + j)] = bi.rotation_modal[(a, j)];
+                m[(6 + j, 3 + a)] = bi.rotation_modal[(a, j)];
+            }
+        }
         m.view_mut((6, 6), (n, n)).copy_from(&bi.modal_mass);
     }
 }
 
-/// The quadratic velocity vector q_v (the left-hand-side convention M v̇ + q_v = Q), (19).
+/// The quadratic velocity vector q_v (the left-hand-side convention M v̇ + q_v = Q), (19),
+/// written into `out` (6+n).
 pub fn quadratic_velocity(
     body: &BodyModel,
     bi: &BodyInertia,
     rotation: &Matrix3<f64>,
     omega: &Vector3<f64>,
-    qf_dot: &DVector<f64>,
-    out: &mut DVector<f64>,
+    qf_dot: &DVectorView<f64>,
+    mut out: DVectorViewMut<f64>,
 ) {
-    let n = body.modal_count();
     let w = omega;
-    let deformation_rate_moment = &bi.modal_first_moment * qf_dot; // ∫ρ S q̇_f
+    let deformation_rate_moment = modal_first_moment_times(body, qf_dot); // ∫ρ S q̇_f
     let r_part =
         rotation * (w.cross(&w.cross(&bi.first_moment)) + 2.0 * w.cross(&deformation_rate_moment));
     // C_kl = ∫ρ u_k (S q̇_f)_l
     let mut c = Matrix3::zeros();
-    if n > 0 {
+    if body.modes.is_some() {
         for k in 0..3 {
             for l in 0..3 {
                 c[(k, l)] = bi.position_shape[k][l].dot(qf_dot);
@@ -145,12 +166,13 @@ pub fn quadratic_velocity(
     }
     // ∫ρ u × (ω × (ω × u)) = ω × (I ω); 2 ∫ρ u × (ω × ḋ) = 2 (ω tr C − Cᵀ ω)
     let theta_part = w.cross(&(bi.inertia * w)) + 2.0 * (w * c.trace() - c.transpose() * w);
-    out.fill(0.0);
     out.fixed_rows_mut::<3>(0).copy_from(&r_part);
     out.fixed_rows_mut::<3>(3).copy_from(&theta_part);
     if let Some(m) = &body.modes {
         let w2 = w.norm_squared();
-        for j in 0..n {
+        // Σ_m ε_lmk ω_m = (ω̃)_lk, so 2 ∫ρ S_jᵀ (ω × S q̇_f) = 2 Σ_lk (ω̃)_lk (S_lᵀS_k q̇_f)_j.
+        let w_skew = skew(w);
+        for j in 0..m.count {
             // ∫ρ S_jᵀ (ω(ω·u) − |ω|² u)
             let mut centrifugal = 0.0;
             for l in 0..3 {
@@ -159,16 +181,17 @@ pub fn quadratic_velocity(
                 }
                 centrifugal -= w2 * bi.position_shape[l][l][j];
             }
-            // 2 ∫ρ S_jᵀ (ω × S q̇_f)
             let mut coriolis = 0.0;
             for l in 0..3 {
-                for mm in 0..3 {
-                    for k in 0..3 {
-                        let e = levi_civita(l, mm, k);
-                        if e != 0.0 {
-                            let row = m.shape_products[l][k].row(j);
-                            coriolis += e * w[mm] * row.dot(&qf_dot.transpose());
+                for k in 0..3 {
+                    let e = w_skew[(l, k)];
+                    if e != 0.0 {
+                        let sp = &m.shape_products[l][k];
+                        let mut row = 0.0;
+                        for b in 0..m.count {
+                            row += sp[(j, b)] * qf_dot[b];
                         }
+                        coriolis += e * row;
                     }
                 }
             }
@@ -177,25 +200,29 @@ pub fn quadratic_velocity(
     }
 }
 
-/// Generalized gravity force: δW = ∫ρ gᵀ δr_P.
-pub fn gravity_force(
+/// Adds the generalized gravity force δW = ∫ρ gᵀ δr_P to `out` (6+n).
+pub fn add_gravity_force(
     body: &BodyModel,
     bi: &BodyInertia,
     rotation: &Matrix3<f64>,
     gravity: &Vector3<f64>,
-    out: &mut DVector<f64>,
+    mut out: DVectorViewMut<f64>,
 ) {
     let g_body = rotation.transpose() * gravity;
-    out.fixed_rows_mut::<3>(0)
-        .add_assign(&(body.mass * gravity));
-    out.fixed_rows_mut::<3>(3)
-        .add_assign(&bi.first_moment.cross(&g_body));
-    let n = body.modal_count();
-    if n > 0 {
-        let qf_force = bi.modal_first_moment.transpose() * g_body;
-        let mut tail = out.rows_mut(6, n);
-        tail += qf_force;
+    for k in 0..3 {
+        out[k] += body.mass * gravity[k];
+    }
+    let moment = bi.first_moment.cross(&g_body);
+    for k in 0..3 {
+        out[3 + k] += moment[k];
+    }
+    if let Some(m) = &body.modes {
+        for j in 0..m.count {
+            let mut f = 0.0;
+            for a in 0..3 {
+                f += m.first_moment[(a, j)] * g_body[a];
+            }
+            out[6 + j] += f;
+        }
     }
 }
-
-use std::ops::AddAssign;

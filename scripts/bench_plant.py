@@ -1,10 +1,16 @@
-"""Plant benchmark, measured side by side in alternating rounds: one evaluation of the
-plant's dynamics (accelerations from state and inputs, orbit9 with the default two modes per
-direction and compliant joints; Rust, `eval_timing`) against Pinocchio's ABA on the
-rigid-equivalent URDF with a free-flyer root (from Python, as a user would call it); and the
-plant FMU alone simulating arm motion at a 1 ms communication step (fmpy), against real
-time."""
+"""Plant benchmark, printed as a table.
 
+1. One evaluation of the plant's dynamics (accelerations from state and inputs, orbit9 with
+   the default two modes per direction and compliant joints; Rust, `eval_timing`) against
+   Pinocchio's ABA on the rigid-equivalent URDF with a free-flyer root (from Python, as a
+   user would call it), measured in alternating rounds; medians and their ratio.
+2. The plant FMU alone simulating arm motion at a 1 ms communication step at the default
+   tolerances, against real time: through the layer's instance from Rust (`plant_timing`,
+   the FMU's own cost) and through fmpy's `simulate_fmu` (what a Python user sees).
+3. The accuracy those tolerances give: the largest joint-angle and end-effector-position
+   differences over the run against a reference run at rtol 1e-10, atol 1e-12."""
+
+import argparse
 import json
 import statistics
 import subprocess
@@ -19,6 +25,10 @@ from fmpy import simulate_fmu
 
 ROOT = Path(__file__).resolve().parent.parent
 BIN = ROOT / "target" / "release"
+DEFAULT_TOLERANCES = (1e-6, 1e-8)  # the FMU's start values of rtol, atol
+REFERENCE_TOLERANCES = (1e-10, 1e-12)
+# The motion (as in plant_timing): joints 1 and 4 start at +-0.05 rad/s, joint 2 gets 0.2 A.
+MOTION = {"dq0[1]": 0.05, "dq0[4]": -0.05, "i_cmd[2]": 0.2}
 
 
 def pinocchio_round(model, data, q, v, tau, calls):
@@ -28,7 +38,7 @@ def pinocchio_round(model, data, q, v, tau, calls):
     return (time.perf_counter() - start) / calls * 1e6
 
 
-def main():
+def evaluation_costs(rounds):
     folder = Path(tempfile.mkdtemp())
     urdf = folder / "orbit9.urdf"
     subprocess.run([str(BIN / "arm_urdf"), "orbit9", str(urdf)], check=True, capture_output=True)
@@ -42,27 +52,72 @@ def main():
     q = pin.randomConfiguration(model, -np.ones(model.nq) * 3, np.ones(model.nq) * 3)
     v = rng.uniform(-0.2, 0.2, model.nv)
     tau = rng.uniform(-10, 10, model.nv)
+    pinocchio_round(model, data, q, v, tau, 2000)  # warm-up, as eval_timing does its own
     plant, rigid = [], []
-    for _ in range(9):
+    for _ in range(rounds):
         out = subprocess.run([str(BIN / "examples" / "eval_timing"), "orbit9", "2000", "1"],
                              capture_output=True, text=True, check=True)
         plant.append(float(out.stdout.split()[0]))
         rigid.append(pinocchio_round(model, data, q, v, tau, 20000))
-    p, r = statistics.median(plant), statistics.median(rigid)
-    print("one evaluation of the dynamics, orbit9, medians of 9 alternating rounds:")
-    print(f"  Pinocchio ABA, rigid, free flyer (Python)        : {r:7.2f} us  (baseline)")
-    print(f"  plant, 8 modal coordinates, compliant joints (Rust): {p:7.2f} us  ratio {p / r:5.1f} x baseline (target <= 5)")
+    return statistics.median(plant), statistics.median(rigid)
+
+
+def plant_timing(arm, seconds, tolerances, trajectory=None):
+    args = [str(BIN / "examples" / "plant_timing"), arm, repr(seconds), *map(repr, tolerances)]
+    if trajectory is not None:
+        args.append(str(trajectory))
+    out = subprocess.run(args, capture_output=True, text=True, check=True)
+    return float(out.stdout.split()[0])
+
+
+def fmpy_timing(arm, seconds):
+    start = time.perf_counter()
+    result = simulate_fmu(str(ROOT / "build/fmus/flex_arm_plant.fmu"), fmi_type="CoSimulation",
+                          stop_time=seconds, output_interval=1e-3,
+                          start_values={"arm": arm, **MOTION}, output=["constraint_violation"])
+    return time.perf_counter() - start, float(result["constraint_violation"].max())
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=20.0, help="simulated time per run")
+    parser.add_argument("--rounds", type=int, default=9, help="alternating rounds of item 1")
+    args = parser.parse_args()
+
+    p, r = evaluation_costs(args.rounds)
+    rows = [("one evaluation of the dynamics, orbit9 (Rust)", f"{p:.1f} us",
+             f"Pinocchio ABA, rigid, free flyer (Python): {r:.1f} us", f"{p / r:.1f}", "<= 5")]
+    accuracy = []
+    folder = Path(tempfile.mkdtemp())
     for arm in ["orbit9", "lab9"]:
-        seconds = 2.0
-        start = time.perf_counter()
-        result = simulate_fmu(str(ROOT / "build/fmus/flex_arm_plant.fmu"), fmi_type="CoSimulation",
-                              stop_time=seconds, output_interval=1e-3,
-                              start_values={"arm": arm, "dq0[1]": 0.05, "dq0[4]": -0.05, "i_cmd[2]": 0.2},
-                              output=["constraint_violation"])
-        wall = time.perf_counter() - start
-        print(f"plant FMU alone, {arm}, {seconds:g} s of motion at 1 ms (rtol 1e-6, atol 1e-8): {wall:.2f} s wall,"
-              f" {seconds / wall:.1f} x real time (target >= 100); largest constraint violation"
-              f" {result['constraint_violation'].max():.1e}")
+        walls = [plant_timing(arm, args.seconds, DEFAULT_TOLERANCES, folder / f"{arm}.csv" if k == 0 else None)
+                 for k in range(3)]
+        wall = statistics.median(walls)
+        rows.append((f"FMU alone, {arm}, {args.seconds:g} s at 1 ms (Rust, layer's instance)", f"{wall:.2f} s wall",
+                     "real time", f"{args.seconds / wall:.1f} x faster", ">= 100"))
+        fmpy_wall, violation = fmpy_timing(arm, args.seconds)
+        rows.append((f"same through fmpy simulate_fmu", f"{fmpy_wall:.2f} s wall", "real time",
+                     f"{args.seconds / fmpy_wall:.1f} x faster", ">= 100"))
+        plant_timing(arm, args.seconds, REFERENCE_TOLERANCES, folder / f"{arm}-reference.csv")
+        run = np.loadtxt(folder / f"{arm}.csv", delimiter=",", skiprows=1)
+        reference = np.loadtxt(folder / f"{arm}-reference.csv", delimiter=",", skiprows=1)
+        dq = np.abs(run[:, 1:10] - reference[:, 1:10]).max()
+        dee = np.linalg.norm(run[:, 10:13] - reference[:, 10:13], axis=1).max()
+        accuracy.append((arm, dq, dee, np.ptp(reference[:, 1:10], axis=0).max(), violation))
+
+    widths = [max(len(row[i]) for row in rows) for i in range(5)]
+    header = ("plant (2 modes per direction, compliant joints)", "measured", "baseline", "ratio", "target")
+    widths = [max(w, len(h)) for w, h in zip(widths, header)]
+    line = lambda cells: "| " + " | ".join(c.ljust(w) for c, w in zip(cells, widths)) + " |"
+    print(line(header))
+    print("| " + " | ".join("-" * w for w in widths) + " |")
+    for row in rows:
+        print(line(row))
+    print(f"\ndefault tolerances rtol {DEFAULT_TOLERANCES[0]:g}, atol {DEFAULT_TOLERANCES[1]:g}, against a reference"
+          f" run at rtol {REFERENCE_TOLERANCES[0]:g}, atol {REFERENCE_TOLERANCES[1]:g} ({args.seconds:g} s, every 1 ms):")
+    for arm, dq, dee, travel, violation in accuracy:
+        print(f"  {arm}: largest joint-angle error {dq:.1e} rad (joints travel up to {travel:.2f} rad),"
+              f" end-effector position error {dee:.1e} m; largest constraint violation {violation:.1e}")
 
 
 if __name__ == "__main__":

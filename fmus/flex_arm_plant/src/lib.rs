@@ -14,6 +14,8 @@ use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use std::sync::Arc;
 
+pub mod driver;
+
 pub const JOINTS: usize = 9;
 /// Modal coordinates exposed: two booms × two bending directions × up to five modes.
 pub const MAX_MODES_PER_DIRECTION: i32 = 5;

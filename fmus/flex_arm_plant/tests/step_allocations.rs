@@ -3,8 +3,7 @@
 //! shipped arms, compliant and rigid joints, on the KKT path. The null-space path is left
 //! out: its SVD allocates (it is the fallback for rank-deficient Jacobians only).
 
-use flex_arm_plant::FlexArmPlant;
-use fmi2::{Environment, Function, Instance, Logger, Outcome, Refusal};
+use flex_arm_plant::driver::Driver;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
@@ -44,54 +43,23 @@ fn allocations() -> usize {
     ALLOCATIONS.with(Cell::get)
 }
 
-/// The value of an accepted call; the message of a refused one.
-fn ok<T>(outcome: Outcome<T>) -> T {
-    match outcome {
-        Ok(value) => value,
-        Err(Refusal::Refused(why) | Refusal::Error(why) | Refusal::Discard(why)) => panic!("{why}"),
-    }
-}
-
-fn resources() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../arm")
-}
-
-/// An initialized plant with the given parameters.
-fn plant(arm: &str, solver: &str, rigid_joints: bool) -> Instance<FlexArmPlant> {
-    let env = Environment {
-        instance_name: "allocations".into(),
-        resource_dir: Some(resources()),
-    };
-    let logger = Logger::new(None, std::ptr::null_mut(), "allocations", &[], false);
-    let guid = fmi2::guid::<FlexArmPlant>().unwrap();
-    let mut inst = Instance::<FlexArmPlant>::new(logger, 1, &guid, &env).unwrap();
-    let table = fmi2::table::<FlexArmPlant>().unwrap();
-    let vr = |name: &str| table.by_name(name).unwrap().0;
-    ok(inst.set(
-        Function::SetString,
-        &[vr("arm"), vr("solver")],
-        &[arm.to_string(), solver.to_string()],
-    ));
-    ok(inst.set(Function::SetBoolean, &[vr("rigid_joints")], &[rigid_joints]));
-    ok(inst.set(
-        Function::SetReal,
-        &[vr("dq0[1]"), vr("dq0[4]"), vr("q0[2]")],
-        &[0.05, -0.05, 0.3],
-    ));
-    ok(inst.setup_experiment(None, 0.0, None));
-    ok(inst.enter_initialization_mode());
-    ok(inst.exit_initialization_mode());
-    inst
+/// An initialized plant with the given parameters, moving.
+fn plant(arm: &str, solver: &str, rigid_joints: bool) -> Driver {
+    let mut d = Driver::with_shipped_arms().unwrap();
+    d.set_string("arm", arm).unwrap();
+    d.set_string("solver", solver).unwrap();
+    d.set_boolean("rigid_joints", rigid_joints).unwrap();
+    d.set_reals(&[("dq0[1]", 0.05), ("dq0[4]", -0.05), ("q0[2]", 0.3)])
+        .unwrap();
+    d.initialize().unwrap();
+    d
 }
 
 #[test]
 fn a_step_allocates_nothing() {
-    let table = fmi2::table::<FlexArmPlant>().unwrap();
-    let i_cmd2 = table.by_name("i_cmd[2]").unwrap().0;
-    let f_ee3 = table.by_name("F_ee[3]").unwrap().0;
     for arm in ["orbit9", "lab9"] {
         for (solver, rigid_joints) in [("kkt", false), ("auto", false), ("kkt", true)] {
-            let mut inst = plant(arm, solver, rigid_joints);
+            let mut d = plant(arm, solver, rigid_joints);
             let h = 1e-3;
             let mut t = 0.0;
             let mut counted = 0;
@@ -99,10 +67,11 @@ fn a_step_allocates_nothing() {
                 if step % 5 == 0 {
                     // Changed inputs invalidate the integrator's first stage: that path too.
                     let value = 0.1 * step as f64;
-                    ok(inst.set(Function::SetReal, &[i_cmd2, f_ee3], &[value, -value]));
+                    d.set_reals(&[("i_cmd[2]", value), ("F_ee[3]", -value)])
+                        .unwrap();
                 }
                 let before = allocations();
-                ok(inst.do_step(t, h));
+                d.step(t, h).unwrap();
                 counted += allocations() - before;
                 t += h;
             }
@@ -110,9 +79,9 @@ fn a_step_allocates_nothing() {
                 counted, 0,
                 "{arm}, solver {solver}, rigid_joints {rigid_joints}: 20 steps allocated {counted} times"
             );
-            let violation = table.by_name("constraint_violation").unwrap().0;
+            let violation = d.vr("constraint_violation").unwrap();
             let mut value = [f64::NAN];
-            ok(inst.get(Function::GetReal, &[violation], &mut value));
+            d.get_reals(&[violation], &mut value).unwrap();
             assert!(value[0] < 1e-9, "{arm}: constraint violation {}", value[0]);
         }
     }

@@ -1,7 +1,9 @@
 //! The Rust side of the plant benchmark: the time of one evaluation of the dynamics
 //! (accelerations from state and inputs) on an arm with the default options.
 //! `eval_timing <arm> <evaluations> <rounds>` prints one line per round: microseconds per
-//! evaluation. scripts/bench runs it beside Pinocchio's ABA.
+//! evaluation, after one untimed round that brings caches and clock up to speed (a fresh
+//! process measured at once reads up to twice the steady cost). scripts/bench runs it
+//! beside Pinocchio's ABA.
 use arm::ArmDescription;
 use multibody::integrate::STABILIZATION;
 use multibody::kinematics::Placement;
@@ -41,7 +43,7 @@ fn run() -> Result<(), String> {
     };
     // The buffers are made once, as the integrator does.
     let mut ws = model.workspace();
-    for _ in 0..rounds {
+    for round in 0..=rounds {
         let t = std::time::Instant::now();
         for _ in 0..evaluations {
             std::hint::black_box(model.evaluate_with(
@@ -53,10 +55,12 @@ fn run() -> Result<(), String> {
                 STABILIZATION,
             )?);
         }
-        println!(
-            "{:.3}",
-            t.elapsed().as_secs_f64() / evaluations as f64 * 1e6
-        );
+        if round > 0 {
+            println!(
+                "{:.3}",
+                t.elapsed().as_secs_f64() / evaluations as f64 * 1e6
+            );
+        }
     }
     Ok(())
 }

@@ -6,12 +6,13 @@
 
 use crate::constraints::{ConstraintBlock, JointTerms};
 use crate::linalg::{
-    add_product, banded_cholesky_solve, cholesky_in_place, cholesky_solve_in_place,
+    add_transpose_product, banded_cholesky_solve, cholesky_in_place, clear_lower_band,
+    inverse_from_cholesky, product_skipping_zeros,
 };
 use crate::model::ArmModel;
 use crate::state::Coordinates;
 use crate::terms::{add_gravity_force, body_inertia, mass_matrix, quadratic_velocity, BodyInertia};
-use nalgebra::{DMatrix, DVector, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Vector3};
 
 /// Which method solves the acceleration-level equations.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -85,8 +86,9 @@ pub struct Workspace {
     inertia: Vec<BodyInertia>,
     /// Diagonal blocks of M, bodies then rotors: (first column, block), sorted by column.
     mass_blocks: Vec<(usize, DMatrix<f64>)>,
-    /// Cholesky factors of `mass_blocks` (lower triangles).
+    /// Cholesky factors of `mass_blocks` (lower triangles), and the blocks' inverses.
     factors: Vec<DMatrix<f64>>,
+    inverses: Vec<DMatrix<f64>>,
     force: DVector<f64>,
     set: ConstraintSet,
     /// For every part of every constraint block (in row order), the mass block it lies on.
@@ -95,6 +97,9 @@ pub struct Workspace {
     on_block: Vec<Vec<(usize, usize)>>,
     /// M_b⁻¹ Jᵀ for every part, indexed like `part_block`.
     m_inv_jt: Vec<Vec<DMatrix<f64>>>,
+    /// Jᵀ of every part (width × rows), so that the blocks of S are dot products of
+    /// contiguous columns.
+    jt: Vec<Vec<DMatrix<f64>>>,
     /// S = J M⁻¹ Jᵀ: only entries within `bandwidth` of the diagonal are used.
     schur: DMatrix<f64>,
     /// A copy of S for the projection's dense fallback.
@@ -171,7 +176,8 @@ impl ArmModel {
         for j in 0..nj {
             mass_blocks.push((self.rotor_offset(j), DMatrix::zeros(1, 1)));
         }
-        let factors = mass_blocks.iter().map(|(_, m)| m.clone()).collect();
+        let factors: Vec<DMatrix<f64>> = mass_blocks.iter().map(|(_, m)| m.clone()).collect();
+        let inverses = factors.clone();
         let joints: Vec<JointTerms> = (0..nj).map(|j| self.new_joint_terms(j)).collect();
         let mut gears = Vec::new();
         let mut order = Vec::new();
@@ -203,6 +209,7 @@ impl ArmModel {
             inertia,
             mass_blocks,
             factors,
+            inverses,
             force: DVector::zeros(nv),
             set: ConstraintSet {
                 joints,
@@ -214,6 +221,7 @@ impl ArmModel {
             part_block: Vec::new(),
             on_block: Vec::new(),
             m_inv_jt: Vec::new(),
+            jt: Vec::new(),
             schur: DMatrix::zeros(0, 0),
             schur_saved: DMatrix::zeros(0, 0),
             bandwidth: 0,
@@ -271,6 +279,7 @@ impl ArmModel {
         ws.set.row_start = row_start;
         ws.part_block = part_block;
         ws.on_block = on_block;
+        ws.jt = m_inv_jt.clone();
         ws.m_inv_jt = m_inv_jt;
         ws.schur = DMatrix::zeros(rows, rows);
         ws.schur_saved = DMatrix::zeros(rows, rows);
@@ -503,37 +512,86 @@ impl ArmModel {
     }
 }
 
-/// Factors the diagonal blocks of M into `ws.factors`.
-fn factor_mass_blocks(ws: &mut Workspace) -> Result<(), String> {
-    for ((col, m), factor) in ws.mass_blocks.iter().zip(ws.factors.iter_mut()) {
-        factor.copy_from(m);
-        if !cholesky_in_place(factor) {
-            return Err(if m.nrows() == 1 {
-                format!("the rotor inertia at column {col} is not positive")
-            } else {
-                format!("the mass matrix block at column {col} is not positive definite")
-            });
+/// Inverts the diagonal blocks of M into `ws.inverses`: rotors by division, rigid bodies
+/// in closed form, flexible bodies through a Cholesky factorisation.
+fn invert_mass_blocks(ws: &mut Workspace) -> Result<(), String> {
+    let blocks = ws
+        .mass_blocks
+        .iter()
+        .zip(&mut ws.factors)
+        .zip(&mut ws.inverses);
+    for (((col, m), factor), inverse) in blocks {
+        let inverted = match m.nrows() {
+            1 => {
+                let x = m[(0, 0)];
+                if !(x > 0.0 && x.is_finite()) {
+                    return Err(format!("the rotor inertia at column {col} is not positive"));
+                }
+                inverse[(0, 0)] = 1.0 / x;
+                true
+            }
+            6 => match rigid_body_inverse(m) {
+                Some(inv) => {
+                    inverse.copy_from(&inv);
+                    true
+                }
+                None => false,
+            },
+            _ => {
+                factor.copy_from(m);
+                let ok = cholesky_in_place(factor);
+                if ok {
+                    inverse_from_cholesky(factor, inverse);
+                }
+                ok
+            }
+        };
+        if !inverted {
+            return Err(format!(
+                "the mass matrix block at column {col} is not positive definite"
+            ));
         }
     }
     Ok(())
 }
 
-/// Factors M, forms Y = M_b⁻¹ Jᵀ for every constraint part and the lower band of
+/// The inverse of a rigid body's mass matrix [m 1, B; Bᵀ, J] through the Schur complement of
+/// its mass, J_c = J − BᵀB/m (the inertia about the centre of mass): a 3×3 inverse instead
+/// of a 6×6 factorisation. `None` if it is not positive definite.
+fn rigid_body_inverse(m: &DMatrix<f64>) -> Option<Matrix6<f64>> {
+    let mass = m[(0, 0)];
+    if !(mass > 0.0 && mass.is_finite()) {
+        return None;
+    }
+    let b: Matrix3<f64> = m.fixed_view::<3, 3>(0, 3).into_owned();
+    let j: Matrix3<f64> = m.fixed_view::<3, 3>(3, 3).into_owned();
+    let centre_inertia = j - b.transpose() * b / mass;
+    let centre_inverse = centre_inertia.cholesky()?.inverse();
+    let g = b * centre_inverse / mass;
+    let mut inv = Matrix6::zeros();
+    inv.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&(Matrix3::identity() / mass + g * b.transpose() / mass));
+    inv.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-g));
+    inv.fixed_view_mut::<3, 3>(3, 0)
+        .copy_from(&(-g.transpose()));
+    inv.fixed_view_mut::<3, 3>(3, 3).copy_from(&centre_inverse);
+    Some(inv)
+}
+
+/// Inverts M, forms Jᵀ and Y = M_b⁻¹ Jᵀ for every constraint part and the lower band of
 /// S = J M⁻¹ Jᵀ (only parts on the same mass block interact).
 fn form_schur_complement(ws: &mut Workspace) -> Result<(), String> {
-    factor_mass_blocks(ws)?;
+    invert_mass_blocks(ws)?;
     for k in 0..ws.set.order.len() {
         let parts = &ws.set.block(ws.set.order[k]).parts;
         for (p, (_, jac)) in parts.iter().enumerate() {
-            let factor = &ws.factors[ws.part_block[k][p]];
-            let y = &mut ws.m_inv_jt[k][p];
-            y.tr_copy_from(jac);
-            for r in 0..y.ncols() {
-                cholesky_solve_in_place(factor, y.column_mut(r));
-            }
+            let inverse = &ws.inverses[ws.part_block[k][p]];
+            let jt = &mut ws.jt[k][p];
+            jt.tr_copy_from(jac);
+            product_skipping_zeros(&mut ws.m_inv_jt[k][p], inverse, jt);
         }
     }
-    ws.schur.fill(0.0);
+    clear_lower_band(&mut ws.schur, ws.bandwidth);
     for parts in &ws.on_block {
         for &(bi, pi) in parts {
             for &(bj, pj) in parts {
@@ -541,14 +599,12 @@ fn form_schur_complement(ws: &mut Workspace) -> Result<(), String> {
                 if ws.set.row_start[bi] < ws.set.row_start[bj] {
                     continue;
                 }
-                let jac = &ws.set.block(ws.set.order[bi]).parts[pi].1;
-                let y = &ws.m_inv_jt[bj][pj];
-                add_product(
+                add_transpose_product(
                     &mut ws.schur,
                     ws.set.row_start[bi],
                     ws.set.row_start[bj],
-                    jac,
-                    y,
+                    &ws.jt[bi][pi],
+                    &ws.m_inv_jt[bj][pj],
                 );
             }
         }
@@ -578,9 +634,11 @@ fn add_m_inv_jt_times(ws: &mut Workspace, scale: f64, out_is_acceleration: bool)
 /// S λ = J M⁻¹ F − γ, v̇ = M⁻¹ F − M⁻¹ Jᵀ λ.
 fn schur_solve(ws: &mut Workspace) -> Result<(), String> {
     form_schur_complement(ws)?;
-    ws.m_inv_f.copy_from(&ws.force);
-    for ((col, m), factor) in ws.mass_blocks.iter().zip(&ws.factors) {
-        cholesky_solve_in_place(factor, ws.m_inv_f.rows_mut(*col, m.nrows()));
+    for ((col, m), inverse) in ws.mass_blocks.iter().zip(&ws.inverses) {
+        let w = m.nrows();
+        ws.m_inv_f
+            .rows_mut(*col, w)
+            .gemv(1.0, inverse, &ws.force.rows(*col, w), 0.0);
     }
     for k in 0..ws.set.order.len() {
         let start = ws.set.row_start[k];

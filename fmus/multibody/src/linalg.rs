@@ -9,28 +9,29 @@ use nalgebra::{DMatrix, DVectorViewMut};
 /// Relative size of the smallest pivot below which the Schur complement counts as singular.
 pub const RANK_TOLERANCE: f64 = 1e-12;
 
-/// target[row0.., col0..] += a b, for the small blocks of the Schur complement (nalgebra's
-/// `gemm` hands dynamic sizes to a general kernel that allocates packing buffers).
-pub fn add_product(
+/// target[row0.., col0..] += aᵀ b: every entry a dot product of two contiguous columns
+/// (the small blocks of the Schur complement; nalgebra's `gemm` hands dynamic sizes to a
+/// general kernel that allocates packing buffers).
+pub fn add_transpose_product(
     target: &mut DMatrix<f64>,
     row0: usize,
     col0: usize,
     a: &DMatrix<f64>,
     b: &DMatrix<f64>,
 ) {
-    let (rows, inner) = a.shape();
+    let inner = a.nrows();
     debug_assert_eq!(inner, b.nrows());
     let stride = target.nrows();
     let t = target.as_mut_slice();
-    let a = a.as_slice();
-    for c in 0..b.ncols() {
-        let out = &mut t[(col0 + c) * stride + row0..][..rows];
-        for (k, &factor) in b.column(c).iter().enumerate() {
-            if factor != 0.0 {
-                for (o, &x) in out.iter_mut().zip(&a[k * rows..(k + 1) * rows]) {
-                    *o += x * factor;
-                }
-            }
+    let (a, a_cols) = (a.as_slice(), a.ncols());
+    let b_cols = b.ncols();
+    let b = b.as_slice();
+    for c in 0..b_cols {
+        let bc = &b[c * inner..(c + 1) * inner];
+        let out = &mut t[(col0 + c) * stride + row0..][..a_cols];
+        for (r, o) in out.iter_mut().enumerate() {
+            let ar = &a[r * inner..(r + 1) * inner];
+            *o += ar.iter().zip(bc).map(|(x, y)| x * y).sum::<f64>();
         }
     }
 }
@@ -60,43 +61,90 @@ pub fn cholesky_in_place(m: &mut DMatrix<f64>) -> bool {
     true
 }
 
-/// Solves L Lᵀ x = b in place, with L the lower triangle written by [`cholesky_in_place`].
-pub fn cholesky_solve_in_place(l: &DMatrix<f64>, mut b: DVectorViewMut<f64>) {
+/// The inverse of the symmetric positive definite m = L Lᵀ from the factor L written by
+/// [`cholesky_in_place`] (the lower triangle of `l`), into `inverse`. The mass blocks are
+/// inverted once per evaluation, so that M_b⁻¹ Jᵀ and M_b⁻¹ F become products that skip
+/// the many zeros of the constraint Jacobian.
+pub fn inverse_from_cholesky(l: &DMatrix<f64>, inverse: &mut DMatrix<f64>) {
     let n = l.nrows();
-    for i in 0..n {
-        let mut v = b[i];
-        for k in 0..i {
-            v -= l[(i, k)] * b[k];
+    let l = l.as_slice();
+    let column = |k: usize| &l[k * n..(k + 1) * n];
+    let inv = inverse.as_mut_slice();
+    for c in 0..n {
+        let x = &mut inv[c * n..(c + 1) * n];
+        x.fill(0.0);
+        x[c] = 1.0;
+        // L y = e_c, column by column (y_i = 0 above c).
+        for k in c..n {
+            let lk = column(k);
+            let yk = x[k] / lk[k];
+            x[k] = yk;
+            for (xi, &lik) in x[k + 1..].iter_mut().zip(&lk[k + 1..]) {
+                *xi -= lik * yk;
+            }
         }
-        b[i] = v / l[(i, i)];
+        // Lᵀ x = y, from the bottom.
+        for i in (0..n).rev() {
+            let li = column(i);
+            let dot: f64 = li[i + 1..]
+                .iter()
+                .zip(&x[i + 1..])
+                .map(|(a, b)| a * b)
+                .sum();
+            x[i] = (x[i] - dot) / li[i];
+        }
     }
-    for i in (0..n).rev() {
-        let mut v = b[i];
-        for k in i + 1..n {
-            v -= l[(k, i)] * b[k];
+}
+
+/// out = a b, skipping the zeros of b (a constraint Jacobian's transpose).
+pub fn product_skipping_zeros(out: &mut DMatrix<f64>, a: &DMatrix<f64>, b: &DMatrix<f64>) {
+    let (n, inner) = a.shape();
+    debug_assert_eq!((out.nrows(), out.ncols()), (n, b.ncols()));
+    let a = a.as_slice();
+    let b_cols = b.ncols();
+    let b = b.as_slice();
+    let out = out.as_mut_slice();
+    for c in 0..b_cols {
+        let target = &mut out[c * n..(c + 1) * n];
+        target.fill(0.0);
+        for (k, &factor) in b[c * inner..(c + 1) * inner].iter().enumerate() {
+            if factor != 0.0 {
+                for (t, &x) in target.iter_mut().zip(&a[k * n..(k + 1) * n]) {
+                    *t += x * factor;
+                }
+            }
         }
-        b[i] = v / l[(i, i)];
+    }
+}
+
+/// Zeroes the lower band of `s` (the entries within `bandwidth` below the diagonal), all
+/// that [`banded_cholesky_solve`] reads.
+pub fn clear_lower_band(s: &mut DMatrix<f64>, bandwidth: usize) {
+    let n = s.nrows();
+    let s = s.as_mut_slice();
+    for j in 0..n {
+        let last = (j + bandwidth).min(n - 1);
+        s[j * n + j..=j * n + last].fill(0.0);
     }
 }
 
 /// Solves S x = b in place for the symmetric positive definite S whose entries vanish
-/// further than `bandwidth` from the diagonal: a Cholesky factorisation inside the band
-/// (n p² instead of n³/3 operations, S overwritten by its factor) with the rank test on its
-/// pivots.
+/// further than `bandwidth` from the diagonal, given by its lower band: a Cholesky
+/// factorisation inside the band (n p² instead of n³/3 operations, S overwritten by its
+/// factor) with the rank test on its pivots. Column-oriented, so that every inner loop runs
+/// over contiguous storage.
 pub fn banded_cholesky_solve(
     s: &mut DMatrix<f64>,
     bandwidth: usize,
     mut b: DVectorViewMut<f64>,
 ) -> Result<(), String> {
     let n = s.nrows();
-    let max_diag = (0..n).fold(0.0f64, |m, i| m.max(s[(i, i)].abs()));
-    // Lower factor L in place (S = L Lᵀ), column by column.
+    let s = s.as_mut_slice();
+    let max_diag = (0..n).fold(0.0f64, |m, i| m.max(s[i * n + i].abs()));
+    // Right-looking: column j is final once the columns before it have updated it.
     for j in 0..n {
-        let first = j.saturating_sub(bandwidth);
-        let mut d = s[(j, j)];
-        for k in first..j {
-            d -= s[(j, k)] * s[(j, k)];
-        }
+        let last = (j + bandwidth).min(n - 1);
+        let d = s[j * n + j];
         if d.is_nan() || d <= RANK_TOLERANCE * max_diag {
             return Err(format!(
                 "the constraint Jacobian is numerically rank-deficient (pivot ratio {:.1e})",
@@ -104,30 +152,40 @@ pub fn banded_cholesky_solve(
             ));
         }
         let d = d.sqrt();
-        s[(j, j)] = d;
-        let last = (j + bandwidth).min(n - 1);
+        s[j * n + j] = d;
+        for x in &mut s[j * n + j + 1..=j * n + last] {
+            *x /= d;
+        }
+        let (done, rest) = s.split_at_mut((j + 1) * n);
+        let column = &done[j * n..];
         for i in j + 1..=last {
-            let mut v = s[(i, j)];
-            for k in i.saturating_sub(bandwidth).max(first)..j {
-                v -= s[(i, k)] * s[(j, k)];
+            let factor = column[i];
+            if factor != 0.0 {
+                let target = &mut rest[(i - j - 1) * n + i..=(i - j - 1) * n + last];
+                for (t, &x) in target.iter_mut().zip(&column[i..=last]) {
+                    *t -= factor * x;
+                }
             }
-            s[(i, j)] = v / d;
         }
     }
     // L y = b, then Lᵀ x = y.
-    for i in 0..n {
-        let mut v = b[i];
-        for k in i.saturating_sub(bandwidth)..i {
-            v -= s[(i, k)] * b[k];
+    for j in 0..n {
+        let last = (j + bandwidth).min(n - 1);
+        let column = &s[j * n..(j + 1) * n];
+        let y = b[j] / column[j];
+        b[j] = y;
+        for i in j + 1..=last {
+            b[i] -= column[i] * y;
         }
-        b[i] = v / s[(i, i)];
     }
     for i in (0..n).rev() {
+        let last = (i + bandwidth).min(n - 1);
+        let column = &s[i * n..(i + 1) * n];
         let mut v = b[i];
-        for k in i + 1..=(i + bandwidth).min(n - 1) {
-            v -= s[(k, i)] * b[k];
+        for k in i + 1..=last {
+            v -= column[k] * b[k];
         }
-        b[i] = v / s[(i, i)];
+        b[i] = v / column[i];
     }
     Ok(())
 }

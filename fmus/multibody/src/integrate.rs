@@ -22,6 +22,8 @@ pub struct PlantState {
     pub angle_reference: Vec<f64>,
     /// Step size the controller proposes next.
     pub next_step: f64,
+    /// Scaled error of the last accepted step, for the step-size controller's memory.
+    pub last_error: f64,
 }
 
 impl PlantState {
@@ -33,6 +35,7 @@ impl PlantState {
             current: vec![0.0; angles.len()],
             angle_reference: angles.to_vec(),
             next_step: 0.0,
+            last_error: SMALLEST_REMEMBERED_ERROR,
         }
     }
 
@@ -59,6 +62,7 @@ impl PlantState {
         self.current.copy_from_slice(&other.current);
         self.angle_reference.copy_from_slice(&other.angle_reference);
         self.next_step = other.next_step;
+        self.last_error = other.last_error;
     }
 }
 
@@ -98,6 +102,21 @@ pub const PROJECTION_TOLERANCE: f64 = 1e-12;
 /// exceeds this; between projections Baumgarte's terms keep the drift small. Well below the
 /// 1e-9 the plant promises, and it saves the projection's cost on most steps.
 pub const PROJECTION_TRIGGER: f64 = 1e-10;
+
+/// Step-size control of Gustafsson's proportional-integral type with the constants of
+/// Hairer's DOPRI5: after an accepted step h ← h · 0.9 e^(−α) e_prev^β. Where the step is
+/// bounded by the stability of the stiff joint modes rather than by the error (lab9), the
+/// plain controller e^(−1/5) oscillates about the stability limit and rejects one step in
+/// five; the memory term damps that oscillation. The accuracy is unchanged: every step
+/// still meets the tolerances.
+const CONTROL_BETA: f64 = 0.04;
+const CONTROL_ALPHA: f64 = 0.2 - 0.75 * CONTROL_BETA;
+/// The error memory is not allowed below this, so that one very accurate step does not
+/// make the next one grow by the largest factor.
+const SMALLEST_REMEMBERED_ERROR: f64 = 1e-4;
+const SAFETY: f64 = 0.9;
+const SMALLEST_FACTOR: f64 = 0.2;
+const LARGEST_FACTOR: f64 = 5.0;
 
 /// The Dormand-Prince tableau. The dynamics do not depend on time explicitly, so the
 /// nodes c_i are not needed.
@@ -416,6 +435,7 @@ impl ArmModel {
             duration.min(1e-3)
         };
         let h_min = 1e-12 * duration.max(1.0);
+        let mut rejected_before = false;
         while elapsed < duration {
             let last = h >= duration - elapsed - 1e-14 * duration;
             if last {
@@ -458,11 +478,17 @@ impl ArmModel {
             let norm = Self::error_norm(&it.y, &it.y_new, &it.error, tolerances);
             let norm = if norm.is_nan() { f64::INFINITY } else { norm };
             let factor = if norm == 0.0 {
-                5.0
+                LARGEST_FACTOR
             } else if norm.is_infinite() {
-                0.2
+                SMALLEST_FACTOR
+            } else if norm <= 1.0 {
+                let factor =
+                    SAFETY * norm.powf(-CONTROL_ALPHA) * it.work.last_error.powf(CONTROL_BETA);
+                // Right after a rejection the step does not grow again.
+                let largest = if rejected_before { 1.0 } else { LARGEST_FACTOR };
+                factor.clamp(SMALLEST_FACTOR, largest)
             } else {
-                (0.9 * norm.powf(-0.2)).clamp(0.2, 5.0)
+                (SAFETY * norm.powf(-0.2)).clamp(SMALLEST_FACTOR, 1.0)
             };
             if norm <= 1.0 {
                 std::mem::swap(&mut it.y, &mut it.y_new);
@@ -497,12 +523,15 @@ impl ArmModel {
                     .copy_from_slice(&it.dynamics.evaluation.joint_angle);
                 elapsed += h;
                 report.accepted += 1;
+                rejected_before = false;
+                it.work.last_error = norm.max(SMALLEST_REMEMBERED_ERROR);
                 if !last {
                     it.work.next_step = h * factor;
                 }
                 h *= factor;
             } else {
                 report.rejected += 1;
+                rejected_before = true;
                 h *= factor;
                 if h < h_min {
                     return Err(format!(

@@ -64,11 +64,12 @@ fn a_step_allocates_nothing() {
             let mut t = 0.0;
             let mut counted = 0;
             for step in 0..20 {
+                // A new current command keeps the integrator's first stage (its lag rates
+                // are recomputed); a new wrench makes it evaluate the first stage again.
+                let value = 0.1 * step as f64;
+                d.set_reals(&[("i_cmd[2]", value)]).unwrap();
                 if step % 5 == 0 {
-                    // Changed inputs invalidate the integrator's first stage: that path too.
-                    let value = 0.1 * step as f64;
-                    d.set_reals(&[("i_cmd[2]", value), ("F_ee[3]", -value)])
-                        .unwrap();
+                    d.set_reals(&[("F_ee[3]", -value)]).unwrap();
                 }
                 let before = allocations();
                 d.step(t, h).unwrap();

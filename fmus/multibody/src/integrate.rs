@@ -334,12 +334,22 @@ impl ArmModel {
         }
         for j in 0..l.nj {
             dy[l.np + j] = c.velocity[self.rotor_offset(j)];
-            let drive = &self.joints[j].drive;
-            let command = inputs.current_command[j].clamp(-drive.max_current, drive.max_current);
-            dy[l.np + l.nj + l.nv + j] = (command - current[j]) / drive.current_lag;
         }
         dy.rows_mut(l.np + l.nj, l.nv).copy_from(&e.acceleration);
+        self.current_rates(y, inputs, dy);
         Ok(())
+    }
+
+    /// The amplifier lags' part of ẏ = f(y): the only part the current commands enter (the
+    /// dynamics see the currents, which are state).
+    fn current_rates(&self, y: &DVector<f64>, inputs: &StepInputs, dy: &mut DVector<f64>) {
+        let l = self.layout();
+        let first = l.np + l.nj + l.nv;
+        for (j, joint) in self.joints.iter().enumerate() {
+            let drive = &joint.drive;
+            let command = inputs.current_command[j].clamp(-drive.max_current, drive.max_current);
+            dy[first + j] = (command - y[first + j]) / drive.current_lag;
+        }
     }
 
     /// k_1 = f(y) at the start of a step, into `it.stages[0]`.
@@ -419,13 +429,19 @@ impl ArmModel {
         // Dormand-Prince is "first same as last": the last stage of an accepted step is the
         // first of the next one, unless a projection moved the state in between; across
         // calls it still is when the state and the inputs are those it was computed for.
+        // New current commands (a controller's output every step) change only the
+        // amplifier lags' rates, so k_1 is reused with those recomputed.
+        let held = &it.first_stage_inputs;
         let reusable = it.first_stage_valid
             && it.first_stage_solver == solver
-            && it.first_stage_inputs == *inputs
+            && held.end_effector_wrench == inputs.end_effector_wrench
+            && held.base_wrench == inputs.base_wrench
             && it.first_stage_state == it.y;
         // Until this call succeeds, the buffers hold nothing reusable.
         it.first_stage_valid = false;
-        if !reusable {
+        if reusable {
+            self.current_rates(&it.y, inputs, &mut it.stages[0]);
+        } else {
             self.first_stage(it, inputs, solver, &mut report)?;
         }
         let mut elapsed = 0.0;

@@ -588,7 +588,14 @@ fn form_schur_complement(ws: &mut Workspace) -> Result<(), String> {
             let inverse = &ws.inverses[ws.part_block[k][p]];
             let jt = &mut ws.jt[k][p];
             jt.tr_copy_from(jac);
-            product_skipping_zeros(&mut ws.m_inv_jt[k][p], inverse, jt);
+            if jt.shape() == (6, 5) {
+                // A joint's rows on a rigid body, the common case: nalgebra's fixed-size
+                // product is unrolled and vectorised.
+                let y = inverse.fixed_view::<6, 6>(0, 0) * jt.fixed_view::<6, 5>(0, 0);
+                ws.m_inv_jt[k][p].copy_from(&y);
+            } else {
+                product_skipping_zeros(&mut ws.m_inv_jt[k][p], inverse, jt);
+            }
         }
     }
     clear_lower_band(&mut ws.schur, ws.bandwidth);
@@ -599,13 +606,17 @@ fn form_schur_complement(ws: &mut Workspace) -> Result<(), String> {
                 if ws.set.row_start[bi] < ws.set.row_start[bj] {
                     continue;
                 }
-                add_transpose_product(
-                    &mut ws.schur,
-                    ws.set.row_start[bi],
-                    ws.set.row_start[bj],
-                    &ws.jt[bi][pi],
-                    &ws.m_inv_jt[bj][pj],
-                );
+                let (jt, y) = (&ws.jt[bi][pi], &ws.m_inv_jt[bj][pj]);
+                let (row, col) = (ws.set.row_start[bi], ws.set.row_start[bj]);
+                if jt.shape() == (6, 5) && y.shape() == (6, 5) {
+                    let block = jt
+                        .fixed_view::<6, 5>(0, 0)
+                        .tr_mul(&y.fixed_view::<6, 5>(0, 0));
+                    let mut target = ws.schur.fixed_view_mut::<5, 5>(row, col);
+                    target += block;
+                } else {
+                    add_transpose_product(&mut ws.schur, row, col, jt, y);
+                }
             }
         }
     }

@@ -71,6 +71,18 @@ struct DotTerm {
     velocity_product: f64,
 }
 
+/// A unit vector of a joint frame: `base` in its own frame, `local` after the
+/// cross-section's small rotation (a parent-side vector on a flexible link), `inertial` =
+/// A local, its rate and its velocity-product term (the part of its second derivative
+/// without accelerations), inertial frame.
+struct FrameVector {
+    base: Vector3<f64>,
+    local: Vector3<f64>,
+    inertial: Vector3<f64>,
+    rate: Vector3<f64>,
+    velocity_product: Vector3<f64>,
+}
+
 impl DotTerm {
     /// The row's entry on the parent's modal coordinate k.
     fn parent_modal(&self, slope: &DMatrix<f64>, k: usize) -> f64 {
@@ -148,39 +160,53 @@ impl ArmModel {
             .map(|a| &a.slope)
     }
 
-    fn dot_term(
-        joint: &JointModel,
+    /// The parent-side vector x = A_p x_p (x_p = x0 + (Θ q_f) × x0) of a joint's dot
+    /// products, with its rates.
+    fn parent_vector(
         parent: &Side,
-        child: &BodyFrame,
+        theta: &Vector3<f64>,
+        theta_dot: &Vector3<f64>,
         x0: &Vector3<f64>,
-        y_child: &Vector3<f64>,
-    ) -> DotTerm {
-        let slope = Self::slope(joint, parent.qf.len());
-        let (theta, theta_dot) = match slope {
-            Some(s) => (times(s, &parent.qf), times(s, &parent.qf_dot)),
-            None => (Vector3::zeros(), Vector3::zeros()),
-        };
+    ) -> FrameVector {
         let ap = &parent.frame.rotation;
-        let ac = &child.rotation;
         let wp = &parent.frame.angular_velocity;
+        let local = x0 + theta.cross(x0);
+        let local_dot = theta_dot.cross(x0);
+        FrameVector {
+            base: *x0,
+            local,
+            inertial: ap * local,
+            rate: ap * (wp.cross(&local) + local_dot),
+            velocity_product: ap * (wp.cross(&wp.cross(&local)) + 2.0 * wp.cross(&local_dot)),
+        }
+    }
+
+    /// The child-side vector y = A_c y_c of a joint's dot products, with its rates.
+    fn child_vector(child: &BodyFrame, y_child: &Vector3<f64>) -> FrameVector {
+        let ac = &child.rotation;
         let wc = &child.angular_velocity;
-        let x_p = x0 + theta.cross(x0);
-        let x_p_dot = theta_dot.cross(x0);
-        let x = ap * x_p;
-        let y = ac * y_child;
-        let y_in_parent = ap.transpose() * y;
-        let x_in_child = ac.transpose() * x;
-        let x_dot = ap * (wp.cross(&x_p) + x_p_dot);
-        let y_dot = ac * wc.cross(y_child);
-        let x_vp = ap * (wp.cross(&wp.cross(&x_p)) + 2.0 * wp.cross(&x_p_dot));
-        let y_vp = ac * wc.cross(&wc.cross(y_child));
+        FrameVector {
+            base: *y_child,
+            local: *y_child,
+            inertial: ac * y_child,
+            rate: ac * wc.cross(y_child),
+            velocity_product: ac * wc.cross(&wc.cross(y_child)),
+        }
+    }
+
+    /// The scalar x·y between a parent-side and a child-side vector.
+    fn dot_term(parent: &Side, child: &BodyFrame, x: &FrameVector, y: &FrameVector) -> DotTerm {
+        let y_in_parent = parent.frame.rotation.transpose() * y.inertial;
+        let x_in_child = child.rotation.transpose() * x.inertial;
         DotTerm {
-            value: x.dot(&y),
-            parent_omega: x_p.cross(&y_in_parent),
+            value: x.inertial.dot(&y.inertial),
+            parent_omega: x.local.cross(&y_in_parent),
             // d/dt x_p = (Θ q̇_f) × x0, so the row is (x0 × Y_p)ᵀ Θ.
-            parent_slope_weight: x0.cross(&y_in_parent),
-            child_omega: y_child.cross(&x_in_child),
-            velocity_product: x_vp.dot(&y) + 2.0 * x_dot.dot(&y_dot) + x.dot(&y_vp),
+            parent_slope_weight: x.base.cross(&y_in_parent),
+            child_omega: y.local.cross(&x_in_child),
+            velocity_product: x.velocity_product.dot(&y.inertial)
+                + 2.0 * x.rate.dot(&y.rate)
+                + x.inertial.dot(&y.velocity_product),
         }
     }
 
@@ -243,10 +269,19 @@ impl ArmModel {
         // Attitude constraint (15) and the angle, from the same dot products.
         let e1 = joint.rotation * joint.b1;
         let e2 = joint.rotation * joint.b2;
-        let att1 = Self::dot_term(joint, &parent, &child, &e1, &joint.axis);
-        let att2 = Self::dot_term(joint, &parent, &child, &e2, &joint.axis);
-        let cos_term = Self::dot_term(joint, &parent, &child, &e1, &joint.b1);
-        let sin_term = Self::dot_term(joint, &parent, &child, &e2, &joint.b1);
+        // The small rotation of the parent's cross-section at the joint.
+        let (theta, theta_dot) = match slope {
+            Some(s) => (times(s, &parent.qf), times(s, &parent.qf_dot)),
+            None => (Vector3::zeros(), Vector3::zeros()),
+        };
+        let x1 = Self::parent_vector(&parent, &theta, &theta_dot, &e1);
+        let x2 = Self::parent_vector(&parent, &theta, &theta_dot, &e2);
+        let y_axis = Self::child_vector(&child, &joint.axis);
+        let y_b1 = Self::child_vector(&child, &joint.b1);
+        let att1 = Self::dot_term(&parent, &child, &x1, &y_axis);
+        let att2 = Self::dot_term(&parent, &child, &x2, &y_axis);
+        let cos_term = Self::dot_term(&parent, &child, &x1, &y_b1);
+        let sin_term = Self::dot_term(&parent, &child, &x2, &y_b1);
 
         let block = &mut t.block;
         let child_part = block.parts.len() - 1;

@@ -62,38 +62,47 @@ pub fn cholesky_in_place(m: &mut DMatrix<f64>) -> bool {
 }
 
 /// The inverse of the symmetric positive definite m = L Lᵀ from the factor L written by
-/// [`cholesky_in_place`] (the lower triangle of `l`), into `inverse`. The mass blocks are
-/// inverted once per evaluation, so that M_b⁻¹ Jᵀ and M_b⁻¹ F become products that skip
-/// the many zeros of the constraint Jacobian.
-pub fn inverse_from_cholesky(l: &DMatrix<f64>, inverse: &mut DMatrix<f64>) {
-    let n = l.nrows();
-    let l = l.as_slice();
-    let column = |k: usize| &l[k * n..(k + 1) * n];
-    let inv = inverse.as_mut_slice();
-    for c in 0..n {
-        let x = &mut inv[c * n..(c + 1) * n];
-        x.fill(0.0);
-        x[c] = 1.0;
-        // L y = e_c, column by column (y_i = 0 above c).
-        for k in c..n {
-            let lk = column(k);
-            let yk = x[k] / lk[k];
-            x[k] = yk;
-            for (xi, &lik) in x[k + 1..].iter_mut().zip(&lk[k + 1..]) {
-                *xi -= lik * yk;
+/// [`cholesky_in_place`] (the lower triangle of `factor`, which serves as scratch and is
+/// left with unspecified values), into `inverse`: m⁻¹ = L⁻ᵀ L⁻¹ in n³/3 operations. The mass
+/// blocks are inverted once per evaluation, so that M_b⁻¹ Jᵀ and M_b⁻¹ F become products
+/// that skip the many zeros of the constraint Jacobian.
+pub fn inverse_from_cholesky(factor: &mut DMatrix<f64>, inverse: &mut DMatrix<f64>) {
+    let n = factor.nrows();
+    // W = L⁻¹ (lower triangular) into `inverse`, column c from L w = e_c.
+    {
+        let l = factor.as_slice();
+        let w = inverse.as_mut_slice();
+        for c in 0..n {
+            let x = &mut w[c * n..(c + 1) * n];
+            x.fill(0.0);
+            x[c] = 1.0;
+            for k in c..n {
+                let lk = &l[k * n..(k + 1) * n];
+                let yk = x[k] / lk[k];
+                x[k] = yk;
+                for (xi, &lik) in x[k + 1..].iter_mut().zip(&lk[k + 1..]) {
+                    *xi -= lik * yk;
+                }
             }
         }
-        // Lᵀ x = y, from the bottom.
-        for i in (0..n).rev() {
-            let li = column(i);
-            let dot: f64 = li[i + 1..]
-                .iter()
-                .zip(&x[i + 1..])
-                .map(|(a, b)| a * b)
-                .sum();
-            x[i] = (x[i] - dot) / li[i];
+    }
+    // m⁻¹ = Wᵀ W: entry (i, j), i ≥ j, is the dot product of W's columns i and j from row i.
+    {
+        let w = inverse.as_slice();
+        let out = factor.as_mut_slice();
+        for j in 0..n {
+            for i in j..n {
+                let v: f64 = w[i * n + i..(i + 1) * n]
+                    .iter()
+                    .zip(&w[j * n + i..(j + 1) * n])
+                    .map(|(a, b)| a * b)
+                    .sum();
+                out[j * n + i] = v;
+                out[i * n + j] = v;
+            }
         }
     }
+    std::mem::swap(factor, inverse);
 }
 
 /// out = a b, skipping the zeros of b (a constraint Jacobian's transpose).

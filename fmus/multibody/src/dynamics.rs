@@ -623,18 +623,24 @@ fn form_schur_complement(ws: &mut Workspace) -> Result<(), String> {
     Ok(())
 }
 
-/// Δ = Σ Y μ over the constraint parts: M⁻¹ Jᵀ μ, into `ws.correction`.
-fn add_m_inv_jt_times(ws: &mut Workspace, scale: f64, out_is_acceleration: bool) {
+/// Which buffer [`add_m_inv_jt_times`] adds to.
+#[derive(Clone, Copy)]
+enum Target {
+    Acceleration,
+    Correction,
+}
+
+/// target += scale Σ Y μ over the constraint parts (scale M⁻¹ Jᵀ μ, μ in `ws.multipliers`).
+fn add_m_inv_jt_times(ws: &mut Workspace, scale: f64, into: Target) {
     for k in 0..ws.set.order.len() {
         let rows = ws.set.block(ws.set.order[k]).rows();
         let mu = ws.multipliers.rows(ws.set.row_start[k], rows);
         let parts = &ws.set.block(ws.set.order[k]).parts;
         for (p, (col, _)) in parts.iter().enumerate() {
             let y = &ws.m_inv_jt[k][p];
-            let target = if out_is_acceleration {
-                &mut ws.evaluation.acceleration
-            } else {
-                &mut ws.correction
+            let target = match into {
+                Target::Acceleration => &mut ws.evaluation.acceleration,
+                Target::Correction => &mut ws.correction,
             };
             target.rows_mut(*col, y.nrows()).gemv(scale, y, &mu, 1.0);
         }
@@ -665,7 +671,7 @@ fn schur_solve(ws: &mut Workspace) -> Result<(), String> {
     let (bandwidth, rows) = (ws.bandwidth, ws.constraint_rows());
     banded_cholesky_solve(&mut ws.schur, bandwidth, ws.multipliers.rows_mut(0, rows))?;
     ws.evaluation.acceleration.copy_from(&ws.m_inv_f);
-    add_m_inv_jt_times(ws, -1.0, true);
+    add_m_inv_jt_times(ws, -1.0, Target::Acceleration);
     Ok(())
 }
 
@@ -766,7 +772,7 @@ fn mass_weighted_correction(ws: &mut Workspace) -> Result<(), String> {
         ws.multipliers.copy_from(&mu);
     }
     ws.correction.fill(0.0);
-    add_m_inv_jt_times(ws, 1.0, false);
+    add_m_inv_jt_times(ws, 1.0, Target::Correction);
     Ok(())
 }
 

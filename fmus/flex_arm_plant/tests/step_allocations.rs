@@ -1,6 +1,7 @@
 //! A step of the plant allocates nothing: `fmi2DoStep` (the layer's instance and the model's
 //! `do_step`, after initialization) is counted by a counting global allocator, on both
-//! shipped arms, compliant and rigid joints, on the KKT path. The null-space path is left
+//! shipped arms, compliant and rigid joints, on the KKT path, and so is the constraint
+//! projection a step runs when the drift passes its trigger. The null-space path is left
 //! out: its SVD allocates (it is the fallback for rank-deficient Jacobians only).
 
 use flex_arm_plant::driver::Driver;
@@ -85,6 +86,48 @@ fn a_step_allocates_nothing() {
             d.get_reals(&[violation], &mut value).unwrap();
             assert!(value[0] < 1e-9, "{arm}: constraint violation {}", value[0]);
         }
+    }
+}
+
+/// The projection onto the constraint manifold, which a step runs when the drift passes its
+/// trigger (rarely, so the steps above may not meet it): from a state pushed off the
+/// manifold, with the buffers of the dynamics.
+#[test]
+fn the_projection_allocates_nothing() {
+    use multibody::kinematics::Placement;
+    use multibody::{ArmModel, ModelOptions};
+    for arm in ["orbit9", "lab9"] {
+        let description =
+            arm::ArmDescription::load(arm, Some(&arm::shipped_dir().join(".."))).unwrap();
+        let model = ArmModel::new(
+            &description,
+            ModelOptions::default(),
+            &multibody::beam::BeamModes,
+        )
+        .unwrap();
+        let placement = Placement {
+            joint_angle: vec![0.3, 0.5, -0.2, 0.4, 0.1, 0.7, -0.5, 0.2, 0.9],
+            joint_rate: vec![0.2; 9],
+            ..Placement::default()
+        };
+        let mut c = model.place(&placement).unwrap();
+        for (k, x) in c.position.iter_mut().enumerate() {
+            *x += 1e-7 * ((k % 7) as f64 - 3.0);
+        }
+        for (k, v) in c.velocity.iter_mut().enumerate() {
+            *v += 1e-5 * ((k % 5) as f64 - 2.0);
+        }
+        let mut ws = model.workspace();
+        let before = allocations();
+        let residual = model
+            .project_with(&mut ws, &mut c, &placement.joint_angle, 1e-12)
+            .unwrap();
+        let counted = allocations() - before;
+        assert_eq!(
+            counted, 0,
+            "{arm}: the projection allocated {counted} times"
+        );
+        assert!(residual <= 1e-12, "{arm}: residual {residual:e}");
     }
 }
 

@@ -76,11 +76,14 @@ def test_libcosim_runs_the_ssp_file_like_the_fmpy_master():
         ours = system.run(steps * step, step, [f"{e}.{v}" for e, v in SIGNALS])
     finally:
         system.close()
+    largest = 0.0
     for j, (e, v) in enumerate(SIGNALS):
         a, b = theirs[:, j], ours[f"{e}.{v}"]
         scale = max(np.abs(b).max(), 1e-12)
         worst = float(np.abs(a - b).max() / scale)
         assert worst < 1e-9, f"{e}.{v}: libcosim and the fmpy master differ by {worst:.1e} (relative)"
+        largest = max(largest, worst)
+    print(f"libcosim vs fmpy master, {steps} steps, {len(SIGNALS)} signals: largest relative difference {largest:.1e}")
     assert np.abs(ours["controller.tau_ff[2]"]).max() > 1.0, "the loop did not run"
 
 

@@ -223,6 +223,11 @@ impl ChannelDesign {
         &self.dob
     }
 
+    /// The servo's reference lag, s ([`ServoDesign::reference_lag`]).
+    pub fn reference_lag(&self) -> f64 {
+        self.servo.reference_lag()
+    }
+
     /// The whole servo design.
     pub fn servo(&self) -> &ServoDesign {
         &self.servo
@@ -568,6 +573,44 @@ mod tests {
                 out.servo_u.abs() < 1e-9,
                 "i_ff {i_ff}: servo_u = {}",
                 out.servo_u
+            );
+        }
+    }
+
+    #[test]
+    fn a_ramp_is_followed_with_the_reference_lag_and_met_when_advanced_by_it() {
+        // The exact nominal joint, servo only, q_ref = c t. The servo's type-3 loop follows
+        // a ramp with a constant lag, c reference_lag() to 1e-9 rad after 20 s (the lag is
+        // within 5 ms of 2 zeta / omega_n = 71.6 ms at the default 4 Hz, damping 0.9); with
+        // the reference advanced by it the error vanishes.
+        let design = default_design();
+        let lag = design.reference_lag();
+        assert!(
+            (lag - 2.0 * 0.9 / (std::f64::consts::TAU * 4.0)).abs() < 5e-3,
+            "lag {lag}"
+        );
+        let rate = 0.2;
+        for (advance, expected) in [(0.0, rate * lag), (lag, 0.0)] {
+            let mut plant = JointSimulation::new(0.05, 0.02, 1e-3);
+            let mut channel = Channel::new(&design);
+            let mut error = f64::NAN;
+            for k in 0..20_000 {
+                let t = k as f64 * 1e-3;
+                let q = plant.output();
+                let out = channel.step(&ChannelInputs {
+                    q_ref: rate * (t + advance),
+                    q_meas: q,
+                    // the viscous torque of the ramp, as joint_dob feeds it forward
+                    i_ff: 0.02 * rate / 10.0,
+                    enable_dob: false,
+                    enable_servo: true,
+                });
+                plant.apply(out.i_cmd);
+                error = rate * t - q;
+            }
+            assert!(
+                (error - expected).abs() < 1e-9,
+                "advance {advance}: error {error}, expected {expected}"
             );
         }
     }

@@ -264,6 +264,25 @@ pub fn design_servo(plant: &DiscretePlant, spec: &ServoSpec) -> Result<ServoDesi
     })
 }
 
+impl ServoDesign {
+    /// The low-frequency lag of the reference response, s: the group delay at DC of
+    /// `y/r = B T / (A R + B S) = B S(1) / (A_c A_o(1))` (with `T = A_o S(1) / A_o(1)`,
+    /// `A_o` cancels). A reference advanced by it, `r + lag dr/dt`, is followed without
+    /// that lag to first order in the frequency.
+    pub fn reference_lag(&self) -> f64 {
+        // With w = z^-1 = exp(-s T): P(w) = P(1) - P'(1) s T + ..., P' = d/dw.
+        let value = |p: &Poly| p.coeffs.iter().sum::<f64>();
+        let slope = |p: &Poly| {
+            p.coeffs
+                .iter()
+                .enumerate()
+                .map(|(k, c)| k as f64 * c)
+                .sum::<f64>()
+        };
+        self.sample_time * (slope(&self.b) / value(&self.b) - slope(&self.a_c) / value(&self.a_c))
+    }
+}
+
 /// The runtime RST controller in Åström's anti-windup form
 /// `A_o v = T r - S y + (A_o - R) u`, `u = sat(v)`:
 /// without saturation (`u = v`) it is `R v = T r - S y`; with it, the

@@ -68,6 +68,8 @@ pub struct JointDob {
     channels: Vec<Channel>,
     torque_per_current: [f64; CHANNELS],
     nominal_viscous: [f64; CHANNELS],
+    /// Each servo's reference lag, s: q_ref is advanced by it along dq_ref.
+    reference_lag: [f64; CHANNELS],
     #[serde(skip)]
     resource_dir: Option<PathBuf>,
 }
@@ -216,8 +218,15 @@ impl JointDob {
             } else {
                 0.0
             };
+            // The servo follows its reference with the lag of its closed loop (72 ms at
+            // 4 Hz); dq_ref advances the reference by it, so that a moving q_ref is met.
+            let lead = if self.enable_servo {
+                self.reference_lag[i] * self.dq_ref[i]
+            } else {
+                0.0
+            };
             let out = self.channels[i].step(&ChannelInputs {
-                q_ref: self.q_ref[i],
+                q_ref: self.q_ref[i] + lead,
                 q_meas: self.q_meas[i],
                 i_ff: (self.tau_ff[i] + viscous_feedforward) / self.torque_per_current[i],
                 enable_dob: self.enable_dob,
@@ -356,7 +365,7 @@ impl Model for JointDob {
             v.real(format!("dq_ref[{n}]"), get!(dq_ref[i]))
                 .input(set!(dq_ref[i]))
                 .unit("rad/s")
-                .description(format!("Reference rate of joint {n} (feeds forward the nominal viscous torque b_n dq_ref while the servo is on)"));
+                .description(format!("Reference rate of joint {n} (while the servo is on: advances q_ref by the servo's lag along it, and feeds forward the nominal viscous torque b_n dq_ref)"));
             v.real(format!("tau_ff[{n}]"), get!(tau_ff[i]))
                 .input(set!(tau_ff[i]))
                 .unit("N.m")
@@ -415,6 +424,7 @@ impl Model for JointDob {
             channels: Vec::new(),
             torque_per_current: [1.0; CHANNELS],
             nominal_viscous: [0.0; CHANNELS],
+            reference_lag: [0.0; CHANNELS],
             resource_dir: env.resource_dir.clone(),
         })
     }
@@ -448,6 +458,7 @@ impl Model for JointDob {
         for (i, u) in used.iter().enumerate() {
             self.torque_per_current[i] = u.torque_constant * u.gear_ratio;
             self.nominal_viscous[i] = u.viscous;
+            self.reference_lag[i] = designs[i].reference_lag();
         }
         self.channels = channels;
         log.info(

@@ -2,28 +2,12 @@
 //! the Lyapunov function (39), evaluated with the true mass matrix and the true payload
 //! parameters, does not increase (41), and the tracking error decays.
 
-use adaptive_control::{AdaptiveController, AdaptiveGains, JointReference};
-use arm::ArmDescription;
+use adaptive_control::{AdaptiveController, AdaptiveGains};
 use rigid_arm::payload::PhysicalBounds;
 use rigid_arm::{DynamicParameters, JointVector, PayloadParameters, RigidArm};
 
-fn arm() -> ArmDescription {
-    ArmDescription::load("lab9", Some(&arm::shipped_dir().join(".."))).unwrap()
-}
-
-fn reference(t: f64) -> JointReference {
-    let mut r = JointReference::default();
-    for j in 0..9 {
-        let (amplitude, w) = (
-            0.2 + 0.02 * j as f64,
-            2.0 * std::f64::consts::PI * (0.3 + 0.05 * j as f64),
-        );
-        r.q[j] = 0.1 * j as f64 + amplitude * (w * t).sin();
-        r.dq[j] = amplitude * w * (w * t).cos();
-        r.ddq[j] = -amplitude * w * w * (w * t).sin();
-    }
-    r
-}
+mod common;
+use common::{arm, reference};
 
 /// (q, q̇, θ̂) as one state vector for RK4.
 type State = (JointVector, JointVector, DynamicParameters);

@@ -37,7 +37,7 @@ use nn_adaptive_ctrl::network::{
 use rbf_bp::{Network, Samples};
 use rigid_arm::{IkOptions, JointVector};
 
-/// The start pose of the task family: the project's standard pose (scripts/run_demo.py,
+/// The start pose of the task family: the project's standard pose (systems/flexarm.toml,
 /// the system tests), elbow and wrist bent so that the arm is away from the stretched
 /// singularity.
 pub const START_POSE: [f64; 9] = [0.0, 0.4, 0.0, -0.8, 0.0, 0.0, 0.4, 0.0, 0.0];

@@ -40,13 +40,19 @@ def wiring_from_ssp(ssp: Path) -> list[tuple[str, str]]:
     """The connections of an SSP system file as ("element.connector", "element.connector")
     pairs: the packager writes DESIGN.md section 7's wiring once, into the .ssp files, and
     the master reads it from there."""
+    return [(f"{c.get('startElement')}.{c.get('startConnector')}", f"{c.get('endElement')}.{c.get('endConnector')}")
+            for c in _system_structure(ssp).iterfind(".//ssd:Connection", SSP_NS)]
+
+
+SSP_NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+          "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
+
+
+def _system_structure(ssp: Path) -> ET.Element:
     if not ssp.is_file():
         raise MasterError(f"{ssp} does not exist (run scripts/package)")
     with zipfile.ZipFile(ssp) as z:
-        root = ET.fromstring(z.read("SystemStructure.ssd"))
-    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
-    return [(f"{c.get('startElement')}.{c.get('startConnector')}", f"{c.get('endElement')}.{c.get('endConnector')}")
-            for c in root.iterfind(".//ssd:Connection", ns)]
+        return ET.fromstring(z.read("SystemStructure.ssd"))
 
 
 FMU_FILES = {"plant": "flex_arm_plant.fmu", "dob": "joint_dob.fmu", "controller": "nn_adaptive_ctrl.fmu"}
@@ -229,12 +235,7 @@ class System:
 
 def parameters_from_ssp(ssp: Path) -> dict[str, dict]:
     """The start values of each element's parameter set in an SSP system file, typed."""
-    if not ssp.is_file():
-        raise MasterError(f"{ssp} does not exist (run scripts/package)")
-    with zipfile.ZipFile(ssp) as z:
-        root = ET.fromstring(z.read("SystemStructure.ssd"))
-    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
-          "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
+    root, ns = _system_structure(ssp), SSP_NS
     kinds = {"Real": float, "Integer": int, "Boolean": lambda v: v == "true", "String": str}
     out: dict[str, dict] = {}
     for component in root.iterfind(".//ssd:Component", ns):

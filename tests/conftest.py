@@ -807,3 +807,19 @@ def packaged_fmu(file_name: str) -> pathlib.Path:
     if not path.is_file():
         pytest.fail(f"{path} missing: run scripts/package", pytrace=False)
     return path
+
+
+def pinocchio_arm(urdf: pathlib.Path, gravity=(0.0, 0.0, 0.0), free_flyer: bool = False):
+    """Pinocchio's model of a URDF written by arm_urdf: the rotors' armature from the
+    .armature.json beside it, the given gravity, a fixed base or a free-flyer root."""
+    import json
+
+    import pinocchio as pin
+
+    model = (pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer()) if free_flyer
+             else pin.buildModelFromUrdf(str(urdf)))
+    model.gravity.linear = np.array(gravity, dtype=float)
+    armature = json.loads(urdf.with_name(urdf.stem + ".armature.json").read_text())
+    for j in range(1, 10):
+        model.armature[model.joints[model.getJointId(f"joint{j}")].idx_v] = armature[f"joint{j}"]
+    return model

@@ -48,7 +48,6 @@ def test_each_run_completes_consistent_and_finite(quick_report, arm, scenario, c
     assert violation < 1e-9, f"constraint violation {violation:.2e}"
     for name, values in result.items():
         assert np.all(np.isfinite(values)), f"{name} is not finite"
-    assert np.all(result["plant.energy"] > -1e300)
     e = np.abs(np.column_stack([result[f"controller.ee_err[{k}]"] for k in (1, 2, 3)]))
     # bounded: the end effector stays within 0.3 m of its reference (a diverging loop leaves it)
     assert e.max() < 0.3, f"end-effector error up to {e.max():.3f} m"

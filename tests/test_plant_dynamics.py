@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import pinocchio_arm
 
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(os.environ.get("FLEXARM_HOST_BIN", ROOT / "target" / "release"))
@@ -45,12 +46,7 @@ def reference(request, tmp_path_factory):
     subprocess.run([str(binary("arm_urdf")), name, str(out), str(PAYLOAD[name])], check=True, capture_output=True)
     description = tomllib.loads((ROOT / "fmus" / "arm" / "arms" / f"{name}.toml").read_text())
     floating = description["base"]["kind"] == "free_floating"
-    model = pin.buildModelFromUrdf(str(out), pin.JointModelFreeFlyer()) if floating else pin.buildModelFromUrdf(str(out))
-    model.gravity.linear = np.array(description["gravity"], dtype=float)
-    armature = json.loads(out.with_name(f"{name}.armature.json").read_text())
-    for j in range(1, 10):
-        jid = model.getJointId(f"joint{j}")
-        model.armature[model.joints[jid].idx_v] = armature[f"joint{j}"]
+    model = pinocchio_arm(out, description["gravity"], free_flyer=floating)
     return name, floating, model
 
 

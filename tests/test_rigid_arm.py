@@ -32,7 +32,7 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
-from conftest import fmt, skewed_arm
+from conftest import fmt, pinocchio_arm, skewed_arm
 import pinocchio as pin
 import pytest
 
@@ -51,13 +51,7 @@ def binary(name: str) -> Path:
 
 def load_model(urdf: Path, description: dict) -> pin.Model:
     """Fixed base, armature from the .armature.json beside the URDF, gravity from the TOML."""
-    model = pin.buildModelFromUrdf(str(urdf))
-    model.gravity.linear = np.array(description["gravity"], dtype=float)
-    armature = json.loads(urdf.with_name(urdf.stem + ".armature.json").read_text())
-    for j in range(1, 10):
-        jid = model.getJointId(f"joint{j}")
-        model.armature[model.joints[jid].idx_v] = armature[f"joint{j}"]
-    return model
+    return pinocchio_arm(urdf, description["gravity"])
 
 
 class Reference:

@@ -92,20 +92,18 @@ def test_the_parameter_sets_follow_the_tuning_rule_with_pinocchios_inertias(arm,
     """systems/flexarm.toml's rule: J_n = M_ii(q0), E = damping_rate M_ii, Kd = E,
     Kp = lambda E, Ki = integral_rate Kp; M from Pinocchio's crba on the exported URDF with
     the rotors' armature (fixed base), independently of the packager's rigid_arm CRBA."""
-    import json
     import subprocess
     import tomllib
 
     import pinocchio as pin
 
+    from conftest import pinocchio_arm
+
     config = tomllib.loads((ROOT / "systems" / "flexarm.toml").read_text())
     values = master.parameters_from_ssp(master.SYSTEMS / f"flexarm_{arm}.ssp")
     urdf = tmp_path / f"{arm}.urdf"
     subprocess.run([str(ROOT / "target" / "release" / "arm_urdf"), arm, str(urdf)], check=True, capture_output=True)
-    model = pin.buildModelFromUrdf(str(urdf))
-    armature = json.loads((tmp_path / f"{arm}.armature.json").read_text())
-    for j in range(1, 10):
-        model.armature[model.joints[model.getJointId(f"joint{j}")].idx_v] = armature[f"joint{j}"]
+    model = pinocchio_arm(urdf)
     q0 = np.array([values["plant"][f"q0[{j}]"] for j in range(1, 10)])
     assert list(q0) == config["run"]["q0"]
     inertia = np.diag(pin.crba(model, model.createData(), q0))

@@ -16,7 +16,8 @@ use crate::zoh::{joint_module, zoh, ContinuousTf, DiscretePlant};
 pub const D_HAT_BOUND_FACTOR: f64 = 2.0;
 
 /// The nominal plant from current (A) to angle (rad).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum NominalPlant {
     /// The joint module `K_t N / (s (J s + b))`.
     Joint {
@@ -411,45 +412,19 @@ impl Channel {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::poly::Zpk;
     use nalgebra::Complex;
 
-    /// The exact ZOH model of a (possibly mismatched) joint, with a constant
-    /// input-current disturbance.
-    struct JointSimulation {
-        filter: Filter,
-        previous_input: f64,
-    }
+    use crate::exact_plant::ExactPlant;
 
-    impl JointSimulation {
-        fn new(inertia: f64, viscous: f64, sample_time: f64) -> Self {
-            let plant = zoh(
+    /// The exact ZOH model of a (possibly mismatched) joint module.
+    fn joint_simulation(inertia: f64, viscous: f64, sample_time: f64) -> ExactPlant {
+        ExactPlant::new(
+            &zoh(
                 &joint_module(inertia, viscous, 0.1, 100.0).unwrap(),
                 sample_time,
             )
-            .unwrap();
-            // B has one sample of delay: realise B z / A fed with u(k-1).
-            let advanced = Poly::new(plant.num.coeffs[1..].to_vec());
-            let filter = Filter::from_zpk(&Zpk {
-                zeros: advanced.roots().unwrap(),
-                poles: plant.poles.clone(),
-                gain: advanced.coeffs[0],
-                delay: 0,
-            })
-            .unwrap();
-            Self {
-                filter,
-                previous_input: 0.0,
-            }
-        }
-
-        fn output(&mut self) -> f64 {
-            self.filter.step(self.previous_input)
-        }
-
-        fn apply(&mut self, current: f64) {
-            self.previous_input = current;
-        }
+            .unwrap(),
+        )
     }
 
     struct Run {
@@ -467,7 +442,7 @@ mod tests {
         enable_dob: bool,
         enable_servo: bool,
     ) -> Run {
-        let mut plant = JointSimulation::new(inertia, 0.02, design.params().sample_time);
+        let mut plant = joint_simulation(inertia, 0.02, design.params().sample_time);
         let mut channel = Channel::new(design);
         let mut result = Run {
             q: Vec::with_capacity(steps),
@@ -541,7 +516,7 @@ mod tests {
         // -> 0, and the joint reaches the reference as without the load.
         let design = default_design();
         for (i_ff, unexplained) in [(-0.8, 0.0), (-0.5, 0.3)] {
-            let mut plant = JointSimulation::new(0.05, 0.02, 1e-3);
+            let mut plant = joint_simulation(0.05, 0.02, 1e-3);
             let mut channel = Channel::new(&design);
             let mut last = None;
             let mut q = 0.0;
@@ -591,7 +566,7 @@ mod tests {
         );
         let rate = 0.2;
         for (advance, expected) in [(0.0, rate * lag), (lag, 0.0)] {
-            let mut plant = JointSimulation::new(0.05, 0.02, 1e-3);
+            let mut plant = joint_simulation(0.05, 0.02, 1e-3);
             let mut channel = Channel::new(&design);
             let mut error = f64::NAN;
             for k in 0..20_000 {

@@ -41,6 +41,8 @@
 pub mod channel;
 pub mod design;
 mod error;
+#[cfg(test)]
+mod exact_plant;
 pub mod filter;
 pub mod poly;
 pub mod roots;

@@ -379,47 +379,12 @@ mod tests {
     use super::*;
     use crate::zoh::{joint_module, zoh, ContinuousTf};
 
+    use crate::exact_plant::ExactPlant;
+
     const TS: f64 = 1e-3;
 
     fn default_joint() -> DiscretePlant {
         zoh(&joint_module(0.05, 0.02, 0.1, 100.0).unwrap(), TS).unwrap()
-    }
-
-    /// The exact discrete plant as a filter fed with `u(k-1)`.
-    struct Plant {
-        filter: Filter,
-        previous_input: f64,
-    }
-
-    impl Plant {
-        fn new(plant: &DiscretePlant) -> Self {
-            // B has one sample of delay: realise B z / A and feed u(k-1).
-            let advanced = crate::poly::TransferFunction {
-                num: Poly::new(plant.num.coeffs[1..].to_vec()),
-                den: plant.den.clone(),
-            };
-            let zeros = advanced.num.roots().unwrap();
-            let filter = Filter::from_zpk(&Zpk {
-                zeros,
-                poles: plant.poles.clone(),
-                gain: advanced.num.coeffs[advanced.num.leading_delay()],
-                delay: advanced.num.leading_delay(),
-            })
-            .unwrap();
-            Self {
-                filter,
-                previous_input: 0.0,
-            }
-        }
-
-        /// The output at this sample; `input` is applied after it.
-        fn output(&mut self) -> f64 {
-            self.filter.step(self.previous_input)
-        }
-
-        fn apply(&mut self, input: f64) {
-            self.previous_input = input;
-        }
     }
 
     fn check_pole_placement(plant: &DiscretePlant, spec: &ServoSpec) -> ServoDesign {
@@ -534,7 +499,7 @@ mod tests {
     ) -> (Vec<f64>, Vec<f64>) {
         let plant_model =
             DiscretePlant::from_polys(design.b.clone(), design.a.clone(), TS).unwrap();
-        let mut plant = Plant::new(&plant_model);
+        let mut plant = ExactPlant::new(&plant_model);
         let mut servo = Servo::new(design).unwrap();
         let mut outputs = Vec::with_capacity(steps);
         let mut inputs = Vec::with_capacity(steps);

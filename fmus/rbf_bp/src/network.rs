@@ -440,43 +440,30 @@ impl Network {
             squared_error_sum += error * error;
             *delta = error * output * (1.0 - output);
         }
-        for ((gradient_row, gradient_bias), &delta) in gradient
-            .output_weights
-            .chunks_exact_mut(hidden_units)
-            .zip(gradient.output_biases.iter_mut())
-            .zip(&buffers.output_delta)
-        {
-            for (slot, &activation) in gradient_row.iter_mut().zip(hidden) {
-                *slot += delta * activation;
-            }
-            *gradient_bias += delta;
-        }
+        accumulate_layer_gradient(
+            &mut gradient.output_weights,
+            &mut gradient.output_biases,
+            &buffers.output_delta,
+            hidden,
+        );
 
         for (hidden_index, (delta, &activation)) in
             buffers.hidden_delta.iter_mut().zip(hidden).enumerate()
         {
-            let back = parameters
-                .output_weights
-                .iter()
-                .skip(hidden_index)
-                .step_by(hidden_units)
-                .zip(&buffers.output_delta)
-                .fold(0.0, |sum, (weight, output_delta)| {
-                    sum + weight * output_delta
-                });
+            let back = back_propagated(
+                &parameters.output_weights,
+                hidden_index,
+                hidden_units,
+                &buffers.output_delta,
+            );
             *delta = activation * (1.0 - activation) * back;
         }
-        for ((gradient_row, gradient_bias), &delta) in gradient
-            .hidden_weights
-            .chunks_exact_mut(rbf_units)
-            .zip(gradient.hidden_biases.iter_mut())
-            .zip(&buffers.hidden_delta)
-        {
-            for (slot, &activation) in gradient_row.iter_mut().zip(rbf.iter()) {
-                *slot += delta * activation;
-            }
-            *gradient_bias += delta;
-        }
+        accumulate_layer_gradient(
+            &mut gradient.hidden_weights,
+            &mut gradient.hidden_biases,
+            &buffers.hidden_delta,
+            rbf,
+        );
 
         for (rbf_index, (((centre, &width), &activation), (gradient_centre, gradient_width))) in
             parameters
@@ -492,15 +479,12 @@ impl Network {
                 )
                 .enumerate()
         {
-            let error_per_activation = parameters
-                .hidden_weights
-                .iter()
-                .skip(rbf_index)
-                .step_by(rbf_units)
-                .zip(&buffers.hidden_delta)
-                .fold(0.0, |sum, (weight, hidden_delta)| {
-                    sum + weight * hidden_delta
-                });
+            let error_per_activation = back_propagated(
+                &parameters.hidden_weights,
+                rbf_index,
+                rbf_units,
+                &buffers.hidden_delta,
+            );
             let width_squared = width * width;
             let common = error_per_activation * activation / width_squared;
             for ((slot, &coordinate), &value) in
@@ -605,4 +589,35 @@ impl Network {
             rms_error,
         })
     }
+}
+
+/// Adds the gradient of one sigmoid layer for one sample: `dW[j][i] += delta[j] x[i]` for
+/// the row-major weights (one row per unit) and `db[j] += delta[j]`.
+fn accumulate_layer_gradient(
+    weights: &mut [f64],
+    biases: &mut [f64],
+    deltas: &[f64],
+    inputs: &[f64],
+) {
+    for ((row, bias), &delta) in weights
+        .chunks_exact_mut(inputs.len())
+        .zip(biases.iter_mut())
+        .zip(deltas)
+    {
+        for (slot, &x) in row.iter_mut().zip(inputs) {
+            *slot += delta * x;
+        }
+        *bias += delta;
+    }
+}
+
+/// The error reaching input `index` of a layer: `sum_j W[j][index] delta[j]` for row-major
+/// weights with `width` inputs per row.
+fn back_propagated(weights: &[f64], index: usize, width: usize, deltas: &[f64]) -> f64 {
+    weights
+        .iter()
+        .skip(index)
+        .step_by(width)
+        .zip(deltas)
+        .fold(0.0, |sum, (weight, delta)| sum + weight * delta)
 }

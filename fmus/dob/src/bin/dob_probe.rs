@@ -21,24 +21,9 @@ use std::io::Read;
 use std::process::ExitCode;
 
 #[derive(Deserialize)]
-#[serde(rename_all = "snake_case", deny_unknown_fields)]
-enum Plant {
-    Joint {
-        inertia: f64,
-        viscous: f64,
-        torque_constant: f64,
-        gear_ratio: f64,
-    },
-    Continuous {
-        num: Vec<f64>,
-        den: Vec<f64>,
-    },
-}
-
-#[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Params {
-    plant: Option<Plant>,
+    plant: Option<NominalPlant>,
     sample_time: Option<f64>,
     cancelation_radius: Option<f64>,
     q_filter_order: Option<usize>,
@@ -59,21 +44,7 @@ impl Params {
     fn channel_params(self) -> ChannelParams {
         let d = ChannelParams::default();
         ChannelParams {
-            plant: match self.plant {
-                None => d.plant,
-                Some(Plant::Joint {
-                    inertia,
-                    viscous,
-                    torque_constant,
-                    gear_ratio,
-                }) => NominalPlant::Joint {
-                    inertia,
-                    viscous,
-                    torque_constant,
-                    gear_ratio,
-                },
-                Some(Plant::Continuous { num, den }) => NominalPlant::Continuous { num, den },
-            },
+            plant: self.plant.unwrap_or(d.plant),
             sample_time: self.sample_time.unwrap_or(d.sample_time),
             cancelation_radius: self.cancelation_radius.unwrap_or(d.cancelation_radius),
             q_filter_order: self.q_filter_order.unwrap_or(d.q_filter_order),

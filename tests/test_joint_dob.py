@@ -24,6 +24,7 @@ import ctypes as C
 import functools
 import json
 import math
+import sys
 import os
 import subprocess
 import tomllib
@@ -116,6 +117,25 @@ def probe(*channels: dict) -> list[dict]:
     """The crate's design of each channel (missing fields: ChannelParams::default())."""
     answers = _probe(json.dumps({"channels": list(channels)}, sort_keys=True))
     return [{k: (np.array(v) if isinstance(v, list) else v) for k, v in a.items()} for a in answers]
+
+
+# The design the runtime tests below close around their simulated joints: a 20 Hz Q-filter
+# and a 4 Hz servo (damping 0.9, 20 Hz observer poles). They check that the FMU's channels
+# run the design they were given (the responses, the anti-windup, the load rejection), for
+# which a fast observer gives short runs; the shipped tuning and its margins on the arm's
+# flexible joints are tests/test_joint_margins.py's.
+MECHANICS_QF_CUTOFF = 20.0
+MECHANICS_SERVO = dict(servo_bandwidth_hz=4.0, servo_damping=0.9, observer_pole_hz=20.0)
+
+
+def mechanics_parameters() -> dict:
+    """MECHANICS_QF_CUTOFF and MECHANICS_SERVO as the FMU's parameters of every channel."""
+    params = {}
+    for name, value in [("qf_cutoff", MECHANICS_QF_CUTOFF), ("servo_bandwidth", MECHANICS_SERVO["servo_bandwidth_hz"]),
+                        ("servo_damping", MECHANICS_SERVO["servo_damping"]),
+                        ("observer_pole", MECHANICS_SERVO["observer_pole_hz"])]:
+        params.update(per_channel(name, [value] * CHANNELS))
+    return params
 
 
 def design(**fields) -> dict:
@@ -330,10 +350,12 @@ def test_q_filter_and_f_u_of_the_fmu_default(joint_dob_md):
         assert abs(ours - ref) < 1e-9, f"Q_f at {f} Hz: {ours} vs scipy Butterworth {ref}"
     # F_u = B_n Q_d: unit DC gain, <= 0.1 (-20 dB) at 3x the cut-off, -3 dB near the cut-off
     f_u_num, f_u_den = d["f_u_num"], d["f_u_den"]
-    # (num(1)/den(1) from the stored coefficients: 1.4e-13 off at the default, within the
-    # ~7e-12 round-off of den(1) ~ (2 pi f_c Ts)^3, a sum of O(1) terms)
+    # (num(1)/den(1) from the stored coefficients: den(1) ~ (2 pi f_c Ts)^3 is a sum of O(1)
+    # terms that cancel, so the stored coefficients' rounding, eps * sum |den_k| each, is
+    # amplified by sum |den_k| / |den(1)|: 3.5e-11 off at 2 Hz, against a bound of 1e-9)
     dc = math.fsum(f_u_num) / math.fsum(f_u_den)
-    assert abs(dc - 1) <= 1e-12, f"F_u(1) = {dc!r} (|F_u(1) - 1| = {abs(dc - 1):.2e})"
+    rounding = 16 * sys.float_info.epsilon * sum(abs(c) for c in f_u_den) / abs(math.fsum(f_u_den))
+    assert abs(dc - 1) <= max(1e-12, rounding), f"F_u(1) = {dc!r} (|F_u(1) - 1| = {abs(dc - 1):.2e})"
     at3 = abs(freq(f_u_num, f_u_den, 3 * cutoff))
     assert at3 <= 0.1, f"|F_u| at 3 x {cutoff} Hz = {at3:.4f} ({20 * np.log10(at3):.1f} dB) > 0.1"
     at_fc = abs(freq(f_u_num, f_u_den, cutoff))
@@ -569,7 +591,10 @@ def load_step_run(make_jd, enable_dob: bool, seconds=3.0):
     load = LOAD_FRACTION * kt_n * i_max
     q0 = 0.2
     plant = SimulatedJoint(INERTIA_ERROR * inertia, viscous, kt_n, coulomb, theta0=q0)
-    params = {"enable_dob": enable_dob, **per_channel("qf_cutoff", STEP_CUTOFFS)}
+    # (the rigid simulated joint is not the arm's flexible one, whose margins
+    # tests/test_joint_margins.py checks; nor are these cut-offs the shipped ones)
+    params = {"enable_dob": enable_dob, "enforce_margins": False, **mechanics_parameters(),
+              **per_channel("qf_cutoff", STEP_CUTOFFS)}
     inst = Instance(make_jd(), params, q_meas0=np.full(CHANNELS, q0))
     steps = int(round(seconds / TS))
     error = np.empty((steps, CHANNELS))
@@ -659,8 +684,10 @@ SWEEP_LOAD = 5.0  # N m amplitude (0.31 A of the 6 A limit at joint 1)
 
 
 def joint1_everywhere() -> dict:
-    """All nine channels with lab9 joint 1's nominal model and the default design."""
-    params = {}
+    """All nine channels with lab9 joint 1's nominal model and the mechanics design. Channels
+    2-9 then drive joints whose rotors and gears are not joint 1's, so the margins on the
+    arm's real joints (tests/test_joint_margins.py) are not asked of them."""
+    params = {"enforce_margins": False, **mechanics_parameters()}
     for name, value in [("J_n", J1), ("b_n", B1), ("K_t", KT1), ("N", N1), ("i_max", DRIVES[0]["max_current"])]:
         params.update(per_channel(name, [value] * CHANNELS))
     return params
@@ -723,9 +750,9 @@ def predicted_load_gain(d: dict, f: float, enable_dob: bool) -> float:
 
 
 def test_sine_sweep_of_the_load_to_angle_gain(make_jd, jd):
-    cutoff = jd.start("qf_cutoff[1]")
+    cutoff = MECHANICS_QF_CUTOFF
     freqs = [cutoff * k for k in SWEEP_FACTORS]
-    d = design(plant=joint(), q_filter_cutoff_hz=cutoff, q_filter_order=int(jd.start("qf_order[1]")))
+    d = design(plant=joint(), q_filter_cutoff_hz=cutoff, q_filter_order=int(jd.start("qf_order[1]")), **MECHANICS_SERVO)
     gains = {}
     lines = []
     worst = 0.0
@@ -782,9 +809,9 @@ def predicted_noise_filter(d: dict, enable_dob: bool, enable_servo: bool):
 @pytest.mark.parametrize("flags", [(True, True), (True, False), (False, True)], ids=["dob+servo", "dob", "servo"])
 def test_noise_to_current_gain_is_the_designed_one(make_jd, jd, flags):
     enable_dob, enable_servo = flags
-    cutoff = jd.start("qf_cutoff[1]")
+    cutoff = MECHANICS_QF_CUTOFF
     freqs = np.array([cutoff * k for k in NOISE_FACTORS])
-    d = design(plant=joint(), q_filter_cutoff_hz=cutoff, q_filter_order=int(jd.start("qf_order[1]")))
+    d = design(plant=joint(), q_filter_cutoff_hz=cutoff, q_filter_order=int(jd.start("qf_order[1]")), **MECHANICS_SERVO)
     inst = Instance(make_jd(), {**joint1_everywhere(), "enable_dob": enable_dob, "enable_servo": enable_servo})
     steps = 1000
     t = np.arange(steps) * TS
@@ -843,8 +870,9 @@ FIELDS = ["J_n", "b_n", "K_t", "N", "i_max", "qf_order", "qf_cutoff", "servo_ban
 
 
 def nine_params(order) -> dict:
-    """Channel slot k gets the parameters of NINE[order[k]]."""
-    params = {}
+    """Channel slot k gets the parameters of NINE[order[k]] (nominal models that are not the
+    arm's joints, so without the margins on them)."""
+    params = {"enforce_margins": False}
     for f, name in enumerate(FIELDS):
         params.update(per_channel(name, [NINE[order[k]][f] for k in range(CHANNELS)]))
     return params
@@ -982,7 +1010,7 @@ def saturated_step_run(controller, seconds=2.0):
     return q, i
 
 
-def test_saturation_and_anti_windup(make_jd):
+def test_saturation_and_anti_windup(make_jd, jd):
     params = {**joint1_everywhere(), **per_channel("i_max", [SAT_I_MAX] * CHANNELS)}
     inst = Instance(make_jd(), params)
     zeros = np.zeros(CHANNELS)
@@ -991,7 +1019,7 @@ def test_saturation_and_anti_windup(make_jd):
         return inst.step(q_meas=np.concatenate([[y], zeros[1:]]), q_ref=np.concatenate([[SAT_STEP], zeros[1:]]))[0, 0]
 
     q_fmu, i_fmu = saturated_step_run(fmu_controller)
-    d = design(plant=joint(), i_max=SAT_I_MAX)
+    d = design(plant=joint(), i_max=SAT_I_MAX, q_filter_cutoff_hz=MECHANICS_QF_CUTOFF, **MECHANICS_SERVO)
     aw = Reimplementation(d, SAT_I_MAX, anti_windup=True)
     q_aw, i_aw = saturated_step_run(lambda y: aw.step(SAT_STEP, y))
     plain = Reimplementation(d, SAT_I_MAX, anti_windup=False)
@@ -1081,7 +1109,8 @@ def test_bad_design_is_refused_at_exit_initialization(make_jd, case):
 def test_largest_valid_cutoff_is_accepted(make_jd):
     """The other side of the boundary: just below f_s/4 the same channel is designed."""
     dut = make_jd()
-    for s in set_parameters(dut, {"qf_cutoff[3]": 249.0, "servo_bandwidth[5]": 249.0}):
+    # (a 249 Hz servo is far outside the margins on the arm's joint 5: not asked here)
+    for s in set_parameters(dut, {"qf_cutoff[3]": 249.0, "servo_bandwidth[5]": 249.0, "enforce_margins": False}):
         dut.must(s)
     dut.must(dut.setup(0.0))
     dut.must(dut.enter_init())
@@ -1170,7 +1199,9 @@ def test_initial_outputs_use_the_drives_in_effect(make_jd, arm):
         for t, dr in zip(tau_ff, drives)
     ]
     dut = make_jd()
-    dut.must(set_parameters(dut, {"arm": arm})[0])
+    # (the default design is lab9's, which orbit9's joints 1-5 do not keep the margins with)
+    for status in set_parameters(dut, {"arm": arm, "enforce_margins": False}):
+        dut.must(status)
     dut.must(dut.setup(0.0))
     dut.must(dut.enter_init())
     dut.must(dut.set_real(dut.fmu.inputs[18:27], tau_ff))
@@ -1192,7 +1223,8 @@ def test_an_explicit_drive_value_overrides_the_arms(make_jd):
     drives = [b["drive"] for b in tomllib.loads((ROOT / "fmus" / "arm" / "arms" / "orbit9.toml").read_text())["bodies"]]
     dut = make_jd()
     dut.must(set_parameters(dut, {"arm": "orbit9"})[0])
-    dut.must(set_parameters(dut, {"K_t[1]": 0.5})[0])
+    for status in set_parameters(dut, {"K_t[1]": 0.5, "enforce_margins": False}):
+        dut.must(status)
     dut.must(dut.setup(0.0))
     dut.must(dut.enter_init())
     tau_ff = [100.0] * CHANNELS

@@ -44,6 +44,7 @@ mod error;
 #[cfg(test)]
 mod exact_plant;
 pub mod filter;
+pub mod margins;
 pub mod poly;
 pub mod roots;
 pub mod servo;

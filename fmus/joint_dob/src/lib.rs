@@ -12,12 +12,27 @@ pub mod documentation;
 
 use arm::ArmDescription;
 use dob::channel::{Channel, ChannelDesign, ChannelInputs, ChannelParams, NominalPlant};
+use dob::margins::{
+    worst_margins, Feedbacks, FlexibleJoint, WorstMargins, REQUIRED_DELAY_MARGIN,
+    REQUIRED_MODULUS_MARGIN,
+};
 use dob::DesignError;
 use fmi2::{get, set, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError, Variables};
+use rigid_arm::{joint_inertia_range, JointVector};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
 pub const CHANNELS: usize = 9;
+
+// The default design is the shipped lab9 tuning (systems/flexarm.toml, [arms.lab9.dob]):
+// a servo on the rotor's own inertia (the default J_n) whose loop keeps a modulus margin
+// above 0.5 and three samples of delay margin on every lab9 joint over the workspace. The
+// packager checks that the two agree.
+pub const DEFAULT_SERVO_BANDWIDTH: f64 = 3.0;
+pub const DEFAULT_SERVO_DAMPING: f64 = 1.0;
+pub const DEFAULT_OBSERVER_POLE: f64 = 80.0;
+pub const DEFAULT_QF_CUTOFF: f64 = 2.0;
+pub const DEFAULT_WORKSPACE_HALFWIDTH: f64 = 0.6;
 
 /// Parameters of one channel's nominal model and design.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -35,6 +50,13 @@ pub struct ChannelSettings {
     pub servo_bandwidth: f64,
     pub servo_damping: f64,
     pub observer_pole: f64,
+    /// Whether this channel has a servo and an observer at all (the global `enable_servo`
+    /// and `enable_dob` switch what there is): a joint without either is torque
+    /// controlled, its current the feed-forward alone.
+    #[serde(default = "yes")]
+    pub servo_active: bool,
+    #[serde(default = "yes")]
+    pub dob_active: bool,
     /// Which drive values were set explicitly: those override the arm's.
     #[serde(default)]
     pub overridden: DriveOverrides,
@@ -57,6 +79,15 @@ pub struct JointDob {
     enable_dob: bool,
     enable_servo: bool,
     settings: Vec<ChannelSettings>,
+    /// The servos must keep their margins over the inertias of this box of poses around
+    /// the start (rad, every joint) ...
+    workspace_halfwidth: f64,
+    /// ... with any payload from 0 to this (kg); the arm description's payload unless set
+    /// explicitly (then `max_payload_set`).
+    max_payload: f64,
+    max_payload_set: bool,
+    /// Refuse a design that misses the margins (false: report them only).
+    enforce_margins: bool,
     q_ref: [f64; CHANNELS],
     dq_ref: [f64; CHANNELS],
     tau_ff: [f64; CHANNELS],
@@ -64,6 +95,12 @@ pub struct JointDob {
     i_cmd: [f64; CHANNELS],
     d_hat: [f64; CHANNELS],
     servo_u: [f64; CHANNELS],
+    /// Each channel's worst margins on the arm's flexible joint, and the range of link-side
+    /// inertia (M_ii less the rotor's) they were checked over.
+    modulus_margin: [f64; CHANNELS],
+    delay_margin: [i32; CHANNELS],
+    link_inertia_min: [f64; CHANNELS],
+    link_inertia_max: [f64; CHANNELS],
     /// Runtime state of the designed channels, and the K_t N and b_n each uses.
     channels: Vec<Channel>,
     torque_per_current: [f64; CHANNELS],
@@ -72,6 +109,10 @@ pub struct JointDob {
     reference_lag: [f64; CHANNELS],
     #[serde(skip)]
     resource_dir: Option<PathBuf>,
+}
+
+fn yes() -> bool {
+    true
 }
 
 fn parse_tf(text: &str) -> Result<(Vec<f64>, Vec<f64>), String> {
@@ -110,6 +151,11 @@ fn parameter_name(design_name: &str, channel: usize) -> String {
     format!("{base}[{}]", channel + 1)
 }
 
+/// Link inertias at which each channel's margins are computed, log-spaced over its range:
+/// the margins are not monotonic in the inertia (the anti-resonance moves through the
+/// servo's band), so the ends alone do not bound them.
+const LINK_INERTIAS_CHECKED: usize = 5;
+
 fn positive(x: &f64) -> Result<(), String> {
     if *x > 0.0 {
         Ok(())
@@ -131,10 +177,12 @@ impl JointDob {
                 nominal_tf: String::new(),
                 cancelation_radius: 0.8,
                 qf_order: 3,
-                qf_cutoff: 20.0,
-                servo_bandwidth: 4.0,
-                servo_damping: 0.9,
-                observer_pole: 20.0,
+                qf_cutoff: DEFAULT_QF_CUTOFF,
+                servo_bandwidth: DEFAULT_SERVO_BANDWIDTH,
+                servo_damping: DEFAULT_SERVO_DAMPING,
+                observer_pole: DEFAULT_OBSERVER_POLE,
+                servo_active: true,
+                dob_active: true,
                 overridden: DriveOverrides::default(),
             })
             .collect()
@@ -210,17 +258,73 @@ impl JointDob {
         Ok((designs, used))
     }
 
+    /// Each channel's worst margins on the joint it really drives: the arm's drive (rotor,
+    /// compliant gear, current amplifier) carrying a link whose inertia spans what the arm
+    /// presents over the workspace box around the start pose (the measured angles) and the
+    /// payloads from none to `max_payload`.
+    /// Returns them with the link-inertia range of each channel, and the payload used.
+    #[allow(clippy::type_complexity)]
+    fn robustness(
+        &self,
+        designs: &[ChannelDesign],
+    ) -> Result<(Vec<(WorstMargins, f64, f64)>, f64), String> {
+        let arm = ArmDescription::load(&self.arm, self.resource_dir.as_deref())
+            .map_err(|e| format!("parameter 'arm': {e}"))?;
+        let centre = JointVector::from_fn(|i, _| self.q_meas[i]);
+        let max_payload = if self.max_payload_set {
+            self.max_payload
+        } else {
+            arm.payload.mass
+        };
+        let range = joint_inertia_range(&arm, &centre, self.workspace_halfwidth, max_payload)
+            .map_err(|e| format!("parameters workspace_halfwidth, max_payload: {e}"))?;
+        let mut out = Vec::with_capacity(CHANNELS);
+        for (i, design) in designs.iter().enumerate() {
+            let drive = &arm.bodies[i].drive;
+            let rotor = drive.reflected_inertia();
+            // M_ii includes the rotor; what hangs behind the gear is the rest (never
+            // exactly nothing, which the two-inertia model cannot represent).
+            let floor = 1e-6 * rotor;
+            let (low, high) = (
+                (range.min[i] - rotor).max(floor),
+                (range.max[i] - rotor).max(floor),
+            );
+            let joints: Vec<FlexibleJoint> = (0..LINK_INERTIAS_CHECKED)
+                .map(|k| {
+                    let fraction = k as f64 / (LINK_INERTIAS_CHECKED - 1) as f64;
+                    FlexibleJoint {
+                        rotor_inertia: rotor,
+                        rotor_viscous: drive.reflected_viscous_friction(),
+                        stiffness: drive.joint_stiffness,
+                        damping: drive.joint_damping,
+                        link_inertia: low * (high / low).powf(fraction),
+                        torque_per_current: drive.gear_ratio * drive.torque_constant,
+                        current_lag: drive.current_lag,
+                    }
+                })
+                .collect();
+            let settings = &self.settings[i];
+            let feedbacks = Feedbacks::available(settings.servo_active, settings.dob_active);
+            let worst = worst_margins(design, &joints, &feedbacks)
+                .map_err(|e| format!("channel {}: the margins: {e}", i + 1))?;
+            out.push((worst, low, high));
+        }
+        Ok((out, max_payload))
+    }
+
     /// One sample of every channel with the held inputs.
     fn sample(&mut self) {
         for i in 0..CHANNELS {
-            let viscous_feedforward = if self.enable_servo {
+            let enable_servo = self.enable_servo && self.settings[i].servo_active;
+            let enable_dob = self.enable_dob && self.settings[i].dob_active;
+            let viscous_feedforward = if enable_servo {
                 self.nominal_viscous[i] * self.dq_ref[i]
             } else {
                 0.0
             };
             // The servo follows its reference with the lag of its closed loop (72 ms at
             // 4 Hz); dq_ref advances the reference by it, so that a moving q_ref is met.
-            let lead = if self.enable_servo {
+            let lead = if enable_servo {
                 self.reference_lag[i] * self.dq_ref[i]
             } else {
                 0.0
@@ -229,8 +333,8 @@ impl JointDob {
                 q_ref: self.q_ref[i] + lead,
                 q_meas: self.q_meas[i],
                 i_ff: (self.tau_ff[i] + viscous_feedforward) / self.torque_per_current[i],
-                enable_dob: self.enable_dob,
-                enable_servo: self.enable_servo,
+                enable_dob,
+                enable_servo,
             });
             self.i_cmd[i] = out.i_cmd;
             self.d_hat[i] = out.d_hat * self.torque_per_current[i];
@@ -265,6 +369,22 @@ impl Model for JointDob {
         v.boolean("enable_servo", get!(enable_servo))
             .tunable_parameter(set!(enable_servo))
             .description("Close the joint servo; false passes tau_ff through as current");
+        v.real("workspace_halfwidth", get!(workspace_halfwidth))
+            .parameter(set!(workspace_halfwidth))
+            .unit("rad")
+            .min(0.0)
+            .description("The servos' margins are checked over the link inertias of the box of poses within this angle of the start pose, every joint");
+        v.real("max_payload", get!(max_payload))
+            .parameter(|m: &mut Self, x| {
+                m.max_payload = x;
+                m.max_payload_set = true;
+            })
+            .unit("kg")
+            .min(0.0)
+            .description("The servos' margins are checked for payloads from 0 to this; default: the arm description's payload, a value set here overrides it");
+        v.boolean("enforce_margins", get!(enforce_margins))
+            .parameter(set!(enforce_margins))
+            .description("Refuse (at fmi2ExitInitializationMode) a channel whose modulus margin is below 0.5 or whose delay margin is below 3 samples on the arm's flexible joint; false: only report them");
         for i in 0..CHANNELS {
             let n = i + 1;
             v.real(format!("J_n[{n}]"), get!(settings[i].inertia))
@@ -355,6 +475,12 @@ impl Model for JointDob {
             .description(format!(
                 "Frequency of channel {n}'s fast real observer poles A_o"
             ));
+            v.boolean(format!("servo_active[{n}]"), get!(settings[i].servo_active))
+                .parameter(set!(settings[i].servo_active))
+                .description(format!("Channel {n} has a servo (switched by enable_servo); false: joint {n} is not position-servoed, its margins are not checked for loops through the servo"));
+            v.boolean(format!("dob_active[{n}]"), get!(settings[i].dob_active))
+                .parameter(set!(settings[i].dob_active))
+                .description(format!("Channel {n} has a disturbance observer (switched by enable_dob); false with servo_active[{n}] false: joint {n} is torque controlled, its current the feed-forward alone"));
         }
         for i in 0..CHANNELS {
             let n = i + 1;
@@ -402,6 +528,31 @@ impl Model for JointDob {
                 .unit("A")
                 .description(format!("Servo share of the current command of joint {n}"));
         }
+        for i in 0..CHANNELS {
+            let n = i + 1;
+            v.real(format!("modulus_margin[{n}]"), get!(modulus_margin[i]))
+                .output()
+                .discrete()
+                .depends_on(&[])
+                .description(format!("Channel {n}'s smallest modulus margin min|1 + L| on the arm's flexible joint over the checked link inertias, observer on and off (0: a loop that does not settle); set at initialization"));
+            v.integer(format!("delay_margin[{n}]"), get!(delay_margin[i]))
+                .output()
+                .discrete()
+                .depends_on(&[])
+                .description(format!("Channel {n}'s smallest delay margin: extra samples of loop delay at which its loop no longer settles (a Jacobi master adds one); set at initialization"));
+            v.real(format!("link_inertia_min[{n}]"), get!(link_inertia_min[i]))
+                .output()
+                .discrete()
+                .depends_on(&[])
+                .unit("kg.m2")
+                .description(format!("Smallest link-side inertia behind joint {n}'s gear over which its margins were checked"));
+            v.real(format!("link_inertia_max[{n}]"), get!(link_inertia_max[i]))
+                .output()
+                .discrete()
+                .depends_on(&[])
+                .unit("kg.m2")
+                .description(format!("Largest link-side inertia behind joint {n}'s gear over which its margins were checked"));
+        }
     }
 
     fn new(env: &Environment) -> Result<Self, String> {
@@ -414,6 +565,10 @@ impl Model for JointDob {
             enable_dob: true,
             enable_servo: true,
             settings: Self::settings_from(&description),
+            workspace_halfwidth: DEFAULT_WORKSPACE_HALFWIDTH,
+            max_payload: description.payload.mass,
+            max_payload_set: false,
+            enforce_margins: true,
             q_ref: [0.0; CHANNELS],
             dq_ref: [0.0; CHANNELS],
             tau_ff: [0.0; CHANNELS],
@@ -421,6 +576,10 @@ impl Model for JointDob {
             i_cmd: [0.0; CHANNELS],
             d_hat: [0.0; CHANNELS],
             servo_u: [0.0; CHANNELS],
+            modulus_margin: [0.0; CHANNELS],
+            delay_margin: [0; CHANNELS],
+            link_inertia_min: [0.0; CHANNELS],
+            link_inertia_max: [0.0; CHANNELS],
             channels: Vec::new(),
             torque_per_current: [1.0; CHANNELS],
             nominal_viscous: [0.0; CHANNELS],
@@ -449,6 +608,49 @@ impl Model for JointDob {
 
     fn exit_initialization(&mut self, log: &Log) -> Result<(), String> {
         let (designs, used) = self.design()?;
+        let (robustness, max_payload) = self.robustness(&designs)?;
+        for (i, (worst, low, high)) in robustness.iter().enumerate() {
+            let n = i + 1;
+            if self.enforce_margins && !worst.are_sufficient() {
+                let observer = |feedbacks: Feedbacks| match feedbacks {
+                    Feedbacks::Servo => "servo alone",
+                    Feedbacks::ServoAndObserver => "servo and observer",
+                    Feedbacks::Observer => "observer alone",
+                };
+                return Err(format!(
+                    "channel {n}: the design misses the robustness margins on joint {n}'s \
+                     flexible drive (link inertia {low:.4} to {high:.4} kg m2): modulus margin \
+                     {:.3} (at {:.4} kg m2, {}; needs >= {REQUIRED_MODULUS_MARGIN}), \
+                     delay margin {} samples (at {:.4} kg m2, {}; needs >= \
+                     {REQUIRED_DELAY_MARGIN}); change servo_bandwidth[{n}] (or \
+                     observer_pole[{n}], servo_damping[{n}], qf_cutoff[{n}], J_n[{n}]), or set \
+                     enforce_margins = false to run it anyway",
+                    worst.modulus_margin,
+                    worst.modulus_margin_at.0,
+                    observer(worst.modulus_margin_at.1),
+                    worst.delay_margin,
+                    worst.delay_margin_at.0,
+                    observer(worst.delay_margin_at.1),
+                ));
+            }
+        }
+        self.max_payload = max_payload;
+        for (i, (worst, low, high)) in robustness.iter().enumerate() {
+            self.modulus_margin[i] = worst.modulus_margin;
+            self.delay_margin[i] = worst.delay_margin.min(i32::MAX as usize) as i32;
+            self.link_inertia_min[i] = *low;
+            self.link_inertia_max[i] = *high;
+            if !worst.are_sufficient() {
+                log.warning(&format!(
+                    "channel {}: modulus margin {:.3}, delay margin {} samples: below the \
+                     required {REQUIRED_MODULUS_MARGIN} and {REQUIRED_DELAY_MARGIN} \
+                     (enforce_margins = false)",
+                    i + 1,
+                    worst.modulus_margin,
+                    worst.delay_margin
+                ));
+            }
+        }
         let mut channels = Vec::with_capacity(CHANNELS);
         for (i, d) in designs.iter().enumerate() {
             let mut ch = Channel::new(d);

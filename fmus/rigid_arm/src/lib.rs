@@ -50,12 +50,14 @@
 
 pub mod dynamics;
 pub mod ik;
+pub mod inertia_range;
 pub mod kinematics;
 pub mod payload;
 pub mod spatial;
 
 pub use dynamics::Regression;
 pub use ik::{damped_least_squares, DampedLeastSquares, IkError, IkOptions, IkSolution};
+pub use inertia_range::{joint_inertia_range, InertiaRange};
 pub use payload::{project_dynamic_parameters, PayloadParameters, PhysicalBounds};
 pub use spatial::{DynamicParameters, SpatialInertia};
 

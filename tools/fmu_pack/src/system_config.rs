@@ -16,7 +16,6 @@ pub struct SystemConfig {
     pub system_controller: String,
     pub run: RunSection,
     pub gains: Gains,
-    pub dob: BTreeMap<String, f64>,
     pub controllers: BTreeMap<String, ControllerSection>,
     pub arms: BTreeMap<String, ArmSection>,
 }
@@ -26,7 +25,7 @@ pub struct RunSection {
     pub q0: [f64; JOINTS],
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize)]
 pub struct Gains {
     pub null_gain: f64,
     pub lambda: f64,
@@ -48,6 +47,58 @@ pub struct ArmSection {
     pub period: f64,
     pub null_amplitude: f64,
     pub amplitude: f64,
+    /// Gains of this arm that replace `[gains]`.
+    #[serde(default)]
+    pub gains: GainOverrides,
+    /// joint_dob's parameters for this arm, by name: one value or one per joint.
+    #[serde(default)]
+    pub joint_layer: BTreeMap<String, PerJoint>,
+}
+
+/// Any of [`Gains`], for one arm.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GainOverrides {
+    pub null_gain: Option<f64>,
+    pub lambda: Option<f64>,
+    pub damping_rate: Option<f64>,
+    pub adaptation_rate: Option<f64>,
+    pub eta: Option<f64>,
+    pub integral_rate: Option<f64>,
+}
+
+/// A joint-layer parameter: the same for every joint, or one value per joint.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+pub enum PerJoint {
+    Real(f64),
+    Reals([f64; JOINTS]),
+    Boolean(bool),
+    Booleans([bool; JOINTS]),
+}
+
+impl PerJoint {
+    pub fn of(&self, joint: usize) -> Value {
+        match self {
+            Self::Real(value) => Value::Real(*value),
+            Self::Reals(values) => Value::Real(values[joint]),
+            Self::Boolean(value) => Value::Boolean(*value),
+            Self::Booleans(values) => Value::Boolean(values[joint]),
+        }
+    }
+}
+
+impl Gains {
+    fn with(&self, o: &GainOverrides) -> Self {
+        Self {
+            null_gain: o.null_gain.unwrap_or(self.null_gain),
+            lambda: o.lambda.unwrap_or(self.lambda),
+            damping_rate: o.damping_rate.unwrap_or(self.damping_rate),
+            adaptation_rate: o.adaptation_rate.unwrap_or(self.adaptation_rate),
+            eta: o.eta.unwrap_or(self.eta),
+            integral_rate: o.integral_rate.unwrap_or(self.integral_rate),
+        }
+    }
 }
 
 /// A start value as the SSP parameter set writes it.
@@ -89,7 +140,7 @@ impl SystemConfig {
                 .map(|i| (format!("{name}[{}]", i + 1), Value::Real(values(i))))
                 .collect()
         };
-        let g = &self.gains;
+        let g = &self.gains.with(&section.gains);
         let damping = |i: usize| g.damping_rate * inertia[i];
         let stiffness = |i: usize| g.lambda * damping(i);
 
@@ -103,9 +154,8 @@ impl SystemConfig {
                 Value::Boolean(controller.enable_dob),
             ),
         ];
-        dob.extend(per_joint("J_n", &|i| inertia[i]));
-        for (name, value) in &self.dob {
-            dob.extend(per_joint(name, &|_| *value));
+        for (name, value) in &section.joint_layer {
+            dob.extend((0..JOINTS).map(|i| (format!("{name}[{}]", i + 1), value.of(i))));
         }
 
         let mut law = vec![
@@ -152,4 +202,35 @@ pub fn joint_inertias(arm: &str, q: &JointVector) -> Result<[f64; JOINTS], Strin
     let mut ws = model.workspace();
     let m = model.crba(&mut ws, q);
     Ok(std::array::from_fn(|i| m[(i, i)]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// joint_dob's defaults are the shipped lab9 tuning, so that an FMU wired by hand with
+    /// its defaults gets the joint layer the experiments use.
+    #[test]
+    fn joint_dob_defaults_are_the_lab9_tuning() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../systems/flexarm.toml");
+        let config = SystemConfig::load(&root).unwrap();
+        let layer = &config.arms["lab9"].joint_layer;
+        let expected = [
+            ("servo_bandwidth", joint_dob::DEFAULT_SERVO_BANDWIDTH),
+            ("servo_damping", joint_dob::DEFAULT_SERVO_DAMPING),
+            ("observer_pole", joint_dob::DEFAULT_OBSERVER_POLE),
+            ("qf_cutoff", joint_dob::DEFAULT_QF_CUTOFF),
+        ];
+        assert_eq!(layer.len(), expected.len(), "{:?}", layer.keys());
+        for (name, default) in expected {
+            for joint in 0..JOINTS {
+                assert_eq!(
+                    layer[name].of(joint),
+                    Value::Real(default),
+                    "{name}[{}]",
+                    joint + 1
+                );
+            }
+        }
+    }
 }

@@ -32,6 +32,17 @@ pub type Outcome<T = ()> = Result<T, Refusal>;
 const TIME_MATCH_STEP_FRACTION: f64 = 1e-3;
 const TIME_MATCH_ULPS: f64 = 16.0;
 
+/// A step no longer than this fraction of the model's communication step (its
+/// `DefaultExperiment` step size) is rounding, not time: a master that accumulates its time
+/// reaches the stop time with a last step of that size (OMSimulator: from
+/// t = 9.999999999999897 by 1.03e-13 s to 10 after 1 ms steps), and a model asked to advance
+/// by it would divide by it (a PID's derivative), take a step its integrator cannot resolve,
+/// or refuse it (a sampled model). The layer completes such a step without the model: the
+/// FMU's time becomes the master's t + h and nothing else changes. The fraction is far
+/// above the rounding of any realistic run (about 1e-10 after 1e4 steps) and far below
+/// any step a master means (at 1e-9 of a 1 ms step, 1 ps).
+pub const ROUNDING_STEP_FRACTION: f64 = 1e-9;
+
 pub struct Instance<M: Model> {
     table: Variables<M>,
     guid: String,
@@ -58,9 +69,17 @@ impl<M: Model> Drop for Instance<M> {
     }
 }
 
-fn time_matches(a: f64, b: f64, step: f64) -> bool {
-    let rounding = TIME_MATCH_ULPS * f64::EPSILON * a.abs().max(b.abs()).max(1.0);
-    (a - b).abs() <= TIME_MATCH_STEP_FRACTION * step + rounding
+/// Whether `a` and `b` are the same communication point for a step of `step`; `rounding` is
+/// the size of a rounding-sized step, so that the point of such a step is not held to a
+/// tighter standard than the step itself.
+fn time_matches(a: f64, b: f64, step: f64, rounding: f64) -> bool {
+    let ulps = TIME_MATCH_ULPS * f64::EPSILON * a.abs().max(b.abs()).max(1.0);
+    (a - b).abs() <= TIME_MATCH_STEP_FRACTION * step + rounding + ulps
+}
+
+/// The largest step the layer completes without the model (see `ROUNDING_STEP_FRACTION`).
+fn rounding_step<M: Model>() -> f64 {
+    ROUNDING_STEP_FRACTION * M::info().default_experiment.step_size
 }
 
 impl<M: Model> Instance<M> {
@@ -372,7 +391,8 @@ impl<M: Model> Instance<M> {
                 "communicationStepSize = {step} must be positive and finite"
             )));
         }
-        if !current.is_finite() || !time_matches(current, self.core.time, step) {
+        let rounding = rounding_step::<M>();
+        if !current.is_finite() || !time_matches(current, self.core.time, step, rounding) {
             return Err(Refusal::Error(format!(
                 "currentCommunicationPoint = {current} is not the current time {} of the FMU",
                 self.core.time
@@ -380,7 +400,7 @@ impl<M: Model> Instance<M> {
         }
         let end = current + step;
         if let Some(stop) = self.core.stop_time {
-            if end > stop && !time_matches(end, stop, step) {
+            if end > stop && !time_matches(end, stop, step, rounding) {
                 return Err(Refusal::Error(format!(
                     "a step to {end} passes the stop time {stop} given to fmi2SetupExperiment"
                 )));
@@ -389,6 +409,18 @@ impl<M: Model> Instance<M> {
         let log = Log {
             logger: &self.logger,
         };
+        if step <= rounding {
+            log.info(
+                "logEvents",
+                &format!(
+                    "a step of {step} s from {current} is rounding (at most {rounding} s): \
+                     the time moves to {end}, the model is not stepped"
+                ),
+            );
+            self.core.time = end;
+            self.core.last_successful_time = end;
+            return Ok(Status::Ok);
+        }
         match self.core.model.do_step(current, step, &log) {
             Ok(()) => {
                 self.core.time = end;
@@ -583,5 +615,133 @@ impl<M: Model> Instance<M> {
 
     pub fn model(&self) -> &M {
         &self.core.model
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{DefaultExperiment, ModelInfo};
+    use serde::{Deserialize, Serialize};
+
+    /// Counts the steps it is given and adds up their sizes.
+    #[derive(Clone, Serialize, Deserialize)]
+    struct Counter {
+        steps: i32,
+        elapsed: f64,
+    }
+
+    const STEP: f64 = 1e-3;
+
+    impl Model for Counter {
+        fn info() -> ModelInfo {
+            ModelInfo {
+                model_identifier: "counter",
+                description: "counts its steps",
+                version: "0",
+                default_experiment: DefaultExperiment::fixed_step(10.0, STEP),
+                log_categories: &[],
+            }
+        }
+        fn declare(v: &mut Variables<Self>) {
+            v.integer("steps", |m: &Self| m.steps)
+                .output()
+                .depends_on(&[])
+                .initially_depends_on::<&str>(&[])
+                .description("steps the model was given");
+        }
+        fn new(_env: &Environment) -> Result<Self, String> {
+            Ok(Self {
+                steps: 0,
+                elapsed: 0.0,
+            })
+        }
+        fn exit_initialization(&mut self, _log: &Log) -> Result<(), String> {
+            Ok(())
+        }
+        fn do_step(&mut self, _time: f64, step: f64, _log: &Log) -> Result<(), StepError> {
+            self.steps += 1;
+            self.elapsed += step;
+            Ok(())
+        }
+    }
+
+    fn initialized(stop: Option<f64>) -> Instance<Counter> {
+        let logger = Logger::new(None, std::ptr::null_mut(), "counter", &[], false);
+        let guid = describe::guid::<Counter>().unwrap();
+        let env = Environment::default();
+        let mut i = Instance::<Counter>::new(logger, types::CO_SIMULATION, &guid, &env).unwrap();
+        assert!(i.setup_experiment(None, 0.0, stop).is_ok());
+        assert!(i.enter_initialization_mode().is_ok());
+        assert!(i.exit_initialization_mode().is_ok());
+        i
+    }
+
+    fn ok(outcome: Outcome<Status>, what: &str) {
+        match outcome {
+            Ok(Status::Ok) => {}
+            Ok(s) => panic!("{what}: status {s:?}"),
+            Err(Refusal::Refused(m) | Refusal::Error(m) | Refusal::Discard(m)) => {
+                panic!("{what}: refused: {m}")
+            }
+        }
+    }
+
+    #[test]
+    fn the_last_step_of_an_accumulating_master_is_rounding() {
+        // A master that adds 1 ms to its time 10^4 times is not at 10 s: IEEE 754 addition
+        // gives 9.999999999999897 (the time from which OMSimulator 3.0 sends its last step
+        // of 1.03e-13 s). The test needs that rounding to mean anything.
+        let mut t = 0.0_f64;
+        let mut i = initialized(Some(10.0));
+        for n in 0..10_000 {
+            ok(i.do_step(t, STEP), &format!("step {n} from {t}"));
+            t += STEP;
+        }
+        assert_eq!(t, 9.999999999999897);
+        let h = 10.0 - t;
+        assert!(h > 0.0 && h < 1.1e-13, "{h}");
+        let before = i.model().clone();
+        ok(i.do_step(t, h), "the rounding step to the stop time");
+        assert_eq!(i.time(), t + h, "the FMU's time is the master's t + h");
+        assert_eq!(i.time(), 10.0);
+        assert_eq!(i.model().steps, before.steps, "the model was stepped");
+        assert_eq!(i.model().elapsed.to_bits(), before.elapsed.to_bits());
+        assert_eq!(i.model().steps, 10_000);
+        // The stop time is reached: a real step further is refused.
+        assert!(matches!(i.do_step(10.0, STEP), Err(Refusal::Error(_))));
+    }
+
+    #[test]
+    fn steps_a_little_longer_than_the_nominal_one_are_steps() {
+        let mut i = initialized(None);
+        let h = STEP * (1.0 + 1e-10);
+        let mut t = 0.0;
+        for n in 0..1000 {
+            ok(i.do_step(t, h), &format!("step {n} from {t}"));
+            t += h;
+        }
+        assert_eq!(i.model().steps, 1000);
+        assert_eq!(i.time(), t);
+    }
+
+    #[test]
+    fn the_rounding_threshold_is_a_fraction_of_the_models_step() {
+        let threshold = ROUNDING_STEP_FRACTION * STEP;
+        let mut i = initialized(None);
+        ok(i.do_step(0.0, threshold), "a step of the threshold");
+        assert_eq!(i.model().steps, 0);
+        assert_eq!(i.time(), threshold);
+        // Ten times the threshold is a step the master means (10 ps after 1 ms steps).
+        let t = i.time();
+        ok(i.do_step(t, 10.0 * threshold), "a step above the threshold");
+        assert_eq!(i.model().steps, 1);
+        assert_eq!(i.model().elapsed, 10.0 * threshold);
+        // A rounding step still needs the right communication point.
+        let t = i.time();
+        assert!(matches!(
+            i.do_step(t + STEP, threshold),
+            Err(Refusal::Error(m)) if m.contains("currentCommunicationPoint")
+        ));
     }
 }

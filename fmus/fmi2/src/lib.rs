@@ -18,7 +18,7 @@ mod uri;
 mod variables;
 
 pub use describe::{describe, guid, model_description_xml, table};
-pub use instance::{Instance, Outcome, Refusal};
+pub use instance::{Instance, Outcome, Refusal, ROUNDING_STEP_FRACTION};
 pub use logger::{Log, Logger, LAYER_CATEGORIES};
 pub use model::{DefaultExperiment, Environment, Model, ModelInfo, StepError};
 pub use state::{Function, State};

@@ -475,9 +475,16 @@ impl Model for JointDob {
         if self.channels.len() != CHANNELS {
             return Err(StepError::Error("the channels were not designed".into()));
         }
+        // Steps are whole numbers of samples up to the rounding of the master's time
+        // arithmetic; a step that is all rounding (the last one of a master accumulating
+        // its time) runs no sample, like the layer's rounding-sized steps.
+        let rounding = fmi2::ROUNDING_STEP_FRACTION;
+        if step <= rounding * self.sample_time {
+            return Ok(());
+        }
         let samples = step / self.sample_time;
         let whole = samples.round();
-        if whole < 1.0 || (samples - whole).abs() > 1e-9 * whole.max(1.0) {
+        if whole < 1.0 || (samples - whole).abs() > rounding * whole {
             return Err(StepError::Error(format!(
                 "communication step {step} s is not a multiple of T_s = {} s",
                 self.sample_time

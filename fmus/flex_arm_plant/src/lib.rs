@@ -5,7 +5,10 @@
 //! crate binds it to the variables of DESIGN.md section 4.3.
 
 use arm::{ArmDescription, BaseKind};
-use fmi2::{get, set, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError, Variables};
+use fmi2::{
+    get, set, Causality, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError,
+    Variables,
+};
 use multibody::integrate::{Integrator, PlantState, StepInputs, Tolerances};
 use multibody::kinematics::Placement;
 use multibody::{ArmModel, Coordinates, Loads, ModelOptions, Solver, Workspace};
@@ -402,6 +405,23 @@ impl Model for FlexArmPlant {
                 .unit(unit)
                 .description(format!("Wrench on the base at its origin, {} (inertial frame; free-floating base only)", component));
         }
+        // In initialization mode the outputs are those of the model and its start state,
+        // built from every parameter but the integrator's tolerances; of the inputs only the
+        // wrenches enter, through the accelerations and the transmitted torques (constraint
+        // forces with rigid joints). i_cmd does not: the amplifiers start at the holding
+        // current (or at zero), whatever the command.
+        let start_parameters: Vec<String> = v
+            .iter()
+            .filter(|x| {
+                x.causality == Causality::Parameter && !["rtol", "atol"].contains(&x.name.as_str())
+            })
+            .map(|x| x.name.clone())
+            .collect();
+        let mut start_and_loads = start_parameters.clone();
+        for i in 1..=6 {
+            start_and_loads.push(format!("F_ee[{i}]"));
+            start_and_loads.push(format!("F_base[{i}]"));
+        }
         let outputs: [OutputGroup; 17] = [
             ("q", JOINTS, "rad", "Link-side angle of joint", |o, i| o.q[i]),
             ("dq", JOINTS, "rad/s", "Link-side rate of joint", |o, i| o.dq[i]),
@@ -442,8 +462,18 @@ impl Model for FlexArmPlant {
                 } else {
                     format!("{text} {}", i + 1)
                 };
+                let initially = if matches!(name, "ddq" | "tau_joint") {
+                    &start_and_loads
+                } else {
+                    &start_parameters
+                };
                 let mut b = v.real(full, move |m: &Self| read(&m.out, i));
-                b.output().depends_on(&[]).description(description);
+                // Outputs change only in fmi2DoStep: no input reaches them at a
+                // communication point.
+                b.output()
+                    .depends_on(&[])
+                    .initially_depends_on(initially)
+                    .description(description);
                 if unit != "1" {
                     b.unit(unit);
                 }

@@ -87,10 +87,7 @@ pub fn describe<M: Model>(table: &Variables<M>, start_model: Option<&M>) -> md::
                 dependencies: dependency_indices(table, &v.output_dependencies),
             });
         }
-        let initial_unknown = (v.causality == Causality::Output
-            && matches!(v.initial, Some(Initial::Approx | Initial::Calculated)))
-            || v.causality == Causality::CalculatedParameter;
-        if initial_unknown {
+        if v.is_initial_unknown() {
             initial_unknowns.push(md::Unknown {
                 index: i + 1,
                 dependencies: dependency_indices(table, &v.initial_dependencies),

@@ -42,7 +42,11 @@ impl<M> Binding<M> {
     }
 }
 
-/// Dependencies of an output or initial unknown: `None` means "on all knowns".
+/// Dependencies of an output or initial unknown, by name; `None`: not declared, which
+/// `Variables::validate` refuses for the variables the modelDescription lists in
+/// `<Outputs>` or `<InitialUnknowns>`. (Left out, the standard's default "depends on all
+/// knowns" would make every importer see algebraic loops through the FMU that it does not
+/// have; defaulting to "none" instead would claim a feedthrough-free FMU that may not be.)
 pub type Dependencies = Option<Vec<String>>;
 
 pub struct Variable<M> {
@@ -59,6 +63,15 @@ pub struct Variable<M> {
 }
 
 impl<M> Variable<M> {
+    /// Whether the standard lists this variable in `<InitialUnknowns>`: outputs with
+    /// `initial` approx or calculated, and calculated parameters (this layer has no
+    /// continuous-time states or derivatives in its Co-Simulation descriptions).
+    pub fn is_initial_unknown(&self) -> bool {
+        (self.causality == Causality::Output
+            && matches!(self.initial, Some(Initial::Approx | Initial::Calculated)))
+            || self.causality == Causality::CalculatedParameter
+    }
+
     /// Whether `fmi2Set*` may change this variable in `state`, per notes 1, 3 and 6 of the
     /// standard's state table. Inputs may also be set in the instantiated state: masters
     /// commonly set all start values, inputs included, before `fmi2SetupExperiment`.
@@ -320,6 +333,36 @@ impl<M: 'static> Variables<M> {
                     }
                 }
             }
+            let output = v.causality == Causality::Output;
+            if output != v.output_dependencies.is_some() {
+                return Err(if output {
+                    format!(
+                        "output '{}' declares no dependencies at communication points \
+                         (depends_on; an empty list for none)",
+                        v.name
+                    )
+                } else {
+                    format!(
+                        "variable '{}' is not an output but declares depends_on",
+                        v.name
+                    )
+                });
+            }
+            let initial = v.is_initial_unknown();
+            if initial != v.initial_dependencies.is_some() {
+                return Err(if initial {
+                    format!(
+                        "initial unknown '{}' declares no dependencies in initialization mode \
+                         (initially_depends_on; an empty list for none)",
+                        v.name
+                    )
+                } else {
+                    format!(
+                        "variable '{}' is not an initial unknown but declares initially_depends_on",
+                        v.name
+                    )
+                });
+            }
         }
         Ok(())
     }
@@ -543,6 +586,56 @@ mod tests {
             .depends_on(&["nothing"])
             .description("d");
         assert!(t.validate().unwrap_err().contains("unknown variable"));
+    }
+
+    #[test]
+    fn every_listed_unknown_must_declare_its_dependencies() {
+        // The standard (ModelStructure, attribute dependencies): "If not present, it must be
+        // assumed that the Unknown depends on all Knowns" -- so a forgotten list is refused
+        // rather than written as a feedthrough the model does not have.
+        let mut t = table();
+        t.real("w", |m: &Plant| m.output)
+            .output()
+            .initially_depends_on::<&str>(&[])
+            .description("no depends_on");
+        let e = t.validate().unwrap_err();
+        assert!(e.contains("output 'w' declares no dependencies"), "{e}");
+        let mut t = table();
+        t.real("w", |m: &Plant| m.output)
+            .output()
+            .depends_on(&[])
+            .description("no initially_depends_on");
+        let e = t.validate().unwrap_err();
+        assert!(
+            e.contains("initial unknown 'w' declares no dependencies"),
+            "{e}"
+        );
+        // Empty lists are a declaration: "depends on none of the Knowns".
+        let mut t = table();
+        t.real("w", |m: &Plant| m.output)
+            .output()
+            .depends_on(&[])
+            .initially_depends_on::<&str>(&[])
+            .description("no feedthrough");
+        t.validate().unwrap();
+    }
+
+    #[test]
+    fn dependencies_only_where_the_model_structure_lists_the_variable() {
+        let mut t = table();
+        t.real("p", |m: &Plant| m.gain)
+            .parameter(|m, x| m.gain = x)
+            .initially_depends_on(&["u"])
+            .description("a parameter is a known, not an initial unknown");
+        let e = t.validate().unwrap_err();
+        assert!(e.contains("'p' is not an initial unknown"), "{e}");
+        let mut t = table();
+        t.real("v", |m: &Plant| m.input)
+            .input(|m, x| m.input = x)
+            .depends_on(&[])
+            .description("an input is not an output");
+        let e = t.validate().unwrap_err();
+        assert!(e.contains("'v' is not an output"), "{e}");
     }
 
     #[test]

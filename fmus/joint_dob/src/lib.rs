@@ -381,16 +381,27 @@ impl Model for JointDob {
         }
         for i in 0..CHANNELS {
             let n = i + 1;
+            // The outputs change only in fmi2DoStep: no input reaches them at a communication
+            // point. In initialization mode the command is the feed-forward alone, scaled and
+            // limited by the drive (calculate_initial_outputs).
             v.real(format!("i_cmd[{n}]"), get!(i_cmd[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
+                .initially_depends_on(&[
+                    "arm".to_string(),
+                    format!("K_t[{n}]"),
+                    format!("N[{n}]"),
+                    format!("i_max[{n}]"),
+                    format!("tau_ff[{n}]"),
+                ])
                 .unit("A")
                 .description(format!("Current command of joint {n}, saturated at i_max"));
             v.real(format!("d_hat[{n}]"), get!(d_hat[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
+                .initially_depends_on::<&str>(&[])
                 .unit("N.m")
                 .description(format!(
                     "Estimate of the disturbance torque of joint {n} that tau_ff does not account for (bounded)"
@@ -399,6 +410,7 @@ impl Model for JointDob {
                 .output()
                 .discrete()
                 .depends_on(&[])
+                .initially_depends_on::<&str>(&[])
                 .unit("A")
                 .description(format!("Servo share of the current command of joint {n}"));
         }

@@ -418,36 +418,43 @@ impl Model for NnAdaptiveCtrl {
                     "External end-effector reference velocity (scenario external), component {n}"
                 ));
         }
+        // The outputs change only in fmi2DoStep and fmi2ExitInitializationMode (where the
+        // law is built and first evaluated): no input reaches them at a communication point,
+        // and in initialization mode they keep their start values whatever is set.
         for i in 0..JOINTS {
             let n = i + 1;
             v.real(format!("tau_ff[{n}]"), get!(tau_ff[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
+                .initially_depends_on::<&str>(&[])
                 .unit("N.m")
                 .description(format!("Torque command of joint {n}"));
             v.real(format!("q_ref[{n}]"), get!(q_ref[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
+                .initially_depends_on::<&str>(&[])
                 .unit("rad")
                 .description(format!("Joint reference angle of joint {n}"));
             v.real(format!("dq_ref[{n}]"), get!(dq_ref[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
+                .initially_depends_on::<&str>(&[])
                 .unit("rad/s")
                 .description(format!("Joint reference rate of joint {n}"));
         }
         for k in 0..10 {
-            v.real(format!("theta_hat[{}]", k + 1), get!(theta_hat[k])).output().discrete().depends_on(&[]).description(format!("Payload parameter estimate {} (m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz in the end-effector frame, SI units)", k + 1));
+            v.real(format!("theta_hat[{}]", k + 1), get!(theta_hat[k])).output().discrete().depends_on(&[]).initially_depends_on::<&str>(&[]).description(format!("Payload parameter estimate {} (m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz in the end-effector frame, SI units)", k + 1));
         }
-        v.real("lyapunov", get!(lyapunov)).output().discrete().depends_on(&[]).unit("J").description("Lyapunov function (39) of the adaptive law, with the arm description's payload as the reference parameters (0 in pid mode)");
+        v.real("lyapunov", get!(lyapunov)).output().discrete().depends_on(&[]).initially_depends_on::<&str>(&[]).unit("J").description("Lyapunov function (39) of the adaptive law, with the arm description's payload as the reference parameters (0 in pid mode)");
         for i in 0..3 {
             v.real(format!("ee_err[{}]", i + 1), get!(ee_err[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
+                .initially_depends_on::<&str>(&[])
                 .unit("m")
                 .description(format!(
                     "End-effector error (measured minus desired), component {}",

@@ -87,8 +87,43 @@ fn tag<'a>(name: &'a str, attrs: &[(&str, &str)]) -> BytesStart<'a> {
     t
 }
 
-/// The SystemStructure.ssd for `arm`, each element with its start values.
-pub fn system_structure(arm: &str, parameters: &BTreeMap<&'static str, Parameters>) -> String {
+/// OMSimulator's vendor annotation, the last child of the root `ssd:System`: without it
+/// OMSimulator 3.0 cannot import the file (`[NewSystem] internal error`, its issues #751,
+/// #872, #1094, #1318). It names the master of the system, a fixed-step one at the system's
+/// communication step; the tolerance attributes are those of the annotation OMSimulator was
+/// measured to accept (../shared/tools/README.md). The standard allows any tool's annotation
+/// there (`ssc:Annotation`, whose content the SSP schema does not constrain).
+fn omsimulator_annotation(d: &mut Doc, step: f64) {
+    d.open(tag("ssd:Annotations", &[]));
+    d.open(tag("ssc:Annotation", &[("type", "org.openmodelica")]));
+    d.open(tag(
+        "oms:Annotations",
+        &[("xmlns:oms", "https://www.openmodelica.org/OMSimulator")],
+    ));
+    d.open(tag("oms:SimulationInformation", &[]));
+    d.empty(tag(
+        "oms:FixedStepMaster",
+        &[
+            ("description", "oms-ma"),
+            // `{:?}` writes the shortest string that reads back to the same f64.
+            ("stepSize", &format!("{step:?}")),
+            ("absoluteTolerance", "0.0001"),
+            ("relativeTolerance", "0.0001"),
+        ],
+    ));
+    d.close("oms:SimulationInformation");
+    d.close("oms:Annotations");
+    d.close("ssc:Annotation");
+    d.close("ssd:Annotations");
+}
+
+/// The SystemStructure.ssd for `arm`, each element with its start values, for a master
+/// stepping at `step` seconds.
+pub fn system_structure(
+    arm: &str,
+    parameters: &BTreeMap<&'static str, Parameters>,
+    step: f64,
+) -> String {
     let mut d = Doc(Writer::new_with_indent(Vec::new(), b' ', 2));
     d.emit(Event::Decl(BytesDecl::new("1.0", Some("UTF-8"), None)));
     d.open(tag(
@@ -178,6 +213,7 @@ pub fn system_structure(arm: &str, parameters: &BTreeMap<&'static str, Parameter
         ));
     }
     d.close("ssd:Connections");
+    omsimulator_annotation(&mut d, step);
     d.close("ssd:System");
     d.empty(tag(
         "ssd:DefaultExperiment",
@@ -198,6 +234,12 @@ pub fn write_ssp(
     out_dir: &Path,
 ) -> Result<PathBuf, String> {
     let parameters = config.parameters(arm)?;
+    let step = config.run.step;
+    if !(step.is_finite() && step > 0.0) {
+        return Err(format!(
+            "[run] step = {step} of the system configuration must be positive"
+        ));
+    }
     std::fs::create_dir_all(out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
     let path = out_dir.join(format!("flexarm_{arm}.ssp"));
     let file = std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;
@@ -207,7 +249,7 @@ pub fn write_ssp(
         .last_modified_time(zip::DateTime::default());
     zip.start_file("SystemStructure.ssd", options)
         .map_err(|e| e.to_string())?;
-    zip.write_all(system_structure(arm, &parameters).as_bytes())
+    zip.write_all(system_structure(arm, &parameters, step).as_bytes())
         .map_err(|e| e.to_string())?;
     for (_, file) in COMPONENTS {
         let fmu = fmu_dir.join(file);

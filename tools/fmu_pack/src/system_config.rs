@@ -23,6 +23,8 @@ pub struct SystemConfig {
 
 #[derive(Debug, Deserialize)]
 pub struct RunSection {
+    /// The communication step of the system, s.
+    pub step: f64,
     pub q0: [f64; JOINTS],
 }
 

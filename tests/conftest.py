@@ -563,6 +563,13 @@ class Reference:
 # Fixtures
 
 
+def pytest_configure(config):
+    # The tests of third-party tools (test_third_party.py) skip where the tools are not
+    # installed, as in a fresh clone: the summary says why, not only "s".
+    if not any(c in config.option.reportchars for c in "sSaA"):
+        config.option.reportchars += "s"
+
+
 @pytest.fixture(scope="session")
 def fmu_path() -> pathlib.Path:
     folder = pathlib.Path(os.environ.get(FMU_DIR_ENV, DEFAULT_FMU_DIR))

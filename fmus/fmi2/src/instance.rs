@@ -36,11 +36,11 @@ const TIME_MATCH_ULPS: f64 = 16.0;
 /// `DefaultExperiment` step size) is rounding, not time: a master that accumulates its time
 /// reaches the stop time with a last step of that size (OMSimulator: from
 /// t = 9.999999999999897 by 1.03e-13 s to 10 after 1 ms steps), and a model asked to advance
-/// by it would divide by it (a PID's derivative), take a step its integrator cannot resolve,
-/// or refuse it (a sampled model). The layer completes such a step without the model: the
-/// FMU's time becomes the master's t + h and nothing else changes. The fraction is far
-/// above the rounding of any realistic run (about 1e-10 after 1e4 steps) and far below
-/// any step a master means (at 1e-9 of a 1 ms step, 1 ps).
+/// by it works for nothing (the plant and the controller moved their outputs on it) or
+/// refuses it (joint_dob: no whole number of samples). The layer completes such a step
+/// without the model: the FMU's time becomes the master's t + h and nothing else changes.
+/// The fraction is far above the rounding of any realistic run (about 1e-10 after 1e4
+/// steps) and far below any step a master means (at 1e-9 of a 1 ms step, 1 ps).
 pub const ROUNDING_STEP_FRACTION: f64 = 1e-9;
 
 pub struct Instance<M: Model> {

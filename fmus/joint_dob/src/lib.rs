@@ -507,16 +507,27 @@ impl Model for JointDob {
         }
         for i in 0..CHANNELS {
             let n = i + 1;
+            // The outputs change only in fmi2DoStep: no input reaches them at a communication
+            // point. In initialization mode the command is the feed-forward alone, scaled and
+            // limited by the drive (calculate_initial_outputs).
             v.real(format!("i_cmd[{n}]"), get!(i_cmd[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
+                .initially_depends_on(&[
+                    "arm".to_string(),
+                    format!("K_t[{n}]"),
+                    format!("N[{n}]"),
+                    format!("i_max[{n}]"),
+                    format!("tau_ff[{n}]"),
+                ])
                 .unit("A")
                 .description(format!("Current command of joint {n}, saturated at i_max"));
             v.real(format!("d_hat[{n}]"), get!(d_hat[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
+                .initially_depends_on::<&str>(&[])
                 .unit("N.m")
                 .description(format!(
                     "Estimate of the disturbance torque of joint {n} that tau_ff does not account for (bounded)"
@@ -525,6 +536,7 @@ impl Model for JointDob {
                 .output()
                 .discrete()
                 .depends_on(&[])
+                .initially_depends_on::<&str>(&[])
                 .unit("A")
                 .description(format!("Servo share of the current command of joint {n}"));
         }
@@ -677,9 +689,16 @@ impl Model for JointDob {
         if self.channels.len() != CHANNELS {
             return Err(StepError::Error("the channels were not designed".into()));
         }
+        // Steps are whole numbers of samples up to the rounding of the master's time
+        // arithmetic; a step that is all rounding (the last one of a master accumulating
+        // its time) runs no sample, like the layer's rounding-sized steps.
+        let rounding = fmi2::ROUNDING_STEP_FRACTION;
+        if step <= rounding * self.sample_time {
+            return Ok(());
+        }
         let samples = step / self.sample_time;
         let whole = samples.round();
-        if whole < 1.0 || (samples - whole).abs() > 1e-9 * whole.max(1.0) {
+        if whole < 1.0 || (samples - whole).abs() > rounding * whole {
             return Err(StepError::Error(format!(
                 "communication step {step} s is not a multiple of T_s = {} s",
                 self.sample_time

@@ -546,22 +546,34 @@ impl Model for JointDob {
                 .output()
                 .discrete()
                 .depends_on(&[])
+                // computed when initialization mode ends, from the parameters and the start
+                // pose; inside it they are 0
+                .initially_depends_on::<&str>(&[])
                 .description(format!("Channel {n}'s smallest modulus margin min|1 + L| on the arm's flexible joint over the checked link inertias, observer on and off (0: a loop that does not settle); set at initialization"));
             v.integer(format!("delay_margin[{n}]"), get!(delay_margin[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
+                // computed when initialization mode ends, from the parameters and the start
+                // pose; inside it they are 0
+                .initially_depends_on::<&str>(&[])
                 .description(format!("Channel {n}'s smallest delay margin: extra samples of loop delay at which its loop no longer settles (a Jacobi master adds one); set at initialization"));
             v.real(format!("link_inertia_min[{n}]"), get!(link_inertia_min[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
+                // computed when initialization mode ends, from the parameters and the start
+                // pose; inside it they are 0
+                .initially_depends_on::<&str>(&[])
                 .unit("kg.m2")
                 .description(format!("Smallest link-side inertia behind joint {n}'s gear over which its margins were checked"));
             v.real(format!("link_inertia_max[{n}]"), get!(link_inertia_max[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
+                // computed when initialization mode ends, from the parameters and the start
+                // pose; inside it they are 0
+                .initially_depends_on::<&str>(&[])
                 .unit("kg.m2")
                 .description(format!("Largest link-side inertia behind joint {n}'s gear over which its margins were checked"));
         }

@@ -6,6 +6,7 @@
 //! through the host's callback, FMU states and their serialized form, panic containment.
 //! There is no process-global mutable state: all of it lives in the instance.
 
+pub mod choice;
 mod describe;
 pub mod ffi;
 mod instance;
@@ -17,6 +18,7 @@ pub mod types;
 mod uri;
 mod variables;
 
+pub use choice::{Choice, ChoiceSpec};
 pub use describe::{describe, guid, model_description_xml, table};
 pub use instance::{Instance, Outcome, Refusal};
 pub use logger::{Log, Logger, LAYER_CATEGORIES};

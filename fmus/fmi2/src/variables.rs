@@ -333,6 +333,18 @@ pub struct VariableBuilder<'a, M, T> {
     _type: std::marker::PhantomData<T>,
 }
 
+impl<'a, M, T: ScalarValue> VariableBuilder<'a, M, T> {
+    /// The builder of the variable at `index` of `table` (a helper that declares several
+    /// variables returns the builder of one of them).
+    pub(crate) fn at(table: &'a mut Variables<M>, index: usize) -> Self {
+        Self {
+            table,
+            index,
+            _type: std::marker::PhantomData,
+        }
+    }
+}
+
 impl<M, T: ScalarValue> VariableBuilder<'_, M, T> {
     fn var(&mut self) -> &mut Variable<M> {
         &mut self.table.list[self.index]

@@ -25,6 +25,10 @@ pub const JOINTS: usize = 9;
 /// The arms shipped with the FMUs, by name.
 pub const SHIPPED: [&str; 2] = ["orbit9", "lab9"];
 
+/// The shipped arms in the order of the FMUs' Integer parameter `arm_code` (for masters
+/// that set no String parameters): code k selects `ARM_CODES[k - 1]`, 0 leaves it to `arm`.
+pub const ARM_CODES: [&str; 2] = ["lab9", "orbit9"];
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ArmDescription {

@@ -240,6 +240,18 @@ impl RigidArm {
         &self.end_effector
     }
 
+    /// The arm's reach: the end effector's largest possible distance from joint 1's frame,
+    /// the sum of the distances between consecutive joint frames and of the end-effector
+    /// offset (the chain stretched along one line), m. A scale for what a plausible
+    /// distance on this arm is.
+    pub fn reach(&self) -> f64 {
+        self.joint_placements[1..]
+            .iter()
+            .map(|p| p.translation.vector.norm())
+            .sum::<f64>()
+            + self.end_effector.translation.vector.norm()
+    }
+
     /// The payload the model carries.
     pub fn payload(&self) -> &PayloadParameters {
         &self.payload

@@ -426,6 +426,36 @@ fn forward_kinematics_at_zero_is_the_chain_of_origins() {
 }
 
 #[test]
+fn no_pose_puts_the_end_effector_beyond_the_reach_and_the_stretched_pose_comes_close() {
+    for (name, model) in models() {
+        let mut ws = Workspace::new();
+        let reach = model.reach();
+        // Joint 1's frame does not move with q: the end effector's distance from it.
+        let joint1 = |ws: &mut Workspace, q: &JointVector| {
+            model.forward_kinematics(ws, q);
+            let base = ws.body_placements()[0].translation.vector;
+            (ws.end_effector_placement().translation.vector - base).norm()
+        };
+        let mut largest = 0.0f64;
+        for [q, ..] in states(7, 200) {
+            let d = joint1(&mut ws, &q);
+            assert!(
+                d <= reach * (1.0 + 1e-12),
+                "{name}: {d} m beyond the reach {reach} m"
+            );
+            largest = largest.max(d);
+        }
+        if name != "skewed" {
+            // The shipped arms stretch along x at q = 0, up to the joints' offsets across it
+            // (lab9: 1.49 of 1.58 m).
+            let stretched = joint1(&mut ws, &JointVector::zeros());
+            assert!(stretched > 0.9 * reach, "{name}: {stretched} of {reach} m");
+        }
+        assert!(largest > 0.3 * reach, "{name}: the poses did not spread");
+    }
+}
+
+#[test]
 fn position_ik_converges_to_reachable_targets() {
     let options = IkOptions::default();
     for (name, model) in models() {

@@ -27,8 +27,10 @@ ROOT = Path(__file__).resolve().parent.parent
 BIN = ROOT / "target" / "release"
 DEFAULT_TOLERANCES = (1e-6, 1e-8)  # the FMU's start values of rtol, atol
 REFERENCE_TOLERANCES = (1e-10, 1e-12)
-# The motion (as in plant_timing): joints 1 and 4 start at +-0.05 rad/s, joint 2 gets 0.2 A.
-MOTION = {"dq0[1]": 0.05, "dq0[4]": -0.05, "i_cmd[2]": 0.2}
+# The motion (as in plant_timing): from the stretched pose (q0's default is the shipped
+# system's start pose; the README's figures are from this one), joints 1 and 4 start at
+# +-0.05 rad/s, joint 2 gets 0.2 A.
+MOTION = {**{f"q0[{i}]": 0.0 for i in range(1, 10)}, "dq0[1]": 0.05, "dq0[4]": -0.05, "i_cmd[2]": 0.2}
 
 
 def pinocchio_round(model, data, q, v, tau, calls):

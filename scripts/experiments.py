@@ -58,7 +58,8 @@ def parameters(config: dict, run: Run) -> dict[str, dict]:
     and scenario."""
     law = config["controllers"][run.controller]
     values = master.parameters_from_ssp(master.SYSTEMS / f"flexarm_{run.arm}.ssp")
-    values["controller"].update({"mode": law["mode"], "scenario": run.scenario})
+    master.choose(values["controller"], "mode", law["mode"])
+    master.choose(values["controller"], "scenario", run.scenario)
     values["dob"]["enable_dob"] = bool(law["enable_dob"])
     return values
 

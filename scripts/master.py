@@ -248,6 +248,15 @@ def parameters_from_ssp(ssp: Path) -> dict[str, dict]:
     return out
 
 
+def choose(values: dict, name: str, value: str) -> None:
+    """Sets the String selector `name` (arm, mode, scenario) in one element's start values and
+    drops its Integer twin `<name>_code`, which the SSP files carry for masters that apply no
+    String start values: with the code left at 0 the String decides (a code that named
+    another value would be a contradiction, which the FMU refuses)."""
+    values[name] = value
+    values.pop(f"{name}_code", None)
+
+
 def three_fmus(arm: str, mode: str | None = None, scenario: str | None = None, q0=None,
                scheme: str = "gauss-seidel", fmus: Path = FMUS, overrides: dict[str, dict] | None = None) -> System:
     """The project's system of DESIGN.md section 7 for one arm, with the start values of its
@@ -259,11 +268,15 @@ def three_fmus(arm: str, mode: str | None = None, scenario: str | None = None, q
     ssp = fmus.parent / "systems" / f"flexarm_{arm}.ssp"
     parameters = parameters_from_ssp(ssp)
     if mode is not None:
-        parameters["controller"]["mode"] = mode
+        choose(parameters["controller"], "mode", mode)
     if scenario is not None:
-        parameters["controller"]["scenario"] = scenario
+        choose(parameters["controller"], "scenario", scenario)
     if q0 is not None:
         parameters["plant"].update({f"q0[{i + 1}]": v for i, v in enumerate(q0)})
     for element, values in (overrides or {}).items():
-        parameters[element].update(values)
+        for name, value in values.items():
+            if isinstance(value, str) and f"{name}_code" in parameters[element]:
+                choose(parameters[element], name, value)
+            else:
+                parameters[element][name] = value
     return System(paths, wiring_from_ssp(ssp), parameters, order=["controller", "dob", "plant"], scheme=scheme)

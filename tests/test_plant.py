@@ -215,6 +215,8 @@ OUTPUTS = {
     "momentum": (6, ["N.s"] * 3 + ["N.m.s"] * 3),
     "constraint_violation": (0, None),  # mixed m and rad
 }
+# The arm stretched along x (q0's default is the shipped system's start pose, bent).
+STRETCHED = [0.0] * 9
 INPUTS = {"i_cmd": (9, "A"), "F_ee": (6, WRENCH_UNITS), "F_base": (6, WRENCH_UNITS)}
 PARAMETERS = {
     "arm": ("String", 0, None),
@@ -453,6 +455,7 @@ def cantilever_runs(tmp_path_factory, plant, plant_slave):
         try:
             params = {
                 "arm": str(path),
+                "q0": STRETCHED,
                 "payload_mass": 0.0,
                 "modal_damping": 0.0,
                 "modes_per_direction": modes,
@@ -839,10 +842,10 @@ def test_a_pose_the_motors_cannot_hold_is_an_initialisation_error(make_dut):
     joint 2 would need more than its 6 A) is refused at initialisation, naming the parameter
     and the joint; with start_in_equilibrium = false the same pose starts."""
     dut = make_dut()
-    status, mark = initialise(dut, {"arm": "lab9", "payload_mass": 5.0})
+    status, mark = initialise(dut, {"arm": "lab9", "q0": STRETCHED, "payload_mass": 5.0})
     assert status == ERROR, f"initialisation returned {status}"
     dut.assert_logged(mark, ERROR, "start_in_equilibrium", "joint 2", "max_current")
-    Plant(make_dut(), {"arm": "lab9", "payload_mass": 5.0, "start_in_equilibrium": False}, ["q"])
+    Plant(make_dut(), {"arm": "lab9", "q0": STRETCHED, "payload_mass": 5.0, "start_in_equilibrium": False}, ["q"])
 
 
 def test_equilibrium_that_cannot_be_found_is_an_initialisation_error_naming_the_parameter(make_dut, tmp_path):
@@ -851,7 +854,7 @@ def test_equilibrium_that_cannot_be_found_is_an_initialisation_error_naming_the_
     Newton's method cannot reach rest. fmi2ExitInitializationMode returns fmi2Error and the
     message names the parameter; with start_in_equilibrium = false the arm starts."""
     path = cantilever_toml(tmp_path / "soft.toml", gravity=9.81, bending_stiffness=1e-4)
-    params = {"arm": str(path), "payload_mass": 0.0, "rigid_joints": True, "friction": False}
+    params = {"arm": str(path), "q0": STRETCHED, "payload_mass": 0.0, "rigid_joints": True, "friction": False}
     dut = make_dut()
     status, mark = initialise(dut, params)
     assert status == ERROR, f"initialisation returned {status}"
@@ -888,7 +891,7 @@ def test_cantilever_static_deflection_under_gravity_is_the_euler_bernoulli_one(m
     exact = BEAM_RHO * g * BEAM_L**4 / (8 * BEAM_EI) + TIP_MASS * g * BEAM_L**3 / (3 * BEAM_EI)
     errors, ritz_differences = [], []
     for modes in (1, 2, 3):
-        params = {"arm": str(path), "payload_mass": 0.0, "modal_damping": 0.0, "modes_per_direction": modes,
+        params = {"arm": str(path), "q0": STRETCHED, "payload_mass": 0.0, "modal_damping": 0.0, "modes_per_direction": modes,
                   "rigid_joints": True, "friction": False}
         p = Plant(make_dut(), params, ["modal_q", "constraint_violation", "tau_joint"])
         rec = p.run(100, 1e-3)

@@ -48,6 +48,10 @@ def test_the_system_file_holds_the_design_wiring(arm):
     assert connections == expected
     arms = {p.get("value") for p in root.iterfind(".//ssv:Parameter[@name='arm']/ssv:String", NS)}
     assert arms == {arm}
+    # The Integer twin on all three elements, for masters that apply no String start values
+    # (arm_code's description: 1 = lab9, 2 = orbit9).
+    codes = [p.get("value") for p in root.iterfind(".//ssv:Parameter[@name='arm_code']/ssv:Integer", NS)]
+    assert codes == [{"lab9": "1", "orbit9": "2"}[arm]] * 3
 
 
 def libcosim_run(ssp: Path, steps: int, step: float):

@@ -17,6 +17,9 @@ pub enum Scenario {
 }
 
 impl Scenario {
+    /// The scenarios' names, in the order of the controller's `scenario_code` (1, 2, 3).
+    pub const NAMES: [&'static str; 3] = ["hold", "track", "external"];
+
     pub fn parse(name: &str) -> Result<Self, String> {
         match name {
             "hold" => Ok(Self::Hold),

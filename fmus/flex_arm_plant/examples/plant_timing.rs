@@ -33,6 +33,10 @@ fn run() -> Result<(), String> {
         ("dq0[4]", -0.05),
         ("i_cmd[2]", 0.2),
     ])?;
+    // From the stretched pose, as the README's figures (q0's default is the system's pose).
+    for i in 1..=9 {
+        d.set_reals(&[(&format!("q0[{i}]"), 0.0)])?;
+    }
     d.initialize()?;
     let names: Vec<String> = (1..=9)
         .map(|i| format!("q[{i}]"))

@@ -5,7 +5,10 @@
 //! crate binds it to the variables of DESIGN.md section 4.3.
 
 use arm::{ArmDescription, BaseKind};
-use fmi2::{get, set, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError, Variables};
+use fmi2::{
+    get, set, Choice, ChoiceSpec, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError,
+    Variables,
+};
 use multibody::integrate::{Integrator, PlantState, StepInputs, Tolerances};
 use multibody::kinematics::Placement;
 use multibody::{ArmModel, Coordinates, Loads, ModelOptions, Solver, Workspace};
@@ -20,6 +23,13 @@ pub const JOINTS: usize = 9;
 /// Modal coordinates exposed: two booms × two bending directions × up to five modes.
 pub const MAX_MODES_PER_DIRECTION: i32 = 5;
 pub const MODAL_OUTPUTS: usize = 20;
+
+/// The String parameter `arm` and its Integer twin `arm_code` (`fmi2::choice`).
+pub const ARM: ChoiceSpec = ChoiceSpec {
+    name: "arm",
+    code_name: "arm_code",
+    options: &arm::ARM_CODES,
+};
 
 /// An output or output array: name, length (0: a scalar), unit, description, and how to
 /// read element i from the outputs.
@@ -54,7 +64,7 @@ pub struct Outputs {
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct FlexArmPlant {
-    arm: String,
+    arm: Choice,
     payload_mass: f64,
     modal_damping: f64,
     modes_per_direction: i32,
@@ -150,7 +160,8 @@ impl FlexArmPlant {
 
     /// The model from the current parameters.
     fn build_model(&self) -> Result<ArmModel, String> {
-        let description = ArmDescription::load(&self.arm, self.resource_dir.as_deref())
+        let arm = self.arm.value(&ARM)?;
+        let description = ArmDescription::load(&arm, self.resource_dir.as_deref())
             .map_err(|e| format!("parameter 'arm': {e}"))?;
         solver_of(&self.solver).map_err(|e| format!("parameter 'solver': {e}"))?;
         ArmModel::new(
@@ -158,7 +169,7 @@ impl FlexArmPlant {
             self.options(&description),
             &multibody::beam::BeamModes,
         )
-        .map_err(|e| format!("arm '{}': {e}", self.arm))
+        .map_err(|e| format!("arm '{arm}': {e}"))
     }
 
     /// The model and the initial state from the current parameters.
@@ -313,9 +324,9 @@ impl Model for FlexArmPlant {
     }
 
     fn declare(v: &mut Variables<Self>) {
-        v.string("arm", get!(arm))
-            .parameter(set!(arm))
-            .description("Arm description: orbit9 | lab9 | path of a TOML description file");
+        v.choice(&ARM, |m| &m.arm, |m| &mut m.arm).description(
+            "Arm description: orbit9 | lab9 | path of a TOML description file (or set arm_code)",
+        );
         v.real("payload_mass", get!(payload_mass))
             .parameter(set!(payload_mass))
             .unit("kg")
@@ -359,7 +370,7 @@ impl Model for FlexArmPlant {
             v.real(format!("q0[{}]", i + 1), get!(q0[i]))
                 .parameter(set!(q0[i]))
                 .unit("rad")
-                .description(format!("Initial angle of joint {}", i + 1));
+                .description(format!("Initial angle of joint {}; default: the shipped system's start pose (systems/flexarm.toml run.q0), the pose the controller's network was trained for", i + 1));
         }
         for i in 0..JOINTS {
             v.real(format!("dq0[{}]", i + 1), get!(dq0[i]))
@@ -452,8 +463,10 @@ impl Model for FlexArmPlant {
     }
 
     fn new(env: &Environment) -> Result<Self, String> {
+        // Wired by hand with its defaults, the plant starts where the shipped system does.
+        let start_pose = system_config::SystemConfig::shipped()?.run.q0;
         Ok(Self {
-            arm: "lab9".into(),
+            arm: Choice::new("lab9"),
             payload_mass: -1.0,
             modal_damping: 0.01,
             modes_per_direction: 2,
@@ -463,7 +476,7 @@ impl Model for FlexArmPlant {
             rtol: 1e-6,
             atol: 1e-8,
             solver: "auto".into(),
-            q0: [0.0; JOINTS],
+            q0: start_pose,
             dq0: [0.0; JOINTS],
             base_vel0: [0.0; 6],
             i_cmd: [0.0; JOINTS],
@@ -492,7 +505,7 @@ impl Model for FlexArmPlant {
             "logEvents",
             &format!(
                 "arm {}: {} bodies, {} modal coordinates, {} constraints",
-                self.arm,
+                self.arm.shown(&ARM),
                 model.bodies.len(),
                 model.total_modes(),
                 model.constraint_count()

@@ -13,11 +13,21 @@ pub mod documentation;
 use arm::ArmDescription;
 use dob::channel::{Channel, ChannelDesign, ChannelInputs, ChannelParams, NominalPlant};
 use dob::DesignError;
-use fmi2::{get, set, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError, Variables};
+use fmi2::{
+    get, set, Choice, ChoiceSpec, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError,
+    Variables,
+};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
 pub const CHANNELS: usize = 9;
+
+/// The String parameter `arm` and its Integer twin `arm_code` (`fmi2::choice`).
+pub const ARM: ChoiceSpec = ChoiceSpec {
+    name: "arm",
+    code_name: "arm_code",
+    options: &arm::ARM_CODES,
+};
 
 /// Parameters of one channel's nominal model and design.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -52,7 +62,7 @@ pub struct DriveOverrides {
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct JointDob {
-    arm: String,
+    arm: Choice,
     sample_time: f64,
     enable_dob: bool,
     enable_servo: bool,
@@ -144,7 +154,7 @@ impl JointDob {
     /// the arm's drives unless they were set explicitly (DESIGN.md section 5: the nominal
     /// models default to the arm's drives, explicit parameters override them).
     fn effective_settings(&self) -> Result<Vec<ChannelSettings>, String> {
-        let arm = ArmDescription::load(&self.arm, self.resource_dir.as_deref())
+        let arm = ArmDescription::load(&self.arm.value(&ARM)?, self.resource_dir.as_deref())
             .map_err(|e| format!("parameter 'arm': {e}"))?;
         let mut used = self.settings.clone();
         for (u, from_arm) in used.iter_mut().zip(Self::settings_from(&arm)) {
@@ -251,9 +261,8 @@ impl Model for JointDob {
     }
 
     fn declare(v: &mut Variables<Self>) {
-        v.string("arm", get!(arm))
-            .parameter(set!(arm))
-            .description("Arm description whose joint drives give the nominal models: orbit9 | lab9 | path of a TOML file");
+        v.choice(&ARM, |m| &m.arm, |m| &mut m.arm)
+            .description("Arm description whose joint drives give the nominal models: orbit9 | lab9 | path of a TOML file (or set arm_code)");
         v.real("T_s", get!(sample_time))
             .parameter(set!(sample_time))
             .unit("s")
@@ -409,7 +418,7 @@ impl Model for JointDob {
         let description = ArmDescription::load(arm, env.resource_dir.as_deref())
             .map_err(|e| format!("the default arm: {e}"))?;
         Ok(Self {
-            arm: arm.into(),
+            arm: Choice::new(arm),
             sample_time: 1e-3,
             enable_dob: true,
             enable_servo: true,

@@ -9,20 +9,149 @@
 //! Timing: `fmi2DoStep(t, h)` computes the torque from the measurements at t and the
 //! reference at t (both held over the step), updates the payload estimate over h, and
 //! advances the reference to t + h.
+//!
+//! Defaults: the start values are the shipped system's configuration (`systems/flexarm.toml`,
+//! built in through `system_config`) on lab9, the default arm. The values that depend on the
+//! arm (the gains, which the rule scales with M_ii at the start pose, and the `[arms.<arm>]`
+//! values rho, period, amplitude, null_amplitude) are derived again at initialisation for the
+//! arm in use unless they were set: a user who sets only `arm = orbit9` gets orbit9's tuning,
+//! and every value that was set explicitly wins.
+//!
+//! Bounds: the torque is limited to what each joint's drive can give (N K_t i_max of the arm
+//! description), with a warning when the limit starts to act; a measured end effector that
+//! the measured joint angles cannot explain is not used as the task's anchor.
 
 use adaptive_control::reference::{ReferenceGenerator, ReferenceParameters, Scenario};
 use adaptive_control::{AdaptiveController, AdaptiveGains, JointPid, JointReference, PidGains};
 use arm::ArmDescription;
-use fmi2::{get, set, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError, Variables};
+use fmi2::{
+    get, set, Choice, ChoiceSpec, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError,
+    Variables,
+};
 use nalgebra::Vector3;
 use rigid_arm::{DynamicParameters, JointVector, PayloadParameters, PhysicalBounds, RigidArm};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use std::sync::Arc;
+use system_config::SystemConfig;
 
 pub mod network;
 
 pub const JOINTS: usize = 9;
+
+/// The control laws, in the order of `mode_code` (1, 2, 3).
+pub const MODES: [&str; 3] = ["pid", "adaptive", "nn_adaptive"];
+
+/// The String parameters `arm`, `mode`, `scenario` and their Integer twins
+/// (`fmi2::choice`: OMSimulator sets no String start values).
+pub const ARM: ChoiceSpec = ChoiceSpec {
+    name: "arm",
+    code_name: "arm_code",
+    options: &arm::ARM_CODES,
+};
+pub const MODE: ChoiceSpec = ChoiceSpec {
+    name: "mode",
+    code_name: "mode_code",
+    options: &MODES,
+};
+pub const SCENARIO: ChoiceSpec = ChoiceSpec {
+    name: "scenario",
+    code_name: "scenario_code",
+    options: &Scenario::NAMES,
+};
+
+/// A measured end effector farther than this fraction of the arm's reach from where the
+/// rigid model puts it for the measured joint angles is not taken as the task's anchor: no
+/// deflection of the booms comes near it (lab9's booms sag 42 mm at rest, 2.7 % of its
+/// 1.58 m reach), so the input is not connected to the plant or belongs to another arm.
+pub const ANCHOR_TOLERANCE_OF_REACH: f64 = 0.1;
+
+/// A parameter whose default follows the arm in use unless it was set.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+struct ArmDependent {
+    value: f64,
+    /// Set through `fmi2SetReal`: the value wins over the arm's.
+    set: bool,
+}
+
+impl ArmDependent {
+    fn default(value: f64) -> Self {
+        Self { value, set: false }
+    }
+
+    fn explicit(value: f64) -> Self {
+        Self { value, set: true }
+    }
+
+    /// Takes the arm's value unless the parameter was set.
+    fn follow(&mut self, arm_value: f64) {
+        if !self.set {
+            self.value = arm_value;
+        }
+    }
+}
+
+fn values(parameters: &[ArmDependent; JOINTS]) -> JointVector {
+    JointVector::from_fn(|i, _| parameters[i].value)
+}
+
+/// Limits each joint's torque to +-`limit` (what its drive can give). `limiting` records
+/// which joints are being limited; a warning is returned for each joint whose limiting
+/// starts now, so that a saturated joint is reported once, not at every step.
+fn limit_torque(
+    torque: &JointVector,
+    limit: &[f64; JOINTS],
+    limiting: &mut [bool; JOINTS],
+) -> (JointVector, Vec<String>) {
+    let mut warnings = Vec::new();
+    let mut limited = *torque;
+    for i in 0..JOINTS {
+        let over = torque[i].abs() > limit[i];
+        if over {
+            limited[i] = limit[i].copysign(torque[i]);
+            if !limiting[i] {
+                // Plain numbers for what a drive could plausibly be asked, exponents beyond.
+                let asked = if torque[i].abs() < 1e6 {
+                    format!("{:.1}", torque[i])
+                } else {
+                    format!("{:.3e}", torque[i])
+                };
+                warnings.push(format!(
+                    "tau_ff[{n}]: the control law asks for {asked} N m, more than joint {n}'s drive can give (N K_t i_max = {lim} N m): limited to {given} N m (reported again after it has been within the limit)",
+                    n = i + 1,
+                    lim = limit[i],
+                    given = limited[i],
+                ));
+            }
+        }
+        limiting[i] = over;
+    }
+    (limited, warnings)
+}
+
+/// Where the task starts with `anchor_at_measured`: the measured end effector, unless it is
+/// farther than `tolerance` from `rigid` (the rigid model's end effector for the measured
+/// joint angles); then `rigid`, with the warning that says why.
+fn task_anchor(
+    measured: &Vector3<f64>,
+    rigid: &Vector3<f64>,
+    tolerance: f64,
+) -> (Vector3<f64>, Option<String>) {
+    let distance = (measured - rigid).norm();
+    if distance <= tolerance {
+        return (*measured, None);
+    }
+    let show = |p: &Vector3<f64>| format!("({:.4}, {:.4}, {:.4})", p.x, p.y, p.z);
+    (
+        *rigid,
+        Some(format!(
+            "input ee_pos = {} m is {distance:.4} m from {}, where the rigid model puts the end effector for the measured q, more than a deflection of the arm explains ({tolerance:.4} m, {:.0} % of its reach): the task starts at the rigid model's end effector instead (connect ee_pos to the plant's ee_pos, or set anchor_at_measured = false)",
+            show(measured),
+            show(rigid),
+            100.0 * ANCHOR_TOLERANCE_OF_REACH
+        )),
+    )
+}
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 enum Law {
@@ -33,23 +162,23 @@ enum Law {
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct NnAdaptiveCtrl {
-    arm: String,
-    mode: String,
-    scenario: String,
-    amplitude: f64,
-    period: f64,
-    null_amplitude: f64,
+    arm: Choice,
+    mode: Choice,
+    scenario: Choice,
+    amplitude: ArmDependent,
+    period: ArmDependent,
+    null_amplitude: ArmDependent,
     ik_gain: f64,
     null_gain: f64,
     ik_damping: f64,
-    lambda: [f64; JOINTS],
-    e_gain: [f64; JOINTS],
+    lambda: [ArmDependent; JOINTS],
+    e_gain: [ArmDependent; JOINTS],
     adaptation_rate: f64,
-    rho: f64,
+    rho: ArmDependent,
     eta: f64,
-    kp: [f64; JOINTS],
-    ki: [f64; JOINTS],
-    kd: [f64; JOINTS],
+    kp: [ArmDependent; JOINTS],
+    ki: [ArmDependent; JOINTS],
+    kd: [ArmDependent; JOINTS],
     q: [f64; JOINTS],
     dq: [f64; JOINTS],
     ee_pos: [f64; 3],
@@ -67,6 +196,10 @@ pub struct NnAdaptiveCtrl {
     /// from the arm description at initialisation.
     joint_stiffness: [f64; JOINTS],
     reflected_inertia: [f64; JOINTS],
+    /// Per joint: the largest torque the drive gives, N K_t i_max, from the arm description
+    /// at initialisation, and whether the torque is being limited to it now.
+    torque_limit: [f64; JOINTS],
+    limiting: [bool; JOINTS],
     law: Option<Law>,
     reference: Option<ReferenceGenerator>,
     #[serde(skip)]
@@ -84,35 +217,65 @@ fn positive(x: &f64) -> Result<(), String> {
 }
 
 fn mode_check(s: &str) -> Result<(), String> {
-    match s {
-        "pid" | "adaptive" | "nn_adaptive" => Ok(()),
-        other => Err(format!(
-            "'{other}' is not one of: pid, adaptive, nn_adaptive"
-        )),
+    if MODES.contains(&s) {
+        Ok(())
+    } else {
+        Err(format!("'{s}' is not one of: {}", MODES.join(", ")))
     }
 }
 
 impl NnAdaptiveCtrl {
-    fn rigid_model(&self) -> Result<(RigidArm, ArmDescription), String> {
-        let description = ArmDescription::load(&self.arm, self.resource_dir.as_deref())
+    /// The controller's rigid model of the arm `arm` (the value of the parameter in effect)
+    /// and its description, from the resources.
+    fn rigid_model(&self, arm: &str) -> Result<(RigidArm, ArmDescription), String> {
+        let description = ArmDescription::load(arm, self.resource_dir.as_deref())
             .map_err(|e| format!("parameter 'arm': {e}"))?;
-        let payload = PayloadParameters::from_description(&description, description.payload.mass)?;
-        Ok((RigidArm::new(&description, &payload)?, description))
+        let model = system_config::rigid_model(&description)?;
+        Ok((model, description))
     }
 
-    fn law(&self, description: &ArmDescription) -> Result<Law, String> {
-        match self.mode.as_str() {
+    /// The arm-dependent parameters that were not set, for the arm `arm` whose rigid model is
+    /// `model`: the gains by systems/flexarm.toml's rule (exactly the values the packager
+    /// writes into the arm's .ssp file), and the values of its `[arms.<arm>]` section if it
+    /// is a shipped arm (an arm from a file keeps the start values, lab9's).
+    fn follow_arm(&mut self, arm: &str, model: &RigidArm) -> Result<(), String> {
+        let config = SystemConfig::shipped()?;
+        let inertia = system_config::joint_inertias(model, &config.q0());
+        let gains = config.joint_gains(&inertia);
+        for i in 0..JOINTS {
+            self.lambda[i].follow(gains.lambda[i]);
+            self.e_gain[i].follow(gains.damping[i]);
+            self.kp[i].follow(gains.kp[i]);
+            self.ki[i].follow(gains.ki[i]);
+            self.kd[i].follow(gains.kd[i]);
+        }
+        if let Ok(section) = config.arm(arm) {
+            self.rho.follow(section.rho);
+            self.period.follow(section.period);
+            self.amplitude.follow(section.amplitude);
+            self.null_amplitude.follow(section.null_amplitude);
+        }
+        Ok(())
+    }
+
+    fn law(
+        &self,
+        mode: &str,
+        scenario: Scenario,
+        description: &ArmDescription,
+    ) -> Result<Law, String> {
+        match mode {
             "pid" => Ok(Law::Pid(JointPid::new(PidGains {
-                proportional: JointVector::from_column_slice(&self.kp),
-                integral: JointVector::from_column_slice(&self.ki),
-                derivative: JointVector::from_column_slice(&self.kd),
+                proportional: values(&self.kp),
+                integral: values(&self.ki),
+                derivative: values(&self.kd),
             })?)),
             "adaptive" | "nn_adaptive" => {
                 let gains = AdaptiveGains {
-                    lambda: JointVector::from_column_slice(&self.lambda),
-                    damping: JointVector::from_column_slice(&self.e_gain),
+                    lambda: values(&self.lambda),
+                    damping: values(&self.e_gain),
                     adaptation: DynamicParameters::repeat(self.adaptation_rate),
-                    robust_gain: self.rho,
+                    robust_gain: self.rho.value,
                     boundary_layer: self.eta,
                 };
                 // The estimate starts from the arm description's payload.
@@ -120,9 +283,9 @@ impl NnAdaptiveCtrl {
                     PayloadParameters::from_description(description, description.payload.mass)?
                         .dynamic_parameters();
                 let adaptive = AdaptiveController::new(gains, initial, PhysicalBounds::default())?;
-                if self.mode == "nn_adaptive" {
+                if mode == "nn_adaptive" {
                     return self
-                        .nn_adaptive_law(adaptive, description)
+                        .nn_adaptive_law(adaptive, scenario, description)
                         .map(Law::NnAdaptive);
                 }
                 Ok(Law::Adaptive(adaptive))
@@ -148,14 +311,15 @@ impl NnAdaptiveCtrl {
     fn nn_adaptive_law(
         &self,
         adaptive: AdaptiveController,
+        scenario: Scenario,
         description: &ArmDescription,
     ) -> Result<network::NnAdaptiveLaw, String> {
         let network = self.load_network(description)?;
         let task = network::TaskParameters {
-            scenario: Scenario::parse(&self.scenario)?,
-            amplitude: self.amplitude,
-            null_amplitude: self.null_amplitude,
-            period: self.period,
+            scenario,
+            amplitude: self.amplitude.value,
+            null_amplitude: self.null_amplitude.value,
+            period: self.period.value,
         };
         network.check_task(&task.task(), &JointVector::from_column_slice(&self.q))?;
         Ok(network::NnAdaptiveLaw {
@@ -173,8 +337,9 @@ impl NnAdaptiveCtrl {
     }
 
     /// The torque for the held measurements and the reference at its current time; with
-    /// `dt`, the law's state (PID integral, payload estimate) advances over it.
-    fn control(&mut self, dt: Option<f64>) -> Result<(), String> {
+    /// `dt`, the law's state (PID integral, payload estimate) advances over it. Returns the
+    /// warnings to log (joints whose torque limit starts to act).
+    fn control(&mut self, dt: Option<f64>) -> Result<Vec<String>, String> {
         let model = self
             .model
             .clone()
@@ -235,6 +400,9 @@ impl NnAdaptiveCtrl {
         if torque.iter().any(|x| !x.is_finite()) {
             return Err("the control torque is not finite".into());
         }
+        // What the law asks beyond the drives' limits cannot be delivered: the command and
+        // the spring wind-up below are those of the torque the drives can give.
+        let (torque, warnings) = limit_torque(&torque, &self.torque_limit, &mut self.limiting);
         for i in 0..JOINTS {
             if self.joint_compensation {
                 // The joint servo positions the motor side; the link side lags it by the
@@ -251,7 +419,7 @@ impl NnAdaptiveCtrl {
         for k in 0..3 {
             self.ee_err[k] = self.ee_pos[k] - x_d[k];
         }
-        Ok(())
+        Ok(warnings)
     }
 }
 
@@ -267,53 +435,66 @@ impl Model for NnAdaptiveCtrl {
     }
 
     fn declare(v: &mut Variables<Self>) {
-        v.string("arm", get!(arm)).parameter(set!(arm)).description(
-            "Arm description of the controller's rigid model: orbit9 | lab9 | path of a TOML file",
+        v.choice(&ARM, |m| &m.arm, |m| &mut m.arm).description(
+            "Arm description of the controller's rigid model: orbit9 | lab9 | path of a TOML file (or set arm_code); the gains and the reference's pace not set explicitly follow it",
         );
-        v.string("mode", get!(mode))
-            .parameter(set!(mode))
+        v.choice(&MODE, |m| &m.mode, |m| &mut m.mode)
             .check(|s: &String| mode_check(s))
-            .description("Control law: pid | adaptive | nn_adaptive (the adaptive law on the trained network's joint reference and flexible-arm feedforward; needs resources/weights/<arm>.json and scenario hold or track)");
-        v.string("scenario", get!(scenario))
-            .parameter(set!(scenario))
+            .description("Control law: pid | adaptive | nn_adaptive (the adaptive law on the trained network's joint reference and flexible-arm feedforward; needs resources/weights/<arm>.json and scenario hold or track) (or set mode_code); default: the shipped system's, nn_adaptive");
+        v.choice(&SCENARIO, |m| &m.scenario, |m| &mut m.scenario)
             .check(|s: &String| Scenario::parse(s).map(|_| ()))
-            .description("Reference: hold (end effector still, null-space reciprocation) | track (end effector along x) | external (ee_ref inputs)");
-        for (name, unit, doc, get, set) in [
+            .description("Reference: hold (end effector still, null-space reciprocation) | track (end effector along x) | external (ee_ref inputs) (or set scenario_code); default: the shipped system's, track");
+        // The reference's pace and the switching term's bound: systems/flexarm.toml's
+        // [arms.<arm>] values for the arm in use unless set.
+        type Get = fn(&NnAdaptiveCtrl) -> f64;
+        type Put = fn(&mut NnAdaptiveCtrl) -> &mut ArmDependent;
+        for (name, unit, doc, get, field) in [
             (
                 "amplitude",
                 "m",
                 "Amplitude of the end effector's reciprocation along x (track)",
-                (|m: &Self| m.amplitude) as fn(&Self) -> f64,
-                (|m: &mut Self, x| m.amplitude = x) as fn(&mut Self, f64),
+                (|m| m.amplitude.value) as Get,
+                (|m| &mut m.amplitude) as Put,
             ),
             (
                 "null_amplitude",
                 "rad",
                 "Amplitude of the null-space reciprocation (hold)",
-                |m: &Self| m.null_amplitude,
-                |m: &mut Self, x| m.null_amplitude = x,
+                |m| m.null_amplitude.value,
+                |m| &mut m.null_amplitude,
             ),
-        ] {
-            v.real(name, get)
-                .parameter(set)
-                .unit(unit)
-                .min(0.0)
-                .description(doc);
-        }
-        for (name, unit, doc, get, set) in [
             (
                 "period",
                 "s",
                 "Period of the reciprocation",
-                (|m: &Self| m.period) as fn(&Self) -> f64,
-                (|m: &mut Self, x| m.period = x) as fn(&mut Self, f64),
+                |m| m.period.value,
+                |m| &mut m.period,
             ),
+            (
+                "rho",
+                "N.m",
+                "Bound of the switching robust term (0: off)",
+                |m| m.rho.value,
+                |m| &mut m.rho,
+            ),
+        ] {
+            let mut b = v.real(name, get);
+            b.parameter(move |m: &mut Self, x| *field(m) = ArmDependent::explicit(x))
+                .unit(unit)
+                .description(format!("{doc}; unless set, systems/flexarm.toml's [arms.<arm>] value of the arm in use at initialisation (start value: lab9's)"));
+            if name == "period" {
+                b.check(positive);
+            } else {
+                b.min(0.0);
+            }
+        }
+        for (name, unit, doc, get, set) in [
             (
                 "ik_gain",
                 "1/s",
                 "Gain of the closed-loop inverse kinematics on the end-effector error",
-                |m: &Self| m.ik_gain,
-                |m: &mut Self, x| m.ik_gain = x,
+                (|m: &Self| m.ik_gain) as fn(&Self) -> f64,
+                (|m: &mut Self, x| m.ik_gain = x) as fn(&mut Self, f64),
             ),
             (
                 "null_gain",
@@ -352,48 +533,55 @@ impl Model for NnAdaptiveCtrl {
         }
         v.boolean("anchor_at_measured", get!(anchor_at_measured))
             .parameter(set!(anchor_at_measured))
-            .description("hold and track start at the measured end-effector position ee_pos at initialisation (on: where a flexible arm at rest really is; off: where the rigid model puts it for the measured joint angles)");
+            .description("hold and track start at the measured end-effector position ee_pos at initialisation (on: where a flexible arm at rest really is; off: where the rigid model puts it for the measured joint angles). A measured position farther than 10 % of the arm's reach from the rigid model's is not used (warning): no deflection explains it");
         v.boolean("joint_compensation", get!(joint_compensation))
             .parameter(set!(joint_compensation))
             .description("Flexible-joint compensation of the joint interface: q_ref is the motor-side position that deflects the joint spring by the commanded torque (q_d + tau/k), less the rotor's inertia torque; off for a plant with rigid joints");
-        v.real("rho", get!(rho))
-            .parameter(set!(rho))
-            .unit("N.m")
-            .min(0.0)
-            .description("Bound of the switching robust term (0: off)");
+        // The per-joint gains: systems/flexarm.toml's rule for the arm in use unless set.
+        let rule = "unless set, systems/flexarm.toml's rule for the arm in use at initialisation (start value: lab9's)";
         for i in 0..JOINTS {
             let n = i + 1;
-            v.real(format!("Lambda[{n}]"), get!(lambda[i]))
-                .parameter(set!(lambda[i]))
+            v.real(format!("Lambda[{n}]"), get!(lambda[i].value))
+                .parameter(move |m: &mut Self, x| m.lambda[i] = ArmDependent::explicit(x))
                 .unit("1/s")
                 .check(positive)
-                .description(format!("Sliding-surface bandwidth of joint {n}"));
-            v.real(format!("E[{n}]"), get!(e_gain[i]))
-                .parameter(set!(e_gain[i]))
+                .description(format!(
+                    "Sliding-surface bandwidth of joint {n}; {rule}: lambda"
+                ));
+            v.real(format!("E[{n}]"), get!(e_gain[i].value))
+                .parameter(move |m: &mut Self, x| m.e_gain[i] = ArmDependent::explicit(x))
                 .unit("N.m.s/rad")
                 .check(positive)
-                .description(format!("Damping gain on the sliding variable of joint {n}"));
-            v.real(format!("Kp[{n}]"), get!(kp[i]))
-                .parameter(set!(kp[i]))
+                .description(format!(
+                    "Damping gain on the sliding variable of joint {n}; {rule}: damping_rate M_ii(q0)"
+                ));
+            v.real(format!("Kp[{n}]"), get!(kp[i].value))
+                .parameter(move |m: &mut Self, x| m.kp[i] = ArmDependent::explicit(x))
                 .unit("N.m/rad")
                 .min(0.0)
-                .description(format!("PID proportional gain of joint {n}"));
-            v.real(format!("Ki[{n}]"), get!(ki[i]))
-                .parameter(set!(ki[i]))
+                .description(format!(
+                    "PID proportional gain of joint {n}; {rule}: lambda damping_rate M_ii(q0)"
+                ));
+            v.real(format!("Ki[{n}]"), get!(ki[i].value))
+                .parameter(move |m: &mut Self, x| m.ki[i] = ArmDependent::explicit(x))
                 .min(0.0)
-                .description(format!("PID integral gain of joint {n}, N m/(rad s)"));
-            v.real(format!("Kd[{n}]"), get!(kd[i]))
-                .parameter(set!(kd[i]))
+                .description(format!(
+                    "PID integral gain of joint {n}, N m/(rad s); {rule}: integral_rate Kp"
+                ));
+            v.real(format!("Kd[{n}]"), get!(kd[i].value))
+                .parameter(move |m: &mut Self, x| m.kd[i] = ArmDependent::explicit(x))
                 .unit("N.m.s/rad")
                 .min(0.0)
-                .description(format!("PID derivative gain of joint {n}"));
+                .description(format!(
+                    "PID derivative gain of joint {n}; {rule}: damping_rate M_ii(q0)"
+                ));
         }
         for i in 0..JOINTS {
             let n = i + 1;
             v.real(format!("q[{n}]"), get!(q[i]))
                 .input(set!(q[i]))
                 .unit("rad")
-                .description(format!("Measured link-side angle of joint {n}"));
+                .description(format!("Measured link-side angle of joint {n} (start value: the shipped system's start pose, for which the network was trained)"));
             v.real(format!("dq[{n}]"), get!(dq[i]))
                 .input(set!(dq[i]))
                 .unit("rad/s")
@@ -404,7 +592,7 @@ impl Model for NnAdaptiveCtrl {
             v.real(format!("ee_pos[{n}]"), get!(ee_pos[i]))
                 .input(set!(ee_pos[i]))
                 .unit("m")
-                .description(format!("Measured end-effector position, component {n}"));
+                .description(format!("Measured end-effector position, component {n} (start value: where lab9's rigid model puts it at the start pose)"));
             v.real(format!("ee_ref_pos[{n}]"), get!(ee_ref_pos[i]))
                 .input(set!(ee_ref_pos[i]))
                 .unit("m")
@@ -425,7 +613,7 @@ impl Model for NnAdaptiveCtrl {
                 .discrete()
                 .depends_on(&[])
                 .unit("N.m")
-                .description(format!("Torque command of joint {n}"));
+                .description(format!("Torque command of joint {n}, limited to what its drive gives (N K_t i_max of the arm description; a warning when the limit starts to act)"));
             v.real(format!("q_ref[{n}]"), get!(q_ref[i]))
                 .output()
                 .discrete()
@@ -457,25 +645,31 @@ impl Model for NnAdaptiveCtrl {
     }
 
     fn new(env: &Environment) -> Result<Self, String> {
-        Ok(Self {
-            arm: "lab9".into(),
-            mode: "adaptive".into(),
-            scenario: "hold".into(),
-            amplitude: 0.05,
-            period: 4.0,
-            null_amplitude: 0.2,
+        // The start values are the shipped system's configuration on the default arm.
+        let config = SystemConfig::shipped()?;
+        let default_arm = "lab9";
+        let section = config.arm(default_arm)?;
+        let q0 = config.q0();
+        let mut model = Self {
+            arm: Choice::new(default_arm),
+            mode: Choice::new(&config.system_controller()?.mode),
+            scenario: Choice::new(&config.system_scenario),
+            amplitude: ArmDependent::default(section.amplitude),
+            period: ArmDependent::default(section.period),
+            null_amplitude: ArmDependent::default(section.null_amplitude),
             ik_gain: 20.0,
-            null_gain: 2.0,
+            null_gain: config.gains.null_gain,
             ik_damping: 1e-2,
-            lambda: [5.0; JOINTS],
-            e_gain: [20.0; JOINTS],
-            adaptation_rate: 0.5,
-            rho: 0.5,
-            eta: 0.05,
-            kp: [400.0; JOINTS],
-            ki: [100.0; JOINTS],
-            kd: [40.0; JOINTS],
-            q: [0.0; JOINTS],
+            // The gains are the rule's for the default arm: follow_arm below.
+            lambda: [ArmDependent::default(0.0); JOINTS],
+            e_gain: [ArmDependent::default(0.0); JOINTS],
+            adaptation_rate: config.gains.adaptation_rate,
+            rho: ArmDependent::default(section.rho),
+            eta: config.gains.eta,
+            kp: [ArmDependent::default(0.0); JOINTS],
+            ki: [ArmDependent::default(0.0); JOINTS],
+            kd: [ArmDependent::default(0.0); JOINTS],
+            q: config.run.q0,
             dq: [0.0; JOINTS],
             ee_pos: [0.0; 3],
             ee_ref_pos: [0.0; 3],
@@ -490,20 +684,36 @@ impl Model for NnAdaptiveCtrl {
             anchor_at_measured: true,
             joint_stiffness: [f64::INFINITY; JOINTS],
             reflected_inertia: [0.0; JOINTS],
+            torque_limit: [f64::INFINITY; JOINTS],
+            limiting: [false; JOINTS],
             law: None,
             reference: None,
             resource_dir: env.resource_dir.clone(),
             model: None,
-        })
+        };
+        let (rigid, _) = model
+            .rigid_model(default_arm)
+            .map_err(|e| format!("the default arm: {e}"))?;
+        model.follow_arm(default_arm, &rigid)?;
+        // Unconnected, the measured end effector is where the controller's own model puts it
+        // at the start pose, consistent with the measured joint angles' start values.
+        let ee = rigid.end_effector_position(&mut rigid.workspace(), &q0);
+        model.ee_pos = [ee.x, ee.y, ee.z];
+        Ok(model)
     }
 
     fn exit_initialization(&mut self, log: &Log) -> Result<(), String> {
-        let (model, description) = self.rigid_model()?;
+        let arm = self.arm.value(&ARM)?;
+        let mode = self.mode.value(&MODE)?;
+        let scenario_name = self.scenario.value(&SCENARIO)?;
         let scenario =
-            Scenario::parse(&self.scenario).map_err(|e| format!("parameter 'scenario': {e}"))?;
-        let law = self
-            .law(&description)
-            .map_err(|e| format!("mode {}: {e}", self.mode))?;
+            Scenario::parse(&scenario_name).map_err(|e| format!("parameter 'scenario': {e}"))?;
+        let (model, description) = self.rigid_model(&arm)?;
+        let mut next = self.clone();
+        next.follow_arm(&arm, &model)?;
+        let law = next
+            .law(&mode, scenario, &description)
+            .map_err(|e| format!("mode {mode}: {e}"))?;
         let mut ws = model.workspace();
         let q0 = JointVector::from_column_slice(&self.q);
         let mut reference = ReferenceGenerator::new(
@@ -511,43 +721,53 @@ impl Model for NnAdaptiveCtrl {
             &mut ws,
             scenario,
             ReferenceParameters {
-                amplitude: self.amplitude,
-                period: self.period,
-                null_amplitude: self.null_amplitude,
+                amplitude: next.amplitude.value,
+                period: next.period.value,
+                null_amplitude: next.null_amplitude.value,
                 ik_gain: self.ik_gain,
                 null_gain: self.null_gain,
                 damping: self.ik_damping,
             },
             &q0,
         )?;
+        let mut warnings = Vec::new();
         if self.anchor_at_measured && scenario != Scenario::External {
             // A flexible arm at rest is not where the rigid model puts it (lab9's booms sag
-            // by about 40 mm): the task starts where the end effector is.
-            reference.start_position = Vector3::from(self.ee_pos);
+            // by about 40 mm): the task starts where the end effector is, if the measured
+            // position is one a deflection of this arm can explain.
+            let (anchor, warning) = task_anchor(
+                &Vector3::from(self.ee_pos),
+                &reference.start_position,
+                ANCHOR_TOLERANCE_OF_REACH * model.reach(),
+            );
+            reference.start_position = anchor;
+            warnings.extend(warning);
         }
-        let mut next = self.clone();
         for (i, body) in description.bodies.iter().enumerate().take(JOINTS) {
-            next.joint_stiffness[i] = body.drive.joint_stiffness;
-            next.reflected_inertia[i] = body.drive.reflected_inertia();
+            let drive = &body.drive;
+            next.joint_stiffness[i] = drive.joint_stiffness;
+            next.reflected_inertia[i] = drive.reflected_inertia();
+            next.torque_limit[i] = drive.gear_ratio * drive.torque_constant * drive.max_current;
         }
+        next.limiting = [false; JOINTS];
         next.model = Some(Arc::new(model));
         next.law = Some(law);
         next.reference = Some(reference);
-        next.control(None)?;
+        warnings.extend(next.control(None)?);
         log.info(
             "logEvents",
-            &format!(
-                "{} control, scenario {}, arm {}",
-                self.mode, self.scenario, self.arm
-            ),
+            &format!("{mode} control, scenario {scenario_name}, arm {arm}"),
         );
+        for w in &warnings {
+            log.warning(w);
+        }
         *self = next;
         Ok(())
     }
 
-    fn do_step(&mut self, _time: f64, step: f64, _log: &Log) -> Result<(), StepError> {
+    fn do_step(&mut self, _time: f64, step: f64, log: &Log) -> Result<(), StepError> {
         let mut next = self.clone();
-        next.control(Some(step)).map_err(StepError::Error)?;
+        let warnings = next.control(Some(step)).map_err(StepError::Error)?;
         let model = next
             .model
             .clone()
@@ -559,6 +779,9 @@ impl Model for NnAdaptiveCtrl {
             .ok_or_else(|| StepError::Error("not initialized".into()))?
             .advance(&model, &mut ws, step, (&external.0, &external.1))
             .map_err(StepError::Discard)?;
+        for w in &warnings {
+            log.warning(w);
+        }
         *self = next;
         Ok(())
     }
@@ -566,7 +789,7 @@ impl Model for NnAdaptiveCtrl {
     fn after_restore(&mut self, current: &Self) -> Result<(), String> {
         self.resource_dir = current.resource_dir.clone();
         if self.reference.is_some() {
-            let (model, description) = self.rigid_model()?;
+            let (model, description) = self.rigid_model(&self.arm.value(&ARM)?)?;
             self.model = Some(Arc::new(model));
             if matches!(self.law, Some(Law::NnAdaptive(_))) {
                 let network = Arc::new(self.load_network(&description)?);
@@ -576,5 +799,140 @@ impl Model for NnAdaptiveCtrl {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    /// A controller whose resources folder is laid out as the FMU's (arms/, weights/) with
+    /// links into the source tree; one folder per test (`name`), as tests run in parallel.
+    fn controller(name: &str) -> NnAdaptiveCtrl {
+        let crate_dir = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let dir = std::env::temp_dir().join(format!("nn_ctrl_{name}_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        std::os::unix::fs::symlink(crate_dir.join("../arm/arms"), dir.join("arms")).unwrap();
+        std::os::unix::fs::symlink(crate_dir.join("weights"), dir.join("weights")).unwrap();
+        let env = Environment {
+            instance_name: name.into(),
+            resource_dir: Some(dir),
+        };
+        NnAdaptiveCtrl::new(&env).unwrap()
+    }
+
+    fn remove(c: NnAdaptiveCtrl) {
+        if let Some(dir) = c.resource_dir {
+            let _ = std::fs::remove_dir_all(dir);
+        }
+    }
+
+    #[test]
+    fn a_torque_within_the_limits_passes_and_one_beyond_is_limited_and_reported_once() {
+        let limit = [96.0, 96.0, 96.0, 36.0, 36.0, 36.0, 9.0, 9.0, 9.0];
+        let mut limiting = [false; JOINTS];
+        let within =
+            JointVector::from_fn(|i, _| 0.5 * limit[i] * if i % 2 == 0 { 1.0 } else { -1.0 });
+        let (out, warnings) = limit_torque(&within, &limit, &mut limiting);
+        assert_eq!(out, within);
+        assert!(warnings.is_empty());
+
+        let mut over = within;
+        over[1] = -2.9e11;
+        over[6] = 9.5;
+        let (out, warnings) = limit_torque(&over, &limit, &mut limiting);
+        assert_eq!(out[1], -96.0);
+        assert_eq!(out[6], 9.0);
+        assert_eq!(out[0], within[0]);
+        assert_eq!(warnings.len(), 2, "{warnings:?}");
+        assert!(warnings[0].starts_with("tau_ff[2]") && warnings[0].contains("-2.900e11"));
+        assert!(warnings[1].starts_with("tau_ff[7]") && warnings[1].contains("9.5 N m"));
+        // Still beyond: no new warning; back within and beyond again: reported again.
+        assert!(limit_torque(&over, &limit, &mut limiting).1.is_empty());
+        assert!(limit_torque(&within, &limit, &mut limiting).1.is_empty());
+        assert_eq!(limit_torque(&over, &limit, &mut limiting).1.len(), 2);
+    }
+
+    #[test]
+    fn a_measured_end_effector_no_deflection_explains_is_not_the_anchor() {
+        let rigid = Vector3::new(1.2, 0.0, 0.5);
+        let tolerance = 0.15;
+        // lab9's booms sag 42 mm: that is where the task starts.
+        let sagging = rigid - Vector3::new(0.0, 0.0, 0.042);
+        assert_eq!(task_anchor(&sagging, &rigid, tolerance), (sagging, None));
+        // An unconnected input (0, 0, 0): the rigid model's end effector, with a warning.
+        let (anchor, warning) = task_anchor(&Vector3::zeros(), &rigid, tolerance);
+        assert_eq!(anchor, rigid);
+        let warning = warning.unwrap();
+        assert!(
+            warning.contains("ee_pos") && warning.contains("1.3000 m"),
+            "{warning}"
+        );
+    }
+
+    #[test]
+    fn the_start_values_are_the_shipped_configuration_on_lab9() {
+        let config = SystemConfig::shipped().unwrap();
+        let c = controller("start_values");
+        assert_eq!(
+            c.mode.value(&MODE).unwrap(),
+            config.system_controller().unwrap().mode
+        );
+        assert_eq!(c.scenario.value(&SCENARIO).unwrap(), config.system_scenario);
+        assert_eq!(c.q, config.run.q0);
+        let lab9 = config.arm("lab9").unwrap();
+        assert_eq!(
+            [
+                c.rho.value,
+                c.period.value,
+                c.amplitude.value,
+                c.null_amplitude.value
+            ],
+            [lab9.rho, lab9.period, lab9.amplitude, lab9.null_amplitude]
+        );
+        assert_eq!(c.null_gain, config.gains.null_gain);
+        assert_eq!(c.eta, config.gains.eta);
+        assert_eq!(c.adaptation_rate, config.gains.adaptation_rate);
+        // E = damping_rate M_ii with M_ii from the rigid model at the start pose.
+        let (model, _) = c.rigid_model("lab9").unwrap();
+        let m = model.crba(&mut model.workspace(), &config.q0());
+        for i in 0..JOINTS {
+            assert_eq!(c.e_gain[i].value, config.gains.damping_rate * m[(i, i)]);
+            assert_eq!(c.kp[i].value, config.gains.lambda * c.e_gain[i].value);
+            assert!(!c.kp[i].set);
+        }
+        // The start pose is the one the shipped networks were trained for.
+        for arm in arm::SHIPPED {
+            let (_, description) = c.rigid_model(arm).unwrap();
+            let network = c.load_network(&description).unwrap();
+            assert_eq!(network.task_family().start_pose, config.run.q0, "{arm}");
+        }
+        remove(c);
+    }
+
+    #[test]
+    fn the_arm_in_use_sets_what_was_not_set_and_a_set_value_wins() {
+        let config = SystemConfig::shipped().unwrap();
+        let mut c = controller("follow_arm");
+        let lab9_kp = c.kp;
+        c.arm.set_code(2);
+        c.kp[2] = ArmDependent::explicit(123.0);
+        c.period = ArmDependent::explicit(30.0);
+        let (model, _) = c.rigid_model("orbit9").unwrap();
+        c.follow_arm("orbit9", &model).unwrap();
+        let gains = config.joint_gains(&system_config::joint_inertias(&model, &config.q0()));
+        assert_eq!(c.kp[2].value, 123.0);
+        assert_eq!(c.period.value, 30.0);
+        assert_eq!(c.rho.value, config.arm("orbit9").unwrap().rho);
+        for i in [0, 1, 3, 8] {
+            assert_eq!(c.kp[i].value, gains.kp[i]);
+            assert_eq!(c.e_gain[i].value, gains.damping[i]);
+            assert_eq!(c.ki[i].value, gains.ki[i]);
+            // orbit9's joints carry a 15 m arm: far stiffer gains than lab9's.
+            assert!(c.kp[i].value > 10.0 * lab9_kp[i].value, "joint {}", i + 1);
+        }
+        remove(c);
     }
 }

@@ -250,7 +250,9 @@ fn run() -> Result<(), String> {
     // The system of the three FMUs, one SSP file per arm.
     if selected.iter().filter(|p| !p.test_only).count() == 3 {
         let systems = out_dir.parent().unwrap_or(&out_dir).join("systems");
-        let config = system_config::SystemConfig::load(&root.join("systems").join("flexarm.toml"))?;
+        // The configuration built into the FMUs, so that their defaults and the parameter
+        // sets come from the same file.
+        let config = system_config::SystemConfig::shipped()?;
         for arm in arm::SHIPPED {
             let path = ssp::write_ssp(arm, &config, &out_dir, &systems)?;
             println!("wrote {}", path.display());

@@ -3,7 +3,7 @@
 //! `systems/flexarm.toml`) and the FMUs under `resources/`. One file per arm configuration,
 //! so that masters without a parameter-set selector (libcosim) run each configuration as it is.
 
-use crate::system_config::{Parameters, SystemConfig, Value};
+use crate::system_config::{self, Parameters, SystemConfig, Value};
 use std::collections::BTreeMap;
 
 use quick_xml::events::{BytesDecl, BytesEnd, BytesStart, Event};
@@ -151,6 +151,7 @@ pub fn system_structure(arm: &str, parameters: &BTreeMap<&'static str, Parameter
             let (kind, text) = match value {
                 // `{:?}` writes the shortest string that reads back to the same f64.
                 Value::Real(x) => ("ssv:Real", format!("{x:?}")),
+                Value::Integer(k) => ("ssv:Integer", k.to_string()),
                 Value::Boolean(b) => ("ssv:Boolean", b.to_string()),
                 Value::String(text) => ("ssv:String", text.clone()),
             };
@@ -197,7 +198,7 @@ pub fn write_ssp(
     fmu_dir: &Path,
     out_dir: &Path,
 ) -> Result<PathBuf, String> {
-    let parameters = config.parameters(arm)?;
+    let parameters = system_config::parameters(config, arm)?;
     std::fs::create_dir_all(out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
     let path = out_dir.join(format!("flexarm_{arm}.ssp"));
     let file = std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;

@@ -1,0 +1,211 @@
+//! The configuration of the shipped system (`systems/flexarm.toml`) and its one tuning rule,
+//! in one place for everything that needs them: the packager writes each arm's parameter
+//! set into the `.ssp` files from it, and the FMUs take their default start values from the
+//! same file, built into them ([`SystemConfig::shipped`]), so that the FMUs wired by hand
+//! with their defaults run the system the `.ssp` file describes.
+//!
+//! The rule ([`SystemConfig::joint_gains`]): the gains scale with each joint's inertia M_ii
+//! at the start pose ([`joint_inertias`], the diagonal of the rigid-equivalent arm's
+//! joint-space mass matrix with the rotors' armature and the description's payload, base
+//! fixed): Lambda_i = lambda, E_i = damping_rate M_ii, Kp_i = lambda E_i, Kd_i = E_i,
+//! Ki_i = integral_rate Kp_i.
+
+use arm::ArmDescription;
+use rigid_arm::{JointVector, PayloadParameters, RigidArm};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+pub const JOINTS: usize = rigid_arm::JOINTS;
+
+/// `systems/flexarm.toml` as it was when this crate was built.
+pub const SHIPPED_TOML: &str = include_str!("../../../systems/flexarm.toml");
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct SystemConfig {
+    /// The controller (a key of `controllers`) of the `.ssp` files.
+    pub system_controller: String,
+    /// The reference scenario of the `.ssp` files.
+    pub system_scenario: String,
+    pub run: RunSection,
+    pub gains: Gains,
+    pub dob: BTreeMap<String, f64>,
+    pub controllers: BTreeMap<String, ControllerSection>,
+    pub arms: BTreeMap<String, ArmSection>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct RunSection {
+    /// The start pose, rad.
+    pub q0: [f64; JOINTS],
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct Gains {
+    pub null_gain: f64,
+    pub lambda: f64,
+    pub damping_rate: f64,
+    pub adaptation_rate: f64,
+    pub eta: f64,
+    pub integral_rate: f64,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct ControllerSection {
+    pub mode: String,
+    pub enable_dob: bool,
+}
+
+/// What differs between the arms: the reference's pace and the switching term's bound.
+#[derive(Clone, Debug, Deserialize)]
+pub struct ArmSection {
+    pub rho: f64,
+    pub period: f64,
+    pub null_amplitude: f64,
+    pub amplitude: f64,
+}
+
+/// The per-joint gains of the rule, for both laws.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JointGains {
+    /// Lambda of the adaptive law, 1/s.
+    pub lambda: [f64; JOINTS],
+    /// E of the adaptive law, N m s/rad.
+    pub damping: [f64; JOINTS],
+    /// PID gains: N m/rad, N m/(rad s), N m s/rad.
+    pub kp: [f64; JOINTS],
+    pub ki: [f64; JOINTS],
+    pub kd: [f64; JOINTS],
+}
+
+impl SystemConfig {
+    /// The configuration built into this crate (`systems/flexarm.toml`).
+    pub fn shipped() -> Result<Self, String> {
+        Self::parse(SHIPPED_TOML, "systems/flexarm.toml (built in)")
+    }
+
+    pub fn load(path: &Path) -> Result<Self, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// Parses and checks a configuration; `origin` names it in error messages.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, String> {
+        let config: Self = toml::from_str(text).map_err(|e| format!("{origin}: {e}"))?;
+        config
+            .system_controller()
+            .map_err(|e| format!("{origin}: {e}"))?;
+        if !config.q0().iter().all(|x| x.is_finite()) {
+            return Err(format!("{origin}: run.q0 must be finite"));
+        }
+        Ok(config)
+    }
+
+    /// The controller section of the `.ssp` files' controller.
+    pub fn system_controller(&self) -> Result<&ControllerSection, String> {
+        self.controllers
+            .get(&self.system_controller)
+            .ok_or_else(|| {
+                format!(
+                    "system_controller '{}' has no [controllers] section",
+                    self.system_controller
+                )
+            })
+    }
+
+    /// The section of a shipped arm.
+    pub fn arm(&self, name: &str) -> Result<&ArmSection, String> {
+        self.arms
+            .get(name)
+            .ok_or_else(|| format!("arm '{name}' has no [arms.{name}] section"))
+    }
+
+    /// The start pose run.q0.
+    pub fn q0(&self) -> JointVector {
+        JointVector::from_column_slice(&self.run.q0)
+    }
+
+    /// The rule: the gains for joint inertias `inertia` (M_ii at the start pose).
+    pub fn joint_gains(&self, inertia: &[f64; JOINTS]) -> JointGains {
+        let g = &self.gains;
+        let damping: [f64; JOINTS] = std::array::from_fn(|i| g.damping_rate * inertia[i]);
+        let kp: [f64; JOINTS] = std::array::from_fn(|i| g.lambda * damping[i]);
+        JointGains {
+            lambda: [g.lambda; JOINTS],
+            damping,
+            kp,
+            ki: std::array::from_fn(|i| g.integral_rate * kp[i]),
+            kd: damping,
+        }
+    }
+}
+
+/// M_ii at `q` of `model`: the diagonal of its joint-space mass matrix.
+pub fn joint_inertias(model: &RigidArm, q: &JointVector) -> [f64; JOINTS] {
+    let m = model.crba(&mut model.workspace(), q);
+    std::array::from_fn(|i| m[(i, i)])
+}
+
+/// The rigid-equivalent model of `description` with its own payload, on which the rule
+/// measures M_ii (the controller's rigid model is the same).
+pub fn rigid_model(description: &ArmDescription) -> Result<RigidArm, String> {
+    let payload = PayloadParameters::from_description(description, description.payload.mass)?;
+    RigidArm::new(description, &payload)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_built_in_configuration_is_the_file_and_parses() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../systems/flexarm.toml");
+        assert_eq!(std::fs::read_to_string(path).unwrap(), SHIPPED_TOML);
+        let config = SystemConfig::shipped().unwrap();
+        for arm in arm::SHIPPED {
+            config.arm(arm).unwrap();
+        }
+        assert!(config.system_controller().is_ok());
+        assert!(["hold", "track"].contains(&config.system_scenario.as_str()));
+    }
+
+    #[test]
+    fn the_rule_scales_every_gain_with_the_joint_inertia() {
+        let config = SystemConfig::shipped().unwrap();
+        let g = &config.gains;
+        let inertia: [f64; JOINTS] = std::array::from_fn(|i| 0.5 + i as f64);
+        let gains = config.joint_gains(&inertia);
+        for (i, m) in inertia.iter().enumerate() {
+            let e = g.damping_rate * m;
+            assert_eq!(gains.lambda[i], g.lambda);
+            assert_eq!(gains.damping[i], e);
+            assert_eq!(gains.kd[i], e);
+            assert_eq!(gains.kp[i], g.lambda * e);
+            assert_eq!(gains.ki[i], g.integral_rate * g.lambda * e);
+        }
+    }
+
+    #[test]
+    fn a_configuration_without_its_controller_is_refused_naming_it() {
+        let text = SHIPPED_TOML.replace(
+            "system_controller = \"nn_adaptive\"",
+            "system_controller = \"mpc\"",
+        );
+        let e = SystemConfig::parse(&text, "x.toml").unwrap_err();
+        assert!(e.contains("x.toml") && e.contains("'mpc'"), "{e}");
+    }
+
+    #[test]
+    fn joint_inertias_are_the_mass_matrix_diagonal_with_the_rotor_armature() {
+        let description = ArmDescription::load("lab9", arm::shipped_dir().parent()).unwrap();
+        let model = rigid_model(&description).unwrap();
+        let q = SystemConfig::shipped().unwrap().q0();
+        let m = joint_inertias(&model, &q);
+        // The last joint turns only the wrist link and the payload about its axis, plus
+        // its rotor: more than the rotor alone, and the first joint carries the most.
+        for (i, body) in description.bodies.iter().enumerate() {
+            assert!(m[i] > body.drive.reflected_inertia(), "joint {}", i + 1);
+        }
+        assert!(m[0] > m[8]);
+    }
+}

@@ -17,7 +17,10 @@ use dob::margins::{
     REQUIRED_MODULUS_MARGIN,
 };
 use dob::DesignError;
-use fmi2::{get, set, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError, Variables};
+use fmi2::{
+    get, set, Choice, ChoiceSpec, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError,
+    Variables,
+};
 use rigid_arm::{joint_inertia_range, JointVector};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -33,6 +36,13 @@ pub const DEFAULT_SERVO_DAMPING: f64 = 1.0;
 pub const DEFAULT_OBSERVER_POLE: f64 = 80.0;
 pub const DEFAULT_QF_CUTOFF: f64 = 2.0;
 pub const DEFAULT_WORKSPACE_HALFWIDTH: f64 = 0.6;
+
+/// The String parameter `arm` and its Integer twin `arm_code` (`fmi2::choice`).
+pub const ARM: ChoiceSpec = ChoiceSpec {
+    name: "arm",
+    code_name: "arm_code",
+    options: &arm::ARM_CODES,
+};
 
 /// Parameters of one channel's nominal model and design.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -74,7 +84,7 @@ pub struct DriveOverrides {
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct JointDob {
-    arm: String,
+    arm: Choice,
     sample_time: f64,
     enable_dob: bool,
     enable_servo: bool,
@@ -192,7 +202,7 @@ impl JointDob {
     /// the arm's drives unless they were set explicitly (DESIGN.md section 5: the nominal
     /// models default to the arm's drives, explicit parameters override them).
     fn effective_settings(&self) -> Result<Vec<ChannelSettings>, String> {
-        let arm = ArmDescription::load(&self.arm, self.resource_dir.as_deref())
+        let arm = ArmDescription::load(&self.arm.value(&ARM)?, self.resource_dir.as_deref())
             .map_err(|e| format!("parameter 'arm': {e}"))?;
         let mut used = self.settings.clone();
         for (u, from_arm) in used.iter_mut().zip(Self::settings_from(&arm)) {
@@ -268,7 +278,7 @@ impl JointDob {
         &self,
         designs: &[ChannelDesign],
     ) -> Result<(Vec<(WorstMargins, f64, f64)>, f64), String> {
-        let arm = ArmDescription::load(&self.arm, self.resource_dir.as_deref())
+        let arm = ArmDescription::load(&self.arm.value(&ARM)?, self.resource_dir.as_deref())
             .map_err(|e| format!("parameter 'arm': {e}"))?;
         let centre = JointVector::from_fn(|i, _| self.q_meas[i]);
         let max_payload = if self.max_payload_set {
@@ -355,9 +365,8 @@ impl Model for JointDob {
     }
 
     fn declare(v: &mut Variables<Self>) {
-        v.string("arm", get!(arm))
-            .parameter(set!(arm))
-            .description("Arm description whose joint drives give the nominal models: orbit9 | lab9 | path of a TOML file");
+        v.choice(&ARM, |m| &m.arm, |m| &mut m.arm)
+            .description("Arm description whose joint drives give the nominal models: orbit9 | lab9 | path of a TOML file (or set arm_code)");
         v.real("T_s", get!(sample_time))
             .parameter(set!(sample_time))
             .unit("s")
@@ -516,6 +525,7 @@ impl Model for JointDob {
                 .depends_on(&[])
                 .initially_depends_on(&[
                     "arm".to_string(),
+                    "arm_code".to_string(),
                     format!("K_t[{n}]"),
                     format!("N[{n}]"),
                     format!("i_max[{n}]"),
@@ -584,7 +594,7 @@ impl Model for JointDob {
         let description = ArmDescription::load(arm, env.resource_dir.as_deref())
             .map_err(|e| format!("the default arm: {e}"))?;
         Ok(Self {
-            arm: arm.into(),
+            arm: Choice::new(arm),
             sample_time: 1e-3,
             enable_dob: true,
             enable_servo: true,

@@ -3,7 +3,7 @@
 //! `systems/flexarm.toml`) and the FMUs under `resources/`. One file per arm configuration,
 //! so that masters without a parameter-set selector (libcosim) run each configuration as it is.
 
-use crate::system_config::{Parameters, SystemConfig, Value};
+use crate::system_config::{self, Parameters, SystemConfig, Value};
 use std::collections::BTreeMap;
 
 use quick_xml::events::{BytesDecl, BytesEnd, BytesStart, Event};
@@ -186,6 +186,7 @@ pub fn system_structure(
             let (kind, text) = match value {
                 // `{:?}` writes the shortest string that reads back to the same f64.
                 Value::Real(x) => ("ssv:Real", format!("{x:?}")),
+                Value::Integer(k) => ("ssv:Integer", k.to_string()),
                 Value::Boolean(b) => ("ssv:Boolean", b.to_string()),
                 Value::String(text) => ("ssv:String", text.clone()),
             };
@@ -233,7 +234,7 @@ pub fn write_ssp(
     fmu_dir: &Path,
     out_dir: &Path,
 ) -> Result<PathBuf, String> {
-    let parameters = config.parameters(arm)?;
+    let parameters = system_config::parameters(config, arm)?;
     let step = config.run.step;
     if !(step.is_finite() && step > 0.0) {
         return Err(format!(

@@ -35,9 +35,12 @@ pub const MAX_DELAY_TRIED: usize = 20;
 
 /// A closed-loop eigenvalue counts as growing beyond `1 +` this. The observer alone does
 /// not feed the angle back (`F_y = Q_d A_n` vanishes at `z = 1`), so the joint's free
-/// rotation stays an eigenvalue at `z = 1` to rounding (1e-11 measured): the outer
-/// controller closes that loop, and a mode that a delay destabilises grows by far more.
-const GROWTH_TOLERANCE: f64 = 1e-9;
+/// rotation stays an eigenvalue at `z = 1`, beside the rotor's slow viscous pole: a
+/// near-double eigenvalue that the Schur iteration resolves to about 1e-8 (measured on
+/// lab9's joint 6). The outer controller closes that loop. A mode that a delay
+/// destabilises grows by 1e-3 to 1e-2 per sample at the margin; this bound is an e-fold in
+/// a million samples (17 minutes at 1 ms).
+const GROWTH_TOLERANCE: f64 = 1e-6;
 
 /// Frequencies of the modulus-margin search: log-spaced from `w = 1e-5` rad/sample to
 /// Nyquist, each local minimum then refined.

@@ -107,8 +107,22 @@ pub fn design_documentation(resources: &Path) -> Result<DocumentationSection, St
         instance_name: "documentation".into(),
         resource_dir: Some(resources.to_path_buf()),
     };
-    let model = JointDob::new(&env)?;
+    let mut model = JointDob::new(&env)?;
+    // the margins at the start pose of the shipped system
+    let config = system_config::SystemConfig::shipped()?;
+    model.q_meas = config.run.q0;
     let (designs, used) = model.design()?;
+    let (robustness, max_payload) = model.robustness(&designs)?;
+    let mut margins = String::new();
+    for (i, (worst, low, high)) in robustness.iter().enumerate() {
+        let _ = write!(
+            margins,
+            "<tr><td>{}</td><td>{:.3}</td><td>{}</td><td>{low:.4} - {high:.4}</td></tr>",
+            i + 1,
+            worst.modulus_margin,
+            worst.delay_margin
+        );
+    }
     let design: &ChannelDesign = &designs[0];
     let ts = design.params().sample_time;
     let curves = [
@@ -144,8 +158,22 @@ A_o v = T r - S y + (A_o - R) u.</p>
 <p>The Bode plot shows the default design of channel 1 (arm lab9): the low-pass Q_f and the
 observer's B_n Q_d, which is exactly 1 at DC and falls off above the cut-off.</p>
 <img src="bode_channel1.svg" alt="Bode plot of Q_f and B_n Q_d for channel 1"/>
+<h2>Robustness margins</h2>
+<p>At fmi2ExitInitializationMode every channel's loops (the servo, the servo with the
+observer, the observer alone, as far as the channel has them) are closed around the joint
+the channel really drives: the arm's rotor on its compliant gear (stiffness, damping, the
+current amplifier's lag, exact ZOH) carrying a link whose inertia spans M_ii less the
+rotor's over the poses within workspace_halfwidth of the start pose and the payloads up to
+max_payload. The modulus margin min |1 + L| and the delay margin (the extra samples of loop
+delay at which a mode of the loop grows; a Jacobi master adds one) are the outputs
+modulus_margin[n] and delay_margin[n]; a channel below 0.5 or 3 samples is refused
+(enforce_margins). The default design (arm lab9, at the shipped start pose, payload up to
 "#
-    .to_string();
+    .to_string()
+        + &format!(
+            "{max_payload} kg):</p>\n<table><tr><th>channel</th><th>modulus margin</th><th>delay \
+             margin, samples</th><th>link inertia, kg m2</th></tr>{margins}</table>\n"
+        );
     Ok(DocumentationSection {
         html,
         files: vec![("bode_channel1.svg".into(), svg.into_bytes())],

@@ -101,7 +101,7 @@ pub struct JointDob {
     q_ref: [f64; CHANNELS],
     dq_ref: [f64; CHANNELS],
     tau_ff: [f64; CHANNELS],
-    q_meas: [f64; CHANNELS],
+    pub(crate) q_meas: [f64; CHANNELS],
     i_cmd: [f64; CHANNELS],
     d_hat: [f64; CHANNELS],
     servo_u: [f64; CHANNELS],

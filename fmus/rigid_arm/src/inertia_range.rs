@@ -6,12 +6,17 @@
 use crate::{JointVector, PayloadParameters, RigidArm, Workspace, JOINTS};
 use arm::ArmDescription;
 
-/// Poses sampled inside the box besides its centre and its 512 corners: Halton points, so
-/// that the interior is covered evenly. M_ii is a sum of cosines of the joint angles, and
-/// its extremes over a box lie mostly at the corners (every joint at one end of its
-/// range: the arm stretched or folded as far as it goes); the interior points catch the
-/// stationary points in between.
-pub const SAMPLED_POSES: usize = 256;
+/// Poses sampled inside the box besides the 3^9 grid of its centre, faces and corners:
+/// Halton points, so that the interior is covered evenly. M_ii is a sum of products of
+/// cosines of the joint angles: along each joint its extremes lie at the ends of the range
+/// or where a link turns through alignment, which for the shipped start pose (joints at 0
+/// or at the box's centre) is the centre itself. The link-side part M_ii - N^2 J_rotor,
+/// which the margins depend on, can be a few per cent of M_ii (lab9's joint 3: 0.02 of
+/// 0.87 kg m^2), so the grid matters: corners alone miss its minimum by 27 %.
+pub const SAMPLED_POSES: usize = 1024;
+
+/// Grid levels per joint: the box's two ends and its centre.
+const GRID_LEVELS: [f64; 3] = [-1.0, 0.0, 1.0];
 
 /// The first nine primes, the bases of the Halton sequence.
 const HALTON_BASES: [u32; JOINTS] = [2, 3, 5, 7, 11, 13, 17, 19, 23];
@@ -62,10 +67,10 @@ pub fn joint_inertia_range(
     for mass in [0.0, max_payload] {
         let payload = PayloadParameters::from_description(description, mass)?;
         let model = RigidArm::new(description, &payload)?;
-        let corners = (0..1u32 << JOINTS).map(|bits| {
+        let grid = (0..GRID_LEVELS.len().pow(JOINTS as u32)).map(|index| {
             JointVector::from_fn(|i, _| {
-                let side = if bits >> i & 1 == 1 { 1.0 } else { -1.0 };
-                centre[i] + side * halfwidth
+                let level = index / GRID_LEVELS.len().pow(i as u32) % GRID_LEVELS.len();
+                centre[i] + GRID_LEVELS[level] * halfwidth
             })
         });
         let interior = (1..=SAMPLED_POSES as u32).map(|sample| {
@@ -73,7 +78,7 @@ pub fn joint_inertia_range(
                 centre[i] + halfwidth * (2.0 * radical_inverse(sample, HALTON_BASES[i]) - 1.0)
             })
         });
-        for q in std::iter::once(*centre).chain(corners).chain(interior) {
+        for q in grid.chain(interior) {
             let m = model.crba(&mut ws, &q);
             for i in 0..JOINTS {
                 range.min[i] = range.min[i].min(m[(i, i)]);
@@ -115,8 +120,9 @@ mod tests {
 
     #[test]
     fn halton_points_cover_the_box_as_well_as_many_random_ones() {
-        // The extremes found from the 769 poses against 4096 pseudo-random ones (a
-        // xorshift generator, seed fixed): never narrower, by more than 1 %, on any joint.
+        // The extremes of the link-side part M_ii - N^2 J_rotor found from the grid and
+        // the Halton points against 4096 pseudo-random poses (a xorshift generator, seed
+        // fixed): never narrower, by more than 1 %, on any joint.
         let description = lab9();
         let centre =
             JointVector::from_column_slice(&[0.0, 0.4, 0.0, -0.8, 0.0, 0.0, 0.4, 0.0, 0.0]);

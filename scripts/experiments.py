@@ -1,20 +1,43 @@
 """The paper's experiment (section V; DESIGN.md section 8) on the project's three FMUs: the
 `hold` and `track` scenarios on `lab9` and `orbit9` with the controllers `pid` (+ DOB),
-`adaptive` (DOB off) and `nn_adaptive` + DOB, stepped by the fmpy master (scripts/master.py).
-The matrix and its tuning are in systems/flexarm.toml. Writes, under build/report/: one
-CSV per run, PNG plots in the style of the paper's Figs. 9-12, summary.md, summary.json and
-index.html (the report page).
+`adaptive` (DOB off) and `nn_adaptive` + DOB, stepped by the fmpy master (scripts/master.py)
+under one or more coupling schemes (Gauss-Seidel or Jacobi at a communication step, every
+FMU stepped at it). The matrix, its tuning and the coupling schemes are in
+systems/flexarm.toml. Writes, under build/report/: per coupling scheme a folder with one CSV
+per run and PNG plots in the style of the paper's Figs. 9-12 plus the torque and current
+spectra; summary.md, summary.json and index.html (the report page).
 
-    scripts/experiments.py [--quick] [--arms lab9,orbit9] [--scenarios hold,track]
-                           [--controllers pid,adaptive,nn_adaptive] [--duration S] [--out DIR]
+    scripts/experiments.py [--quick] [--couplings gs-1ms,jacobi-1ms,jacobi-2ms,jacobi-0.5ms]
+                           [--arms lab9,orbit9] [--scenarios hold,track]
+                           [--controllers pid,adaptive,nn_adaptive] [--duration S] [--jobs N]
+                           [--out DIR]
+
+What is measured per run (`metrics`):
+- end-effector error (controller.ee_err, reference minus measured): peak and RMS per axis
+  in the start-up phase (t <= startup of [arms.<arm>]) and over the whole run;
+- torque above 20 Hz, after start-up (t > startup): for each joint the link-side torque
+  plant.tau_joint minus its mean over that window, and its share above 20 Hz,
+  sqrt(P(f > 20 Hz) / P(all f)) with P Welch's power spectrum (Hann windows of 1 s, half
+  overlapping, no other detrending): the RMS of the torque's ideal 20 Hz high-pass over its
+  RMS about the mean. Reported: the worst joint, its share, the frequency of its largest
+  spectral line above 20 Hz and that band's RMS in N m. Joints at rest (torque varying by
+  less than AT_REST of the drive's peak torque) are left out;
+- current at its limit, after start-up: for each joint the fraction of the samples at which
+  |dob.i_cmd| >= i_max (1 - 1e-6), i_max the joint's limit in effect (the arm's drive
+  max_current unless the parameter set overrides i_max[k]); the worst joint;
+- bounded: the run finished (no FMU error) with finite signals and every component of the
+  end-effector error below ERROR_BOUND. A run whose error passes LOST is stopped there.
 """
 
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import csv
 import html
 import json
+import multiprocessing
+import os
 import sys
 import time
 import tomllib
@@ -27,11 +50,26 @@ import master
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "systems" / "flexarm.toml"
+ARMS = ROOT / "fmus" / "arm" / "arms"
 REPORT = ROOT / "build" / "report"
 JOINTS = range(1, 10)
 PAPER = {"adaptive": (6.4, 5.7), "nn_adaptive": (3.0, 2.6)}  # peak error x, y in mm (section V)
 PAPER_RATIO = 0.47
 QUICK_DURATION = 2.0
+
+# A stable loop on lab9 keeps a z error of up to 121 mm (pid: the booms' sag, which its rigid
+# model does not know), so the bound that tells a lost loop from a poor one sits above that:
+# 0.3 m, a fifth of lab9's reach.
+ERROR_BOUND = 0.3  # m, every component of the end-effector error
+# Beyond this the loop is lost for good; the rest of the run would only cost time.
+LOST = 3.0  # m
+CHATTER_HZ = 20.0  # torque content above this counts as chatter (lab9's link modes are 6-13 Hz)
+SPECTRUM_SEGMENT = 1.0  # s, Welch's segment: 1 Hz resolution
+AT_LIMIT_TOLERANCE = 1e-6  # relative: |i| >= i_max (1 - this) is at the limit
+# A joint whose torque varies by less than this fraction of its drive's peak torque after
+# start-up is at rest (track moves in the x-z plane: the other joints' torques vary by 1e-17
+# N m), and the share of its rounding noise above 20 Hz says nothing: it is not counted.
+AT_REST = 1e-6
 
 
 def load_config(path: Path = CONFIG) -> dict:
@@ -39,28 +77,74 @@ def load_config(path: Path = CONFIG) -> dict:
         return tomllib.load(f)
 
 
-@dataclass
+@dataclass(frozen=True)
+class Coupling:
+    """How the master couples the FMUs: its scheme and communication step, at which every
+    FMU is stepped (the DOB samples at it)."""
+
+    name: str
+    scheme: str  # "gauss-seidel" | "jacobi"
+    step: float  # s
+
+    @property
+    def label(self) -> str:
+        return f"{'Gauss-Seidel' if self.scheme == 'gauss-seidel' else 'Jacobi'} {self.step * 1e3:g} ms"
+
+
+def couplings(config: dict) -> dict[str, Coupling]:
+    """The coupling schemes of systems/flexarm.toml, the reference first."""
+    return {name: Coupling(name, c["scheme"], float(c["step"])) for name, c in config["couplings"].items()}
+
+
+@dataclass(frozen=True)
 class Run:
     arm: str
     scenario: str
     controller: str
     duration: float
     startup: float
+    coupling: Coupling
 
     @property
     def name(self) -> str:
         return f"{self.arm}_{self.scenario}_{self.controller}"
 
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration / self.coupling.step))
+
 
 def parameters(config: dict, run: Run) -> dict[str, dict]:
     """The start values of the three FMUs for one run: the arm's tuned configuration from its
     SSP file (written by the packager from systems/flexarm.toml), with this run's controller
-    and scenario."""
+    and scenario, and the DOB sampling at the communication step."""
     law = config["controllers"][run.controller]
     values = master.parameters_from_ssp(master.SYSTEMS / f"flexarm_{run.arm}.ssp")
     values["controller"].update({"mode": law["mode"], "scenario": run.scenario})
     values["dob"]["enable_dob"] = bool(law["enable_dob"])
+    values["dob"]["T_s"] = run.coupling.step
     return values
+
+
+@dataclass(frozen=True)
+class Drives:
+    """Per joint: the current limit the DOB saturates i_cmd at, and the peak joint torque
+    N K_t max_current of the arm's drive."""
+
+    i_max: np.ndarray  # A
+    peak_torque: np.ndarray  # N m
+
+
+def drives(arm: str, dob_parameters: dict) -> Drives:
+    """The drives of `arm` (a shipped arm's name or a TOML file) as the DOB uses them: i_max[k]
+    where the parameter set gives it, else the drive's max_current (as joint_dob does; its
+    i_max getter reports lab9's default, not the value in effect)."""
+    path = Path(arm) if arm.endswith(".toml") else ARMS / f"{arm}.toml"
+    with path.open("rb") as f:
+        drive = [body["drive"] for body in tomllib.load(f)["bodies"]]
+    i_max = np.array([float(dob_parameters.get(f"i_max[{j}]", drive[j - 1]["max_current"])) for j in JOINTS])
+    peak = np.array([d["gear_ratio"] * d["torque_constant"] * d["max_current"] for d in drive], dtype=float)
+    return Drives(i_max, peak)
 
 
 def record_list(wiring) -> list[str]:
@@ -81,30 +165,153 @@ def modal_signals(system: master.System) -> list[str]:
                   key=lambda s: int(s.split("[")[1].rstrip("]")))
 
 
-def simulate(config: dict, run: Run, progress=None) -> dict[str, np.ndarray]:
-    """One run through the fmpy master; the recorded signals by name, with "time"."""
+def simulate(config: dict, run: Run, progress=None, stop_if_lost: bool = False) -> dict[str, np.ndarray]:
+    """One run through the fmpy master; the recorded signals by name, with "time". With
+    stop_if_lost the run ends (master.RunStopped) once the end-effector error passes LOST."""
     wiring = master.wiring_from_ssp(master.SYSTEMS / f"flexarm_{run.arm}.ssp")
     paths = {name: master.FMUS / f for name, f in master.FMU_FILES.items()}
     system = master.System(paths, wiring, parameters(config, run),
-                           order=["controller", "dob", "plant"], scheme=config["run"]["scheme"])
+                           order=["controller", "dob", "plant"], scheme=run.coupling.scheme)
     try:
         record = record_list(wiring) + modal_signals(system)
-        return system.run(run.duration, config["run"]["step"], record, progress)
+        stop_if = None
+        if stop_if_lost:
+            columns = [record.index(f"controller.ee_err[{k}]") for k in (1, 2, 3)]
+
+            def stop_if(t, row):
+                worst = float(np.max(np.abs(row[columns])))
+                return f"end-effector error {worst:.3g} m, the loop is lost" if not worst < LOST else None
+
+        return system.run(run.duration, run.coupling.step, record, progress, stop_if)
     finally:
         system.close()
 
 
-def metrics(result: dict[str, np.ndarray], startup: float) -> dict:
-    """Peak and RMS end-effector error in x and y (mm), in the start-up phase and overall."""
+# ----------------------------------------------------------------------------------------
+# metrics
+
+
+def power_spectrum(x: np.ndarray, step: float, segment: float = SPECTRUM_SEGMENT) -> tuple[np.ndarray, np.ndarray]:
+    """Welch's power spectral density of x minus its mean: Hann windows of `segment` seconds
+    (the whole signal if it is shorter), half overlapping, no detrending within a segment
+    (which would take a share of the slow motion out of the total)."""
+    from scipy import signal
+
+    n = min(len(x), int(round(segment / step)))
+    return signal.welch(x - np.mean(x), fs=1.0 / step, window="hann", nperseg=n, noverlap=n // 2,
+                        detrend=False, scaling="density")
+
+
+def share_above(x: np.ndarray, step: float, cutoff: float = CHATTER_HZ,
+                segment: float = SPECTRUM_SEGMENT) -> tuple[float, float, float]:
+    """(share, dominant frequency, band RMS) of x's content above `cutoff`:
+    share = sqrt(P(f > cutoff) / P(all f)) on Welch's spectrum of x about its mean, the RMS
+    of x's ideal high-pass over x's RMS about the mean; the frequency of the largest line
+    above the cut-off; the RMS above the cut-off in x's unit."""
+    f, p = power_spectrum(x, step, segment)
+    total = float(p.sum())
+    high = f > cutoff
+    if total <= 0.0 or not high.any():
+        return 0.0, float("nan"), 0.0
+    band = float(p[high].sum())
+    return float(np.sqrt(band / total)), float(f[high][np.argmax(p[high])]), float(np.sqrt(band * (f[1] - f[0])))
+
+
+def fraction_at_limit(i: np.ndarray, limit: float, tolerance: float = AT_LIMIT_TOLERANCE) -> float:
+    """The fraction of the samples of i at its limit: |i| >= limit (1 - tolerance)."""
+    return float(np.mean(np.abs(i) >= limit * (1.0 - tolerance))) if len(i) else float("nan")
+
+
+def metrics(result: dict[str, np.ndarray] | None, startup: float, step: float, drive: Drives,
+            failure: str | None = None) -> dict:
+    """Everything measured of one run (see the module's docstring); `failure` is the message
+    of a run that did not finish. End-effector errors in mm."""
+    out: dict = {"bounded": False, "failure": failure, "steps": 0}
+    if result is None or len(result["time"]) == 0:
+        out["failure"] = failure or "no step completed"
+        return out
     t = result["time"]
-    out = {}
+    out["steps"] = len(t)
+    out["end_time"] = float(t[-1])
+    after = t > startup + 1e-12
     for axis, k in (("x", 1), ("y", 2), ("z", 3)):
         e = np.abs(result[f"controller.ee_err[{k}]"]) * 1e3
-        first = e[t <= startup + 1e-12]
-        out[axis] = {"peak_startup": float(first.max()), "rms_startup": float(np.sqrt(np.mean(first ** 2))),
-                     "peak": float(e.max()), "rms": float(np.sqrt(np.mean(e ** 2)))}
+        first, rest = e[~after], e[after]
+        rms = lambda v: float(np.sqrt(np.mean(v ** 2))) if len(v) else None  # noqa: E731
+        out[axis] = {"peak_startup": float(first.max()) if len(first) else None, "rms_startup": rms(first),
+                     "peak": float(e.max()), "rms": rms(e),
+                     "peak_after_startup": float(rest.max()) if len(rest) else None, "rms_after_startup": rms(rest)}
     out["constraint_violation_max"] = float(result["plant.constraint_violation"].max())
+    # bounded: finished, finite, and within the bound
+    finite = all(np.all(np.isfinite(v)) for v in result.values())
+    errors = np.abs(np.column_stack([result[f"controller.ee_err[{k}]"] for k in (1, 2, 3)]))
+    worst = float(np.nanmax(errors)) if np.isfinite(errors).any() else float("nan")
+    if failure is None and not finite:
+        out["failure"] = "non-finite signals"
+    elif failure is None and not worst < ERROR_BOUND:
+        k, axis = np.unravel_index(np.argmax(errors >= ERROR_BOUND), errors.shape)
+        out["failure"] = (f"end-effector error {'xyz'[axis]} passed {ERROR_BOUND * 1e3:.0f} mm at t = {t[k]:.3f} s"
+                          f" (peak {worst * 1e3:.0f} mm)")
+    out["bounded"] = out["failure"] is None
+    # chatter and saturation after start-up
+    if after.sum() >= 2:
+        shares = [None] * len(JOINTS)  # None: the joint is at rest
+        for j in JOINTS:
+            tau = result[f"plant.tau_joint[{j}]"][after]
+            if np.std(tau) >= AT_REST * drive.peak_torque[j - 1]:
+                shares[j - 1] = share_above(tau, step)
+        moving = [j for j in JOINTS if shares[j - 1] is not None]
+        worst = max(moving, key=lambda j: shares[j - 1][0]) if moving else None
+        out["torque_above_20hz"] = {
+            "share": [s and s[0] for s in shares], "worst_joint": worst,
+            "worst_share": shares[worst - 1][0] if worst else 0.0,
+            "dominant_hz": shares[worst - 1][1] if worst else float("nan"),
+            "band_rms_nm": shares[worst - 1][2] if worst else 0.0}
+        fractions = [fraction_at_limit(result[f"dob.i_cmd[{j}]"][after], drive.i_max[j - 1]) for j in JOINTS]
+        worst = int(np.argmax(fractions)) + 1
+        out["current_at_limit"] = {"fraction": fractions, "worst_joint": worst,
+                                   "worst_fraction": fractions[worst - 1], "i_max": drive.i_max.tolist()}
     return out
+
+
+# ----------------------------------------------------------------------------------------
+# one run, in this process or in a worker
+
+
+PLOTTED = (["time"] + [f"plant.{n}[{j}]" for n in ("q", "dq", "tau_joint") for j in JOINTS]
+           + [f"dob.i_cmd[{j}]" for j in JOINTS] + [f"controller.ee_err[{k}]" for k in (1, 2)])
+
+
+def measure(config: dict, run: Run) -> tuple[dict[str, np.ndarray] | None, dict]:
+    """Runs one experiment: its signals (up to where it stopped; None if it never started)
+    and its metrics. A run that fails or is lost is recorded in the metrics, not raised."""
+    failure = None
+    drive = drives(run.arm, parameters(config, run)["dob"])
+    try:
+        result = simulate(config, run, stop_if_lost=True)
+    except master.MasterError as e:
+        result, failure = e.partial, str(e)
+    return result, metrics(result, run.startup, run.coupling.step, drive, failure)
+
+
+def execute(config: dict, run: Run, out: Path) -> dict:
+    """Runs one experiment, writes its CSV, and returns its metrics, its wall time, the
+    signals the plots need and the spectra of its worst joint."""
+    start = time.perf_counter()
+    result, m = measure(config, run)
+    wall = time.perf_counter() - start
+    out.mkdir(parents=True, exist_ok=True)
+    if result is not None and len(result["time"]):
+        write_csv(out / f"{run.name}.csv", result)
+    spectra = None
+    if m.get("torque_above_20hz", {}).get("worst_joint"):
+        j = m["torque_above_20hz"]["worst_joint"]
+        after = result["time"] > run.startup + 1e-12
+        f, p_tau = power_spectrum(result[f"plant.tau_joint[{j}]"][after], run.coupling.step)
+        _, p_i = power_spectrum(result[f"dob.i_cmd[{j}]"][after], run.coupling.step)
+        spectra = {"joint": j, "f": f, "torque": p_tau, "current": p_i}
+    plotted = {k: result[k] for k in PLOTTED} if result is not None and len(result["time"]) else None
+    return {"metrics": m, "wall": wall, "signals": plotted, "spectra": spectra}
 
 
 def write_csv(path: Path, result: dict[str, np.ndarray]) -> None:
@@ -118,7 +325,9 @@ def write_csv(path: Path, result: dict[str, np.ndarray]) -> None:
 # plots
 
 
-def _plots(out: Path, arm: str, scenario: str, results: dict[str, dict], startup: float) -> list[str]:
+def _plots(out: Path, arm: str, scenario: str, coupling: Coupling, results: dict[str, dict], startup: float) -> list[str]:
+    """The plots of one arm, scenario and coupling scheme (results: by controller, the
+    outcomes of `execute`), written to out; their paths relative to out's parent."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -126,8 +335,12 @@ def _plots(out: Path, arm: str, scenario: str, results: dict[str, dict], startup
 
     files = []
     base = f"{arm}_{scenario}"
-    main = results.get("nn_adaptive") or results.get("adaptive") or next(iter(results.values()))
-    label = next(k for k, v in results.items() if v is main)
+    where = f"{arm} {scenario}, {coupling.label}"
+    have = {name: r for name, r in results.items() if r["signals"] is not None}
+    if not have:
+        return files
+    label = next((c for c in ("nn_adaptive", "adaptive") if c in have), next(iter(have)))
+    main = have[label]["signals"]
     t = main["time"]
     # Fig. 9: joint angles and rates
     fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
@@ -138,7 +351,7 @@ def _plots(out: Path, arm: str, scenario: str, results: dict[str, dict], startup
     ax[1].set_ylabel("rate (rad/s)")
     ax[1].set_xlabel("time (s)")
     ax[0].legend(ncol=5, fontsize=7)
-    ax[0].set_title(f"Joint motion, {arm} {scenario}, {label} (cf. the paper's Fig. 9)")
+    ax[0].set_title(f"Joint motion, {where}, {label} (cf. the paper's Fig. 9)")
     files.append(_save(fig, out / f"{base}_joints.png"))
     # Fig. 10: joint torques
     fig, ax = plt.subplots(figsize=(8, 4))
@@ -147,22 +360,40 @@ def _plots(out: Path, arm: str, scenario: str, results: dict[str, dict], startup
     ax.set_ylabel("joint torque (N m)")
     ax.set_xlabel("time (s)")
     ax.legend(ncol=5, fontsize=7)
-    ax.set_title(f"Joint torques, {arm} {scenario}, {label} (cf. Fig. 10)")
+    ax.set_title(f"Joint torques, {where}, {label} (cf. Fig. 10)")
     files.append(_save(fig, out / f"{base}_torques.png"))
     # Figs. 11 and 12: end-effector error of every controller, overall and in the start-up phase
     for window, suffix, title in ((None, "error", "overall (cf. Fig. 11)"),
                                   (startup, "error_startup", "start-up phase (cf. Fig. 12)")):
         fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-        for name, r in results.items():
-            keep = r["time"] <= window + 1e-12 if window else slice(None)
+        for name, r in have.items():
+            s = r["signals"]
+            keep = s["time"] <= window + 1e-12 if window else slice(None)
             for k, axis in ((0, "x"), (1, "y")):
-                ax[k].plot(r["time"][keep], 1e3 * r[f"controller.ee_err[{k + 1}]"][keep], label=name)
+                ax[k].plot(s["time"][keep], 1e3 * s[f"controller.ee_err[{k + 1}]"][keep], label=name)
                 ax[k].set_ylabel(f"error {axis} (mm)")
         ax[1].set_xlabel("time (s)")
         ax[0].legend(fontsize=8)
-        ax[0].set_title(f"End-effector error, {arm} {scenario}, {title}")
+        ax[0].set_title(f"End-effector error, {where}, {title}")
         files.append(_save(fig, out / f"{base}_{suffix}.png"))
-    return files
+    # the spectra after start-up of each controller's joint with the most torque above 20 Hz
+    spectra = {name: r["spectra"] for name, r in results.items() if r["spectra"] is not None}
+    if spectra:
+        fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        for name, s in spectra.items():
+            share = results[name]["metrics"]["torque_above_20hz"]["worst_share"]
+            ax[0].semilogy(s["f"], np.sqrt(s["torque"]), label=f"{name}: joint {s['joint']}, {100 * share:.1f} % above {CHATTER_HZ:g} Hz")
+            ax[1].semilogy(s["f"], np.sqrt(s["current"]), label=f"{name}: joint {s['joint']}")
+        for a in ax:
+            a.axvline(CHATTER_HZ, color="k", lw=0.8, ls="--")
+        ax[0].set_ylabel("torque (N m / sqrt(Hz))")
+        ax[1].set_ylabel("current i_cmd (A / sqrt(Hz))")
+        ax[1].set_xlabel("frequency (Hz)")
+        ax[0].legend(fontsize=8)
+        ax[1].legend(fontsize=8)
+        ax[0].set_title(f"Spectra after start-up (t > {startup:g} s), {where}")
+        files.append(_save(fig, out / f"{base}_spectra.png"))
+    return [f"{out.name}/{f}" for f in files]
 
 
 def _save(fig, path: Path) -> str:
@@ -179,66 +410,159 @@ def _save(fig, path: Path) -> str:
 
 
 def ratios(summary: dict) -> dict:
-    """Peak error of nn_adaptive + DOB over adaptive alone, per arm, scenario and axis."""
+    """Peak error of nn_adaptive + DOB over adaptive alone, per arm, scenario and axis (of
+    one coupling scheme's runs); None where either run is unbounded or the baseline has no
+    error at all (track is planar in x-z: y stays 0)."""
     out = {}
     for key, runs in summary.items():
         if "nn_adaptive" in runs and "adaptive" in runs:
-            # None where the baseline has no error at all (track is planar in x-z: y stays 0)
-            out[key] = {axis: (runs["nn_adaptive"][axis]["peak"] / runs["adaptive"][axis]["peak"]
-                               if runs["adaptive"][axis]["peak"] > 1e-6 else None) for axis in "xy"}
+            a, b = runs["nn_adaptive"], runs["adaptive"]
+            usable = a["bounded"] and b["bounded"]
+            out[key] = {axis: (a[axis]["peak"] / b[axis]["peak"] if usable and b[axis]["peak"] > 1e-6 else None)
+                        for axis in "xy"}
+            out[key]["bounded"] = usable
     return out
 
 
-def markdown(summary: dict, config: dict) -> str:
-    lines = ["| arm | scenario | controller | peak x start-up | peak y start-up | peak x | peak y | RMS x | RMS y |"
-             " peak z | violation |", "|" + " --- |" * 11]
-    for key, runs in summary.items():
-        arm, scenario = key.split("/")
-        for name, m in runs.items():
-            lines.append(f"| {arm} | {scenario} | {name} | {m['x']['peak_startup']:.2f} | {m['y']['peak_startup']:.2f}"
-                         f" | {m['x']['peak']:.2f} | {m['y']['peak']:.2f} | {m['x']['rms']:.2f} | {m['y']['rms']:.2f}"
-                         f" | {m['z']['peak']:.2f} | {m['constraint_violation_max']:.1e} |")
-    lines += ["", "End-effector errors in mm; start-up = the first "
-              + ", ".join(f"{a['startup']:g} s ({n})" for n, a in config["arms"].items()) + ".", "",
-              "| arm | scenario | ratio x (nn_adaptive + DOB / adaptive) | ratio y | paper |", "| --- | --- | --- | --- | --- |"]
-    for key, r in ratios(summary).items():
-        arm, scenario = key.split("/")
-        show = lambda v: "n/a (no error)" if v is None else f"{v:.2f}"  # noqa: E731
-        lines.append(f"| {arm} | {scenario} | {show(r['x'])} | {show(r['y'])} | {PAPER['nn_adaptive'][0] / PAPER['adaptive'][0]:.2f}"
-                     f" / {PAPER['nn_adaptive'][1] / PAPER['adaptive'][1]:.2f} (6.4/5.7 mm to 3.0/2.6 mm) |")
+def _pct(v) -> str:
+    return "n/a" if v is None or not np.isfinite(v) else f"{100 * v:.1f} %"
+
+
+def _torque(tq: dict, brief: bool = False) -> str:
+    """The worst joint's share above 20 Hz (joint[, frequency of its largest line, band RMS])."""
+    if not tq["worst_joint"]:
+        return "every joint at rest"
+    if brief:
+        return f"{_pct(tq['worst_share'])} (j{tq['worst_joint']})"
+    return f"{_pct(tq['worst_share'])} (j{tq['worst_joint']}, {tq['dominant_hz']:.0f} Hz, {tq['band_rms_nm']:.2g} N m)"
+
+
+def _mm(m: dict, axis: str, what: str = "peak") -> str:
+    v = m.get(axis, {}).get(what) if axis in m else None
+    return "n/a" if v is None else f"{v:.2f}"
+
+
+def _rows(summaries: dict) -> list[tuple[str, str, str]]:
+    """(arm, scenario, controller) of every run in any coupling's summary, in order."""
+    seen = []
+    for summary in summaries.values():
+        for key, runs in summary.items():
+            for name in runs:
+                row = (*key.split("/"), name)
+                if row not in seen:
+                    seen.append(row)
+    return seen
+
+
+def markdown(summaries: dict, config: dict, schemes: dict[str, Coupling]) -> str:
+    """summaries: by coupling name, by "arm/scenario", by controller, the metrics."""
+    names = [n for n in schemes if n in summaries]
+    head = lambda first: ("| " + " | ".join(first + [schemes[n].label for n in names]) + " |",  # noqa: E731
+                          "|" + " --- |" * (len(first) + len(names)))
+    cell = lambda n, arm, sc, c: summaries[n].get(f"{arm}/{sc}", {}).get(c)  # noqa: E731
+    startups = ", ".join(f"{a['startup']:g} s ({n})" for n, a in config["arms"].items())
+    lines = ["Peak end-effector error x / y / z (mm) over the whole run; UNBOUNDED: the run failed or its"
+             f" error passed {ERROR_BOUND * 1e3:.0f} mm (the peaks are those until it stopped).", "",
+             *head(["arm", "scenario", "controller"])]
+    for arm, sc, c in _rows(summaries):
+        cells = []
+        for n in names:
+            m = cell(n, arm, sc, c)
+            if m is None:
+                cells.append("")
+                continue
+            peaks = " / ".join(_mm(m, a) for a in "xyz")
+            cells.append(peaks if m["bounded"] else f"UNBOUNDED {peaks}")
+        lines.append(f"| {arm} | {sc} | {c} | " + " | ".join(cells) + " |")
+    lines += ["", f"After start-up (t > {startups}): the worst joint's share of torque RMS above"
+              f" {CHATTER_HZ:g} Hz (joint, frequency of its largest line above {CHATTER_HZ:g} Hz, RMS above"
+              f" {CHATTER_HZ:g} Hz);"
+              " the worst joint's fraction of the time with its current at the limit (joint).", "",
+              *head(["arm", "scenario", "controller"])]
+    for arm, sc, c in _rows(summaries):
+        cells = []
+        for n in names:
+            m = cell(n, arm, sc, c)
+            if m is None or "torque_above_20hz" not in m:
+                cells.append("n/a")
+                continue
+            cur = m["current_at_limit"]
+            cells.append(f"{_torque(m['torque_above_20hz'])}; {_pct(cur['worst_fraction'])} (j{cur['worst_joint']})")
+        lines.append(f"| {arm} | {sc} | {c} | " + " | ".join(cells) + " |")
+    paper = f"{PAPER['nn_adaptive'][0] / PAPER['adaptive'][0]:.2f} / {PAPER['nn_adaptive'][1] / PAPER['adaptive'][1]:.2f}"
+    lines += ["", "Peak error of nn_adaptive + DOB over adaptive alone, x / y (the paper: "
+              f"{paper}, 6.4/5.7 mm to 3.0/2.6 mm; n/a: no error to compare, or a run unbounded).", "",
+              *head(["arm", "scenario"])]
+    by_key = {n: ratios(summaries[n]) for n in names}
+    keys = list(dict.fromkeys(k for r in by_key.values() for k in r))
+    show = lambda v: "n/a" if v is None else f"{v:.2f}"  # noqa: E731
+    for key in keys:
+        arm, sc = key.split("/")
+        cells = [(f"{show(by_key[n][key]['x'])} / {show(by_key[n][key]['y'])}" if key in by_key[n] else "")
+                 for n in names]
+        lines.append(f"| {arm} | {sc} | " + " | ".join(cells) + " |")
+    failures = [(n, arm, sc, c, cell(n, arm, sc, c)["failure"]) for n in names for arm, sc, c in _rows(summaries)
+                if cell(n, arm, sc, c) is not None and not cell(n, arm, sc, c)["bounded"]]
+    if failures:
+        lines += ["", "Unbounded runs:", ""]
+        lines += [f"- {schemes[n].label}, {arm} {sc} {c}: {msg.splitlines()[0]}" for n, arm, sc, c, msg in failures]
+    for n in names:
+        lines += ["", f"{schemes[n].label} (scheme {schemes[n].scheme}, step {schemes[n].step * 1e3:g} ms), every run:", "",
+                  "| arm | scenario | controller | bounded | peak x start-up | peak y start-up | peak x | peak y | RMS x | RMS y |"
+                  f" peak z | torque > {CHATTER_HZ:g} Hz | current at limit | violation |", "|" + " --- |" * 14]
+        for key, runs in summaries[n].items():
+            arm, sc = key.split("/")
+            for c, m in runs.items():
+                tq, cur = m.get("torque_above_20hz"), m.get("current_at_limit")
+                violation = f"{m['constraint_violation_max']:.1e}" if "constraint_violation_max" in m else "n/a"
+                lines.append(
+                    f"| {arm} | {sc} | {c} | {'yes' if m['bounded'] else 'NO'} | {_mm(m, 'x', 'peak_startup')}"
+                    f" | {_mm(m, 'y', 'peak_startup')} | {_mm(m, 'x')} | {_mm(m, 'y')} | {_mm(m, 'x', 'rms')}"
+                    f" | {_mm(m, 'y', 'rms')} | {_mm(m, 'z')}"
+                    f" | {_torque(tq, brief=True) if tq else 'n/a'}"
+                    f" | {_pct(cur['worst_fraction']) + ' (j' + str(cur['worst_joint']) + ')' if cur else 'n/a'}"
+                    f" | {violation} |")
+    lines += ["", f"End-effector errors in mm; start-up = the first {startups}."]
     return "\n".join(lines) + "\n"
 
 
-def write_html(out: Path, summary: dict, config: dict, plots: dict[str, list[str]], wall: dict[str, float]) -> Path:
-    table = markdown(summary, config)
+def _md_to_html(text: str) -> str:
+    html_rows, blocks = [], []
+    for r in text.splitlines() + [""]:
+        if r.startswith("|"):
+            if "---" in r:
+                continue
+            cells = [html.escape(c.strip()) for c in r.strip("|").split("|")]
+            tag = "th" if not html_rows else "td"
+            html_rows.append("<tr>" + "".join(f"<{tag}>{c}</{tag}>" for c in cells) + "</tr>")
+        else:
+            if html_rows:
+                blocks.append("<table>" + "".join(html_rows) + "</table>")
+                html_rows = []
+            if r.startswith("- "):
+                blocks.append(f"<p class=item>{html.escape(r[2:])}</p>")
+            elif r:
+                blocks.append(f"<p>{html.escape(r)}</p>")
+    return "\n".join(blocks)
 
-    def md_table(text: str) -> str:
-        rows, html_rows, blocks = [r for r in text.splitlines()], [], []
-        for r in rows + [""]:
-            if r.startswith("|"):
-                if "---" in r:
-                    continue
-                cells = [html.escape(c.strip()) for c in r.strip("|").split("|")]
-                tag = "th" if not html_rows else "td"
-                html_rows.append("<tr>" + "".join(f"<{tag}>{c}</{tag}>" for c in cells) + "</tr>")
-            else:
-                if html_rows:
-                    blocks.append("<table>" + "".join(html_rows) + "</table>")
-                    html_rows = []
-                if r:
-                    blocks.append(f"<p>{html.escape(r)}</p>")
-        return "\n".join(blocks)
 
+def write_html(out: Path, summaries: dict, config: dict, schemes: dict[str, Coupling],
+               plots: dict[str, dict[str, list[str]]], wall: dict[str, float]) -> Path:
+    """plots: by "arm/scenario", by coupling name, the image paths relative to out."""
     sections = []
-    for key, files in plots.items():
-        imgs = "".join(f'<img src="{f}" alt="{html.escape(f)}">' for f in files)
-        sections.append(f"<h2>{html.escape(key)}</h2>{imgs}")
+    for key, by_coupling in plots.items():
+        parts = [f"<h2>{html.escape(key)}</h2>"]
+        for name, files in by_coupling.items():
+            imgs = "".join(f'<img src="{html.escape(f)}" alt="{html.escape(f)}">' for f in files)
+            parts.append(f"<h3>{html.escape(schemes[name].label)}</h3>{imgs}")
+        sections.append("".join(parts))
     walls = ", ".join(f"{k}: {v:.1f} s" for k, v in wall.items())
+    labels = ", ".join(schemes[n].label for n in schemes if n in summaries)
     page = f"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>flexarm-fmu: the paper's experiment</title>
-<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}}
+<style>body{{font-family:sans-serif;max-width:1400px;margin:2em auto;padding:0 1em}}
 table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #aaa;padding:3px 8px;text-align:right}}
-img{{max-width:100%;display:block;margin:1em 0}}</style></head><body>
+img{{max-width:49%;display:inline-block;margin:0.5em 0}}p.item{{margin:0.2em 0 0.2em 1em}}</style></head><body>
 <h1>The paper's experiment on the flexarm-fmu FMUs</h1>
 <p>He et al., IEEE Access 2019, section V: the end effector held while the redundant arm
 reciprocates in its null space (<em>hold</em>), and the end effector reciprocating along x
@@ -247,9 +571,13 @@ reciprocates in its null space (<em>hold</em>), and the end effector reciprocati
 <em>adaptive</em> (the passivity-based adaptive law alone, DOB off) and <em>nn_adaptive</em>
 (RBF-BP network + adaptive law + DOB). The paper's figures: adaptive alone 6.4 mm (x) and
 5.7 mm (y) peak, network + DOB 3.0 and 2.6 mm, a ratio of about {PAPER_RATIO}.
-Co-simulation: fmpy master, {html.escape(config['run']['scheme'])}, step {config['run']['step'] * 1e3:g} ms.
+Co-simulation: fmpy master under {html.escape(labels)}; every FMU is stepped at the
+communication step and the DOB samples at it.
+Torque above {CHATTER_HZ:g} Hz: sqrt(P(f &gt; {CHATTER_HZ:g} Hz) / P(all f)) of the link-side joint torque about its
+mean after start-up (Welch, Hann windows of {SPECTRUM_SEGMENT:g} s, half overlapping); current at its limit:
+the fraction of the samples after start-up with |i_cmd| &ge; i_max (1 - {AT_LIMIT_TOLERANCE:g}).
 Tuning: systems/flexarm.toml (the parameter sets of build/systems/flexarm_&lt;arm&gt;.ssp). Wall time per run: {html.escape(walls)}.</p>
-{md_table(table)}
+{_md_to_html(markdown(summaries, config, schemes))}
 {''.join(sections)}
 </body></html>
 """
@@ -258,73 +586,118 @@ Tuning: systems/flexarm.toml (the parameter sets of build/systems/flexarm_&lt;ar
     return path
 
 
+# ----------------------------------------------------------------------------------------
+# the matrix
+
+
+def _cost(run: Run) -> float:
+    """Relative wall time of a run, to start the longest first: the steps, each costing the
+    master's overhead plus the plant (lab9's flexible booms cost about 4 x orbit9's per step,
+    scripts/bench_plant.py)."""
+    return run.steps * (1.0 + (2.0 if run.arm == "lab9" else 0.5))
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help=f"{QUICK_DURATION:g} s per run (for tests)")
+    p.add_argument("--couplings", help="coupling schemes of systems/flexarm.toml's [couplings] (default: all)")
     p.add_argument("--arms", default="lab9,orbit9")
     p.add_argument("--scenarios", default="hold,track")
     p.add_argument("--controllers", default="pid,adaptive,nn_adaptive")
     p.add_argument("--duration", type=float, help="simulated seconds per run (default: the config's)")
+    p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
+                   help="runs in parallel processes (default: %(default)s)")
     p.add_argument("--out", type=Path, default=REPORT)
     p.add_argument("--config", type=Path, default=CONFIG)
     args = p.parse_args(argv)
     from tqdm import tqdm
 
     config = load_config(args.config)
+    schemes = couplings(config)
+    chosen = args.couplings.split(",") if args.couplings else list(schemes)
+    for name in chosen:
+        if name not in schemes:
+            print(f"experiments: coupling '{name}' is not in {args.config} (have {', '.join(schemes)})",
+                  file=sys.stderr)
+            return 2
+    runs = []
+    for name in chosen:
+        for arm in args.arms.split(","):
+            if arm not in config["arms"]:
+                print(f"experiments: arm '{arm}' is not in {args.config}", file=sys.stderr)
+                return 2
+            a = config["arms"][arm]
+            duration = QUICK_DURATION if args.quick else (args.duration or a["duration"])
+            for scenario in args.scenarios.split(","):
+                for controller in args.controllers.split(","):
+                    if controller not in config["controllers"]:
+                        print(f"experiments: controller '{controller}' is not in {args.config}", file=sys.stderr)
+                        return 2
+                    runs.append(Run(arm, scenario, controller, duration, min(a["startup"], duration), schemes[name]))
+    # what cannot be run at all stops the matrix; what fails in a run is recorded with the run
+    missing = [p for p in [master.FMUS / f for f in master.FMU_FILES.values()]
+               + [master.SYSTEMS / f"flexarm_{arm}.ssp" for arm in {r.arm for r in runs}] if not p.is_file()]
+    if missing:
+        print(f"experiments: {', '.join(map(str, missing))} does not exist (run scripts/package)", file=sys.stderr)
+        return 1
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    runs = []
-    for arm in args.arms.split(","):
-        if arm not in config["arms"]:
-            print(f"experiments: arm '{arm}' is not in {args.config}", file=sys.stderr)
-            return 2
-        a = config["arms"][arm]
-        duration = QUICK_DURATION if args.quick else (args.duration or a["duration"])
-        for scenario in args.scenarios.split(","):
-            for controller in args.controllers.split(","):
-                if controller not in config["controllers"]:
-                    print(f"experiments: controller '{controller}' is not in {args.config}", file=sys.stderr)
-                    return 2
-                runs.append(Run(arm, scenario, controller, duration, min(a["startup"], duration)))
-    steps = sum(int(round(r.duration / config["run"]["step"])) for r in runs)
-    summary: dict[str, dict] = {}
-    results: dict[str, dict] = {}
-    wall: dict[str, float] = {}
-    try:
-        with tqdm(total=steps, unit="step", unit_scale=True, dynamic_ncols=True) as bar:
+    outcomes: dict[Run, dict] = {}
+    start = time.perf_counter()
+    with tqdm(total=len(runs), unit="run", dynamic_ncols=True) as bar:
+        def done(r: Run, outcome: dict):
+            outcomes[r] = outcome
+            bar.set_postfix_str(f"{r.coupling.name} {r.name} {outcome['wall']:.0f} s"
+                                + ("" if outcome["metrics"]["bounded"] else " UNBOUNDED"))
+            bar.update(1)
+
+        if args.jobs <= 1:
             for run in runs:
-                bar.set_description(run.name)
-                done = [0]
-
-                def progress(k, n, done=done):
-                    if k % 100 == 0 or k == n:
-                        bar.update(k - done[0])
-                        done[0] = k
-
-                start = time.perf_counter()
-                result = simulate(config, run, progress)
-                wall[run.name] = time.perf_counter() - start
-                write_csv(out / f"{run.name}.csv", result)
-                key = f"{run.arm}/{run.scenario}"
-                summary.setdefault(key, {})[run.controller] = metrics(result, run.startup)
-                results.setdefault(key, {})[run.controller] = result
-    except master.MasterError as e:
-        print(f"experiments: {e}", file=sys.stderr)
-        return 1
-    plots = {}
-    for key, by_controller in results.items():
-        arm, scenario = key.split("/")
-        startup = next(r.startup for r in runs if r.arm == arm)
-        plots[key] = _plots(out, arm, scenario, by_controller, startup)
+                bar.set_description(f"{run.coupling.name} {run.name}")
+                done(run, execute(config, run, out / run.coupling.name))
+        else:
+            # processes, not threads: fmpy holds the GIL in each FMU call. spawn: no fork of
+            # this process's threads (tqdm's monitor) and loaded libraries
+            context = multiprocessing.get_context("spawn")
+            with concurrent.futures.ProcessPoolExecutor(args.jobs, mp_context=context) as pool:
+                futures = {pool.submit(execute, config, run, out / run.coupling.name): run
+                           for run in sorted(runs, key=_cost, reverse=True)}
+                for f in concurrent.futures.as_completed(futures):
+                    done(futures[f], f.result())
+    matrix_wall = time.perf_counter() - start
+    summaries: dict[str, dict] = {}
+    wall: dict[str, float] = {}
+    groups: dict[tuple[str, str, str], dict[str, dict]] = {}
+    for run in runs:  # in the matrix's order, whatever order they finished in
+        o = outcomes[run]
+        key = f"{run.arm}/{run.scenario}"
+        summaries.setdefault(run.coupling.name, {}).setdefault(key, {})[run.controller] = o["metrics"]
+        wall[f"{run.coupling.name} {run.name}"] = o["wall"]
+        groups.setdefault((run.coupling.name, run.arm, run.scenario), {})[run.controller] = o
+    plots: dict[str, dict[str, list[str]]] = {}
+    jobs = [(out / name, arm, scenario, schemes[name], by_controller, min(config["arms"][arm]["startup"], duration))
+            for (name, arm, scenario), by_controller in groups.items()
+            for duration in [next(r.duration for r in runs if r.arm == arm)]]
+    if args.jobs <= 1:
+        drawn = [_plots(*job) for job in jobs]
+    else:
+        with concurrent.futures.ProcessPoolExecutor(args.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            drawn = list(pool.map(_plots, *zip(*jobs)))
+    for (name, arm, scenario), files in zip(groups, drawn):
+        plots.setdefault(f"{arm}/{scenario}", {})[name] = files
     (out / "summary.json").write_text(json.dumps(
-        {"runs": summary, "ratio_nn_adaptive_to_adaptive": ratios(summary), "paper": {
-            "adaptive_peak_mm": PAPER["adaptive"], "nn_adaptive_peak_mm": PAPER["nn_adaptive"], "ratio": PAPER_RATIO},
-         "wall_seconds": wall}, indent=2))
-    table = markdown(summary, config)
+        {"couplings": {n: {"scheme": schemes[n].scheme, "step": schemes[n].step, "label": schemes[n].label}
+                       for n in chosen},
+         "runs": summaries, "ratio_nn_adaptive_to_adaptive": {n: ratios(s) for n, s in summaries.items()},
+         "paper": {"adaptive_peak_mm": PAPER["adaptive"], "nn_adaptive_peak_mm": PAPER["nn_adaptive"],
+                   "ratio": PAPER_RATIO},
+         "limits": {"error_bound_m": ERROR_BOUND, "lost_m": LOST, "chatter_hz": CHATTER_HZ},
+         "wall_seconds": wall, "matrix_wall_seconds": matrix_wall, "jobs": args.jobs}, indent=2))
+    table = markdown(summaries, config, schemes)
     (out / "summary.md").write_text(table)
-    page = write_html(out, summary, config, plots, wall)
+    page = write_html(out, summaries, config, schemes, plots, wall)
     print(table)
-    print(f"report: {page}")
+    print(f"{len(runs)} runs in {matrix_wall:.0f} s ({args.jobs} job{'s' if args.jobs > 1 else ''}); report: {page}")
     return 0
 
 

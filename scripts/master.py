@@ -63,7 +63,14 @@ def _vrs(values: list[int]):
 
 
 class MasterError(RuntimeError):
-    """A failure of the co-simulation, with what the FMU said about it."""
+    """A failure of the co-simulation, with what the FMU said about it. Raised by
+    System.run, it carries the trajectory up to the failure as `partial`."""
+
+    partial: dict[str, np.ndarray] | None = None
+
+
+class RunStopped(MasterError):
+    """A run ended early because its stop_if condition said so."""
 
 
 _LOGS: dict[int, list[str]] = {}
@@ -200,7 +207,13 @@ class System:
         u.call("fmi2DoStep", self.t, u.slave.doStep, self.t, h)
         self.step_seconds[name] += time.perf_counter() - start
 
-    def run(self, stop: float, step: float, record: list[str], progress=None) -> dict[str, np.ndarray]:
+    def run(self, stop: float, step: float, record: list[str], progress=None, stop_if=None) -> dict[str, np.ndarray]:
+        """Steps to `stop` and returns the recorded signals by name, with "time".
+
+        stop_if(t, row) is asked after every step with the values just recorded (an array in
+        the order of `record`); a message it returns ends the run with a RunStopped. Any MasterError raised
+        here carries the trajectory up to the last completed step as `partial`, so that a
+        run that fails half way can still be looked at."""
         refs = [self._ref(r) for r in record]
         # one fmi2GetReal per FMU and step, for all its recorded variables
         groups: dict[str, tuple[list[int], list[int]]] = {}
@@ -213,15 +226,29 @@ class System:
         n = int(round(stop / step))
         out = np.zeros((n, len(refs)))
         times = np.zeros(n)
-        for k in range(n):
-            self.step(step)
-            times[k] = self.t
-            for u, columns, vrs, buffer in reads:
-                u.call("fmi2GetReal", self.t, u.slave.fmi2GetReal, u.slave.component, vrs, len(vrs), buffer)
-                out[k, columns] = buffer
-            if progress is not None:
-                progress(k + 1, n)
-        return {"time": times, **{name: out[:, j] for j, name in enumerate(record)}}
+
+        def signals(rows):
+            return {"time": times[:rows], **{name: out[:rows, j] for j, name in enumerate(record)}}
+
+        k = 0
+        try:
+            for k in range(n):
+                self.step(step)
+                times[k] = self.t
+                for u, columns, vrs, buffer in reads:
+                    u.call("fmi2GetReal", self.t, u.slave.fmi2GetReal, u.slave.component, vrs, len(vrs), buffer)
+                    out[k, columns] = buffer
+                if stop_if is not None:
+                    reason = stop_if(self.t, out[k])
+                    if reason:
+                        raise RunStopped(f"stopped at t = {self.t:g} s: {reason}")
+                if progress is not None:
+                    progress(k + 1, n)
+        except MasterError as e:
+            # the row of a step that failed was not completed; a stopped step's row was
+            e.partial = signals(k + 1 if isinstance(e, RunStopped) else k)
+            raise
+        return signals(n)
 
     def close(self):
         for u in self.units.values():

@@ -1,0 +1,108 @@
+"""The shipped systems (build/systems/flexarm_<arm>.ssp) in libcosim, the second,
+independent master, for the experiment's full duration (lab9 8 s, orbit9 20 s): libcosim
+couples them by Jacobi at 1 ms, as most FMI masters would. The loop stays bounded in both
+scenarios on both arms with the file's controller (nn_adaptive + DOB), and on lab9 the
+network with the DOB reaches the paper's result against the adaptive law alone (DOB off):
+a peak error ratio of at most 0.47 in x and y (`hold`) and in x (`track`, which moves in the
+arm's x-z plane and leaves y at 0). The other controller and the scenario are chosen through
+the start values libcosim sets (read back after the run). The metrics are
+scripts/experiments.py's."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+from libcosimpy.CosimObserver import CosimObserver
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "scripts"))
+import experiments  # noqa: E402
+import master  # noqa: E402
+
+CONFIG = experiments.load_config()
+STEP = 1e-3  # the DOB's T_s in the shipped parameter sets (its default)
+PAPER_RATIO = experiments.PAPER_RATIO
+JOINTS = range(1, 10)
+SIGNALS = {"plant": [f"tau_joint[{j}]" for j in JOINTS] + ["constraint_violation"],
+           "dob": [f"i_cmd[{j}]" for j in JOINTS],
+           "controller": [f"ee_err[{k}]" for k in (1, 2, 3)]}
+
+_runs: dict[tuple[str, str, str], dict] = {}
+
+
+def libcosim_closed_loop(arm: str, scenario: str, controller: str) -> dict:
+    """One run of the arm's system file in libcosim, with `controller` (systems/flexarm.toml's
+    mode and DOB switch) and `scenario` set as start values; its metrics, computed once."""
+    if (arm, scenario, controller) in _runs:
+        return _runs[(arm, scenario, controller)]
+    log_output_level(CosimLogLevel.ERROR)
+    law = CONFIG["controllers"][controller]
+    execution = CosimExecution.from_ssp_file(str(master.SYSTEMS / f"flexarm_{arm}.ssp"),
+                                             step_size=int(round(STEP * 1e9)))
+    index = {s.name.decode(): s.index for s in execution.slave_infos()}
+    refs = {e: {v.name.decode(): v.reference for v in execution.slave_variables(index[e])} for e in SIGNALS}
+    assert execution.string_initial_value(index["controller"], refs["controller"]["mode"], law["mode"])
+    assert execution.string_initial_value(index["controller"], refs["controller"]["scenario"], scenario)
+    assert execution.boolean_initial_value(index["dob"], refs["dob"]["enable_dob"], bool(law["enable_dob"]))
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    duration = CONFIG["arms"][arm]["duration"]
+    n = int(round(duration / STEP))
+    rows, failure = [], None
+    for k in range(n):
+        if not execution.step(1):
+            failure = f"libcosim: the step at t = {k * STEP:g} s failed"
+            break
+        row = []
+        for element, names in SIGNALS.items():
+            row += observer.last_real_values(index[element], [refs[element][v] for v in names])
+        rows.append(row)
+    # the start values took effect
+    assert observer.last_string_values(index["controller"], [refs["controller"]["mode"]]) == [law["mode"].encode()]
+    assert observer.last_string_values(index["controller"], [refs["controller"]["scenario"]]) == [scenario.encode()]
+    data = np.array(rows).reshape(len(rows), -1)
+    names = [f"{e}.{v}" for e, vs in SIGNALS.items() for v in vs]
+    result = {"time": STEP * np.arange(1, len(rows) + 1), **{name: data[:, j] for j, name in enumerate(names)}}
+    dob = master.parameters_from_ssp(master.SYSTEMS / f"flexarm_{arm}.ssp")["dob"]
+    m = experiments.metrics(result, CONFIG["arms"][arm]["startup"], STEP,
+                            experiments.drives(arm, dob), failure)
+    _runs[(arm, scenario, controller)] = m
+    return m
+
+
+def describe(m: dict) -> str:
+    text = "peak x / y / z " + " / ".join(f"{m[a]['peak']:.2f}" if a in m else "n/a" for a in "xyz") + " mm"
+    if "torque_above_20hz" in m:
+        tq, cur = m["torque_above_20hz"], m["current_at_limit"]
+        text += (f"; torque above 20 Hz {100 * tq['worst_share']:.1f} % (joint {tq['worst_joint']},"
+                 f" {tq['dominant_hz']:.0f} Hz); current at limit {100 * cur['worst_fraction']:.1f} %"
+                 f" (joint {cur['worst_joint']})")
+    return text + ("" if m["bounded"] else f"; UNBOUNDED: {m['failure']}")
+
+
+@pytest.mark.parametrize("scenario", ["hold", "track"])
+@pytest.mark.parametrize("arm", list(CONFIG["arms"]))
+def test_libcosim_runs_the_shipped_system_bounded_for_the_whole_experiment(arm, scenario):
+    controller = CONFIG["system_controller"]
+    m = libcosim_closed_loop(arm, scenario, controller)
+    print(f"libcosim, {arm} {scenario} {controller}: {describe(m)}")
+    assert m["bounded"], f"{arm} {scenario}: {describe(m)}"
+
+
+@pytest.mark.parametrize("scenario, axes", [("hold", "xy"), ("track", "x")])
+def test_libcosim_lab9_reaches_the_papers_ratio(scenario, axes):
+    network, adaptive = (libcosim_closed_loop("lab9", scenario, c) for c in ("nn_adaptive", "adaptive"))
+    print(f"libcosim, lab9 {scenario}: nn_adaptive {describe(network)}; adaptive {describe(adaptive)}")
+    assert network["bounded"] and adaptive["bounded"], \
+        f"nn_adaptive: {describe(network)}; adaptive: {describe(adaptive)}"
+    for axis in axes:
+        ratio = network[axis]["peak"] / adaptive[axis]["peak"]
+        print(f"  ratio {axis}: {ratio:.2f} ({network[axis]['peak']:.2f} against {adaptive[axis]['peak']:.2f} mm)")
+        assert ratio <= PAPER_RATIO, (f"lab9 {scenario}: peak {axis} error ratio {ratio:.2f}"
+                                      f" ({network[axis]['peak']:.2f} against {adaptive[axis]['peak']:.2f} mm)"
+                                      f" above the paper's {PAPER_RATIO}")

@@ -245,32 +245,30 @@ def metrics(result: dict[str, np.ndarray] | None, startup: float, step: float, d
     # bounded: finished, finite, and within the bound
     finite = all(np.all(np.isfinite(v)) for v in result.values())
     errors = np.abs(np.column_stack([result[f"controller.ee_err[{k}]"] for k in (1, 2, 3)]))
-    worst = float(np.nanmax(errors)) if np.isfinite(errors).any() else float("nan")
+    largest_error = float(np.nanmax(errors)) if np.isfinite(errors).any() else float("nan")
     if failure is None and not finite:
         out["failure"] = "non-finite signals"
-    elif failure is None and not worst < ERROR_BOUND:
-        k, axis = np.unravel_index(np.argmax(errors >= ERROR_BOUND), errors.shape)
+    elif failure is None and not largest_error < ERROR_BOUND:
+        k, axis = np.unravel_index(np.argmax(errors >= ERROR_BOUND), errors.shape)  # the first sample beyond
         out["failure"] = (f"end-effector error {'xyz'[axis]} passed {ERROR_BOUND * 1e3:.0f} mm at t = {t[k]:.3f} s"
-                          f" (peak {worst * 1e3:.0f} mm)")
+                          f" (peak {largest_error * 1e3:.0f} mm)")
     out["bounded"] = out["failure"] is None
     # chatter and saturation after start-up
     if after.sum() >= 2:
-        shares = [None] * len(JOINTS)  # None: the joint is at rest
+        shares: list[tuple[float, float, float] | None] = [None] * len(JOINTS)  # None: the joint is at rest
         for j in JOINTS:
             tau = result[f"plant.tau_joint[{j}]"][after]
             if np.std(tau) >= AT_REST * drive.peak_torque[j - 1]:
                 shares[j - 1] = share_above(tau, step)
         moving = [j for j in JOINTS if shares[j - 1] is not None]
-        worst = max(moving, key=lambda j: shares[j - 1][0]) if moving else None
-        out["torque_above_20hz"] = {
-            "share": [s and s[0] for s in shares], "worst_joint": worst,
-            "worst_share": shares[worst - 1][0] if worst else 0.0,
-            "dominant_hz": shares[worst - 1][1] if worst else float("nan"),
-            "band_rms_nm": shares[worst - 1][2] if worst else 0.0}
+        ringing = max(moving, key=lambda j: shares[j - 1][0]) if moving else None
+        share, dominant, band_rms = shares[ringing - 1] if ringing else (0.0, None, 0.0)
+        out["torque_above_20hz"] = {"share": [s[0] if s else None for s in shares], "worst_joint": ringing,
+                                    "worst_share": share, "dominant_hz": dominant, "band_rms_nm": band_rms}
         fractions = [fraction_at_limit(result[f"dob.i_cmd[{j}]"][after], drive.i_max[j - 1]) for j in JOINTS]
-        worst = int(np.argmax(fractions)) + 1
-        out["current_at_limit"] = {"fraction": fractions, "worst_joint": worst,
-                                   "worst_fraction": fractions[worst - 1], "i_max": drive.i_max.tolist()}
+        saturated = int(np.argmax(fractions)) + 1
+        out["current_at_limit"] = {"fraction": fractions, "worst_joint": saturated,
+                                   "worst_fraction": fractions[saturated - 1], "i_max": drive.i_max.tolist()}
     return out
 
 
@@ -382,7 +380,8 @@ def _plots(out: Path, arm: str, scenario: str, coupling: Coupling, results: dict
         fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
         for name, s in spectra.items():
             share = results[name]["metrics"]["torque_above_20hz"]["worst_share"]
-            ax[0].semilogy(s["f"], np.sqrt(s["torque"]), label=f"{name}: joint {s['joint']}, {100 * share:.1f} % above {CHATTER_HZ:g} Hz")
+            ax[0].semilogy(s["f"], np.sqrt(s["torque"]),
+                           label=f"{name}: joint {s['joint']}, {100 * share:.1f} % above {CHATTER_HZ:g} Hz")
             ax[1].semilogy(s["f"], np.sqrt(s["current"]), label=f"{name}: joint {s['joint']}")
         for a in ax:
             a.axvline(CHATTER_HZ, color="k", lw=0.8, ls="--")
@@ -507,9 +506,11 @@ def markdown(summaries: dict, config: dict, schemes: dict[str, Coupling]) -> str
         lines += ["", "Unbounded runs:", ""]
         lines += [f"- {schemes[n].label}, {arm} {sc} {c}: {msg.splitlines()[0]}" for n, arm, sc, c, msg in failures]
     for n in names:
-        lines += ["", f"{schemes[n].label} (scheme {schemes[n].scheme}, step {schemes[n].step * 1e3:g} ms), every run:", "",
-                  "| arm | scenario | controller | bounded | peak x start-up | peak y start-up | peak x | peak y | RMS x | RMS y |"
-                  f" peak z | torque > {CHATTER_HZ:g} Hz | current at limit | violation |", "|" + " --- |" * 14]
+        lines += ["", f"{schemes[n].label} (scheme {schemes[n].scheme}, step {schemes[n].step * 1e3:g} ms),"
+                  " every run:", "",
+                  "| arm | scenario | controller | bounded | peak x start-up | peak y start-up | peak x | peak y"
+                  f" | RMS x | RMS y | peak z | torque > {CHATTER_HZ:g} Hz | current at limit | violation |",
+                  "|" + " --- |" * 14]
         for key, runs in summaries[n].items():
             arm, sc = key.split("/")
             for c, m in runs.items():

@@ -65,8 +65,8 @@ def libcosim_closed_loop(arm: str, scenario: str, controller: str) -> dict:
     # the start values took effect
     assert observer.last_string_values(index["controller"], [refs["controller"]["mode"]]) == [law["mode"].encode()]
     assert observer.last_string_values(index["controller"], [refs["controller"]["scenario"]]) == [scenario.encode()]
-    data = np.array(rows).reshape(len(rows), -1)
     names = [f"{e}.{v}" for e, vs in SIGNALS.items() for v in vs]
+    data = np.array(rows, dtype=float).reshape(len(rows), len(names))
     result = {"time": STEP * np.arange(1, len(rows) + 1), **{name: data[:, j] for j, name in enumerate(names)}}
     dob = master.parameters_from_ssp(master.SYSTEMS / f"flexarm_{arm}.ssp")["dob"]
     m = experiments.metrics(result, CONFIG["arms"][arm]["startup"], STEP,

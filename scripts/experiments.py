@@ -4,7 +4,7 @@
 under one or more coupling schemes (Gauss-Seidel or Jacobi at a communication step, every
 FMU stepped at it). The matrix, its tuning and the coupling schemes are in
 systems/flexarm.toml. Writes, under build/report/: per coupling scheme a folder with one CSV
-per run and PNG plots in the style of the paper's Figs. 9-12 plus the torque and current
+per run (the signals every CSV_INTERVAL) and PNG plots in the style of the paper's Figs. 9-12 plus the torque and current
 spectra; summary.md, summary.json and index.html (the report page).
 
     scripts/experiments.py [--quick] [--couplings gs-1ms,jacobi-1ms,jacobi-2ms,jacobi-0.5ms]
@@ -19,9 +19,12 @@ What is measured per run (`metrics`):
   plant.tau_joint minus its mean over that window, and its share above 20 Hz,
   sqrt(P(f > 20 Hz) / P(all f)) with P Welch's power spectrum (Hann windows of 1 s, half
   overlapping, no other detrending): the RMS of the torque's ideal 20 Hz high-pass over its
-  RMS about the mean. Reported: the worst joint, its share, the frequency of its largest
-  spectral line above 20 Hz and that band's RMS in N m. Joints at rest (torque varying by
-  less than AT_REST of the drive's peak torque) are left out;
+  RMS about the mean, where that RMS is taken as at least SHARE_FLOOR (1 %) of the drive's
+  peak torque N K_t i_max: a joint that barely moves (lab9's wrist yaw in `hold`, 0.01 N m
+  of variation on a 9 N m drive) would otherwise count a ringing of 0.002 N m, 0.02 % of
+  what its gear carries, as chatter. Reported: the worst joint, its share, the frequency of
+  its largest spectral line above 20 Hz and that band's RMS in N m. Joints at rest (torque
+  varying by less than AT_REST of the drive's peak torque) are left out;
 - current at its limit, after start-up: for each joint the fraction of the samples at which
   |dob.i_cmd| >= i_max (1 - 1e-6), i_max the joint's limit in effect (the arm's drive
   max_current unless the parameter set overrides i_max[k]); the worst joint;
@@ -63,6 +66,7 @@ QUICK_DURATION = 2.0
 ERROR_BOUND = 0.3  # m, every component of the end-effector error
 # Beyond this the loop is lost for good; the rest of the run would only cost time.
 LOST = 3.0  # m
+CSV_INTERVAL = 0.01  # s, the sample interval of the runs' CSV files
 CHATTER_HZ = 20.0  # torque content above this counts as chatter (lab9's link modes are 6-13 Hz)
 SPECTRUM_SEGMENT = 1.0  # s, Welch's segment: 1 Hz resolution
 AT_LIMIT_TOLERANCE = 1e-6  # relative: |i| >= i_max (1 - this) is at the limit
@@ -70,6 +74,9 @@ AT_LIMIT_TOLERANCE = 1e-6  # relative: |i| >= i_max (1 - this) is at the limit
 # start-up is at rest (track moves in the x-z plane: the other joints' torques vary by 1e-17
 # N m), and the share of its rounding noise above 20 Hz says nothing: it is not counted.
 AT_REST = 1e-6
+# The share above 20 Hz is of the torque's variation, but of no less than this fraction of
+# the drive's peak torque (see the module's docstring).
+SHARE_FLOOR = 0.01
 
 
 def load_config(path: Path = CONFIG) -> dict:
@@ -80,11 +87,12 @@ def load_config(path: Path = CONFIG) -> dict:
 @dataclass(frozen=True)
 class Coupling:
     """How the master couples the FMUs: its scheme and communication step, at which every
-    FMU is stepped (the DOB samples at it)."""
+    FMU is stepped, and the DOB's sample time (a whole fraction of the step)."""
 
     name: str
     scheme: str  # "gauss-seidel" | "jacobi"
     step: float  # s
+    dob_sample_time: float  # s
 
     @property
     def label(self) -> str:
@@ -93,7 +101,8 @@ class Coupling:
 
 def couplings(config: dict) -> dict[str, Coupling]:
     """The coupling schemes of systems/flexarm.toml, the reference first."""
-    return {name: Coupling(name, c["scheme"], float(c["step"])) for name, c in config["couplings"].items()}
+    return {name: Coupling(name, c["scheme"], float(c["step"]), float(c["dob_sample_time"]))
+            for name, c in config["couplings"].items()}
 
 
 @dataclass(frozen=True)
@@ -117,13 +126,13 @@ class Run:
 def parameters(config: dict, run: Run) -> dict[str, dict]:
     """The start values of the three FMUs for one run: the arm's tuned configuration from its
     SSP file (written by the packager from systems/flexarm.toml), with this run's controller
-    and scenario, and the DOB sampling at the communication step."""
+    and scenario, and the DOB sampling at the coupling's T_s."""
     law = config["controllers"][run.controller]
     values = master.parameters_from_ssp(master.SYSTEMS / f"flexarm_{run.arm}.ssp")
     master.choose(values["controller"], "mode", law["mode"])
     master.choose(values["controller"], "scenario", run.scenario)
     values["dob"]["enable_dob"] = bool(law["enable_dob"])
-    values["dob"]["T_s"] = run.coupling.step
+    values["dob"]["T_s"] = run.coupling.dob_sample_time
     return values
 
 
@@ -204,18 +213,21 @@ def power_spectrum(x: np.ndarray, step: float, segment: float = SPECTRUM_SEGMENT
 
 
 def share_above(x: np.ndarray, step: float, cutoff: float = CHATTER_HZ,
-                segment: float = SPECTRUM_SEGMENT) -> tuple[float, float, float]:
+                segment: float = SPECTRUM_SEGMENT, floor: float = 0.0) -> tuple[float, float, float]:
     """(share, dominant frequency, band RMS) of x's content above `cutoff`:
     share = sqrt(P(f > cutoff) / P(all f)) on Welch's spectrum of x about its mean, the RMS
-    of x's ideal high-pass over x's RMS about the mean; the frequency of the largest line
-    above the cut-off; the RMS above the cut-off in x's unit."""
+    of x's ideal high-pass over x's RMS about the mean (that RMS taken as at least `floor`,
+    in x's unit); the frequency of the largest line above the cut-off; the RMS above the
+    cut-off in x's unit."""
     f, p = power_spectrum(x, step, segment)
     total = float(p.sum())
     high = f > cutoff
     if total <= 0.0 or not high.any():
         return 0.0, float("nan"), 0.0
     band = float(p[high].sum())
-    return float(np.sqrt(band / total)), float(f[high][np.argmax(p[high])]), float(np.sqrt(band * (f[1] - f[0])))
+    resolution = f[1] - f[0]
+    band_rms, total_rms = np.sqrt(band * resolution), np.sqrt(total * resolution)
+    return float(band_rms / max(total_rms, floor)), float(f[high][np.argmax(p[high])]), float(band_rms)
 
 
 def fraction_at_limit(i: np.ndarray, limit: float, tolerance: float = AT_LIMIT_TOLERANCE) -> float:
@@ -260,7 +272,7 @@ def metrics(result: dict[str, np.ndarray] | None, startup: float, step: float, d
         for j in JOINTS:
             tau = result[f"plant.tau_joint[{j}]"][after]
             if np.std(tau) >= AT_REST * drive.peak_torque[j - 1]:
-                shares[j - 1] = share_above(tau, step)
+                shares[j - 1] = share_above(tau, step, floor=SHARE_FLOOR * drive.peak_torque[j - 1])
         moving = [j for j in JOINTS if shares[j - 1] is not None]
         ringing = max(moving, key=lambda j: shares[j - 1][0]) if moving else None
         share, dominant, band_rms = shares[ringing - 1] if ringing else (0.0, None, 0.0)
@@ -293,7 +305,7 @@ def measure(config: dict, run: Run) -> tuple[dict[str, np.ndarray] | None, dict]
     return result, metrics(result, run.startup, run.coupling.step, drive, failure)
 
 
-def execute(config: dict, run: Run, out: Path) -> dict:
+def execute(config: dict, run: Run, out: Path, csv_interval: float = CSV_INTERVAL) -> dict:
     """Runs one experiment, writes its CSV, and returns its metrics, its wall time, the
     signals the plots need and the spectra of its worst joint."""
     start = time.perf_counter()
@@ -301,7 +313,7 @@ def execute(config: dict, run: Run, out: Path) -> dict:
     wall = time.perf_counter() - start
     out.mkdir(parents=True, exist_ok=True)
     if result is not None and len(result["time"]):
-        write_csv(out / f"{run.name}.csv", result)
+        write_csv(out / f"{run.name}.csv", result, csv_interval)
     spectra = None
     if m.get("torque_above_20hz", {}).get("worst_joint"):
         j = m["torque_above_20hz"]["worst_joint"]
@@ -313,11 +325,16 @@ def execute(config: dict, run: Run, out: Path) -> dict:
     return {"metrics": m, "wall": wall, "signals": plotted, "spectra": spectra}
 
 
-def write_csv(path: Path, result: dict[str, np.ndarray]) -> None:
+def write_csv(path: Path, result: dict[str, np.ndarray], interval: float = CSV_INTERVAL) -> None:
+    """The recorded signals every `interval` seconds, 0: every step (the metrics and plots
+    use every step; at every 1 ms the 48 runs of the matrix wrote 1.5 GB)."""
+    t = result["time"]
+    step = float(t[1] - t[0]) if len(t) > 1 else 1.0
+    every = max(1, int(round(interval / step))) if interval > 0 else 1
     with path.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(list(result))
-        w.writerows(np.column_stack(list(result.values())).tolist())
+        w.writerows(np.column_stack(list(result.values()))[every - 1::every].tolist())
 
 
 # ----------------------------------------------------------------------------------------
@@ -610,6 +627,8 @@ def main(argv=None) -> int:
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                    help="runs in parallel processes (default: %(default)s)")
     p.add_argument("--out", type=Path, default=REPORT)
+    p.add_argument("--csv-interval", type=float, default=CSV_INTERVAL,
+                   help=f"sample interval of the runs' CSV files, s; 0: every step (default {CSV_INTERVAL:g})")
     p.add_argument("--config", type=Path, default=CONFIG)
     args = p.parse_args(argv)
     from tqdm import tqdm
@@ -656,13 +675,13 @@ def main(argv=None) -> int:
         if args.jobs <= 1:
             for run in runs:
                 bar.set_description(f"{run.coupling.name} {run.name}")
-                done(run, execute(config, run, out / run.coupling.name))
+                done(run, execute(config, run, out / run.coupling.name, args.csv_interval))
         else:
             # processes, not threads: fmpy holds the GIL in each FMU call. spawn: no fork of
             # this process's threads (tqdm's monitor) and loaded libraries
             context = multiprocessing.get_context("spawn")
             with concurrent.futures.ProcessPoolExecutor(args.jobs, mp_context=context) as pool:
-                futures = {pool.submit(execute, config, run, out / run.coupling.name): run
+                futures = {pool.submit(execute, config, run, out / run.coupling.name, args.csv_interval): run
                            for run in sorted(runs, key=_cost, reverse=True)}
                 for f in concurrent.futures.as_completed(futures):
                     done(futures[f], f.result())

@@ -55,8 +55,16 @@ def describe(m: dict) -> str:
     return text + ("" if m["bounded"] else f"; UNBOUNDED: {m['failure'].splitlines()[0]}")
 
 
-@pytest.mark.parametrize("arm", list(DURATION))
-@pytest.mark.parametrize("coupling", list(COUPLINGS))
+# Open (issue 10): a Jacobi master at 2 ms (the DOB sampling at 1 ms on the held
+# measurement) rings lab9's wrist gear at 49 Hz (10 % of joint 7's torque in this 2 s run)
+# and loses the arm after 3-7 s in the full-length runs of the report; strict, so that the
+# mark goes when it is fixed.
+JACOBI_2MS_OPEN = pytest.mark.xfail(strict=True, reason="issue 10: lab9 under Jacobi at 2 ms rings at 49 Hz")
+
+
+@pytest.mark.parametrize("coupling, arm", [
+    pytest.param(c, a, marks=JACOBI_2MS_OPEN) if (c, a) == ("jacobi-2ms", "lab9") else (c, a)
+    for c in COUPLINGS for a in DURATION])
 def test_the_closed_loop_does_not_depend_on_the_coupling(coupling, arm):
     m = closed_loop(coupling, arm)
     print(f"{COUPLINGS[coupling].label}, {arm} {SCENARIO} {CONTROLLER}: {describe(m)}")

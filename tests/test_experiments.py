@@ -34,7 +34,8 @@ REFERENCE = COUPLINGS["gs-1ms"]
 @pytest.fixture(scope="module")
 def quick_report(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
-    assert experiments.main(["--quick", "--couplings", REFERENCE.name, "--jobs", "2", "--out", str(out)]) == 0
+    assert experiments.main(["--quick", "--couplings", REFERENCE.name, "--jobs", "2", "--out", str(out),
+                            "--csv-interval", "0"]) == 0
     return out
 
 
@@ -125,12 +126,12 @@ def test_a_run_repeated_from_scratch_is_bit_identical(quick_report):
 
 def test_couplings_side_by_side_with_the_dob_sampling_at_the_step(tmp_path):
     """Two Jacobi couplings at 2 ms and 0.5 ms (the DOB's default T_s of 1 ms is no divisor
-    of 0.5 ms: the DOB would refuse the step) in one report; whether the loop stays bounded
+    of 0.5 ms: each coupling names the DOB's sample time) in one report; whether the loop stays bounded
     is the business of test_coupling.py."""
     names = ["jacobi-2ms", "jacobi-0.5ms"]
     assert experiments.main(["--couplings", ",".join(names), "--arms", "lab9", "--scenarios", "hold",
                              "--controllers", "adaptive,nn_adaptive", "--duration", "1.5", "--jobs", "1",
-                             "--out", str(tmp_path)]) == 0
+                             "--out", str(tmp_path), "--csv-interval", "0"]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert list(summary["couplings"]) == names
     for name in names:
@@ -184,6 +185,30 @@ def test_the_share_above_20_hz_of_two_sines(step):
     assert share == pytest.approx(0.4 / np.hypot(3.0, 0.4), rel=1e-9)
     assert dominant == 30.0
     assert band_rms == pytest.approx(0.4 / np.sqrt(2), rel=1e-9)
+
+
+def test_the_csv_is_written_at_its_interval(tmp_path):
+    """Every 10th sample of a 1 ms run at a 10 ms interval, the last one at the end."""
+    t = np.arange(1, 1001) * 1e-3
+    experiments.write_csv(tmp_path / "run.csv", {"time": t, "x": 2 * t}, 0.01)
+    written = read_csv(tmp_path / "run.csv")
+    np.testing.assert_allclose(written["time"], t[9::10], rtol=1e-12)
+    np.testing.assert_allclose(written["x"], 2 * t[9::10], rtol=1e-12)
+
+
+def test_the_share_is_of_no_less_than_the_floor():
+    """A quiet joint: 0.01 of 5 Hz motion and a 0.002 ringing at 80 Hz. Against its own
+    variation the ringing is 20 % of it; against a floor of 0.09 (1 % of a 9 N m drive) it
+    is 0.002/sqrt(2)/0.09. A floor below the variation changes nothing."""
+    step = 1e-3
+    t = np.arange(4000) * step
+    x = 0.01 * np.sin(2 * np.pi * 5 * t) + 0.002 * np.sin(2 * np.pi * 80 * t + 0.4)
+    bare, _, band_rms = experiments.share_above(x, step)
+    assert bare == pytest.approx(0.002 / np.hypot(0.01, 0.002), rel=1e-9)
+    floored, _, _ = experiments.share_above(x, step, floor=0.09)
+    assert floored == pytest.approx(0.002 / np.sqrt(2) / 0.09, rel=1e-9)
+    assert band_rms == pytest.approx(0.002 / np.sqrt(2), rel=1e-9)
+    assert experiments.share_above(x, step, floor=1e-4)[0] == bare
 
 
 def test_slow_motion_is_not_counted_above_20_hz():
@@ -281,7 +306,7 @@ def test_a_failed_and_a_lost_run_are_recorded_not_raised(tmp_path, monkeypatch):
     monkeypatch.setattr(experiments, "LOST", 1e-4)
     assert experiments.main(["--couplings", "gs-1ms", "--arms", "lab9", "--scenarios", "hold",
                              "--controllers", "pid,nn_adaptive", "--duration", "0.5", "--jobs", "1",
-                             "--out", str(tmp_path)]) == 0
+                             "--out", str(tmp_path), "--csv-interval", "0"]) == 0
     runs = json.loads((tmp_path / "summary.json").read_text())["runs"]["gs-1ms"]["lab9/hold"]
     failed, lost = runs["pid"], runs["nn_adaptive"]
     assert not failed["bounded"] and failed["steps"] == 0

@@ -27,14 +27,16 @@ use std::path::PathBuf;
 
 pub const CHANNELS: usize = 9;
 
-// The default design is the shipped lab9 tuning (systems/flexarm.toml, [arms.lab9.dob]):
-// a servo on the rotor's own inertia (the default J_n) whose loop keeps a modulus margin
-// above 0.5 and three samples of delay margin on every lab9 joint over the workspace. The
-// packager checks that the two agree.
-pub const DEFAULT_SERVO_BANDWIDTH: f64 = 3.0;
-pub const DEFAULT_SERVO_DAMPING: f64 = 1.0;
-pub const DEFAULT_OBSERVER_POLE: f64 = 80.0;
-pub const DEFAULT_QF_CUTOFF: f64 = 2.0;
+// The default design, per channel, is the shipped lab9 tuning (systems/flexarm.toml,
+// [arms.lab9.joint_layer]; the packager's tests check that the two agree): a servo on the
+// rotor's own inertia (the default J_n) whose loops keep a modulus margin above 0.5 and
+// at least four samples of delay margin on every lab9 joint over the workspace (seven at
+// T_s = 0.5 ms).
+pub const DEFAULT_SERVO_BANDWIDTH: [f64; CHANNELS] = [2.0; CHANNELS];
+pub const DEFAULT_SERVO_DAMPING: [f64; CHANNELS] = [1.3, 1.3, 0.8, 1.0, 1.0, 0.8, 0.8, 0.8, 0.8];
+pub const DEFAULT_OBSERVER_POLE: [f64; CHANNELS] =
+    [50.0, 50.0, 50.0, 60.0, 60.0, 50.0, 50.0, 50.0, 50.0];
+pub const DEFAULT_QF_CUTOFF: [f64; CHANNELS] = [2.0; CHANNELS];
 pub const DEFAULT_WORKSPACE_HALFWIDTH: f64 = 0.6;
 
 /// The String parameter `arm` and its Integer twin `arm_code` (`fmi2::choice`).
@@ -178,7 +180,8 @@ impl JointDob {
     fn settings_from(arm: &ArmDescription) -> Vec<ChannelSettings> {
         arm.bodies
             .iter()
-            .map(|b| ChannelSettings {
+            .enumerate()
+            .map(|(i, b)| ChannelSettings {
                 inertia: b.drive.reflected_inertia(),
                 viscous: b.drive.reflected_viscous_friction(),
                 torque_constant: b.drive.torque_constant,
@@ -187,10 +190,10 @@ impl JointDob {
                 nominal_tf: String::new(),
                 cancelation_radius: 0.8,
                 qf_order: 3,
-                qf_cutoff: DEFAULT_QF_CUTOFF,
-                servo_bandwidth: DEFAULT_SERVO_BANDWIDTH,
-                servo_damping: DEFAULT_SERVO_DAMPING,
-                observer_pole: DEFAULT_OBSERVER_POLE,
+                qf_cutoff: DEFAULT_QF_CUTOFF[i],
+                servo_bandwidth: DEFAULT_SERVO_BANDWIDTH[i],
+                servo_damping: DEFAULT_SERVO_DAMPING[i],
+                observer_pole: DEFAULT_OBSERVER_POLE[i],
                 servo_active: true,
                 dob_active: true,
                 overridden: DriveOverrides::default(),

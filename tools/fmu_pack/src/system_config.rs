@@ -131,10 +131,10 @@ mod tests {
         ];
         assert_eq!(layer.len(), expected.len(), "{:?}", layer.keys());
         for (name, default) in expected {
-            for joint in 0..JOINTS {
+            for (joint, value) in default.iter().enumerate() {
                 assert_eq!(
                     layer[name].of(joint),
-                    JointValue::Real(default),
+                    JointValue::Real(*value),
                     "{name}[{}]",
                     joint + 1
                 );

@@ -182,7 +182,8 @@ def test_the_controller_derives_what_was_not_set_for_its_arm_and_a_set_value_win
     got = dict(zip(names, reals(d, names)))
     wrong = {n: (got[n], expected[n]) for n in names if got[n] != expected[n]}
     assert not wrong, wrong
-    assert got["Kp[1]"] > 10 * start_values(d.fmu)["Kp[1]"], "orbit9's gains are lab9's"
+    # orbit9's M_ii are 2e4 times lab9's and its rates [arms.orbit9.gains] far lower
+    assert got["Kp[1]"] != start_values(d.fmu)["Kp[1]"], "orbit9's gains are lab9's"
     status, arm = d.get_string([d.fmu.vr["arm"]])
     assert status == OK and arm == ["orbit9"], arm
 
@@ -427,7 +428,8 @@ def test_omsimulator_runs_orbit9_from_its_ssp_file(tmp_path):
     orbit9 (its end effector 14 m out, its 1500 N m drives) through the Integer codes.
     OMSimulator needs its vendor annotation in the file (../shared/tools/README.md), added
     here to a copy if the packaged file lacks it."""
-    binary = os.environ.get("FLEXARM_OMSIMULATOR")
+    tools = os.environ.get("FLEXARM_OMSIMULATOR")  # the folder of OMSimulator's binaries
+    binary = str(Path(tools) / "OMSimulator") if tools and Path(tools).is_dir() else tools
     if not binary:
         pytest.skip("FLEXARM_OMSIMULATOR is not set (the path of OMSimulator 3.0, see ../shared/tools/README.md)")
     source, ssp = SYSTEMS / "flexarm_orbit9.ssp", tmp_path / "flexarm_orbit9.ssp"

@@ -118,7 +118,7 @@ def test_what_the_models_compute_is_what_they_declare():
     """The declared lists against the models' code as the README describes it: no FMU passes
     an input to an output within a communication point (outputs change only in fmi2DoStep);
     in initialization mode joint_dob's i_cmd[n] is tau_ff[n] / (K_t[n] N[n]) limited by
-    i_max[n] (drive values from `arm` unless set), the plant's accelerations and transmitted
+    i_max[n] (drive values from `arm` or `arm_code` unless set), the plant's accelerations and transmitted
     torques see the wrenches but no output sees i_cmd (the amplifiers start at the holding
     current), and the controller's outputs keep their start values."""
     structures = {f: structure_of(packaged_fmu(f)) for f in FMU_FILES}
@@ -130,7 +130,7 @@ def test_what_the_models_compute_is_what_they_declare():
         deps = sorted(dob.names[d - 1] for d in dob.dependencies(u))
         if name.startswith("i_cmd["):
             n = name[len("i_cmd["):-1]
-            assert deps == sorted(["arm", f"K_t[{n}]", f"N[{n}]", f"i_max[{n}]", f"tau_ff[{n}]"]), (name, deps)
+            assert deps == sorted(["arm", "arm_code", f"K_t[{n}]", f"N[{n}]", f"i_max[{n}]", f"tau_ff[{n}]"]), (name, deps)
         else:
             assert deps == [], (name, deps)
     plant = structures["flex_arm_plant.fmu"]

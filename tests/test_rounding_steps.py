@@ -30,7 +30,7 @@ FMUS = ["flex_arm_plant", "joint_dob", "nn_adaptive_ctrl"]
 class Slave:
     """One instance of a packaged FMU with the values of its outputs at hand."""
 
-    def __init__(self, name: str, folder, start: dict[str, float] | None = None):
+    def __init__(self, name: str, folder, start: dict[str, float | bool] | None = None):
         path = packaged_fmu(f"{name}.fmu")
         # A folder of its own: extracting over a loaded shared library would corrupt it.
         self.unzipdir = fmpy.extract(str(path), unzipdir=str(folder))
@@ -47,7 +47,10 @@ class Slave:
         self.fmu.setupExperiment(startTime=0.0, stopTime=stop)
         self.fmu.enterInitializationMode()
         for name, value in self.start.items():
-            self.fmu.setReal([self.vr[name]], [value])
+            if isinstance(value, bool):
+                self.fmu.setBoolean([self.vr[name]], [value])
+            else:
+                self.fmu.setReal([self.vr[name]], [value])
         self.fmu.exitInitializationMode()
 
     def step(self, t: float, h: float) -> int:
@@ -154,7 +157,8 @@ def test_joint_dob_treats_rounding_of_its_own_sample_time_as_no_step(slaves):
     """With T_s = 10 ms a step of 5 ps is above the layer's threshold (1e-9 of the FMU's
     1 ms default step) but below 1e-9 of T_s: the DOB runs no sample and says fmi2OK. Half a
     sample is still refused."""
-    s = slaves("joint_dob", {**DOB_INPUTS, "T_s": 0.01})
+    # (at a 10 ms sample the lab9 tuning keeps no margins: not what this test is about)
+    s = slaves("joint_dob", {**DOB_INPUTS, "T_s": 0.01, "enforce_margins": False})
     s.initialize(None)
     t = 0.0
     for _ in range(20):

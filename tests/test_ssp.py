@@ -93,9 +93,11 @@ def test_libcosim_runs_the_ssp_file_like_the_fmpy_master():
 
 @pytest.mark.parametrize("arm", ["lab9", "orbit9"])
 def test_the_parameter_sets_follow_the_tuning_rule_with_pinocchios_inertias(arm, tmp_path):
-    """systems/flexarm.toml's rule: J_n = M_ii(q0), E = damping_rate M_ii, Kd = E,
-    Kp = lambda E, Ki = integral_rate Kp; M from Pinocchio's crba on the exported URDF with
-    the rotors' armature (fixed base), independently of the packager's rigid_arm CRBA."""
+    """systems/flexarm.toml's rule: E = damping_rate M_ii, Kd = E, Kp = lambda E,
+    Ki = integral_rate Kp with the arm's rates ([gains] and [arms.<arm>.gains]); M from
+    Pinocchio's crba on the exported URDF with the rotors' armature (fixed base),
+    independently of the packager's rigid_arm CRBA. The joint layer's parameters are the
+    arm's [arms.<arm>.joint_layer], joint by joint."""
     import subprocess
     import tomllib
 
@@ -111,8 +113,8 @@ def test_the_parameter_sets_follow_the_tuning_rule_with_pinocchios_inertias(arm,
     q0 = np.array([values["plant"][f"q0[{j}]"] for j in range(1, 10)])
     assert list(q0) == config["run"]["q0"]
     inertia = np.diag(pin.crba(model, model.createData(), q0))
-    g = config["gains"]
-    rule = {("dob", "J_n"): 1.0, ("controller", "E"): g["damping_rate"], ("controller", "Kd"): g["damping_rate"],
+    g = {**config["gains"], **config["arms"][arm].get("gains", {})}
+    rule = {("controller", "E"): g["damping_rate"], ("controller", "Kd"): g["damping_rate"],
             ("controller", "Kp"): g["lambda"] * g["damping_rate"],
             ("controller", "Ki"): g["integral_rate"] * g["lambda"] * g["damping_rate"]}
     worst = 0.0
@@ -121,4 +123,8 @@ def test_the_parameter_sets_follow_the_tuning_rule_with_pinocchios_inertias(arm,
         worst = max(worst, float(np.max(np.abs(ours - factor * inertia) / (factor * inertia))))
     assert worst < 1e-9, f"{arm}: parameter sets differ from the rule on Pinocchio's M_ii by {worst:.1e}"
     assert all(values["controller"][f"Lambda[{j}]"] == g["lambda"] for j in range(1, 10))
-    print(f"{arm}: J_n, E, Kp, Ki, Kd = rule x Pinocchio's M_ii to {worst:.1e} (relative)")
+    for name, value in config["arms"][arm]["joint_layer"].items():
+        each = value if isinstance(value, list) else [value] * 9
+        assert [values["dob"][f"{name}[{j}]"] for j in range(1, 10)] == each, name
+    assert not any(k.startswith("J_n[") for k in values["dob"]), "J_n is the drive's rotor inertia, not set"
+    print(f"{arm}: E, Kp, Ki, Kd = rule x Pinocchio's M_ii to {worst:.1e} (relative)")

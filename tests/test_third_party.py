@@ -232,7 +232,13 @@ def test_fmu_compliance_checker_runs_each_fmu_alone(name, tmp_path):
     report = result.stdout + result.stderr + log.read_text()
     assert result.returncode == 0, f"fmuCheck failed ({result.returncode}):\n{report}"
     assert "0 Warning(s)" in report and "0 Error(s)" in report, report
-    assert "0 warning(s) and error(s)" in report, f"the FMU reported warnings or errors:\n{report}"
+    # The FMU may warn where the issue asks it to: the controller alone, its reference moving
+    # while nothing measures a motion, asks more than a drive gives and logs the limit it
+    # applies. Any other warning, and any error, fails.
+    assert "FMU status:Error" not in report and "FMU status:Fatal" not in report, report
+    warnings = [line for line in report.splitlines() if "FMU status:Warning" in line]
+    unexpected = [w for w in warnings if not (name == "nn_adaptive_ctrl.fmu" and "tau_ff[" in w and "drive" in w)]
+    assert not unexpected, "the FMU reported unexpected warnings:\n" + "\n".join(unexpected)
     values = read_csv(out)
     assert len(values["time"]) == 10_001
     check_outputs(name.removesuffix(".fmu"), values, "fmuCheck")

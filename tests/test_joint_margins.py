@@ -50,18 +50,25 @@ def dob_parameters(arm: str) -> dict:
     return master.parameters_from_ssp(master.SYSTEMS / f"flexarm_{arm}.ssp")["dob"]
 
 
-def fmu_margins(arm: str, extra: dict | None = None) -> dict:
-    """Initialises joint_dob alone with the .ssp's parameters at the start pose and reads the
-    margins it reports."""
+def start_dob(arm: str, extra: dict | None = None):
+    """joint_dob alone, with the .ssp's parameters (and `extra`) at the start pose, in
+    initialization mode: (the unit, the values set)."""
     u = master.load("dob", master.FMUS / "joint_dob.fmu")
     values = {**dob_parameters(arm), **{f"q_meas[{i + 1}]": q for i, q in enumerate(Q0)}, **(extra or {})}
     setters = {"Real": u.slave.setReal, "Integer": u.slave.setInteger, "Boolean": u.slave.setBoolean,
                "String": u.slave.setString}
+    for name, value in values.items():
+        setters[u.types[name]]([u.vr[name]], [value])
+    u.slave.setupExperiment(None, 0.0)
+    u.slave.enterInitializationMode()
+    return u, values
+
+
+def fmu_margins(arm: str, extra: dict | None = None) -> dict:
+    """Initialises joint_dob alone with the .ssp's parameters at the start pose and reads the
+    margins it reports."""
+    u, values = start_dob(arm, extra)
     try:
-        for name, value in values.items():
-            setters[u.types[name]]([u.vr[name]], [value])
-        u.slave.setupExperiment(None, 0.0)
-        u.slave.enterInitializationMode()
         u.slave.exitInitializationMode()
         real = lambda name: np.array(u.slave.getReal([u.vr[f"{name}[{i}]"] for i in range(1, 10)]))  # noqa: E731
         out = {name: real(name) for name in ("modulus_margin", "link_inertia_min", "link_inertia_max")}
@@ -259,17 +266,9 @@ def test_a_design_that_misses_the_margins_is_refused_naming_channel_and_paramete
     for n in range(1, 10):
         old.update({f"servo_bandwidth[{n}]": 4.0, f"servo_damping[{n}]": 0.9, f"observer_pole[{n}]": 20.0})
     old["J_n[1]"] = 5.67  # lab9's M_11 at the start pose
-    with pytest.raises(Exception) as failure:
-        fmu_margins("lab9", old)
-    assert "exitInitializationMode" in str(failure.value) or "status 3" in str(failure.value)
-    u = master.load("dob", master.FMUS / "joint_dob.fmu")
+    u, _ = start_dob("lab9", old)
     try:
-        for name, value in {**dob_parameters("lab9"), **old, **{f"q_meas[{i + 1}]": q for i, q in enumerate(Q0)}}.items():
-            {"Real": u.slave.setReal, "Integer": u.slave.setInteger, "Boolean": u.slave.setBoolean,
-             "String": u.slave.setString}[u.types[name]]([u.vr[name]], [value])
-        u.slave.setupExperiment(None, 0.0)
-        u.slave.enterInitializationMode()
-        with pytest.raises(Exception):
+        with pytest.raises(Exception, match="status 3"):
             u.slave.exitInitializationMode()
         log = u.messages()
         assert "channel 1:" in log and "servo_bandwidth[1]" in log and "modulus margin" in log, log

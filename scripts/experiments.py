@@ -454,6 +454,17 @@ def _torque(tq: dict, brief: bool = False) -> str:
     return f"{_pct(tq['worst_share'])} (j{tq['worst_joint']}, {tq['dominant_hz']:.0f} Hz, {tq['band_rms_nm']:.2g} N m)"
 
 
+def describe(m: dict) -> str:
+    """One run's metrics in a line: peaks, the worst torque share above 20 Hz, the worst time
+    at the current limit, and why it was unbounded if it was."""
+    text = "peak x / y / z " + " / ".join(_mm(m, a) for a in "xyz") + " mm"
+    if "torque_above_20hz" in m:
+        cur = m["current_at_limit"]
+        text += (f"; torque above 20 Hz {_torque(m['torque_above_20hz'])};"
+                 f" current at limit {_pct(cur['worst_fraction'])} of the time (j{cur['worst_joint']})")
+    return text + ("" if m["bounded"] else f"; UNBOUNDED: {m['failure'].splitlines()[0]}")
+
+
 def _mm(m: dict, axis: str, what: str = "peak") -> str:
     v = m.get(axis, {}).get(what) if axis in m else None
     return "n/a" if v is None else f"{v:.2f}"

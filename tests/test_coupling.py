@@ -44,17 +44,6 @@ def closed_loop(coupling: str, arm: str) -> dict:
     return _loops[(coupling, arm)]
 
 
-def describe(m: dict) -> str:
-    peaks = " / ".join(f"{m[a]['peak']:.2f}" if a in m else "n/a" for a in "xyz")
-    text = f"peak x / y / z {peaks} mm"
-    if "torque_above_20hz" in m:
-        tq, cur = m["torque_above_20hz"], m["current_at_limit"]
-        text += (f"; torque above 20 Hz {100 * tq['worst_share']:.1f} % (joint {tq['worst_joint']},"
-                 f" {tq['dominant_hz']:.0f} Hz, {tq['band_rms_nm']:.3g} N m);"
-                 f" current at limit {100 * cur['worst_fraction']:.1f} % of the time (joint {cur['worst_joint']})")
-    return text + ("" if m["bounded"] else f"; UNBOUNDED: {m['failure'].splitlines()[0]}")
-
-
 # Open (issue 10): a Jacobi master at 2 ms (the DOB sampling at 1 ms on the held
 # measurement) rings lab9's wrist gear at 49 Hz (10 % of joint 7's torque in this 2 s run)
 # and loses the arm after 3-7 s in the full-length runs of the report; strict, so that the
@@ -67,7 +56,7 @@ JACOBI_2MS_OPEN = pytest.mark.xfail(strict=True, reason="issue 10: lab9 under Ja
     for c in COUPLINGS for a in DURATION])
 def test_the_closed_loop_does_not_depend_on_the_coupling(coupling, arm):
     m = closed_loop(coupling, arm)
-    print(f"{COUPLINGS[coupling].label}, {arm} {SCENARIO} {CONTROLLER}: {describe(m)}")
+    print(f"{COUPLINGS[coupling].label}, {arm} {SCENARIO} {CONTROLLER}: {experiments.describe(m)}")
     problems = []
     if not m["bounded"]:
         problems.append(f"unbounded: {m['failure']}")

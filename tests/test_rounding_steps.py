@@ -90,15 +90,22 @@ def slaves(tmp_path):
 DOB_INPUTS = {"tau_ff[2]": 20.0, "q_ref[2]": 0.01, "tau_ff[7]": -1.0, "q_ref[7]": -0.02}
 
 
+def accumulate(s: Slave, name: str, h: float, count: int) -> float:
+    """`count` steps of h from 0, the time accumulated by repeated addition as a master
+    does; each must return fmi2OK. Returns the accumulated time."""
+    t = 0.0
+    for n in range(count):
+        status = s.step(t, h)
+        assert status == 0, f"{name}: fmi2DoStep({t!r}, {h!r}) number {n} returned {status}"
+        t += h
+    return t
+
+
 @pytest.mark.parametrize("name", FMUS)
 def test_an_accumulating_master_reaches_the_stop_time(slaves, name):
     s = slaves(name, DOB_INPUTS if name == "joint_dob" else None)
     s.initialize(STOP)
-    t = 0.0
-    for n in range(10_000):
-        status = s.step(t, H)
-        assert status == 0, f"{name}: fmi2DoStep({t!r}, {H}) number {n} returned {status}"
-        t += H
+    t = accumulate(s, name, H, 10_000)
     # What the test is about: the accumulated time is short of the stop time by rounding.
     assert t == 9.999999999999897
     h = STOP - t
@@ -115,11 +122,7 @@ def test_steps_within_1e_9_of_the_nominal_step_are_steps(slaves, name):
     h = H * (1.0 + 1e-10)
     s = slaves(name, DOB_INPUTS if name == "joint_dob" else None)
     s.initialize(None)
-    t = 0.0
-    for n in range(1000):
-        status = s.step(t, h)
-        assert status == 0, f"{name}: fmi2DoStep({t!r}, {h!r}) number {n} returned {status}"
-        t += h
+    t = accumulate(s, name, h, 1000)
     if name == "joint_dob":
         # Each such step is one sample: the run equals the one with exact 1 ms steps bit for bit.
         exact = slaves(name, DOB_INPUTS)

@@ -80,23 +80,13 @@ def libcosim_closed_loop(arm: str, scenario: str, controller: str) -> dict:
     return m
 
 
-def describe(m: dict) -> str:
-    text = "peak x / y / z " + " / ".join(f"{m[a]['peak']:.2f}" if a in m else "n/a" for a in "xyz") + " mm"
-    if "torque_above_20hz" in m:
-        tq, cur = m["torque_above_20hz"], m["current_at_limit"]
-        text += (f"; torque above 20 Hz {100 * tq['worst_share']:.1f} % (joint {tq['worst_joint']},"
-                 f" {tq['dominant_hz']:.0f} Hz); current at limit {100 * cur['worst_fraction']:.1f} %"
-                 f" (joint {cur['worst_joint']})")
-    return text + ("" if m["bounded"] else f"; UNBOUNDED: {m['failure']}")
-
-
 @pytest.mark.parametrize("scenario", ["hold", "track"])
 @pytest.mark.parametrize("arm", list(CONFIG["arms"]))
 def test_libcosim_runs_the_shipped_system_bounded_for_the_whole_experiment(arm, scenario):
     controller = CONFIG["system_controller"]
     m = libcosim_closed_loop(arm, scenario, controller)
-    print(f"libcosim, {arm} {scenario} {controller}: {describe(m)}")
-    assert m["bounded"], f"{arm} {scenario}: {describe(m)}"
+    print(f"libcosim, {arm} {scenario} {controller}: {experiments.describe(m)}")
+    assert m["bounded"], f"{arm} {scenario}: {experiments.describe(m)}"
 
 
 # Open (issue 10): on `track` the ratio is 0.472 in x (1.69 against 3.58 mm, both peaks in
@@ -108,9 +98,9 @@ TRACK_RATIO_OPEN = pytest.mark.xfail(strict=True, reason="issue 10: lab9 track x
 @pytest.mark.parametrize("scenario, axes", [("hold", "xy"), pytest.param("track", "x", marks=TRACK_RATIO_OPEN)])
 def test_libcosim_lab9_reaches_the_papers_ratio(scenario, axes):
     network, adaptive = (libcosim_closed_loop("lab9", scenario, c) for c in ("nn_adaptive", "adaptive"))
-    print(f"libcosim, lab9 {scenario}: nn_adaptive {describe(network)}; adaptive {describe(adaptive)}")
+    print(f"libcosim, lab9 {scenario}: nn_adaptive {experiments.describe(network)}; adaptive {experiments.describe(adaptive)}")
     assert network["bounded"] and adaptive["bounded"], \
-        f"nn_adaptive: {describe(network)}; adaptive: {describe(adaptive)}"
+        f"nn_adaptive: {experiments.describe(network)}; adaptive: {experiments.describe(adaptive)}"
     for axis in axes:
         ratio = network[axis]["peak"] / adaptive[axis]["peak"]
         print(f"  ratio {axis}: {ratio:.2f} ({network[axis]['peak']:.2f} against {adaptive[axis]['peak']:.2f} mm)")

@@ -334,35 +334,20 @@ impl<M: 'static> Variables<M> {
                 }
             }
             let output = v.causality == Causality::Output;
-            if output != v.output_dependencies.is_some() {
-                return Err(if output {
-                    format!(
-                        "output '{}' declares no dependencies at communication points \
-                         (depends_on; an empty list for none)",
-                        v.name
-                    )
-                } else {
-                    format!(
-                        "variable '{}' is not an output but declares depends_on",
-                        v.name
-                    )
-                });
-            }
-            let initial = v.is_initial_unknown();
-            if initial != v.initial_dependencies.is_some() {
-                return Err(if initial {
-                    format!(
-                        "initial unknown '{}' declares no dependencies in initialization mode \
-                         (initially_depends_on; an empty list for none)",
-                        v.name
-                    )
-                } else {
-                    format!(
-                        "variable '{}' is not an initial unknown but declares initially_depends_on",
-                        v.name
-                    )
-                });
-            }
+            require_declared(
+                &v.name,
+                output,
+                &v.output_dependencies,
+                "an output",
+                "depends_on",
+            )?;
+            require_declared(
+                &v.name,
+                v.is_initial_unknown(),
+                &v.initial_dependencies,
+                "an initial unknown",
+                "initially_depends_on",
+            )?;
         }
         Ok(())
     }
@@ -534,6 +519,26 @@ pub(crate) fn accepts<M, T: ScalarValue>(access: &Access<M, T>, value: &T) -> Re
         check(value)?;
     }
     Ok(())
+}
+
+/// A variable that is `kind` must declare its dependencies through `method` (an empty list
+/// for none), and one that is not must not.
+fn require_declared(
+    name: &str,
+    is_kind: bool,
+    dependencies: &Dependencies,
+    kind: &str,
+    method: &str,
+) -> Result<(), String> {
+    match (is_kind, dependencies.is_some()) {
+        (true, false) => Err(format!(
+            "{kind} '{name}' declares no dependencies ({method}; an empty list for none)"
+        )),
+        (false, true) => Err(format!(
+            "variable '{name}' is not {kind} but declares {method}"
+        )),
+        _ => Ok(()),
+    }
 }
 
 #[cfg(test)]

@@ -111,8 +111,9 @@ pub fn design_documentation(resources: &Path) -> Result<DocumentationSection, St
     // the margins at the start pose of the shipped system
     let config = system_config::SystemConfig::shipped()?;
     model.q_meas = config.run.q0;
-    let (designs, used) = model.design()?;
-    let (robustness, max_payload) = model.robustness(&designs)?;
+    let arm = model.load_arm()?;
+    let (designs, used) = model.design(&arm)?;
+    let (robustness, max_payload) = model.robustness(&arm, &designs)?;
     let mut margins = String::new();
     for (i, (worst, low, high)) in robustness.iter().enumerate() {
         let _ = write!(

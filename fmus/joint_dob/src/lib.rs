@@ -201,14 +201,18 @@ impl JointDob {
             .collect()
     }
 
+    /// The arm description of the parameter `arm` (or `arm_code`).
+    fn load_arm(&self) -> Result<ArmDescription, String> {
+        ArmDescription::load(&self.arm.value(&ARM)?, self.resource_dir.as_deref())
+            .map_err(|e| format!("parameter 'arm': {e}"))
+    }
+
     /// The settings in effect: the parameters, with J_n, b_n, K_t, N and i_max taken from
     /// the arm's drives unless they were set explicitly (DESIGN.md section 5: the nominal
     /// models default to the arm's drives, explicit parameters override them).
-    fn effective_settings(&self) -> Result<Vec<ChannelSettings>, String> {
-        let arm = ArmDescription::load(&self.arm.value(&ARM)?, self.resource_dir.as_deref())
-            .map_err(|e| format!("parameter 'arm': {e}"))?;
+    fn effective_settings(&self, arm: &ArmDescription) -> Vec<ChannelSettings> {
         let mut used = self.settings.clone();
-        for (u, from_arm) in used.iter_mut().zip(Self::settings_from(&arm)) {
+        for (u, from_arm) in used.iter_mut().zip(Self::settings_from(arm)) {
             let o = &u.overridden;
             if !o.inertia {
                 u.inertia = from_arm.inertia;
@@ -226,12 +230,15 @@ impl JointDob {
                 u.i_max = from_arm.i_max;
             }
         }
-        Ok(used)
+        used
     }
 
     /// The designed channels, or an error naming the channel and the parameter.
-    fn design(&self) -> Result<(Vec<ChannelDesign>, Vec<ChannelSettings>), String> {
-        let used = self.effective_settings()?;
+    fn design(
+        &self,
+        arm: &ArmDescription,
+    ) -> Result<(Vec<ChannelDesign>, Vec<ChannelSettings>), String> {
+        let used = self.effective_settings(arm);
         let mut designs = Vec::with_capacity(CHANNELS);
         for (i, s) in used.iter().enumerate() {
             let plant = if s.nominal_tf.trim().is_empty() {
@@ -279,17 +286,16 @@ impl JointDob {
     #[allow(clippy::type_complexity)]
     fn robustness(
         &self,
+        arm: &ArmDescription,
         designs: &[ChannelDesign],
     ) -> Result<(Vec<(WorstMargins, f64, f64)>, f64), String> {
-        let arm = ArmDescription::load(&self.arm.value(&ARM)?, self.resource_dir.as_deref())
-            .map_err(|e| format!("parameter 'arm': {e}"))?;
         let centre = JointVector::from_fn(|i, _| self.q_meas[i]);
         let max_payload = if self.max_payload_set {
             self.max_payload
         } else {
             arm.payload.mass
         };
-        let range = joint_inertia_range(&arm, &centre, self.workspace_halfwidth, max_payload)
+        let range = joint_inertia_range(arm, &centre, self.workspace_halfwidth, max_payload)
             .map_err(|e| format!("parameters workspace_halfwidth, max_payload: {e}"))?;
         let mut out = Vec::with_capacity(CHANNELS);
         for (i, design) in designs.iter().enumerate() {
@@ -323,6 +329,18 @@ impl JointDob {
             out.push((worst, low, high));
         }
         Ok((out, max_payload))
+    }
+
+    /// The command before the first sample: the feed-forward alone, scaled and limited with
+    /// the drive values `used`.
+    fn feed_forward_only(&mut self, used: &[ChannelSettings]) {
+        for (i, s) in used.iter().enumerate() {
+            let limit = s.i_max;
+            self.i_cmd[i] =
+                (self.tau_ff[i] / (s.torque_constant * s.gear_ratio)).clamp(-limit, limit);
+            self.d_hat[i] = 0.0;
+            self.servo_u[i] = 0.0;
+        }
     }
 
     /// One sample of every channel with the held inputs.
@@ -631,21 +649,17 @@ impl Model for JointDob {
         // cannot be loaded is reported by fmi2ExitInitializationMode; until then the
         // parameters stand in.
         let used = self
-            .effective_settings()
+            .load_arm()
+            .map(|arm| self.effective_settings(&arm))
             .unwrap_or_else(|_| self.settings.clone());
-        for (i, s) in used.iter().enumerate() {
-            let limit = s.i_max;
-            self.i_cmd[i] =
-                (self.tau_ff[i] / (s.torque_constant * s.gear_ratio)).clamp(-limit, limit);
-            self.d_hat[i] = 0.0;
-            self.servo_u[i] = 0.0;
-        }
+        self.feed_forward_only(&used);
         Ok(())
     }
 
     fn exit_initialization(&mut self, log: &Log) -> Result<(), String> {
-        let (designs, used) = self.design()?;
-        let (robustness, max_payload) = self.robustness(&designs)?;
+        let arm = self.load_arm()?;
+        let (designs, used) = self.design(&arm)?;
+        let (robustness, max_payload) = self.robustness(&arm, &designs)?;
         for (i, (worst, low, high)) in robustness.iter().enumerate() {
             let n = i + 1;
             if self.enforce_margins && !worst.are_sufficient() {
@@ -707,7 +721,8 @@ impl Model for JointDob {
                 self.sample_time, used[0].qf_cutoff
             ),
         );
-        self.calculate_initial_outputs(log)
+        self.feed_forward_only(&used);
+        Ok(())
     }
 
     fn do_step(&mut self, _time: f64, step: f64, _log: &Log) -> Result<(), StepError> {

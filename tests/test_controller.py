@@ -277,3 +277,67 @@ def test_a_restored_nn_adaptive_state_continues_identically(ctrl_copy):
         d.free()
         if other is not None:
             other.free()
+
+
+def _torques_with_rates(fmu: ExtractedFmu, rates: np.ndarray, h: float, **values) -> np.ndarray:
+    """tau_ff after each step of a pid controller (Kd = 1, Kp = Ki = 0) in `hold` whose
+    measured rates are `rates` (steps x 9), the measured angles the start pose."""
+    gains = {f"{k}[{j}]": 0.0 for k in ("Kp", "Ki") for j in range(1, 10)}
+    gains.update({f"Kd[{j}]": 1.0 for j in range(1, 10)})
+    d, status, mark = initialise(fmu, mode="pid", scenario="hold", **gains, **values)
+    try:
+        assert status == OK, d.messages(mark)
+        dq = [fmu.vr[f"dq[{j}]"] for j in range(1, 10)]
+        tau = [fmu.vr[f"tau_ff[{j}]"] for j in range(1, 10)]
+        out = np.zeros_like(rates)
+        for k, row in enumerate(rates):
+            d.must(d.set_real(dq, list(row)), "set dq")
+            d.must(d.step(k * h, h), f"step {k}")
+            status, out[k] = d.get_real(tau)
+        return out
+    finally:
+        d.free()
+
+
+@pytest.mark.parametrize("h", [1e-3, 2e-3, 5e-4])
+def test_the_law_takes_its_rates_through_the_butterworth_filter_of_velocity_cutoff(ctrl_copy, h):
+    """The torque's response to the measured rate, less the reference's share (the same run
+    with the rates zero), is -Kd times the rate filtered by scipy's second-order Butterworth
+    at the joint's velocity_cutoff for the communication step: lab9's shipped cutoffs,
+    10 Hz on joints 6-9 and none on 1-5."""
+    from scipy import signal
+
+    steps = int(round(0.4 / h))
+    t = np.arange(steps) * h
+    # a chirp from 1 to 120 Hz, small enough for every drive's torque limit
+    chirp = 0.5 * signal.chirp(t, 1.0, t[-1], 120.0)
+    rates = np.tile(chirp[:, None], (1, 9))
+    with_rates = _torques_with_rates(ctrl_copy, rates, h)
+    without = _torques_with_rates(ctrl_copy, np.zeros_like(rates), h)
+    response = without - with_rates  # Kd (filtered rate)
+    cutoff = [0.0] * 5 + [10.0] * 4
+    for j in range(9):
+        if cutoff[j]:
+            b, a = signal.butter(2, cutoff[j], fs=1.0 / h)
+            expected = signal.lfilter(b, a, chirp)
+        else:
+            expected = chirp
+        assert np.abs(response[:, j] - expected).max() < 1e-9, f"joint {j + 1}"
+    # the wrist joints' filter takes out what rings their gears (75-81 Hz)
+    late = t > 0.35  # above 105 Hz
+    assert np.abs(response[late, 7]).max() < 0.02 * np.abs(chirp[late]).max()
+
+
+def test_a_velocity_cutoff_beyond_the_steps_nyquist_frequency_is_refused_naming_it(ctrl_copy):
+    """300 Hz is fine at a 1 ms step (Nyquist 500 Hz); at 2 ms (250 Hz) the step is refused
+    with fmi2Error naming velocity_cutoff[7], and a smaller step still works after a
+    restore of the state before it."""
+    d, status, mark = initialise(ctrl_copy, mode="pid", scenario="hold", **{"velocity_cutoff[7]": 300.0})
+    try:
+        assert status == OK, d.messages(mark)
+        d.must(d.step(0.0, 1e-3), "1 ms step")
+        mark = d.mark()
+        assert d.step(1e-3, 2e-3) == ERROR
+        d.assert_logged(mark, ERROR, "velocity_cutoff[7]", "300 Hz", "250 Hz")
+    finally:
+        d.free()

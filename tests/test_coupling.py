@@ -1,9 +1,9 @@
 """The closed loop under the coupling schemes of issue 10 (systems/flexarm.toml [couplings]):
 Gauss-Seidel at 1 ms, Jacobi at 1, 2 and 0.5 ms, every FMU stepped at the communication step
 (the DOB sampling at it). A co-simulation master may couple the FMUs either way, so the
-loop must not depend on it: under each scheme, nn_adaptive + DOB holding the end effector
-(`hold`) on lab9 for 2 s and on orbit9 for 7 s (1 s and 2 s after their start-up phases)
-stays bounded, its joint torques carry at most 5 % of their RMS above 20 Hz, no joint's
+loop must not depend on it: under each scheme, nn_adaptive + DOB and adaptive (DOB off)
+holding the end effector (`hold`) on lab9 for 2 s and on orbit9 for 7 s (1 s and 2 s after
+their start-up phases) stay bounded, its joint torques carry at most 5 % of their RMS above 20 Hz, no joint's
 current sits at its limit for more than 1 % of the time after start-up, and under Jacobi the
 peak end-effector errors stay within 20 % (or 0.5 mm) of Gauss-Seidel's.
 
@@ -24,7 +24,9 @@ import experiments  # noqa: E402
 CONFIG = experiments.load_config()
 COUPLINGS = experiments.couplings(CONFIG)
 REFERENCE = "gs-1ms"
-CONTROLLER = "nn_adaptive"
+# nn_adaptive + DOB, the shipped system; adaptive alone, whose link-side rate feedback rang
+# lab9's wrist gears at 75-81 Hz until the law took its rates through the velocity filter
+CONTROLLERS = ("nn_adaptive", "adaptive")
 SCENARIO = "hold"
 # long enough to leave 1 s (lab9) and 2 s (orbit9) after the start-up phase
 DURATION = {"lab9": 2.0, "orbit9": 7.0}
@@ -32,31 +34,34 @@ MAX_SHARE_ABOVE_20_HZ = 0.05
 MAX_TIME_AT_LIMIT = 0.01
 PEAK_RELATIVE, PEAK_ABSOLUTE_MM = 0.2, 0.5
 
-_loops: dict[tuple[str, str], dict] = {}
+_loops: dict[tuple[str, str, str], dict] = {}
 
 
-def closed_loop(coupling: str, arm: str) -> dict:
+def closed_loop(coupling: str, arm: str, controller: str) -> dict:
     """The metrics of one short run, computed once."""
-    if (coupling, arm) not in _loops:
-        run = experiments.Run(arm, SCENARIO, CONTROLLER, DURATION[arm], CONFIG["arms"][arm]["startup"],
+    key = (coupling, arm, controller)
+    if key not in _loops:
+        run = experiments.Run(arm, SCENARIO, controller, DURATION[arm], CONFIG["arms"][arm]["startup"],
                               COUPLINGS[coupling])
-        _, _loops[(coupling, arm)] = experiments.measure(CONFIG, run)
-    return _loops[(coupling, arm)]
+        _, _loops[key] = experiments.measure(CONFIG, run)
+    return _loops[key]
 
 
-# Open (issue 10): a Jacobi master at 2 ms (the DOB sampling at 1 ms on the held
-# measurement) rings lab9's wrist gear at 49 Hz (10 % of joint 7's torque in this 2 s run)
-# and loses the arm after 3-7 s in the full-length runs of the report; strict, so that the
-# mark goes when it is fixed.
-JACOBI_2MS_OPEN = pytest.mark.xfail(strict=True, reason="issue 10: lab9 under Jacobi at 2 ms rings at 49 Hz")
+# Open (issue 10): under a Jacobi master at 2 ms (the DOB sampling at 1 ms on the held
+# measurement) lab9's adaptive law alone (no DOB) rings the wrist at about 50 Hz (99.9 % of
+# joint 9's torque above 20 Hz in this 2 s run, joint 8's current at its limit 78 % of the
+# time) and loses the arm after 4 s in the report's full-length run. nn_adaptive + DOB holds
+# there. Strict, so that the mark goes when it is fixed.
+JACOBI_2MS_OPEN = pytest.mark.xfail(strict=True, reason="issue 10: lab9 adaptive under Jacobi at 2 ms rings at 50 Hz")
+JACOBI_2MS_OPEN_RUNS = {("jacobi-2ms", "lab9", "adaptive")}
 
 
-@pytest.mark.parametrize("coupling, arm", [
-    pytest.param(c, a, marks=JACOBI_2MS_OPEN) if (c, a) == ("jacobi-2ms", "lab9") else (c, a)
-    for c in COUPLINGS for a in DURATION])
-def test_the_closed_loop_does_not_depend_on_the_coupling(coupling, arm):
-    m = closed_loop(coupling, arm)
-    print(f"{COUPLINGS[coupling].label}, {arm} {SCENARIO} {CONTROLLER}: {experiments.describe(m)}")
+@pytest.mark.parametrize("coupling, arm, controller", [
+    pytest.param(c, a, law, marks=JACOBI_2MS_OPEN) if (c, a, law) in JACOBI_2MS_OPEN_RUNS else (c, a, law)
+    for law in CONTROLLERS for c in COUPLINGS for a in DURATION])
+def test_the_closed_loop_does_not_depend_on_the_coupling(coupling, arm, controller):
+    m = closed_loop(coupling, arm, controller)
+    print(f"{COUPLINGS[coupling].label}, {arm} {SCENARIO} {controller}: {experiments.describe(m)}")
     problems = []
     if not m["bounded"]:
         problems.append(f"unbounded: {m['failure']}")
@@ -71,7 +76,7 @@ def test_the_closed_loop_does_not_depend_on_the_coupling(coupling, arm):
             problems.append(f"joint {cur['worst_joint']}'s current is at its limit {100 * cur['worst_fraction']:.1f} %"
                             f" of the time after start-up (at most {100 * MAX_TIME_AT_LIMIT:g} %)")
     if coupling != REFERENCE:
-        gs = closed_loop(REFERENCE, arm)
+        gs = closed_loop(REFERENCE, arm, controller)
         for axis in "xyz":
             if axis not in m or axis not in gs:
                 problems.append(f"peak {axis}: no run to compare")
@@ -80,4 +85,4 @@ def test_the_closed_loop_does_not_depend_on_the_coupling(coupling, arm):
             if not abs(ours - theirs) <= max(PEAK_RELATIVE * theirs, PEAK_ABSOLUTE_MM):
                 problems.append(f"peak {axis} error {ours:.2f} mm against {theirs:.2f} mm under"
                                 f" {COUPLINGS[REFERENCE].label} (allowed: 20 % or 0.5 mm)")
-    assert not problems, f"{COUPLINGS[coupling].label}, {arm}: " + "; ".join(problems)
+    assert not problems, f"{COUPLINGS[coupling].label}, {arm} {controller}: " + "; ".join(problems)

@@ -37,7 +37,7 @@ import pytest
 import scipy.linalg
 import scipy.signal
 
-from conftest import ERROR, OK, Dut, ExtractedFmu, packaged_fmu, instances
+from conftest import ERROR, OK, WARNING, Dut, ExtractedFmu, packaged_fmu, instances
 
 ROOT = Path(__file__).resolve().parent.parent
 FMUS = Path(os.environ.get("FLEXARM_FMUS", ROOT / "build" / "fmus"))
@@ -1157,12 +1157,21 @@ def test_multiple_step_runs_the_samples_with_held_inputs(make_jd):
     for dut in (one, three):
         dut.must(dut.set_real(dut.fmu.inputs[27:], [0.003 * (c + 1) for c in range(CHANNELS)]))
         dut.must(dut.set_real(dut.fmu.inputs[:9], [-0.01] * CHANNELS))
+    for dut in (one, three):
+        dut.must(dut.set_debug_logging(True, ["logStatusWarning"]))
+    marks = one.mark(), three.mark()
     for k in range(3):
         one.must(one.step(k * TS, TS))
     three.must(three.step(0.0, 3 * TS))
     a, b = one.get_real_bytes(one.fmu.outputs)[1], three.get_real_bytes(three.fmu.outputs)[1]
     assert a == b, "one 3 ms step differs from three 1 ms steps"
     assert any(x != 0 for x in np.frombuffer(a)), "the inputs must have moved the outputs"
+    # The step of several samples is not the designed loop (the plant gets only its last
+    # current): said once, naming T_s; a step of one sample says nothing.
+    three.assert_logged(marks[1], WARNING, "T_s", "3 samples", "set T_s to the communication step")
+    three.must(three.step(3 * TS, 3 * TS))
+    assert len(three.find(marks[1], WARNING)) == 1, three.messages(marks[1])
+    assert not one.find(marks[0], WARNING), one.messages(marks[0])
 
 
 @pytest.mark.parametrize("bad", [NAN, INF, -INF], ids=["nan", "inf", "-inf"])

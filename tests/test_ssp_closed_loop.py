@@ -89,13 +89,7 @@ def test_libcosim_runs_the_shipped_system_bounded_for_the_whole_experiment(arm, 
     assert m["bounded"], f"{arm} {scenario}: {experiments.describe(m)}"
 
 
-# Open (issue 10): on `track` the ratio is 0.472 in x (1.69 against 3.58 mm, both peaks in
-# the start-up phase) with the joint layer that keeps the margins; strict, so that the mark
-# goes when the ratio is reached.
-TRACK_RATIO_OPEN = pytest.mark.xfail(strict=True, reason="issue 10: lab9 track x ratio 0.472 > 0.47 in libcosim")
-
-
-@pytest.mark.parametrize("scenario, axes", [("hold", "xy"), pytest.param("track", "x", marks=TRACK_RATIO_OPEN)])
+@pytest.mark.parametrize("scenario, axes", [("hold", "xy"), ("track", "x")])
 def test_libcosim_lab9_reaches_the_papers_ratio(scenario, axes):
     network, adaptive = (libcosim_closed_loop("lab9", scenario, c) for c in ("nn_adaptive", "adaptive"))
     print(f"libcosim, lab9 {scenario}: nn_adaptive {experiments.describe(network)}; adaptive {experiments.describe(adaptive)}")

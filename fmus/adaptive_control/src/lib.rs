@@ -7,6 +7,8 @@
 pub mod adaptive;
 pub mod pid;
 pub mod reference;
+pub mod velocity_filter;
 
 pub use adaptive::{AdaptiveController, AdaptiveGains, AdaptiveOutput, JointReference};
 pub use pid::{JointPid, PidGains};
+pub use velocity_filter::{CutoffError, VelocityFilter};

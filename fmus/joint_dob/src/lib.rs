@@ -88,6 +88,8 @@ pub struct DriveOverrides {
 pub struct JointDob {
     arm: Choice,
     sample_time: f64,
+    /// A step of several samples was reported (once per instance).
+    multirate_reported: bool,
     enable_dob: bool,
     enable_servo: bool,
     settings: Vec<ChannelSettings>,
@@ -392,7 +394,7 @@ impl Model for JointDob {
             .parameter(set!(sample_time))
             .unit("s")
             .check(positive)
-            .description("Sample time of the observers and servos; communication steps must be multiples of it");
+            .description("Sample time of the observers and servos; communication steps must be multiples of it, and should equal it: within a longer step the measurement is held and the plant gets only the step's last current, which is not the loop whose margins were computed (a warning says so)");
         v.boolean("enable_dob", get!(enable_dob))
             .tunable_parameter(set!(enable_dob))
             .description("Subtract the disturbance estimate from the current command");
@@ -617,6 +619,7 @@ impl Model for JointDob {
         Ok(Self {
             arm: Choice::new(arm),
             sample_time: 1e-3,
+            multirate_reported: false,
             enable_dob: true,
             enable_servo: true,
             settings: Self::settings_from(&description),
@@ -725,7 +728,7 @@ impl Model for JointDob {
         Ok(())
     }
 
-    fn do_step(&mut self, _time: f64, step: f64, _log: &Log) -> Result<(), StepError> {
+    fn do_step(&mut self, _time: f64, step: f64, log: &Log) -> Result<(), StepError> {
         if self.channels.len() != CHANNELS {
             return Err(StepError::Error("the channels were not designed".into()));
         }
@@ -743,6 +746,17 @@ impl Model for JointDob {
                 "communication step {step} s is not a multiple of T_s = {} s",
                 self.sample_time
             )));
+        }
+        if whole > 1.0 && !self.multirate_reported {
+            // Within the step the measurement is held and only the last sample's current
+            // reaches the plant, while each channel's observer and servo take every
+            // sample's current as applied: on lab9 under a 2 ms Jacobi master with 1 ms
+            // samples this loses the arm where 2 ms samples keep it.
+            log.warning(&format!(
+                "T_s: the communication step {step} s is {whole} samples of T_s = {} s; within it q_meas is held and the plant gets only the last i_cmd, so the loop is not the one whose margins were computed (set T_s to the communication step)",
+                self.sample_time
+            ));
+            self.multirate_reported = true;
         }
         for _ in 0..whole as usize {
             self.sample();

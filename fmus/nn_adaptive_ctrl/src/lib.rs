@@ -22,7 +22,9 @@
 //! the measured joint angles cannot explain is not used as the task's anchor.
 
 use adaptive_control::reference::{ReferenceGenerator, ReferenceParameters, Scenario};
-use adaptive_control::{AdaptiveController, AdaptiveGains, JointPid, JointReference, PidGains};
+use adaptive_control::{
+    AdaptiveController, AdaptiveGains, JointPid, JointReference, PidGains, VelocityFilter,
+};
 use arm::ArmDescription;
 use fmi2::{
     get, set, Choice, ChoiceSpec, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError,
@@ -179,6 +181,7 @@ pub struct NnAdaptiveCtrl {
     kp: [ArmDependent; JOINTS],
     ki: [ArmDependent; JOINTS],
     kd: [ArmDependent; JOINTS],
+    velocity_cutoff: [ArmDependent; JOINTS],
     q: [f64; JOINTS],
     dq: [f64; JOINTS],
     ee_pos: [f64; 3],
@@ -201,6 +204,9 @@ pub struct NnAdaptiveCtrl {
     torque_limit: [f64; JOINTS],
     limiting: [bool; JOINTS],
     law: Option<Law>,
+    /// The law's rates: the measured ones through the velocity filter (built at
+    /// initialisation from `velocity_cutoff`).
+    velocity_filter: Option<VelocityFilter>,
     reference: Option<ReferenceGenerator>,
     #[serde(skip)]
     resource_dir: Option<PathBuf>,
@@ -248,6 +254,7 @@ impl NnAdaptiveCtrl {
             self.kp[i].follow(gains.kp[i]);
             self.ki[i].follow(gains.ki[i]);
             self.kd[i].follow(gains.kd[i]);
+            self.velocity_cutoff[i].follow(gains.velocity_cutoff[i]);
         }
         if let Ok(section) = config.arm(arm) {
             self.rho.follow(section.rho);
@@ -350,7 +357,17 @@ impl NnAdaptiveCtrl {
             .ok_or("the controller was not initialized")?;
         let mut ws = model.workspace();
         let q = JointVector::from_column_slice(&self.q);
-        let dq = JointVector::from_column_slice(&self.dq);
+        let measured_rate = JointVector::from_column_slice(&self.dq);
+        let filter = self
+            .velocity_filter
+            .as_mut()
+            .ok_or("the controller was not initialized")?;
+        let dq = match dt {
+            Some(h) => filter
+                .step(&measured_rate, h)
+                .map_err(|e| format!("velocity_cutoff[{}]: {}", e.joint, e.reason))?,
+            None => filter.settle(&measured_rate),
+        };
         let r = JointReference {
             q: reference.q,
             dq: reference.dq,
@@ -575,6 +592,20 @@ impl Model for NnAdaptiveCtrl {
                 .description(format!(
                     "PID derivative gain of joint {n}; {rule}: damping_rate M_ii(q0)"
                 ));
+            v.real(format!("velocity_cutoff[{n}]"), get!(velocity_cutoff[i].value))
+                .parameter(move |m: &mut Self, x| m.velocity_cutoff[i] = ArmDependent::explicit(x))
+                .unit("Hz")
+                .min(0.0)
+                .check(|x: &f64| {
+                    if x.is_finite() && *x >= 0.0 {
+                        Ok(())
+                    } else {
+                        Err("must be finite and >= 0 (0: no filter)".into())
+                    }
+                })
+                .description(format!(
+                    "Cutoff of the second-order Butterworth low-pass through which every law takes joint {n}'s measured rate dq (0: unfiltered); below half the sampling rate of the communication step; {rule}: velocity_cutoff"
+                ));
         }
         for i in 0..JOINTS {
             let n = i + 1;
@@ -676,6 +707,7 @@ impl Model for NnAdaptiveCtrl {
             kp: [ArmDependent::default(0.0); JOINTS],
             ki: [ArmDependent::default(0.0); JOINTS],
             kd: [ArmDependent::default(0.0); JOINTS],
+            velocity_cutoff: [ArmDependent::default(0.0); JOINTS],
             q: config.run.q0,
             dq: [0.0; JOINTS],
             ee_pos: [0.0; 3],
@@ -694,6 +726,7 @@ impl Model for NnAdaptiveCtrl {
             torque_limit: [f64::INFINITY; JOINTS],
             limiting: [false; JOINTS],
             law: None,
+            velocity_filter: None,
             reference: None,
             resource_dir: env.resource_dir.clone(),
             model: None,
@@ -757,6 +790,10 @@ impl Model for NnAdaptiveCtrl {
             next.torque_limit[i] = drive.gear_ratio * drive.torque_constant * drive.max_current;
         }
         next.limiting = [false; JOINTS];
+        next.velocity_filter = Some(
+            VelocityFilter::new(values(&next.velocity_cutoff).into())
+                .map_err(|e| format!("velocity_cutoff[{}]: {}", e.joint, e.reason))?,
+        );
         next.model = Some(Arc::new(model));
         next.law = Some(law);
         next.reference = Some(reference);
@@ -909,6 +946,10 @@ mod tests {
             assert_eq!(c.e_gain[i].value, config.gains.damping_rate * m[(i, i)]);
             assert_eq!(c.kp[i].value, config.gains.lambda * c.e_gain[i].value);
             assert!(!c.kp[i].set);
+            assert_eq!(
+                c.velocity_cutoff[i].value,
+                config.gains_for("lab9").velocity_cutoff.values()[i]
+            );
         }
         // The start pose is the one the shipped networks were trained for.
         for arm in arm::SHIPPED {

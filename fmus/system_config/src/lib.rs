@@ -9,7 +9,7 @@
 //! joint-space mass matrix with the rotors' armature and the description's payload, base
 //! fixed): Lambda_i = lambda, E_i = damping_rate M_ii, Kp_i = lambda E_i, Kd_i = E_i,
 //! Ki_i = integral_rate Kp_i, with an arm's `[arms.<arm>.gains]` replacing any of the three
-//! rates. An arm's `[arms.<arm>.joint_layer]` holds joint_dob's parameters for it.
+//! rates; and the cutoff of the law's velocity filter (`velocity_cutoff`, per joint). An arm's `[arms.<arm>.joint_layer]` holds joint_dob's parameters for it.
 
 use arm::ArmDescription;
 use rigid_arm::{JointVector, PayloadParameters, RigidArm};
@@ -50,6 +50,32 @@ pub struct Gains {
     pub adaptation_rate: f64,
     pub eta: f64,
     pub integral_rate: f64,
+    /// The cutoff of the outer law's velocity filter, Hz (0: the rates unfiltered).
+    #[serde(default)]
+    pub velocity_cutoff: RealPerJoint,
+}
+
+/// A real number for every joint, or one per joint.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum RealPerJoint {
+    Every(f64),
+    Each([f64; JOINTS]),
+}
+
+impl Default for RealPerJoint {
+    fn default() -> Self {
+        Self::Every(0.0)
+    }
+}
+
+impl RealPerJoint {
+    pub fn values(&self) -> [f64; JOINTS] {
+        match self {
+            Self::Every(x) => [*x; JOINTS],
+            Self::Each(values) => *values,
+        }
+    }
 }
 
 #[derive(Clone, Debug, Deserialize)]
@@ -80,6 +106,7 @@ pub struct RateOverrides {
     pub lambda: Option<f64>,
     pub damping_rate: Option<f64>,
     pub integral_rate: Option<f64>,
+    pub velocity_cutoff: Option<RealPerJoint>,
 }
 
 /// A joint-layer parameter: the same for every joint, or one value per joint.
@@ -122,6 +149,8 @@ pub struct JointGains {
     pub kp: [f64; JOINTS],
     pub ki: [f64; JOINTS],
     pub kd: [f64; JOINTS],
+    /// The cutoff of the velocity filter, Hz (0: none).
+    pub velocity_cutoff: [f64; JOINTS],
 }
 
 impl SystemConfig {
@@ -143,6 +172,14 @@ impl SystemConfig {
             .map_err(|e| format!("{origin}: {e}"))?;
         if !config.q0().iter().all(|x| x.is_finite()) {
             return Err(format!("{origin}: run.q0 must be finite"));
+        }
+        for arm in config.arms.keys() {
+            let cutoff = config.gains_for(arm).velocity_cutoff.values();
+            if !cutoff.iter().all(|f| f.is_finite() && *f >= 0.0) {
+                return Err(format!(
+                    "{origin}: the velocity_cutoff of arm {arm} must be finite and >= 0 (0: no filter), not {cutoff:?}"
+                ));
+            }
         }
         Ok(config)
     }
@@ -180,6 +217,7 @@ impl SystemConfig {
             g.lambda = o.lambda.unwrap_or(g.lambda);
             g.damping_rate = o.damping_rate.unwrap_or(g.damping_rate);
             g.integral_rate = o.integral_rate.unwrap_or(g.integral_rate);
+            g.velocity_cutoff = o.velocity_cutoff.unwrap_or(g.velocity_cutoff);
         }
         g
     }
@@ -195,6 +233,7 @@ impl SystemConfig {
             kp,
             ki: std::array::from_fn(|i| g.integral_rate * kp[i]),
             kd: damping,
+            velocity_cutoff: g.velocity_cutoff.values(),
         }
     }
 }
@@ -261,6 +300,29 @@ mod tests {
             config.joint_gains("orbit9", &inertia).damping[0],
             orbit9.damping_rate * 2.0
         );
+    }
+
+    #[test]
+    fn the_velocity_cutoff_is_one_for_all_joints_or_one_per_joint_and_never_negative() {
+        let config = SystemConfig::shipped().unwrap();
+        let inertia = [1.0; JOINTS];
+        // [gains] gives one value for every joint; lab9 replaces it by one per joint
+        assert_eq!(
+            config.joint_gains("orbit9", &inertia).velocity_cutoff,
+            [config.gains.velocity_cutoff.values()[0]; JOINTS]
+        );
+        let lab9 = match config.arm("lab9").unwrap().gains.velocity_cutoff {
+            Some(RealPerJoint::Each(values)) => values,
+            other => panic!("lab9's velocity_cutoff: {other:?}"),
+        };
+        assert_eq!(config.joint_gains("lab9", &inertia).velocity_cutoff, lab9);
+        let text = SHIPPED_TOML.replace(
+            "velocity_cutoff = [0.0, 0.0, 0.0, 0.0, 0.0, 10.0, 10.0, 10.0, 10.0]",
+            "velocity_cutoff = [0.0, 0.0, 0.0, 0.0, 0.0, 10.0, -10.0, 10.0, 10.0]",
+        );
+        assert_ne!(text, SHIPPED_TOML);
+        let e = SystemConfig::parse(&text, "test").unwrap_err();
+        assert!(e.contains("velocity_cutoff of arm lab9"), "{e}");
     }
 
     #[test]

@@ -105,6 +105,7 @@ pub fn parameters(
     law.extend(per_joint("Kp", &gains.kp));
     law.extend(per_joint("Kd", &gains.kd));
     law.extend(per_joint("Ki", &gains.ki));
+    law.extend(per_joint("velocity_cutoff", &gains.velocity_cutoff));
 
     Ok(BTreeMap::from([
         ("plant", plant),

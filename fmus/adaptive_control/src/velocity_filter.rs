@@ -1,0 +1,278 @@
+//! The roll-off of the outer law's velocity feedback.
+//!
+//! The adaptive law and the PID feed the measured link-side rates back with a gain of
+//! (Lambda M + E), about 23 M_ii on lab9. The wrist's gears put modes at 75-81 Hz, where a
+//! sampled loop with one or two samples of delay has no phase left: fed back unfiltered, the
+//! rates ring there (a limit cycle of the wrist torques under Gauss-Seidel, which grows
+//! with a Jacobi master's extra sample). A second-order Butterworth low-pass on the rates of
+//! the joints that need it keeps the law's gain at those modes below the loop's, and costs
+//! only a little phase at the law's own crossover (a few hertz).
+//!
+//! Each joint's filter is the bilinear transform of the analogue Butterworth section with
+//! its cutoff prewarped, so the digital filter's gain is exactly 1/sqrt(2) at the cutoff
+//! for any step (the same coefficients as `scipy.signal.butter(2, f_c, fs=1/h)`). The
+//! coefficients follow the step the master takes, which a master may change.
+
+use rigid_arm::{JointVector, JOINTS};
+use serde::{Deserialize, Serialize};
+
+/// Steps within this relative difference are the same step: a master that computes its
+/// step from accumulated or integer-nanosecond time (libcosim) changes the last bits of
+/// every step, and retuning then would reset the filter's state at every step.
+const SAME_STEP: f64 = 1e-9;
+
+/// A second-order section in transposed direct form II.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+struct Section {
+    b: [f64; 3],
+    a: [f64; 2],
+    state: [f64; 2],
+}
+
+impl Section {
+    /// The Butterworth low-pass at `cutoff` Hz for sampling step `step` s
+    /// (0 < cutoff < 1 / (2 step)).
+    fn butterworth(cutoff: f64, step: f64) -> Self {
+        let k = (std::f64::consts::PI * cutoff * step).tan();
+        let norm = 1.0 / (1.0 + std::f64::consts::SQRT_2 * k + k * k);
+        let b0 = k * k * norm;
+        Self {
+            b: [b0, 2.0 * b0, b0],
+            a: [
+                2.0 * (k * k - 1.0) * norm,
+                (1.0 - std::f64::consts::SQRT_2 * k + k * k) * norm,
+            ],
+            state: [0.0; 2],
+        }
+    }
+
+    fn step(&mut self, x: f64) -> f64 {
+        let y = self.b[0] * x + self.state[0];
+        self.state[0] = self.b[1] * x - self.a[0] * y + self.state[1];
+        self.state[1] = self.b[2] * x - self.a[1] * y;
+        y
+    }
+
+    /// The state of an input held at `x` for ever (the section's DC gain is one).
+    fn settle(&mut self, x: f64) {
+        self.state = [x * (1.0 - self.b[0]), x * (self.b[2] - self.a[1])];
+    }
+}
+
+/// A cutoff the filter cannot have: joint `joint` (1-based) and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CutoffError {
+    pub joint: usize,
+    pub reason: String,
+}
+
+impl std::fmt::Display for CutoffError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "joint {}: {}", self.joint, self.reason)
+    }
+}
+
+/// Per joint a low-pass on the measured rates, or none (cutoff 0).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct VelocityFilter {
+    /// Hz; 0: the joint's rate is used as measured.
+    cutoff: [f64; JOINTS],
+    /// The step the sections' coefficients are for (0: not yet stepped).
+    step: f64,
+    sections: Vec<Section>,
+    output: [f64; JOINTS],
+}
+
+impl VelocityFilter {
+    /// The filter with cutoffs `cutoff` (Hz, each finite and >= 0; 0: no filter), at rest.
+    /// An error names the 1-based joint of a cutoff that is not one.
+    pub fn new(cutoff: [f64; JOINTS]) -> Result<Self, CutoffError> {
+        if let Some(j) = cutoff.iter().position(|f| !(f.is_finite() && *f >= 0.0)) {
+            return Err(CutoffError {
+                joint: j + 1,
+                reason: format!(
+                    "the cutoff {} Hz must be finite and >= 0 (0: no filter)",
+                    cutoff[j]
+                ),
+            });
+        }
+        Ok(Self {
+            cutoff,
+            step: 0.0,
+            sections: Vec::with_capacity(JOINTS),
+            output: [0.0; JOINTS],
+        })
+    }
+
+    /// The filter as if `rates` had been measured for ever; returns them.
+    pub fn settle(&mut self, rates: &JointVector) -> JointVector {
+        for (section, x) in self.sections.iter_mut().zip(rates.iter()) {
+            section.settle(*x);
+        }
+        self.output = std::array::from_fn(|i| rates[i]);
+        *rates
+    }
+
+    /// Filters one sample `rates` taken `step` s (> 0) after the last. An error if a
+    /// cutoff is not below the sampling's Nyquist frequency 1 / (2 step); the filter is then
+    /// unchanged.
+    pub fn step(&mut self, rates: &JointVector, step: f64) -> Result<JointVector, CutoffError> {
+        let same_step = (step - self.step).abs() <= SAME_STEP * self.step;
+        if !same_step {
+            let nyquist = 0.5 / step;
+            if let Some(j) = self.cutoff.iter().position(|f| *f >= nyquist) {
+                return Err(CutoffError {
+                    joint: j + 1,
+                    reason: format!(
+                        "the cutoff {} Hz is not below half the sampling rate of the communication step {step} s ({nyquist} Hz)",
+                        self.cutoff[j]
+                    ),
+                });
+            }
+            self.retune(step);
+        }
+        for i in 0..JOINTS {
+            self.output[i] = if self.cutoff[i] > 0.0 {
+                self.sections[i].step(rates[i])
+            } else {
+                rates[i]
+            };
+        }
+        Ok(JointVector::from(self.output))
+    }
+
+    /// New coefficients for `step`, the state carried over as the held output: a change
+    /// of step starts the filter in steady state at its last output, without a jump.
+    fn retune(&mut self, step: f64) {
+        self.sections = self
+            .cutoff
+            .iter()
+            .map(|f| Section::butterworth(if *f > 0.0 { *f } else { 0.25 / step }, step))
+            .collect();
+        for (section, y) in self.sections.iter_mut().zip(self.output) {
+            section.settle(y);
+        }
+        self.step = step;
+    }
+
+    /// The last output.
+    pub fn output(&self) -> JointVector {
+        JointVector::from(self.output)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    /// Cutoffs of the first two joints, the others unfiltered.
+    fn cutoffs(first: f64, second: f64) -> [f64; JOINTS] {
+        let mut c = [0.0; JOINTS];
+        c[0] = first;
+        c[1] = second;
+        c
+    }
+
+    fn rates(first: f64, second: f64) -> JointVector {
+        JointVector::from_fn(|i, _| [first, second].get(i).copied().unwrap_or(0.0))
+    }
+
+    /// The amplitude of the steady-state response to a sine at `f` Hz sampled every `h`:
+    /// the least-squares fit of a sine and a cosine to the last of four seconds.
+    fn gain(cutoff: f64, f: f64, h: f64) -> f64 {
+        let mut filter = VelocityFilter::new(cutoffs(cutoff, 0.0)).unwrap();
+        let n = (4.0 / h).round() as usize;
+        let (mut ss, mut cc, mut sc, mut ys, mut yc) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for k in 0..n {
+            let phase = 2.0 * PI * f * k as f64 * h;
+            let x = phase.sin();
+            let y = filter.step(&rates(x, x), h).unwrap();
+            assert_eq!(y[1], x, "a joint with cutoff 0 is not filtered");
+            if k >= 3 * n / 4 {
+                let (s, c) = (phase.sin(), phase.cos());
+                ss += s * s;
+                cc += c * c;
+                sc += s * c;
+                ys += y[0] * s;
+                yc += y[0] * c;
+            }
+        }
+        let det = ss * cc - sc * sc;
+        let (a, b) = ((ys * cc - yc * sc) / det, (yc * ss - ys * sc) / det);
+        a.hypot(b)
+    }
+
+    /// The bilinear transform's exact gain: the analogue Butterworth's at the prewarped
+    /// frequency.
+    fn exact(cutoff: f64, f: f64, h: f64) -> f64 {
+        let warp = |f: f64| (PI * f * h).tan();
+        1.0 / (1.0 + (warp(f) / warp(cutoff)).powi(4)).sqrt()
+    }
+
+    #[test]
+    fn the_gain_is_the_butterworths_at_the_prewarped_frequency() {
+        for (cutoff, h) in [(10.0, 1e-3), (10.0, 2e-3), (10.0, 5e-4), (40.0, 1e-3)] {
+            for f in [1.0, 3.0, 10.0, 30.0, 80.0] {
+                let (measured, expected) = (gain(cutoff, f, h), exact(cutoff, f, h));
+                assert!(
+                    (measured - expected).abs() <= 1e-9 * expected,
+                    "cutoff {cutoff} Hz, h {h}: gain at {f} Hz {measured} vs {expected}"
+                );
+            }
+            assert!((exact(cutoff, cutoff, h) - 0.5f64.sqrt()).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn a_settled_filter_passes_a_constant_rate_unchanged() {
+        let mut filter = VelocityFilter::new(cutoffs(10.0, 20.0)).unwrap();
+        let held = rates(0.3, -1.5);
+        filter.step(&JointVector::zeros(), 1e-3).unwrap();
+        filter.settle(&held);
+        for _ in 0..100 {
+            let y = filter.step(&held, 1e-3).unwrap();
+            assert!((y - held).abs().max() < 1e-12 * held.abs().max(), "{y}");
+        }
+        // a change of step starts from the output, without a jump
+        let y = filter.step(&held, 2e-3).unwrap();
+        assert!((y - held).abs().max() < 1e-12 * held.abs().max(), "{y}");
+    }
+
+    /// A master's step that differs from the last in its last bits (libcosim's integer
+    /// nanoseconds, accumulated time) is the same step: the filter runs on as if it were
+    /// exact, where a retune would reset its state at every step.
+    #[test]
+    fn a_step_off_by_rounding_filters_as_the_exact_step() {
+        let mut exact = VelocityFilter::new(cutoffs(10.0, 0.0)).unwrap();
+        let mut rounded = exact.clone();
+        let h = 1e-3;
+        let mut worst: f64 = 0.0;
+        for k in 0..500 {
+            let x = rates((2.0 * PI * 30.0 * k as f64 * h).sin(), 0.0);
+            let jitter = if k % 2 == 0 {
+                1.0 + 2e-16 * k as f64
+            } else {
+                1.0 - 3e-13
+            };
+            let a = exact.step(&x, h).unwrap();
+            let b = rounded.step(&x, h * jitter).unwrap();
+            worst = worst.max((a - b).abs().max());
+        }
+        assert!(worst < 1e-12, "{worst}");
+    }
+
+    #[test]
+    fn a_cutoff_at_or_beyond_nyquist_is_refused_and_changes_nothing() {
+        let mut filter = VelocityFilter::new(cutoffs(0.0, 300.0)).unwrap();
+        let before = filter.clone();
+        let e = filter.step(&rates(1.0, 1.0), 2e-3).unwrap_err();
+        assert_eq!(e.joint, 2);
+        assert!(e.reason.contains("250 Hz"), "{e}");
+        assert_eq!(filter, before);
+        assert!(filter.step(&rates(1.0, 1.0), 1e-3).is_ok());
+        let e = VelocityFilter::new(cutoffs(f64::NAN, 1.0)).unwrap_err();
+        assert_eq!(e.joint, 1);
+        assert!(VelocityFilter::new(cutoffs(-1.0, 1.0)).is_err());
+    }
+}

@@ -10,13 +10,20 @@ and a bit-identical continuation after each of the two recoveries.
 
 import ctypes as C
 import math
+import mmap
+import os
+import signal
 import struct
+import traceback
 
+import numpy as np
 import pytest
 
 from conftest import (
     ERROR,
     H,
+    LAST_SUCCESSFUL_TIME,
+    OK,
     STOP,
     assert_refused_with_error_state,
     assert_refused_without_change,
@@ -125,6 +132,99 @@ def test_null_arrays_with_nvr_zero_are_accepted(dut, fmu):
     for function in VALUE_TYPES:
         assert dut.call(function, None, 0, None) == 0, function
     assert dut.core() == before
+
+
+# --------------------------------------------------------------------------------------
+# Counts far beyond any model: refused before the arrays are read or anything is allocated
+
+MAX_VALUES_PER_CALL = 1 << 20  # fmus/fmi2/src/instance.rs
+HUGE_NVR = 1 << 36
+# Linux's value; the mmap module of Python 3.11 does not name it.
+MAP_NORESERVE = getattr(mmap, "MAP_NORESERVE", 0x4000)
+
+
+def lazily_mapped(ctype, n):
+    """A writable array of ``n`` values that takes memory only for the pages touched
+    (MAP_NORESERVE: 2^36 values, 512 GiB, map on a machine with far less)."""
+    buffer = mmap.mmap(-1, n * C.sizeof(ctype), flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | MAP_NORESERVE)
+    return (ctype * n).from_buffer(buffer)
+
+
+def in_child(check):
+    """Runs ``check()`` in a forked copy of this process: an FMU that aborts the process (as
+    Rust does when an allocation fails) fails the test instead of ending pytest, and an
+    assertion in the child fails it with the child's traceback."""
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        os.close(read)
+        code = 0
+        try:
+            check()
+        except BaseException:
+            os.write(write, traceback.format_exc().encode())
+            code = 1
+        os._exit(code)
+    os.close(write)
+    with os.fdopen(read, "rb") as f:
+        report = f.read().decode()
+    _, status = os.waitpid(pid, 0)
+    assert not os.WIFSIGNALED(status), (
+        f"the process was killed by {signal.Signals(os.WTERMSIG(status)).name} (see its stderr)"
+    )
+    assert os.WEXITSTATUS(status) == 0, report
+
+
+@pytest.mark.parametrize("function", sorted(VALUE_TYPES))
+def test_huge_nvr_is_refused_before_any_allocation(refused, function):
+    """nvr = 2^36 with arrays that hold that many values: refused for the count, before
+    anything is allocated for the values (the Boolean and String functions used to allocate
+    nvr-sized buffers first, and the failed allocation aborted the process)."""
+    ctype, _ = VALUE_TYPES[function]
+
+    def bad(d):
+        vr = lazily_mapped(C.c_uint, HUGE_NVR)
+        # Unknown: a layer that reads the value references before it checks the count stops
+        # at the first one, instead of reading 2^36 and writing 512 GiB of values.
+        vr[0] = 4_000_000_000
+        return d.call(function, vr, HUGE_NVR, lazily_mapped(ctype, HUGE_NVR))
+
+    in_child(lambda: refused("stepComplete", bad, function, f"nvr = {HUGE_NVR}", f"limit of {MAX_VALUES_PER_CALL}"))
+
+
+def test_nvr_at_the_limit_is_an_ordinary_call(dut, fmu):
+    """The limit refuses only counts no master sends: a call for exactly
+    MAX_VALUES_PER_CALL values (a value reference may repeat) works. (numpy arrays: ctypes
+    takes seconds to build or read 2^20 values one by one.)"""
+    dut.must(dut.setup(0.0, STOP))
+    dut.must(dut.enter_init())
+    dut.must(dut.exit_init())
+    n = MAX_VALUES_PER_CALL
+
+    def array(value, dtype):
+        return np.ctypeslib.as_ctypes(np.full(n, value, dtype=dtype))
+
+    def vrs(name):
+        return array(fmu.vr[name], np.uint32)
+
+    for function, name, dtype, get in [
+        ("fmi2GetReal", "x[1]", np.float64, dut.get_real),
+        ("fmi2GetInteger", "steps_taken", np.int32, dut.get_integer),
+        ("fmi2GetBoolean", "hold", np.int32, dut.get_boolean),
+    ]:
+        values = np.zeros(n, dtype=dtype)
+        dut.must(dut.call(function, vrs(name), n, np.ctypeslib.as_ctypes(values)), f"{function} of {n} values")
+        s, (one,) = get([fmu.vr[name]])
+        assert s == OK and (values == one).all(), function
+    strings = (C.c_char_p * n)()
+    dut.must(dut.call("fmi2GetString", vrs("integrator"), n, strings), f"fmi2GetString of {n} values")
+    first, last = strings[0], strings[n - 1]  # valid until the next call
+    assert dut.get_string([fmu.INTEGRATOR]) == (OK, [first.decode()]) and last == first
+
+    dut.must(dut.call("fmi2SetBoolean", vrs("hold"), n, array(1, np.int32)), f"fmi2SetBoolean of {n} values")
+    dut.must(dut.call("fmi2SetReal", vrs("u[1]"), n, array(0.5, np.float64)), f"fmi2SetReal of {n} values")
+    assert dut.get_boolean([fmu.HOLD]) == (OK, [1])
+    assert dut.get_real([fmu.U[0]]) == (OK, [0.5])
 
 
 # --------------------------------------------------------------------------------------
@@ -265,6 +365,87 @@ def test_non_positive_or_non_finite_step_size(refused, h):
     refused("stepComplete", lambda d: d.step(TIME_AT["stepComplete"], h), "fmi2DoStep", "communicationStepSize")
 
 
+@pytest.mark.parametrize("h", [5e-324, 1e-310, math.nextafter(2.2250738585072014e-308, 0.0)])
+def test_subnormal_step_size(refused, h):
+    refused(
+        "stepComplete",
+        lambda d: d.step(TIME_AT["stepComplete"], h),
+        "fmi2DoStep",
+        f"communicationStepSize = {h!r}",
+        "subnormal",
+        "2.2250738585072014e-308",
+    )
+
+
+def test_rounding_sized_step_that_cannot_move_the_time(refused):
+    """1e-17 s is below half the spacing of the doubles at 0.2 s (1.4e-17 s): t + h is t.
+    (A rounding-sized step that moves the time is completed: test_rounding_steps.py.)"""
+    t, h = TIME_AT["stepComplete"], 1e-17
+    assert t + h == t
+    refused(
+        "stepComplete",
+        lambda d: d.step(t, h),
+        "fmi2DoStep",
+        f"currentCommunicationPoint = {t!r}",
+        f"communicationStepSize = {h!r}",
+        "too small to advance the time",
+    )
+
+
+def refused_step(make_dut, recovery, start, bad_step, *fragments, explain=None):
+    """``refused`` for an instance that ``start`` brings to a time of its own, outside the
+    scenario: ``bad_step(d)`` returns fmi2Error and logs a message naming fmi2DoStep and
+    every one of ``fragments``, nothing but the state changes, and ``recovery``
+    (fmi2SetFMUstate of a state saved before, or fmi2Reset and ``start`` again) brings the
+    instance back to where it was; returns it. ``explain(d, status)``: the failure message
+    if the step was not refused."""
+    d = make_dut()
+    start(d)
+    saved = d.saved()
+    before = d.core()
+    mark = d.mark()
+    status = bad_step(d)
+    assert status == ERROR, (
+        explain(d, status) if explain else f"fmi2DoStep returned {status}; log:\n{d.messages(mark)}"
+    )
+    d.assert_logged(mark, ERROR, "fmi2DoStep", *fragments)
+    assert d.core() == ("error", before[1])
+    if recovery == "fmu_state":
+        d.must(d.set_state(saved))
+    else:
+        d.must(d.reset())
+        start(d)
+    assert d.core() == before
+    return d
+
+
+def test_step_that_cannot_move_the_time_at_2_to_the_53(make_dut, fmu, recovery):
+    """startTime = 2^53 s: the doubles there are 2 s apart, so t + 1 ms is t. Such a step
+    used to return fmi2OK and step the model while the FMU's time and fmi2LastSuccessfulTime
+    stayed, with nothing logged."""
+    t0, h = 2.0**53, 1e-3
+    assert t0 + h == t0
+
+    def start(d):
+        d.must(d.setup(t0, None))
+        d.must(d.enter_init())
+        d.must(d.exit_init())
+
+    d = refused_step(
+        make_dut,
+        recovery,
+        start,
+        lambda d: d.step(t0, h),
+        "currentCommunicationPoint = 9007199254740992.0",
+        "communicationStepSize = 0.001",
+        "too small to advance the time",
+    )
+    # A step the doubles can hold at that time is an ordinary one.
+    d.must(d.step(t0, 2.0))
+    assert d.get_integer([fmu.STEPS]) == (OK, [1])
+    assert d.get_real_status(LAST_SUCCESSFUL_TIME) == (OK, t0 + 2.0)
+
+
 @pytest.mark.parametrize(
     "offset", [1e-3, -1e-3, -H, 1.0, math.nan], ids=["ahead", "behind", "one-step-back", "far-ahead", "NaN"]
 )
@@ -301,24 +482,16 @@ def test_communication_point_one_step_off_at_large_time(make_dut, fmu, recovery,
     start(ref)
     want = steps(ref, 3)
 
-    d = make_dut()
-    start(d)
-    saved = d.saved()
-    before = d.core()
-    mark = d.mark()
-    status = d.step(t0 + (1 + off) * h, h)
-    assert status == ERROR, (
-        f"fmi2DoStep(currentCommunicationPoint = FMU time {'+' if off > 0 else '-'} h) with h = {h} at "
-        f"t = {t0} returned {status}: steps_taken is now {d.get_integer([fmu.STEPS])[1]} while the "
-        f"FMU's time moved by {struct.unpack_from('<d', d.core()[1], 0)[0] - t0 - h:+.3g} s"
+    def explain(d, status):
+        return (
+            f"fmi2DoStep(currentCommunicationPoint = FMU time {'+' if off > 0 else '-'} h) with h = {h} at "
+            f"t = {t0} returned {status}: steps_taken is now {d.get_integer([fmu.STEPS])[1]} while the "
+            f"FMU's time moved by {struct.unpack_from('<d', d.core()[1], 0)[0] - t0 - h:+.3g} s"
+        )
+
+    d = refused_step(
+        make_dut, recovery, start, lambda d: d.step(t0 + (1 + off) * h, h), "currentCommunicationPoint", explain=explain
     )
-    d.assert_logged(mark, ERROR, "fmi2DoStep", "currentCommunicationPoint")
-    assert d.core() == ("error", before[1])
-    if recovery == "fmu_state":
-        d.must(d.set_state(saved))
-    else:
-        d.must(d.reset())
-        start(d)
     assert steps(d, 3) == want
 
 

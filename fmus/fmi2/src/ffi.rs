@@ -1,10 +1,11 @@
 //! The C entry points, generic over the model. Each turns the host's pointers into Rust
-//! values (refusing NULL where the standard does not allow it), calls the safe
+//! values (refusing NULL where the standard does not allow it, and a get or set of more
+//! values than [`crate::MAX_VALUES_PER_CALL`] before its arrays are read), calls the safe
 //! [`Instance`] method and catches any panic, which becomes `fmi2Fatal`.
 //!
 //! The `export_fmu!` macro instantiates these for one model under the standard's names.
 
-use crate::instance::{Instance, Outcome, Refusal};
+use crate::instance::{check_value_count, Instance, Outcome, Refusal};
 use crate::logger::Logger;
 use crate::model::{Environment, Model};
 use crate::snapshot::Snapshot;
@@ -56,6 +57,26 @@ unsafe fn call<M: Model>(
             }));
             Status::Fatal
         }
+    }
+}
+
+/// [`call`] for the `fmi2Get*` and `fmi2Set*` functions: `nvr` is checked before `body` reads
+/// the arrays or allocates anything for their values.
+///
+/// # Safety
+/// As for [`call`].
+unsafe fn call_values<M: Model>(
+    c: Component,
+    function: Function,
+    nvr: usize,
+    body: impl FnOnce(&mut Instance<M>) -> Outcome<Status>,
+) -> Status {
+    // SAFETY: forwarded contract.
+    unsafe {
+        call::<M>(c, function, |inst| {
+            check_value_count(nvr)?;
+            body(inst)
+        })
     }
 }
 
@@ -277,7 +298,7 @@ pub unsafe fn get_real<M: Model>(
 ) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::GetReal, |inst| {
+        call_values::<M>(c, Function::GetReal, nvr, |inst| {
             inst.get(
                 Function::GetReal,
                 slice(vr, nvr, "vr[]")?,
@@ -297,7 +318,7 @@ pub unsafe fn get_integer<M: Model>(
 ) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::GetInteger, |inst| {
+        call_values::<M>(c, Function::GetInteger, nvr, |inst| {
             inst.get(
                 Function::GetInteger,
                 slice(vr, nvr, "vr[]")?,
@@ -317,7 +338,7 @@ pub unsafe fn get_boolean<M: Model>(
 ) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::GetBoolean, |inst| {
+        call_values::<M>(c, Function::GetBoolean, nvr, |inst| {
             let vrs = slice(vr, nvr, "vr[]")?;
             let out = slice_mut(value, nvr, "value[]")?;
             let mut values = vec![false; nvr];
@@ -340,7 +361,7 @@ pub unsafe fn get_string<M: Model>(
 ) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::GetString, |inst| {
+        call_values::<M>(c, Function::GetString, nvr, |inst| {
             let vrs = slice(vr, nvr, "vr[]")?;
             let out = slice_mut(value, nvr, "value[]")?;
             let pointers = inst.get_strings(vrs)?;
@@ -360,7 +381,7 @@ pub unsafe fn set_real<M: Model>(
 ) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::SetReal, |inst| {
+        call_values::<M>(c, Function::SetReal, nvr, |inst| {
             inst.set(
                 Function::SetReal,
                 slice(vr, nvr, "vr[]")?,
@@ -380,7 +401,7 @@ pub unsafe fn set_integer<M: Model>(
 ) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::SetInteger, |inst| {
+        call_values::<M>(c, Function::SetInteger, nvr, |inst| {
             inst.set(
                 Function::SetInteger,
                 slice(vr, nvr, "vr[]")?,
@@ -400,7 +421,7 @@ pub unsafe fn set_boolean<M: Model>(
 ) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::SetBoolean, |inst| {
+        call_values::<M>(c, Function::SetBoolean, nvr, |inst| {
             let values: Vec<bool> = slice(value, nvr, "value[]")?
                 .iter()
                 .map(|&b| b != FALSE)
@@ -420,7 +441,7 @@ pub unsafe fn set_string<M: Model>(
 ) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::SetString, |inst| {
+        call_values::<M>(c, Function::SetString, nvr, |inst| {
             let pointers = slice(value, nvr, "value[]")?;
             let mut values = Vec::with_capacity(nvr);
             for (i, &p) in pointers.iter().enumerate() {

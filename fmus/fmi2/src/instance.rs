@@ -43,6 +43,26 @@ const TIME_MATCH_ULPS: f64 = 16.0;
 /// steps) and far below any step a master means (at 1e-9 of a 1 ms step, 1 ps).
 pub const ROUNDING_STEP_FRACTION: f64 = 1e-9;
 
+/// The most values one `fmi2Get*` or `fmi2Set*` call may ask for. The standard sets no
+/// bound (a value reference may repeat), but the layer copies the values of a call into
+/// buffers of `nvr` elements (Booleans and Strings differ from their C form), so an absurd
+/// count would make it allocate for arrays the master cannot have, and a failed allocation
+/// aborts the whole process instead of refusing the call. 2^20 is thousands of times the
+/// variable count of any of the project's models (a few hundred at most) and keeps those
+/// buffers to a few tens of MB.
+pub const MAX_VALUES_PER_CALL: usize = 1 << 20;
+
+/// The first check of every `fmi2Get*` and `fmi2Set*` call, made before its arrays are read
+/// or anything is allocated for its values.
+pub fn check_value_count(nvr: usize) -> Outcome {
+    if nvr > MAX_VALUES_PER_CALL {
+        return Err(Refusal::Error(format!(
+            "nvr = {nvr} is above the limit of {MAX_VALUES_PER_CALL} values per call"
+        )));
+    }
+    Ok(())
+}
+
 pub struct Instance<M: Model> {
     table: Variables<M>,
     guid: String,
@@ -391,6 +411,16 @@ impl<M: Model> Instance<M> {
                 "communicationStepSize = {step} must be positive and finite"
             )));
         }
+        // A subnormal step has lost precision down to a single bit at 5e-324: no master means
+        // it, it is an underflow or garbage, and completing it as rounding would hide that.
+        // (Debug formatting here and below: plain decimals of such values run to hundreds of
+        // digits.)
+        if step < f64::MIN_POSITIVE {
+            return Err(Refusal::Error(format!(
+                "communicationStepSize = {step:?} is subnormal: below the smallest normal double, {:?}",
+                f64::MIN_POSITIVE
+            )));
+        }
         let rounding = rounding_step::<M>();
         if !current.is_finite() || !time_matches(current, self.core.time, step, rounding) {
             return Err(Refusal::Error(format!(
@@ -399,6 +429,15 @@ impl<M: Model> Instance<M> {
             )));
         }
         let end = current + step;
+        // Completed, such a step would leave the FMU's time and fmi2LastSuccessfulTime where
+        // they are while the master counts it (at t = 2^53 s the doubles are 2 s apart and a
+        // step of 1 ms is lost whole), and a model stepped by it would drift from its time.
+        if end == current {
+            return Err(Refusal::Error(format!(
+                "currentCommunicationPoint = {current:?} + communicationStepSize = {step:?} is \
+                 {current:?} again: the step is too small to advance the time in double precision"
+            )));
+        }
         if let Some(stop) = self.core.stop_time {
             if end > stop && !time_matches(end, stop, step, rounding) {
                 return Err(Refusal::Error(format!(
@@ -667,11 +706,15 @@ mod tests {
     }
 
     fn initialized(stop: Option<f64>) -> Instance<Counter> {
+        started_at(0.0, stop)
+    }
+
+    fn started_at(start: f64, stop: Option<f64>) -> Instance<Counter> {
         let logger = Logger::new(None, std::ptr::null_mut(), "counter", &[], false);
         let guid = describe::guid::<Counter>().unwrap();
         let env = Environment::default();
         let mut i = Instance::<Counter>::new(logger, types::CO_SIMULATION, &guid, &env).unwrap();
-        assert!(i.setup_experiment(None, 0.0, stop).is_ok());
+        assert!(i.setup_experiment(None, start, stop).is_ok());
         assert!(i.enter_initialization_mode().is_ok());
         assert!(i.exit_initialization_mode().is_ok());
         i
@@ -743,5 +786,76 @@ mod tests {
             i.do_step(t + STEP, threshold),
             Err(Refusal::Error(m)) if m.contains("currentCommunicationPoint")
         ));
+    }
+
+    /// The refusal's message, or a panic naming what came instead.
+    fn error(outcome: Outcome<Status>, what: &str) -> String {
+        match outcome {
+            Err(Refusal::Error(m)) => m,
+            Ok(s) => panic!("{what}: accepted with status {s:?}"),
+            Err(Refusal::Refused(m) | Refusal::Discard(m)) => panic!("{what}: wrong refusal: {m}"),
+        }
+    }
+
+    #[test]
+    fn a_step_that_cannot_move_the_time_is_refused() {
+        // At 2^53 s the doubles are 2 s apart: t + 1 ms is t again.
+        let t = 2.0_f64.powi(53);
+        assert_eq!(t + STEP, t);
+        let mut i = started_at(t, None);
+        let m = error(i.do_step(t, STEP), "a step of 1 ms at 2^53 s");
+        assert!(
+            m.contains("currentCommunicationPoint = 9007199254740992.0")
+                && m.contains("communicationStepSize = 0.001"),
+            "{m}"
+        );
+        assert_eq!(i.model().steps, 0, "the model was stepped");
+        assert_eq!((i.time(), i.core.last_successful_time), (t, t));
+        // A step the doubles can hold there is an ordinary step.
+        ok(i.do_step(t, 2.0), "a step of 2 s at 2^53 s");
+        assert_eq!((i.model().steps, i.time()), (1, t + 2.0));
+
+        // A rounding-sized step is refused too where it cannot move the time (half the
+        // spacing of the doubles at 1 s is 1.1e-16 s), and completed where it can.
+        let mut i = started_at(1.0, None);
+        let m = error(i.do_step(1.0, 1e-17), "a step of 1e-17 s at 1 s");
+        assert!(m.contains("1e-17") && m.contains("= 1.0"), "{m}");
+        assert_eq!(i.time(), 1.0);
+        ok(i.do_step(1.0, 2.3e-16), "a step of 2.3e-16 s at 1 s");
+        assert_eq!((i.model().steps, i.time()), (0, 1.0 + f64::EPSILON));
+    }
+
+    #[test]
+    fn a_subnormal_step_is_refused() {
+        let mut i = initialized(None);
+        for h in [5e-324, 1e-310, f64::MIN_POSITIVE * (1.0 - f64::EPSILON)] {
+            // At t = 0 even these steps would move the time: refused for their size alone.
+            assert_ne!(0.0 + h, 0.0);
+            let m = error(i.do_step(0.0, h), &format!("a step of {h:?} s"));
+            assert!(
+                m.contains(&format!("communicationStepSize = {h:?}"))
+                    && m.contains("2.2250738585072014e-308"),
+                "{m}"
+            );
+            assert_eq!(i.time(), 0.0);
+        }
+        ok(
+            i.do_step(0.0, f64::MIN_POSITIVE),
+            "a step of the smallest normal double",
+        );
+        assert_eq!((i.model().steps, i.time()), (0, f64::MIN_POSITIVE));
+    }
+
+    #[test]
+    fn a_call_for_more_values_than_the_limit_is_refused() {
+        assert!(check_value_count(0).is_ok());
+        assert!(check_value_count(MAX_VALUES_PER_CALL).is_ok());
+        for nvr in [MAX_VALUES_PER_CALL + 1, 1 << 36, usize::MAX] {
+            let m = error(check_value_count(nvr).map(|()| Status::Ok), "a huge nvr");
+            assert!(
+                m.contains(&format!("nvr = {nvr}")) && m.contains("1048576"),
+                "{m}"
+            );
+        }
     }
 }

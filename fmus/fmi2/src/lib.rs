@@ -20,7 +20,7 @@ mod variables;
 
 pub use choice::{Choice, ChoiceSpec};
 pub use describe::{describe, guid, model_description_xml, table};
-pub use instance::{Instance, Outcome, Refusal, ROUNDING_STEP_FRACTION};
+pub use instance::{Instance, Outcome, Refusal, MAX_VALUES_PER_CALL, ROUNDING_STEP_FRACTION};
 pub use logger::{Log, Logger, LAYER_CATEGORIES};
 pub use model::{DefaultExperiment, Environment, Model, ModelInfo, StepError};
 pub use state::{Function, State};

@@ -545,6 +545,16 @@ def test_unknown_log_category(refused, categories):
     )
 
 
+def test_huge_category_count_is_refused_at_its_first_bad_name(refused):
+    """nCategories = 2^36 over a mapped array of NULL pointers: refused at categories[0],
+    without reserving room for 2^36 names first (which aborted the process)."""
+
+    def bad(d):
+        return d.call("fmi2SetDebugLogging", 1, HUGE_NVR, lazily_mapped(C.c_char_p, HUGE_NVR))
+
+    in_child(lambda: refused("stepComplete", bad, "fmi2SetDebugLogging", "categories[0]"))
+
+
 def test_null_category_array(refused):
     refused(
         "stepComplete",

@@ -233,7 +233,10 @@ pub unsafe fn set_debug_logging<M: Model>(
     unsafe {
         call::<M>(c, Function::SetDebugLogging, |inst| {
             let pointers = slice(categories, n_categories, "categories[]")?;
-            let mut names = Vec::with_capacity(n_categories);
+            // Grown as the names are read, not reserved for nCategories: a count no array
+            // holds must not make the layer allocate for it (a failed allocation aborts the
+            // process); the first name that is not one refuses the call.
+            let mut names = Vec::new();
             for (i, &p) in pointers.iter().enumerate() {
                 names.push(text(p, &format!("categories[{i}]")).map_err(Refusal::Error)?);
             }

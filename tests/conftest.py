@@ -19,9 +19,14 @@ from __future__ import annotations
 
 import ctypes as C
 import itertools
+import json
 import os
 import pathlib
+import resource
 import struct
+import subprocess
+import sys
+import textwrap
 import tomllib
 import zlib
 from dataclasses import dataclass, field
@@ -761,6 +766,43 @@ def instances(fmu, slave):
     yield make
     for d in made:
         d.free()
+
+
+# --------------------------------------------------------------------------------------
+# Calls that may not return
+
+# The address space of a bounded run: a call that reads /dev/zero to its end fails there
+# instead of taking the machine's memory.
+BOUNDED_MEMORY = 4 << 30  # bytes
+
+
+def run_bounded(unzipdir, body: str, timeout: float = 120.0) -> dict:
+    """Runs ``body`` in a new Python process where ``dut`` is a fresh Dut (logging on) of the
+    extracted FMU in ``unzipdir`` and conftest's names are defined; ``body`` puts what the test checks into
+    the dict ``result`` (JSON values), which is returned. A process still running after
+    ``timeout`` seconds is killed and the test fails: a call that does not return fails its
+    test instead of hanging the run."""
+    folder = str(unzipdir)
+    script = textwrap.dedent(f"""\
+        import json, sys
+        sys.path.insert(0, {str(pathlib.Path(__file__).resolve().parent)!r})
+        import fmpy
+        from conftest import *
+        fmu = ExtractedFmu({folder!r}, fmpy.read_model_description({folder!r}))
+        dut = Dut(fmu, logging_on=True)
+        result = {{}}
+    """) + textwrap.dedent(body) + "\nprint(json.dumps(result))\n"
+
+    def limit_memory():
+        resource.setrlimit(resource.RLIMIT_AS, (BOUNDED_MEMORY, BOUNDED_MEMORY))
+
+    try:
+        done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                              timeout=timeout, preexec_fn=limit_memory)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"the calls did not return within {timeout} s:\n{textwrap.dedent(body)}", pytrace=False)
+    assert done.returncode == 0, f"the bounded run failed ({done.returncode}):\n{done.stderr[-3000:]}"
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 # --------------------------------------------------------------------------------------

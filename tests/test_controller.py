@@ -74,6 +74,57 @@ def test_non_positive_gain_is_refused(unzipped, md):
     s.freeInstance()
 
 
+@pytest.mark.parametrize("name, value, reason", [
+    ("E[1]", 1e308, "above the maximum 1000000000.0"),
+    ("Lambda[3]", 1e308, "above the maximum 10000.0"),
+    ("Kp[2]", 2e9, "above the maximum 1000000000.0"),
+    ("Ki[5]", 1e300, "above the maximum 1000000000.0"),
+    ("Kd[9]", 1e12, "above the maximum 1000000000.0"),
+    ("rho", 1e308, "above the maximum 1000000000.0"),
+    ("adaptation_rate", 1e308, "above the maximum 1000000000.0"),
+    ("ik_gain", 2e4, "above the maximum 10000.0"),
+    ("null_gain", 1e308, "above the maximum 10000.0"),
+])
+def test_a_gain_beyond_its_bound_is_refused_naming_the_gain_and_the_bound(unzipped, md, name, value, reason):
+    """E[1] = 1e308 or Lambda[k] = 1e308 were accepted and gave a non-finite lyapunov with
+    fmi2OK at every step."""
+    d = Dut(ExtractedFmu(unzipped, md))
+    try:
+        assert float(d.fmu.var[name].max) == float(reason.split()[-1]), name
+        before = d.core()[1]
+        mark = d.mark()
+        assert d.set_real([d.fmu.vr[name]], [value]) == ERROR
+        d.assert_logged(mark, ERROR, "fmi2SetReal", f"'{name}'", reason)
+        assert d.core() == ("error", before)
+    finally:
+        d.free()
+
+
+def test_a_non_finite_output_is_an_error_naming_it_and_the_state_is_kept(unzipped, md):
+    """A measured angle of 1e160 rad overflows the adaptive law's Lyapunov function (its
+    q~' Lambda E q~) while the torque stays finite: the step returns fmi2Error naming the
+    output (it returned fmi2OK with lyapunov = inf), the instance's data are those from
+    before the step, and the state saved before it continues."""
+    fmu = ExtractedFmu(unzipped, md)
+    d, status, mark = initialise(fmu, mode="adaptive", scenario="hold")
+    try:
+        assert status == OK, d.messages(mark)
+        d.must(d.step(0.0, 1e-3))
+        saved = d.saved()
+        d.must(d.set_real([fmu.vr["q[1]"]], [1e160]))
+        before = d.core()[1]
+        mark = d.mark()
+        assert d.step(1e-3, 1e-3) == ERROR, d.messages(mark)
+        d.assert_logged(mark, ERROR, "fmi2DoStep", "outputs not finite: lyapunov")
+        assert d.core() == ("error", before), "the refused step changed the instance"
+        d.must(d.set_state(saved))
+        d.must(d.step(1e-3, 1e-3), "the step from the saved state")
+        status, (lyapunov,) = d.get_real([fmu.vr["lyapunov"]])
+        assert status == OK and np.isfinite(lyapunov)
+    finally:
+        d.free()
+
+
 def pinocchio_lab9(tmp_path):
     """lab9's rigid arm in Pinocchio, from the URDF export: an independent kinematics."""
     urdf = tmp_path / "lab9.urdf"

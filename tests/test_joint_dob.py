@@ -37,7 +37,7 @@ import pytest
 import scipy.linalg
 import scipy.signal
 
-from conftest import ERROR, OK, WARNING, Dut, ExtractedFmu, packaged_fmu, instances
+from conftest import ERROR, OK, WARNING, Dut, ExtractedFmu, packaged_fmu, instances, run_bounded
 
 ROOT = Path(__file__).resolve().parent.parent
 FMUS = Path(os.environ.get("FLEXARM_FMUS", ROOT / "build" / "fmus"))
@@ -1051,8 +1051,10 @@ def test_saturation_and_anti_windup(make_jd, jd):
 NAN, INF = float("nan"), float("inf")
 
 REFUSED_AT_SET = [
-    ("T_s", 0.0, "must be positive"),
-    ("T_s", -1e-3, "must be positive"),
+    ("T_s", 0.0, "below the minimum 1e-5"),
+    ("T_s", -1e-3, "below the minimum 1e-5"),
+    ("T_s", 1e-12, "below the minimum 1e-5"),
+    ("T_s", 2.0, "above the maximum 1.0"),
     ("T_s", NAN, "NaN"),
     ("J_n[4]", 0.0, "must be positive"),
     ("J_n[4]", -0.5, "must be positive"),
@@ -1076,6 +1078,13 @@ def test_bad_parameter_is_refused_by_the_set_call(make_jd, case):
     function = "fmi2SetInteger" if name.startswith("qf_order") else "fmi2SetReal"
     dut.assert_logged(mark, ERROR, function, f"'{name}'", reason)
     assert dut.core() == ("error", before), "the refused value changed the instance"
+
+
+def test_the_sample_time_has_a_declared_physical_range(jd):
+    """From 10 us (a tenth of the fastest current loops) to 1 s (slower, no design holds a
+    joint): a sample time of 1e-12 s would make every 1 ms step 1e9 samples."""
+    var = jd.var["T_s"]
+    assert (float(var.min), float(var.max), var.unit) == (1e-5, 1.0, "s")
 
 
 REFUSED_AT_EXIT = [
@@ -1148,6 +1157,27 @@ def test_step_that_is_not_a_multiple_of_the_sample_time_is_refused(make_jd, h):
     assert dut.step(3 * TS, h) == ERROR
     dut.assert_logged(mark, ERROR, "fmi2DoStep", "not a multiple of T_s")
     assert dut.core() == ("error", before)
+
+
+@pytest.mark.parametrize("h, shown", [(1e300, "1e300 s"), (2000.0, "2e3 s")], ids=["1e300", "2e6_samples"])
+def test_a_step_of_more_samples_than_the_limit_is_refused_at_once(jd, h, shown):
+    """One sample per T_s: a step of 1e300 s would never end. Beyond 1e6 samples the step is
+    refused with fmi2Error naming the step, T_s and the limit, before anything changes (run
+    in a process of its own with a timeout, so that a step that does not return fails)."""
+    result = run_bounded(jd.unzipdir, f"""
+        dut.must(dut.setup(0.0))
+        dut.must(dut.enter_init())
+        dut.must(dut.exit_init())
+        dut.must(dut.step(0.0, 0.008))
+        before = dut.core()[1]
+        mark = dut.mark()
+        result["status"] = dut.step(0.008, {h!r})
+        result["refusals"] = [r.message for r in dut.find(mark, ERROR, "fmi2DoStep")]
+        result["unchanged"] = dut.core() == ("error", before)
+    """, timeout=60)
+    assert result["status"] == ERROR, result
+    assert any(shown in m and "T_s = 0.001 s" in m and "1e6 samples" in m for m in result["refusals"]), result
+    assert result["unchanged"], "the refused step changed the instance"
 
 
 def test_multiple_step_runs_the_samples_with_held_inputs(make_jd):

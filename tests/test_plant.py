@@ -42,7 +42,7 @@ import scipy.linalg
 import scipy.optimize
 import scipy.signal
 
-from conftest import DISCARD, ERROR, LAST_SUCCESSFUL_TIME, OK, Dut, ExtractedFmu, packaged_fmu, _LOGS, instances
+from conftest import DISCARD, ERROR, LAST_SUCCESSFUL_TIME, OK, Dut, ExtractedFmu, packaged_fmu, _LOGS, instances, run_bounded
 
 ROOT = Path(__file__).resolve().parent.parent
 FMUS = Path(os.environ.get("FLEXARM_FMUS", ROOT / "build" / "fmus"))
@@ -687,6 +687,90 @@ def test_current_beyond_the_amplifier_limit_saturates_at_max_current(make_dut):
         runs.append(p.run(50, BAD_H))
     assert np.array_equal(runs[0], runs[1]), "i_cmd = 1e9 A differs from i_cmd = max_current"
     assert not np.array_equal(runs[1], runs[2]), "the current below the limit changes nothing: test not sensitive"
+
+
+# The declared physical ranges: wrench components (N, N m), initial rates (rad/s) and base
+# speeds (m/s).
+WRENCH_BOUND, RATE_BOUND, SPEED_BOUND = 1e4, 100.0, 1e4
+
+
+def test_wrenches_and_initial_rates_declare_their_physical_ranges(plant):
+    expected = {**{f"F_ee[{i}]": WRENCH_BOUND for i in range(1, 7)},
+                **{f"F_base[{i}]": WRENCH_BOUND for i in range(1, 7)},
+                **{f"dq0[{i}]": RATE_BOUND for i in range(1, 10)},
+                **{f"base_vel0[{i}]": SPEED_BOUND if i <= 3 else RATE_BOUND for i in range(1, 7)}}
+    for name, bound in expected.items():
+        v = plant.var[name]
+        assert (float(v.min), float(v.max)) == (-bound, bound), (name, v.min, v.max)
+        assert v.unit is not None, name
+
+
+@pytest.mark.parametrize("name, value, reason", [
+    ("F_ee[2]", 1e308, "above the maximum 10000.0"),
+    ("F_ee[4]", -1e308, "below the minimum -10000.0"),
+    ("F_ee[1]", 1e9, "above the maximum 10000.0"),
+    ("F_base[6]", -2e4, "below the minimum -10000.0"),
+    ("F_base[1]", 1e100, "above the maximum 10000.0"),
+])
+def test_a_wrench_beyond_its_range_is_refused_naming_the_input_and_the_bound(make_dut, name, value, reason):
+    """A force of 1e308 N was accepted and the next 1 ms step never returned (1e9 to 1e100 N:
+    discarded with a message about the reduced mass matrix)."""
+    p = Plant(make_dut(), LAB9_POSE, STATE_OUTPUTS)
+    p.run(2, BAD_H)
+    phase, core = p.dut.core()
+    mark = p.dut.mark()
+    assert p.dut.set_real([p.fmu.vr[name]], [value]) == ERROR
+    p.dut.assert_logged(mark, ERROR, "fmi2SetReal", f"'{name}'", reason)
+    assert p.dut.core() == ("error", core), "the refused input changed the instance"
+
+
+@pytest.mark.parametrize("arm", ["lab9", "orbit9"])
+def test_a_wrench_at_its_bound_is_accepted_and_stepped(make_dut, arm):
+    """The bound is one the model still computes with: every component at it, 20 ms."""
+    p = Plant(make_dut(), {**LAB9_POSE, "arm": arm}, STATE_OUTPUTS)
+    p.set("F_ee", [WRENCH_BOUND, -WRENCH_BOUND, WRENCH_BOUND, WRENCH_BOUND, -WRENCH_BOUND, WRENCH_BOUND])
+    rec = p.run(20, BAD_H)
+    assert np.all(np.isfinite(rec))
+
+
+@pytest.mark.parametrize("name, value, reason", [
+    ("dq0[3]", 1e308, "above the maximum 100.0"),
+    ("dq0[9]", -101.0, "below the minimum -100.0"),
+    ("base_vel0[1]", 1e308, "above the maximum 10000.0"),
+    ("base_vel0[6]", -1e5, "below the minimum -100.0"),
+])
+def test_an_initial_rate_beyond_its_range_is_refused_naming_the_parameter_and_the_bound(make_dut, name, value, reason):
+    """dq0 = 1e308 was accepted: initialisation returned fmi2OK with non-finite outputs and the
+    first step never returned."""
+    dut = make_dut()
+    before = dut.core()[1]
+    mark = dut.mark()
+    assert dut.set_real([dut.fmu.vr[name]], [value]) == ERROR
+    dut.assert_logged(mark, ERROR, "fmi2SetReal", f"'{name}'", reason)
+    assert dut.core() == ("error", before)
+
+
+def test_a_step_beyond_the_integrators_step_limit_is_discarded_naming_the_limit(plant):
+    """A communication step of 1e4 s on lab9 needs some 3e7 integration steps: the integrator
+    stops at its limit of 20 000 and the step is discarded with a message naming the limit and
+    the time reached; the state, the outputs and fmi2LastSuccessfulTime stay those of t = 0.
+    Run in a process of its own with a timeout: without the limit the step takes hours."""
+    result = run_bounded(plant.unzipdir, """
+        dut.must(dut.set_string([fmu.vr["arm"]], ["lab9"]))
+        dut.must(dut.setup(0.0))
+        dut.must(dut.enter_init())
+        dut.must(dut.exit_init())
+        outputs = [v.valueReference for v in fmu.md.modelVariables if v.causality == "output"]
+        before = dut.get_real(outputs)[1]
+        mark = dut.mark()
+        result["status"] = dut.step(0.0, 1e4)
+        result["discards"] = [r.message for r in dut.find(mark, DISCARD, "fmi2DoStep")]
+        result["last"] = dut.get_real_status(LAST_SUCCESSFUL_TIME)[1]
+        result["outputs_kept"] = dut.get_real(outputs)[1] == before
+    """, timeout=120)
+    assert result["status"] == DISCARD, result
+    assert any("limit of 20000 steps" in m and "reached only t + " in m for m in result["discards"]), result
+    assert result["last"] == 0.0 and result["outputs_kept"], result
 
 
 @pytest.mark.parametrize("rtol, atol", [(1e-300, 1e-300), (1e-20, 1e-300)])

@@ -250,10 +250,10 @@ impl ArmDescription {
     }
 
     /// Reads `arm`: a shipped arm's name (looked up in `resources/arms/<name>.toml`) or the
-    /// path of a description file.
+    /// path of a description file (a regular file: `regular_file` says why).
     pub fn load(arm: &str, resource_dir: Option<&Path>) -> Result<Self, DescriptionError> {
         let path = Self::resolve(arm, resource_dir)?;
-        let text = std::fs::read_to_string(&path)
+        let text = regular_file::read_to_string(&path)
             .map_err(|e| DescriptionError(format!("arm description {}: {e}", path.display())))?;
         Self::from_toml(&text, &format!("arm description {}", path.display()))
     }
@@ -426,6 +426,31 @@ mod tests {
         assert!(err.contains("x.toml"), "{err}");
         let err = ArmDescription::load("lab9", None).unwrap_err().0;
         assert!(err.contains("resources"), "{err}");
+    }
+
+    #[test]
+    fn a_path_that_is_no_regular_file_is_refused_naming_it_and_what_it_is() {
+        let fifo = std::env::temp_dir().join(format!("arm_fifo_{}", std::process::id()));
+        let _ = std::fs::remove_file(&fifo);
+        assert!(std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap()
+            .success());
+        let fifo_name = fifo.display().to_string();
+        for (path, what) in [
+            (fifo_name.as_str(), "a FIFO"),
+            ("/dev/zero", "a character device"),
+            ("/dev/urandom", "a character device"),
+            ("/tmp", "a folder"),
+        ] {
+            let err = ArmDescription::load(path, None).unwrap_err().0;
+            assert!(
+                err.contains(&format!("arm description {path}: {what}")),
+                "{err}"
+            );
+        }
+        std::fs::remove_file(&fifo).unwrap();
     }
 
     #[test]

@@ -41,6 +41,38 @@ type OutputGroup = (
     fn(&Outputs, usize) -> f64,
 );
 
+/// The outputs, in the order of the variable table.
+const OUTPUT_GROUPS: [OutputGroup; 17] = [
+    ("q", JOINTS, "rad", "Link-side angle of joint", |o, i| o.q[i]),
+    ("dq", JOINTS, "rad/s", "Link-side rate of joint", |o, i| o.dq[i]),
+    ("ddq", JOINTS, "rad/s2", "Link-side acceleration of joint", |o, i| o.ddq[i]),
+    ("theta_m", JOINTS, "rad", "Motor-side angle divided by the gear ratio, joint", |o, i| o.theta_m[i]),
+    ("dtheta_m", JOINTS, "rad/s", "Motor-side rate divided by the gear ratio, joint", |o, i| o.dtheta_m[i]),
+    ("tau_joint", JOINTS, "N.m", "Torque transmitted by joint", |o, i| o.tau_joint[i]),
+    ("ee_pos", 3, "m", "End-effector position (inertial frame), component", |o, i| o.ee_pos[i]),
+    ("ee_quat", 4, "1", "End-effector attitude quaternion (w, x, y, z), component", |o, i| o.ee_quat[i]),
+    ("ee_vel", 6, "", "End-effector twist (linear, angular; inertial frame), component", |o, i| o.ee_vel[i]),
+    ("base_pos", 3, "m", "Base position (inertial frame), component", |o, i| o.base_pos[i]),
+    ("base_quat", 4, "1", "Base attitude quaternion (w, x, y, z), component", |o, i| o.base_quat[i]),
+    ("base_vel", 6, "", "Base twist (linear, angular; inertial frame), component", |o, i| o.base_vel[i]),
+    ("modal_q", MODAL_OUTPUTS, "m", "Modal coordinate (boom 1 y, z modes, then boom 2; unused are 0)", |o, i| o.modal_q[i]),
+    ("tip_deflection", 2, "m", "Tip deflection of boom", |o, i| o.tip_deflection[i]),
+    ("momentum", 6, "", "Linear momentum, then angular momentum about the centre of mass (inertial frame), component", |o, i| o.momentum[i]),
+    ("energy", 0, "J", "Kinetic + strain + gravitational potential energy", |o, _| o.energy),
+    ("constraint_violation", 0, "1", "Largest position-level constraint residual (m, rad)", |o, _| o.constraint_violation),
+];
+
+/// The variable names of an output group's elements, with their indices.
+fn element_names(name: &str, count: usize) -> Vec<(String, usize)> {
+    if count == 0 {
+        vec![(name.to_string(), 0)]
+    } else {
+        (0..count)
+            .map(|i| (format!("{name}[{}]", i + 1), i))
+            .collect()
+    }
+}
+
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct Outputs {
     pub q: [f64; JOINTS],
@@ -126,6 +158,21 @@ impl Clone for Scratch {
     }
 }
 
+impl Outputs {
+    /// The names of the outputs that are not finite.
+    fn non_finite(&self) -> Vec<String> {
+        OUTPUT_GROUPS
+            .iter()
+            .flat_map(|&(name, count, _, _, read)| {
+                element_names(name, count)
+                    .into_iter()
+                    .filter(move |&(_, i)| !read(self, i).is_finite())
+                    .map(|(full, _)| full)
+            })
+            .collect()
+    }
+}
+
 fn solver_of(name: &str) -> Result<Solver, String> {
     match name {
         "auto" => Ok(Solver::Auto),
@@ -134,6 +181,23 @@ fn solver_of(name: &str) -> Result<Solver, String> {
         other => Err(format!("'{other}' is not one of: auto, kkt, null_space")),
     }
 }
+
+/// The largest initial link-side rate, rad/s: fifteen turns a second. Through the shipped
+/// arms' gears (100 to 1000) that is 1e4 to 1e5 rad/s at the motors, beyond what any motor
+/// turns; the arm's dynamics are not asked beyond it.
+pub const MAX_INITIAL_JOINT_RATE: f64 = 100.0;
+
+/// The largest initial base speed, m/s: above the orbital speed (7.8 km/s), should the
+/// base's motion be given in an Earth-centred frame. Its turn rate is bounded like the
+/// joints' (`MAX_INITIAL_JOINT_RATE`).
+pub const MAX_INITIAL_BASE_SPEED: f64 = 1e4;
+
+/// The largest wrench component on the end effector or the base, N and N m. The strongest
+/// shipped drive gives 1.5 kN m (orbit9's N K_t i_max), so the arm holds about 1 kN at its
+/// reach: ten times that covers contact and docking loads. Beyond it the model fails before
+/// the arm would: at 3e4 N m on lab9's end effector its reduced mass matrix loses
+/// definiteness in the first step, and from about 1e200 N a step overflows.
+pub const MAX_WRENCH: f64 = 1e4;
 
 fn positive(x: &f64) -> Result<(), String> {
     if *x > 0.0 {
@@ -376,14 +440,22 @@ impl Model for FlexArmPlant {
             v.real(format!("dq0[{}]", i + 1), get!(dq0[i]))
                 .parameter(set!(dq0[i]))
                 .unit("rad/s")
+                .min(-MAX_INITIAL_JOINT_RATE)
+                .max(MAX_INITIAL_JOINT_RATE)
                 .description(format!("Initial rate of joint {}", i + 1));
         }
         let twist = ["vx", "vy", "vz", "wx", "wy", "wz"];
         for (i, component) in twist.iter().enumerate() {
-            let unit = if i < 3 { "m/s" } else { "rad/s" };
+            let (unit, bound) = if i < 3 {
+                ("m/s", MAX_INITIAL_BASE_SPEED)
+            } else {
+                ("rad/s", MAX_INITIAL_JOINT_RATE)
+            };
             v.real(format!("base_vel0[{}]", i + 1), get!(base_vel0[i]))
                 .parameter(set!(base_vel0[i]))
                 .unit(unit)
+                .min(-bound)
+                .max(bound)
                 .description(format!(
                     "Initial base twist, {} (inertial frame; free-floating base only)",
                     component
@@ -401,6 +473,8 @@ impl Model for FlexArmPlant {
             v.real(format!("F_ee[{}]", i + 1), get!(f_ee[i]))
                 .input(set!(f_ee[i]))
                 .unit(unit)
+                .min(-MAX_WRENCH)
+                .max(MAX_WRENCH)
                 .description(format!(
                     "External wrench on the end effector, {} (inertial frame)",
                     component
@@ -411,6 +485,8 @@ impl Model for FlexArmPlant {
             v.real(format!("F_base[{}]", i + 1), get!(f_base[i]))
                 .input(set!(f_base[i]))
                 .unit(unit)
+                .min(-MAX_WRENCH)
+                .max(MAX_WRENCH)
                 .description(format!("Wrench on the base at its origin, {} (inertial frame; free-floating base only)", component));
         }
         // In initialization mode the outputs are those of the model and its start state,
@@ -430,34 +506,8 @@ impl Model for FlexArmPlant {
             start_and_loads.push(format!("F_ee[{i}]"));
             start_and_loads.push(format!("F_base[{i}]"));
         }
-        let outputs: [OutputGroup; 17] = [
-            ("q", JOINTS, "rad", "Link-side angle of joint", |o, i| o.q[i]),
-            ("dq", JOINTS, "rad/s", "Link-side rate of joint", |o, i| o.dq[i]),
-            ("ddq", JOINTS, "rad/s2", "Link-side acceleration of joint", |o, i| o.ddq[i]),
-            ("theta_m", JOINTS, "rad", "Motor-side angle divided by the gear ratio, joint", |o, i| o.theta_m[i]),
-            ("dtheta_m", JOINTS, "rad/s", "Motor-side rate divided by the gear ratio, joint", |o, i| o.dtheta_m[i]),
-            ("tau_joint", JOINTS, "N.m", "Torque transmitted by joint", |o, i| o.tau_joint[i]),
-            ("ee_pos", 3, "m", "End-effector position (inertial frame), component", |o, i| o.ee_pos[i]),
-            ("ee_quat", 4, "1", "End-effector attitude quaternion (w, x, y, z), component", |o, i| o.ee_quat[i]),
-            ("ee_vel", 6, "", "End-effector twist (linear, angular; inertial frame), component", |o, i| o.ee_vel[i]),
-            ("base_pos", 3, "m", "Base position (inertial frame), component", |o, i| o.base_pos[i]),
-            ("base_quat", 4, "1", "Base attitude quaternion (w, x, y, z), component", |o, i| o.base_quat[i]),
-            ("base_vel", 6, "", "Base twist (linear, angular; inertial frame), component", |o, i| o.base_vel[i]),
-            ("modal_q", MODAL_OUTPUTS, "m", "Modal coordinate (boom 1 y, z modes, then boom 2; unused are 0)", |o, i| o.modal_q[i]),
-            ("tip_deflection", 2, "m", "Tip deflection of boom", |o, i| o.tip_deflection[i]),
-            ("momentum", 6, "", "Linear momentum, then angular momentum about the centre of mass (inertial frame), component", |o, i| o.momentum[i]),
-            ("energy", 0, "J", "Kinetic + strain + gravitational potential energy", |o, _| o.energy),
-            ("constraint_violation", 0, "1", "Largest position-level constraint residual (m, rad)", |o, _| o.constraint_violation),
-        ];
-        for (name, count, unit, text, read) in outputs {
-            let names: Vec<(String, usize)> = if count == 0 {
-                vec![(name.to_string(), 0)]
-            } else {
-                (0..count)
-                    .map(|i| (format!("{name}[{}]", i + 1), i))
-                    .collect()
-            };
-            for (full, i) in names {
+        for &(name, count, unit, text, read) in &OUTPUT_GROUPS {
+            for (full, i) in element_names(name, count) {
                 let unit = match (name, i) {
                     ("ee_vel" | "base_vel", 0..=2) => "m/s",
                     ("ee_vel" | "base_vel", _) => "rad/s",
@@ -528,6 +578,14 @@ impl Model for FlexArmPlant {
         let (model, state) = self.build()?;
         let mut buffers = Box::new(Buffers::new(&model));
         let out = self.outputs(&model, &state, &mut buffers)?;
+        let non_finite = out.non_finite();
+        if !non_finite.is_empty() {
+            return Err(format!(
+                "the start state gives non-finite outputs {}: check the parameters of the start \
+                 (q0, dq0, base_vel0, payload_mass) and the arm description",
+                non_finite.join(", ")
+            ));
+        }
         log.info(
             "logEvents",
             &format!(
@@ -579,5 +637,24 @@ impl Model for FlexArmPlant {
             self.model = Some(Arc::new(self.build_model()?));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_non_finite_outputs_are_named_as_variables() {
+        let mut out = Outputs::default();
+        assert!(out.non_finite().is_empty());
+        out.dq[2] = f64::NAN;
+        out.ee_vel[5] = f64::INFINITY;
+        out.energy = f64::NEG_INFINITY;
+        assert_eq!(out.non_finite(), ["dq[3]", "ee_vel[6]", "energy"]);
+        let table = fmi2::table::<FlexArmPlant>().unwrap();
+        for name in out.non_finite() {
+            assert!(table.by_name(&name).is_some(), "{name}");
+        }
     }
 }

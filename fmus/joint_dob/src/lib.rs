@@ -170,6 +170,20 @@ fn parameter_name(design_name: &str, channel: usize) -> String {
 /// servo's band), so the ends alone do not bound them.
 const LINK_INERTIAS_CHECKED: usize = 5;
 
+/// The range of T_s, s. Below: the observer acts through the current amplifiers, which lag
+/// by 0.2 ms (lab9) to 1 ms (orbit9) and whose digital current loops run at 8 to 32 kHz;
+/// 10 us is a twentieth of the fastest lag and a third of the fastest current loop's
+/// period, so a faster sample changes nothing the motor gets. Above: the Q-filter's cut-off
+/// must be below a quarter of the sampling rate, at 1 s below 0.25 Hz, an eighth of the
+/// default servo's 2 Hz: no design at that rate holds a joint.
+pub const SAMPLE_TIME_RANGE: (f64, f64) = (1e-5, 1.0);
+
+/// The most samples one communication step runs. A sample of the nine channels takes about
+/// a microsecond, so this bounds a step to about a second of computation; a longer step
+/// holds the measurement over more than a million samples, which no master of a closed loop
+/// means (at the smallest T_s it is still 10 s).
+pub const MAX_SAMPLES_PER_STEP: f64 = 1e6;
+
 fn positive(x: &f64) -> Result<(), String> {
     if *x > 0.0 {
         Ok(())
@@ -393,7 +407,8 @@ impl Model for JointDob {
         v.real("T_s", get!(sample_time))
             .parameter(set!(sample_time))
             .unit("s")
-            .check(positive)
+            .min(SAMPLE_TIME_RANGE.0)
+            .max(SAMPLE_TIME_RANGE.1)
             .description("Sample time of the observers and servos; communication steps must be multiples of it, and should equal it: within a longer step the measurement is held and the plant gets only the step's last current, which is not the loop whose margins were computed (a warning says so)");
         v.boolean("enable_dob", get!(enable_dob))
             .tunable_parameter(set!(enable_dob))
@@ -740,6 +755,13 @@ impl Model for JointDob {
             return Ok(());
         }
         let samples = step / self.sample_time;
+        if samples > MAX_SAMPLES_PER_STEP {
+            return Err(StepError::Error(format!(
+                "communication step {step:e} s is {samples:.3e} samples of T_s = {} s, more than \
+                 the {MAX_SAMPLES_PER_STEP:.0e} samples one step runs; make shorter steps",
+                self.sample_time
+            )));
+        }
         let whole = samples.round();
         if whole < 1.0 || (samples - whole).abs() > rounding * whole {
             return Err(StepError::Error(format!(

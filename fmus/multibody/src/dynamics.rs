@@ -460,6 +460,20 @@ impl ArmModel {
         solver: Solver,
         stabilization: Stabilization,
     ) -> Result<&'w Evaluation, String> {
+        // A stage of a step that overflowed gives non-finite coordinates, on which the
+        // null-space method's SVD would iterate for ever.
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        let inputs = [
+            c.position.as_slice(),
+            c.velocity.as_slice(),
+            c.rotor_angle.as_slice(),
+            &loads.motor_current,
+            &loads.end_effector_wrench,
+            &loads.base_wrench,
+        ];
+        if !inputs.into_iter().all(finite) {
+            return Err("the dynamics were asked at non-finite coordinates or loads".into());
+        }
         self.assemble(ws, c, Some(loads), angle_reference);
         let mut violation: f64 = 0.0;
         for k in 0..ws.set.order.len() {
@@ -702,8 +716,14 @@ fn null_space_solve(ws: &mut Workspace) -> Result<(), String> {
         let w = block.nrows();
         m.view_mut((*col, *col), (w, w)).copy_from(block);
     }
-    // SVD of Jᵀ (n × rows) so that V's null-space columns come from the full U.
-    let svd = j.transpose().svd(true, true);
+    // SVD of Jᵀ (n × rows) so that V's null-space columns come from the full U: nalgebra's
+    // svd() with its tolerance (5 ε) and LAPACK's bound on the QR sweeps (dbdsqr's 6 k²),
+    // without which the iteration need not end on a Jacobian whose products overflow.
+    let k = n.min(j.nrows());
+    let svd = j
+        .transpose()
+        .try_svd(true, true, 5.0 * f64::EPSILON, 6 * k * k)
+        .ok_or("the SVD of the constraint Jacobian did not converge")?;
     let u = svd.u.as_ref().ok_or("SVD failed")?; // n × min(n, rows)
     let vt = svd.v_t.as_ref().ok_or("SVD failed")?;
     let sigma = &svd.singular_values;

@@ -114,6 +114,13 @@ const CONTROL_ALPHA: f64 = 0.2 - 0.75 * CONTROL_BETA;
 /// The error memory is not allowed below this, so that one very accurate step does not
 /// make the next one grow by the largest factor.
 const SMALLEST_REMEMBERED_ERROR: f64 = 1e-4;
+/// The most steps (accepted and rejected) one call attempts, so that every call returns in
+/// bounded time: a communication step of hours, or loads under which the step size
+/// collapses without falling below h_min, would otherwise run on as long. A second of lab9
+/// takes some 3 200 steps (orbit9 some 500) of about 0.3 ms of computation each: the limit
+/// lets a call cover several seconds of either arm and stops one that cannot within about
+/// six seconds.
+pub const MAX_ATTEMPTED_STEPS: usize = 20_000;
 const SAFETY: f64 = 0.9;
 const SMALLEST_FACTOR: f64 = 0.2;
 const LARGEST_FACTOR: f64 = 5.0;
@@ -185,6 +192,8 @@ pub struct Integrator {
     first_stage_state: DVector<f64>,
     first_stage_inputs: StepInputs,
     first_stage_solver: Solver,
+    /// The most steps one call attempts: [`MAX_ATTEMPTED_STEPS`] unless set.
+    step_limit: usize,
 }
 
 impl Integrator {
@@ -199,6 +208,11 @@ impl Integrator {
     /// them does not disturb the next step.
     pub fn dynamics(&mut self) -> &mut Workspace {
         &mut self.dynamics
+    }
+
+    /// Makes a call of [`ArmModel::advance_with`] attempt at most `steps` steps.
+    pub fn set_step_limit(&mut self, steps: usize) {
+        self.step_limit = steps;
     }
 }
 
@@ -248,6 +262,7 @@ impl ArmModel {
                 ..StepInputs::default()
             },
             first_stage_solver: Solver::Auto,
+            step_limit: MAX_ATTEMPTED_STEPS,
         }
     }
 
@@ -453,6 +468,14 @@ impl ArmModel {
         let h_min = 1e-12 * duration.max(1.0);
         let mut rejected_before = false;
         while elapsed < duration {
+            if report.accepted + report.rejected == it.step_limit {
+                return Err(format!(
+                    "the integrator's limit of {} steps in one call ({} accepted, {} \
+                     rejected, the next of {h:.1e} s) reached only t + {elapsed:.3e} s of the \
+                     {duration:.3e} s asked",
+                    it.step_limit, report.accepted, report.rejected
+                ));
+            }
             let last = h >= duration - elapsed - 1e-14 * duration;
             if last {
                 h = duration - elapsed;

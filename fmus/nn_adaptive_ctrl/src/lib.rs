@@ -68,6 +68,18 @@ pub const SCENARIO: ChoiceSpec = ChoiceSpec {
 /// 1.58 m reach), so the input is not connected to the plant or belongs to another arm.
 pub const ANCHOR_TOLERANCE_OF_REACH: f64 = 0.1;
 
+/// The largest rate gain, 1/s (Lambda, ik_gain, null_gain). The laws act once per
+/// communication step, 0.5 ms or more in the shipped couplings: no loop they close is faster
+/// than 1/h = 2e3 1/s, and five times that leaves room for shorter steps.
+pub const MAX_RATE_GAIN: f64 = 1e4;
+
+/// The largest of the other gains (E, Kp, Ki, Kd in their units, rho in N m, and
+/// adaptation_rate). The rule gives 1e-1 to 1e3; at 1e9 an error of a microradian already
+/// asks for about what the strongest shipped drive gives (1.5 kN m), so no useful gain is
+/// refused, and the products with the errors, rates and energies of a running arm stay far
+/// from overflow (E = 1e308 made the Lyapunov function infinite).
+pub const MAX_GAIN: f64 = 1e9;
+
 /// A parameter whose default follows the arm in use unless it was set.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 struct ArmDependent {
@@ -336,6 +348,45 @@ impl NnAdaptiveCtrl {
         })
     }
 
+    /// The names of the outputs that are not finite.
+    fn non_finite_outputs(&self) -> Vec<String> {
+        let arrays: [(&str, &[f64]); 5] = [
+            ("tau_ff", &self.tau_ff),
+            ("q_ref", &self.q_ref),
+            ("dq_ref", &self.dq_ref),
+            ("theta_hat", &self.theta_hat),
+            ("ee_err", &self.ee_err),
+        ];
+        let mut names: Vec<String> = arrays
+            .iter()
+            .flat_map(|(name, values)| {
+                values
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, x)| !x.is_finite())
+                    .map(move |(i, _)| format!("{name}[{}]", i + 1))
+            })
+            .collect();
+        if !self.lyapunov.is_finite() {
+            names.push("lyapunov".into());
+        }
+        names
+    }
+
+    /// Refuses outputs that are not finite, naming them.
+    fn check_outputs(&self) -> Result<(), String> {
+        let names = self.non_finite_outputs();
+        if names.is_empty() {
+            Ok(())
+        } else {
+            Err(format!(
+                "outputs not finite: {}; the measurements q, dq, ee_pos or the parameters are \
+                 beyond what the laws compute with",
+                names.join(", ")
+            ))
+        }
+    }
+
     fn external(&self) -> (Vector3<f64>, Vector3<f64>) {
         (
             Vector3::from(self.ee_ref_pos),
@@ -499,19 +550,20 @@ impl Model for NnAdaptiveCtrl {
             b.parameter(move |m: &mut Self, x| *field(m) = ArmDependent::explicit(x))
                 .unit(unit)
                 .description(format!("{doc}; unless set, systems/flexarm.toml's [arms.<arm>] value of the arm in use at initialisation (start value: lab9's)"));
-            if name == "period" {
-                b.check(positive);
-            } else {
-                b.min(0.0);
-            }
+            match name {
+                "period" => b.check(positive),
+                "rho" => b.min(0.0).max(MAX_GAIN),
+                _ => b.min(0.0),
+            };
         }
-        for (name, unit, doc, get, set) in [
+        for (name, unit, doc, get, set, max) in [
             (
                 "ik_gain",
                 "1/s",
                 "Gain of the closed-loop inverse kinematics on the end-effector error",
                 (|m: &Self| m.ik_gain) as fn(&Self) -> f64,
                 (|m: &mut Self, x| m.ik_gain = x) as fn(&mut Self, f64),
+                Some(MAX_RATE_GAIN),
             ),
             (
                 "null_gain",
@@ -519,6 +571,7 @@ impl Model for NnAdaptiveCtrl {
                 "Gain towards the null-space target",
                 |m: &Self| m.null_gain,
                 |m: &mut Self, x| m.null_gain = x,
+                Some(MAX_RATE_GAIN),
             ),
             (
                 "ik_damping",
@@ -526,6 +579,7 @@ impl Model for NnAdaptiveCtrl {
                 "Damping of the least-squares inverse kinematics",
                 |m: &Self| m.ik_damping,
                 |m: &mut Self, x| m.ik_damping = x,
+                None,
             ),
             (
                 "adaptation_rate",
@@ -533,6 +587,7 @@ impl Model for NnAdaptiveCtrl {
                 "Gamma^-1: adaptation rate of the ten payload parameters",
                 |m: &Self| m.adaptation_rate,
                 |m: &mut Self, x| m.adaptation_rate = x,
+                Some(MAX_GAIN),
             ),
             (
                 "eta",
@@ -540,12 +595,16 @@ impl Model for NnAdaptiveCtrl {
                 "Boundary layer of the switching term",
                 |m: &Self| m.eta,
                 |m: &mut Self, x| m.eta = x,
+                None,
             ),
         ] {
             let mut b = v.real(name, get);
             b.parameter(set).check(positive).description(doc);
             if unit != "1" {
                 b.unit(unit);
+            }
+            if let Some(max) = max {
+                b.max(max);
             }
         }
         v.boolean("anchor_at_measured", get!(anchor_at_measured))
@@ -562,6 +621,7 @@ impl Model for NnAdaptiveCtrl {
                 .parameter(move |m: &mut Self, x| m.lambda[i] = ArmDependent::explicit(x))
                 .unit("1/s")
                 .check(positive)
+                .max(MAX_RATE_GAIN)
                 .description(format!(
                     "Sliding-surface bandwidth of joint {n}; {rule}: lambda"
                 ));
@@ -569,6 +629,7 @@ impl Model for NnAdaptiveCtrl {
                 .parameter(move |m: &mut Self, x| m.e_gain[i] = ArmDependent::explicit(x))
                 .unit("N.m.s/rad")
                 .check(positive)
+                .max(MAX_GAIN)
                 .description(format!(
                     "Damping gain on the sliding variable of joint {n}; {rule}: damping_rate M_ii(q0)"
                 ));
@@ -576,12 +637,14 @@ impl Model for NnAdaptiveCtrl {
                 .parameter(move |m: &mut Self, x| m.kp[i] = ArmDependent::explicit(x))
                 .unit("N.m/rad")
                 .min(0.0)
+                .max(MAX_GAIN)
                 .description(format!(
                     "PID proportional gain of joint {n}; {rule}: lambda damping_rate M_ii(q0)"
                 ));
             v.real(format!("Ki[{n}]"), get!(ki[i].value))
                 .parameter(move |m: &mut Self, x| m.ki[i] = ArmDependent::explicit(x))
                 .min(0.0)
+                .max(MAX_GAIN)
                 .description(format!(
                     "PID integral gain of joint {n}, N m/(rad s); {rule}: integral_rate Kp"
                 ));
@@ -589,6 +652,7 @@ impl Model for NnAdaptiveCtrl {
                 .parameter(move |m: &mut Self, x| m.kd[i] = ArmDependent::explicit(x))
                 .unit("N.m.s/rad")
                 .min(0.0)
+                .max(MAX_GAIN)
                 .description(format!(
                     "PID derivative gain of joint {n}; {rule}: damping_rate M_ii(q0)"
                 ));
@@ -798,6 +862,7 @@ impl Model for NnAdaptiveCtrl {
         next.law = Some(law);
         next.reference = Some(reference);
         warnings.extend(next.control(None)?);
+        next.check_outputs()?;
         log.info(
             "logEvents",
             &format!("{mode} control, scenario {scenario_name}, arm {arm}"),
@@ -823,6 +888,7 @@ impl Model for NnAdaptiveCtrl {
             .ok_or_else(|| StepError::Error("not initialized".into()))?
             .advance(&model, &mut ws, step, (&external.0, &external.1))
             .map_err(StepError::Discard)?;
+        next.check_outputs().map_err(StepError::Error)?;
         for w in &warnings {
             log.warning(w);
         }

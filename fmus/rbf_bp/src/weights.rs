@@ -359,7 +359,8 @@ impl Weights {
         })
     }
 
-    /// Reads weights from `path` and refuses a missing or unreadable file,
+    /// Reads weights from `path` and refuses a missing or unreadable file, one that is not
+    /// a regular file or is too large (`regular_file`),
     /// malformed JSON, another `format_version`, non-finite numbers,
     /// inconsistent dimensions, and an `arm_hash` other than
     /// `expected_arm_hash`; every error names the file and the problem.
@@ -369,8 +370,8 @@ impl Weights {
             path: path.to_path_buf(),
             problem,
         };
-        let text =
-            fs::read_to_string(path).map_err(|error| file_error(WeightsProblem::Io(error)))?;
+        let text = regular_file::read_to_string(path)
+            .map_err(|error| file_error(WeightsProblem::Io(error)))?;
 
         // A generic parse first, so that the version is checked before the
         // schema (a future layout should be reported as a version mismatch,

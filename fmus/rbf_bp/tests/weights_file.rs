@@ -164,6 +164,35 @@ fn load_refuses_a_missing_file() {
 }
 
 #[test]
+fn load_refuses_a_fifo_a_device_and_a_folder_without_opening_them() {
+    let directory = temporary_directory("not_regular");
+    let fifo = directory.join("weights.json");
+    let made = std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .expect("mkfifo runs");
+    assert!(made.success());
+    for (path, what) in [
+        (fifo.as_path(), "a FIFO (named pipe)"),
+        (Path::new("/dev/zero"), "a character device"),
+        (Path::new("/dev/urandom"), "a character device"),
+        (directory.as_path(), "a folder"),
+    ] {
+        let error = Weights::load(path, &arm_hash()).expect_err("not a regular file");
+        assert!(matches!(problem(&error), WeightsProblem::Io(_)), "{error}");
+        let message = error.to_string();
+        assert!(
+            message.contains(&format!("weights file {}", path.display()))
+                && message.contains(&format!("{what}, not a regular file")),
+            "{message}"
+        );
+    }
+    // Network::load reads through Weights::load.
+    let error = Network::load(&fifo, &arm_hash()).expect_err("a FIFO");
+    assert!(error.to_string().contains("a FIFO"), "{error}");
+}
+
+#[test]
 fn load_refuses_malformed_json() {
     let directory = temporary_directory("malformed");
     let trained = trained_network();

@@ -21,8 +21,8 @@ use serde::{Deserialize, Serialize};
 /// every step, and retuning then would reset the filter's state at every step.
 const SAME_STEP: f64 = 1e-9;
 
-/// A second-order section in transposed direct form II.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+/// A second-order section in transposed direct form II (the default passes its input).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 struct Section {
     b: [f64; 3],
     a: [f64; 2],
@@ -79,7 +79,8 @@ pub struct VelocityFilter {
     cutoff: [f64; JOINTS],
     /// The step the sections' coefficients are for (0: not yet stepped).
     step: f64,
-    sections: Vec<Section>,
+    /// Per joint; unused for a joint with cutoff 0.
+    sections: [Section; JOINTS],
     output: [f64; JOINTS],
 }
 
@@ -99,7 +100,7 @@ impl VelocityFilter {
         Ok(Self {
             cutoff,
             step: 0.0,
-            sections: Vec::with_capacity(JOINTS),
+            sections: [Section::default(); JOINTS],
             output: [0.0; JOINTS],
         })
     }
@@ -144,13 +145,11 @@ impl VelocityFilter {
     /// New coefficients for `step`, the state carried over as the held output: a change
     /// of step starts the filter in steady state at its last output, without a jump.
     fn retune(&mut self, step: f64) {
-        self.sections = self
-            .cutoff
-            .iter()
-            .map(|f| Section::butterworth(if *f > 0.0 { *f } else { 0.25 / step }, step))
-            .collect();
-        for (section, y) in self.sections.iter_mut().zip(self.output) {
-            section.settle(y);
+        for i in 0..JOINTS {
+            if self.cutoff[i] > 0.0 {
+                self.sections[i] = Section::butterworth(self.cutoff[i], step);
+                self.sections[i].settle(self.output[i]);
+            }
         }
         self.step = step;
     }

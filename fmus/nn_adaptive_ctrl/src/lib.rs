@@ -660,13 +660,6 @@ impl Model for NnAdaptiveCtrl {
                 .parameter(move |m: &mut Self, x| m.velocity_cutoff[i] = ArmDependent::explicit(x))
                 .unit("Hz")
                 .min(0.0)
-                .check(|x: &f64| {
-                    if x.is_finite() && *x >= 0.0 {
-                        Ok(())
-                    } else {
-                        Err("must be finite and >= 0 (0: no filter)".into())
-                    }
-                })
                 .description(format!(
                     "Cutoff of the second-order Butterworth low-pass through which every law takes joint {n}'s measured rate dq (0: unfiltered); below half the sampling rate of the communication step; {rule}: velocity_cutoff"
                 ));

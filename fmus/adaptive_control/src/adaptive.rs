@@ -99,6 +99,30 @@ impl AdaptiveController {
         })
     }
 
+    /// Whether `self`, given from outside (a restored FMU state), is `designed` (the
+    /// controller the parameters make) in some state: the same gains and bounds, and an
+    /// estimate the projection leaves as it is (physically consistent, within the bounds).
+    pub fn check_is(&self, designed: &AdaptiveController) -> Result<(), String> {
+        if self.gains != designed.gains {
+            return Err("gains: not the ones the parameters give".into());
+        }
+        if self.bounds != designed.bounds {
+            return Err("bounds: not the controller's physical bounds".into());
+        }
+        let projected = project_dynamic_parameters(&self.estimate, &self.bounds)
+            .map_err(|e| format!("estimate: {e}"))?;
+        // The projection is the identity on consistent parameters up to the rounding of
+        // its eigen-decomposition.
+        let off = (projected - self.estimate).norm();
+        if off > 1e-9 * (1.0 + self.estimate.norm()) {
+            return Err(format!(
+                "estimate {:?} is not physically consistent within the bounds (the projection moves it by {off:.3e})",
+                self.estimate.as_slice()
+            ));
+        }
+        Ok(())
+    }
+
     /// The control (36) plus ε (44) at the measured state, and the update direction (38).
     pub fn evaluate(
         &self,

@@ -154,6 +154,45 @@ impl VelocityFilter {
         self.step = step;
     }
 
+    /// Whether `self`, given from outside (a restored FMU state), is the filter with the
+    /// cutoffs `cutoff` in some state: the same cutoffs, a step that is one (0: not yet
+    /// stepped), and each filtered joint's section the design for them. The error names
+    /// the field.
+    pub fn check_is(&self, cutoff: &[f64; JOINTS]) -> Result<(), String> {
+        if self.cutoff != *cutoff {
+            return Err(format!(
+                "cutoff {:?} Hz, the parameters give {cutoff:?}",
+                self.cutoff
+            ));
+        }
+        if !(self.step.is_finite() && self.step >= 0.0) {
+            return Err(format!("step = {:?} is not a step size", self.step));
+        }
+        if self.step == 0.0 {
+            return Ok(());
+        }
+        for (j, (section, &f)) in self.sections.iter().zip(cutoff).enumerate() {
+            if f == 0.0 {
+                continue;
+            }
+            if f >= 0.5 / self.step {
+                return Err(format!(
+                    "step = {} s, for which joint {}'s cutoff {f} Hz is not below Nyquist",
+                    self.step,
+                    j + 1
+                ));
+            }
+            let designed = Section::butterworth(f, self.step);
+            if section.b != designed.b || section.a != designed.a {
+                return Err(format!(
+                    "sections[{j}] is not the Butterworth section of {f} Hz at step {} s",
+                    self.step
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// The last output.
     pub fn output(&self) -> JointVector {
         JointVector::from(self.output)

@@ -325,6 +325,32 @@ impl Channel {
         }
     }
 
+    /// Whether `self`, given from outside (a restored FMU state), is a state of the channel
+    /// that `design` makes: the same filters, servo and limits. Its signals are the
+    /// caller's to check (finite); the error names the part that differs.
+    pub fn check_runs(&self, design: &ChannelDesign) -> Result<(), String> {
+        let fresh = Channel::new(design);
+        self.f_y
+            .check_is(&fresh.f_y)
+            .map_err(|e| format!("f_y: {e}"))?;
+        self.f_u_advanced
+            .check_is(&fresh.f_u_advanced)
+            .map_err(|e| format!("f_u_advanced: {e}"))?;
+        self.servo
+            .check_is(&fresh.servo)
+            .map_err(|e| format!("servo: {e}"))?;
+        let limits = [
+            ("i_max", self.i_max, fresh.i_max),
+            ("d_hat_bound", self.d_hat_bound, fresh.d_hat_bound),
+        ];
+        for (name, given, designed) in limits {
+            if !crate::filter::same_coefficients(&[given], &[designed]) {
+                return Err(format!("{name} = {given}, the design's is {designed}"));
+            }
+        }
+        Ok(())
+    }
+
     /// Back to rest.
     pub fn reset(&mut self) {
         self.f_y.reset();

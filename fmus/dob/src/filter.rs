@@ -51,6 +51,19 @@ pub struct Filter {
     delay_position: usize,
 }
 
+/// Coefficients given from outside (a restored FMU state) that must be the ones a design
+/// gives agree with them to this relative difference: the same binary computes them
+/// bit for bit; the margin is for another build of the same source.
+const SAME_COEFFICIENT: f64 = 1e-9;
+
+/// Whether `given` are `designed`, element by element, to `SAME_COEFFICIENT`.
+pub fn same_coefficients(given: &[f64], designed: &[f64]) -> bool {
+    given.len() == designed.len()
+        && given.iter().zip(designed).all(|(g, d)| {
+            (g - d).abs() <= SAME_COEFFICIENT * g.abs().max(d.abs()).max(f64::MIN_POSITIVE)
+        })
+}
+
 /// A root (or conjugate pair of roots) still to be placed into a section.
 #[derive(Debug, Clone, Copy)]
 enum Factor {
@@ -230,6 +243,54 @@ impl Filter {
         self.gain * signal
     }
 
+    /// Whether `self`, given from outside, is the filter `designed` in some state: the
+    /// same sections, gain and delay, its delay line of the delay's length. The error says
+    /// what differs.
+    pub fn check_is(&self, designed: &Filter) -> Result<(), String> {
+        if self.sections.len() != designed.sections.len() {
+            return Err(format!(
+                "{} second-order sections, the design has {}",
+                self.sections.len(),
+                designed.sections.len()
+            ));
+        }
+        for (k, (given, section)) in self.sections.iter().zip(&designed.sections).enumerate() {
+            if !(same_coefficients(&given.b, &section.b) && same_coefficients(&given.a, &section.a))
+            {
+                return Err(format!(
+                    "section {k} has the coefficients {:?} / {:?}, the design {:?} / {:?}",
+                    given.b, given.a, section.b, section.a
+                ));
+            }
+        }
+        if !same_coefficients(&[self.gain], &[designed.gain]) {
+            return Err(format!(
+                "gain {}, the design's is {}",
+                self.gain, designed.gain
+            ));
+        }
+        if self.delay_line.len() != designed.delay_line.len() {
+            return Err(format!(
+                "a delay of {} samples, the design's is {}",
+                self.delay_line.len(),
+                designed.delay_line.len()
+            ));
+        }
+        let position_ok = if self.delay_line.is_empty() {
+            self.delay_position == 0
+        } else {
+            self.delay_position < self.delay_line.len()
+        };
+        if !position_ok {
+            return Err(format!(
+                "delay position {} outside its line of {}",
+                self.delay_position,
+                self.delay_line.len()
+            ));
+        }
+        Ok(())
+    }
+
     /// Zeroes all state (as if the input had always been 0).
     pub fn reset(&mut self) {
         for section in &mut self.sections {
@@ -320,6 +381,25 @@ impl Fir {
             .zip(&self.history)
             .map(|(c, h)| c * h)
             .sum()
+    }
+
+    /// Whether `self`, given from outside, is the filter `designed` in some state: the
+    /// same taps and a history as long.
+    pub fn check_is(&self, designed: &Fir) -> Result<(), String> {
+        if !same_coefficients(&self.coeffs, &designed.coeffs) {
+            return Err(format!(
+                "taps {:?}, the design's are {:?}",
+                self.coeffs, designed.coeffs
+            ));
+        }
+        if self.history.len() != self.coeffs.len() {
+            return Err(format!(
+                "a history of {} values for {} taps",
+                self.history.len(),
+                self.coeffs.len()
+            ));
+        }
+        Ok(())
     }
 
     /// Zeroes the history.

@@ -344,6 +344,30 @@ impl Servo {
         }
     }
 
+    /// Whether `self`, given from outside, is the servo `designed` in some state; the
+    /// error names the path that differs.
+    pub fn check_is(&self, designed: &Servo) -> Result<(), String> {
+        let paths = [
+            (
+                "reference_path",
+                &self.reference_path,
+                &designed.reference_path,
+            ),
+            (
+                "measurement_path",
+                &self.measurement_path,
+                &designed.measurement_path,
+            ),
+            ("applied_path", &self.applied_path, &designed.applied_path),
+        ];
+        for (name, given, design) in paths {
+            given.check_is(design).map_err(|e| format!("{name}: {e}"))?;
+        }
+        self.observer
+            .check_is(&designed.observer)
+            .map_err(|e| format!("observer: {e}"))
+    }
+
     /// Zeroes all state.
     pub fn reset(&mut self) {
         self.reference_path.reset();

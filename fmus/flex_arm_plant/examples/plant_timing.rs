@@ -7,7 +7,7 @@
 //! communication point, for comparing tolerances against a tight reference run.
 //! The motion is the benchmark's: joints 1 and 4 start at +-0.05 rad/s, joint 2 gets 0.2 A.
 
-use flex_arm_plant::driver::Driver;
+use flex_arm_plant::driver;
 use std::io::Write;
 use std::process::ExitCode;
 
@@ -24,7 +24,7 @@ fn run() -> Result<(), String> {
             .map_err(|e| format!("'{}': {e}", args[i]))
     };
     let (seconds, rtol, atol) = (number(2)?, number(3)?, number(4)?);
-    let mut d = Driver::with_shipped_arms()?;
+    let mut d = driver::with_shipped_arms()?;
     d.set_string("arm", &args[1])?;
     d.set_reals(&[
         ("rtol", rtol),

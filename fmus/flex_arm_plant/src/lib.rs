@@ -7,7 +7,7 @@
 use arm::{ArmDescription, BaseKind};
 use fmi2::{
     get, set, Causality, Choice, ChoiceSpec, DefaultExperiment, Environment, Log, Model, ModelInfo,
-    StepError, Variables,
+    Phase, StepError, Variables,
 };
 use multibody::integrate::{Integrator, PlantState, StepInputs, Tolerances};
 use multibody::kinematics::Placement;
@@ -630,11 +630,16 @@ impl Model for FlexArmPlant {
         Ok(())
     }
 
-    fn after_restore(&mut self, current: &Self) -> Result<(), String> {
+    fn after_restore(&mut self, current: &Self, phase: Phase) -> Result<(), String> {
         self.resource_dir = current.resource_dir.clone();
-        if self.state.is_some() {
+        phase.check_initialised(self.state.is_some(), "state")?;
+        if let Some(state) = &self.state {
             // The restored state is complete: only the model is rebuilt, not the start.
-            self.model = Some(Arc::new(self.build_model()?));
+            let model = self.build_model()?;
+            model
+                .check_state(state)
+                .map_err(|e| format!("field 'state': {e}"))?;
+            self.model = Some(Arc::new(model));
         }
         Ok(())
     }

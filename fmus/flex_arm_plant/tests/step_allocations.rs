@@ -4,7 +4,7 @@
 //! projection a step runs when the drift passes its trigger. The null-space path is left
 //! out: its SVD allocates (it is the fallback for rank-deficient Jacobians only).
 
-use flex_arm_plant::driver::Driver;
+use flex_arm_plant::driver::{self, Driver};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
@@ -46,7 +46,7 @@ fn allocations() -> usize {
 
 /// An initialized plant with the given parameters, moving.
 fn plant(arm: &str, solver: &str, rigid_joints: bool) -> Driver {
-    let mut d = Driver::with_shipped_arms().unwrap();
+    let mut d = driver::with_shipped_arms().unwrap();
     d.set_string("arm", arm).unwrap();
     d.set_string("solver", solver).unwrap();
     d.set_boolean("rigid_joints", rigid_joints).unwrap();

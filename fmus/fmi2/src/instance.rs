@@ -4,6 +4,7 @@
 use crate::describe;
 use crate::logger::{Log, Logger};
 use crate::model::{Environment, Model, StepError};
+use crate::restore::{self, Phase};
 use crate::snapshot::{self, Core, Snapshot};
 use crate::state::{Function, State};
 use crate::types::{self, Status};
@@ -283,10 +284,17 @@ impl<M: Model> Instance<M> {
         let log = Log {
             logger: &self.logger,
         };
+        let before = self.core.model.clone();
         self.core
             .model
             .exit_initialization(&log)
             .map_err(Refusal::Error)?;
+        if let Some(names) = self.non_finite_outputs() {
+            self.core.model = before;
+            return Err(Refusal::Error(format!(
+                "initialization would give non-finite outputs: {names}"
+            )));
+        }
         self.core.state = State::StepComplete;
         self.core.last_successful_time = self.core.time;
         self.outputs_stale = false;
@@ -461,6 +469,13 @@ impl<M: Model> Instance<M> {
             return Ok(Status::Ok);
         }
         match self.core.model.do_step(current, step, &log) {
+            // The models refuse such a step themselves and keep their state; this is the
+            // layer's guarantee that no fmi2OK ever hands out a NaN, should one miss it.
+            // It cannot put the model back without a copy per step, so it is an error.
+            Ok(()) if self.non_finite_outputs().is_some() => Err(Refusal::Error(format!(
+                "step from {current} to {end} gave non-finite outputs: {}",
+                self.non_finite_outputs().unwrap_or_default()
+            ))),
             Ok(()) => {
                 self.core.time = end;
                 self.core.last_successful_time = end;
@@ -581,14 +596,43 @@ impl<M: Model> Instance<M> {
         slot: *mut Snapshot<M>,
     ) -> Outcome<*mut Snapshot<M>> {
         self.allowed(Function::DeSerializeFmuState)?;
-        let mut core: Core<M> = snapshot::decode(&self.guid, bytes)
-            .map_err(|e| Refusal::Error(format!("refused {} bytes: {e}", bytes.len())))?;
-        self.check_settable_values(&core.model)
-            .map_err(|e| Refusal::Error(format!("refused {} bytes: {e}", bytes.len())))?;
+        let refused = |e: String| Refusal::Error(format!("refused {} bytes: {e}", bytes.len()));
+        let mut core: Core<M> = snapshot::decode(&self.guid, bytes).map_err(refused)?;
+        restore::check_core(&core).map_err(refused)?;
+        restore::check_finite(&core.model, M::MAY_BE_INFINITE).map_err(refused)?;
+        core.model.check_shape().map_err(refused)?;
+        self.check_settable_values(&core.model).map_err(refused)?;
         core.model
-            .after_restore(&self.core.model)
+            .after_restore(&self.core.model, Phase::of(core.state))
             .map_err(|e| Refusal::Error(format!("the restored state is inconsistent: {e}")))?;
         self.store(slot, core)
+    }
+
+    /// The Real outputs that are NaN or infinite, named (the first few), or `None`. Finding
+    /// none allocates nothing, so it may run at every step.
+    fn non_finite_outputs(&self) -> Option<String> {
+        use crate::variables::{Binding, Causality};
+        const SHOWN: usize = 8;
+        let model = &self.core.model;
+        let mut bad = self.table.iter().filter(|v| {
+            v.causality == Causality::Output
+                && matches!(&v.binding, Binding::Real { access, .. } if !(access.get)(model).is_finite())
+        });
+        let first = bad.next()?;
+        let mut names = vec![first.name.as_str()];
+        let mut more = 0;
+        for v in bad {
+            if names.len() < SHOWN {
+                names.push(&v.name);
+            } else {
+                more += 1;
+            }
+        }
+        let mut text = names.join(", ");
+        if more > 0 {
+            text.push_str(&format!(" and {more} more"));
+        }
+        Some(text)
     }
 
     /// Every parameter and input of `model` within its declared range and accepted by its
@@ -857,5 +901,82 @@ mod tests {
                 "{m}"
             );
         }
+    }
+
+    /// Puts out `1 / divisor`: a model that forgets to check its outputs.
+    #[derive(Clone, Serialize, Deserialize)]
+    struct Reciprocal {
+        divisor: f64,
+        y: f64,
+    }
+
+    impl Model for Reciprocal {
+        fn info() -> ModelInfo {
+            ModelInfo {
+                model_identifier: "reciprocal",
+                description: "y = 1 / divisor",
+                version: "0",
+                default_experiment: DefaultExperiment::fixed_step(1.0, STEP),
+                log_categories: &[],
+            }
+        }
+        fn declare(v: &mut Variables<Self>) {
+            v.real("divisor", |m: &Self| m.divisor)
+                .input(|m: &mut Self, x| m.divisor = x)
+                .description("divides one");
+            v.real("y", |m: &Self| m.y)
+                .output()
+                .depends_on(&[])
+                .initially_depends_on(&["divisor"])
+                .description("1 / divisor");
+        }
+        fn new(_env: &Environment) -> Result<Self, String> {
+            Ok(Self {
+                divisor: 1.0,
+                y: 1.0,
+            })
+        }
+        fn exit_initialization(&mut self, _log: &Log) -> Result<(), String> {
+            self.y = 1.0 / self.divisor;
+            Ok(())
+        }
+        fn do_step(&mut self, _time: f64, _step: f64, _log: &Log) -> Result<(), StepError> {
+            self.y = 1.0 / self.divisor;
+            Ok(())
+        }
+    }
+
+    fn reciprocal(divisor: f64) -> Instance<Reciprocal> {
+        let logger = Logger::new(None, std::ptr::null_mut(), "reciprocal", &[], false);
+        let guid = describe::guid::<Reciprocal>().unwrap();
+        let mut i = Instance::<Reciprocal>::new(
+            logger,
+            types::CO_SIMULATION,
+            &guid,
+            &Environment::default(),
+        )
+        .unwrap();
+        ok(i.setup_experiment(None, 0.0, None), "setup");
+        ok(i.enter_initialization_mode(), "enter");
+        ok(i.set(Function::SetReal, &[0], &[divisor]), "divisor");
+        i
+    }
+
+    #[test]
+    fn no_call_returns_ok_with_a_non_finite_output() {
+        // At initialization: refused, the model as it was.
+        let mut i = reciprocal(0.0);
+        let m = error(i.exit_initialization_mode(), "exit with y = inf");
+        assert!(m.contains("non-finite outputs: y"), "{m}");
+        assert_eq!(i.model().y, 1.0, "the model was left as it was");
+
+        // At a step: an error, and the time stays.
+        let mut i = reciprocal(2.0);
+        ok(i.exit_initialization_mode(), "exit");
+        ok(i.do_step(0.0, STEP), "a finite step");
+        ok(i.set(Function::SetReal, &[0], &[0.0]), "divisor 0");
+        let m = error(i.do_step(STEP, STEP), "a step to y = inf");
+        assert!(m.contains("non-finite outputs: y"), "{m}");
+        assert_eq!(i.time(), STEP);
     }
 }

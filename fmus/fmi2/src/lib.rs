@@ -8,10 +8,12 @@
 
 pub mod choice;
 mod describe;
+pub mod driver;
 pub mod ffi;
 mod instance;
 mod logger;
 mod model;
+pub mod restore;
 mod snapshot;
 mod state;
 pub mod types;
@@ -20,9 +22,11 @@ mod variables;
 
 pub use choice::{Choice, ChoiceSpec};
 pub use describe::{describe, guid, model_description_xml, table};
+pub use driver::Driver;
 pub use instance::{Instance, Outcome, Refusal, MAX_VALUES_PER_CALL, ROUNDING_STEP_FRACTION};
 pub use logger::{Log, Logger, LAYER_CATEGORIES};
 pub use model::{DefaultExperiment, Environment, Model, ModelInfo, StepError};
+pub use restore::Phase;
 pub use state::{Function, State};
 pub use types::Status;
 pub use uri::resource_dir;

@@ -2,6 +2,7 @@
 //! machine or the logger callback: the layer handles those.
 
 use crate::logger::Log;
+use crate::restore::Phase;
 use crate::variables::Variables;
 use serde::{de::DeserializeOwned, Serialize};
 use std::path::PathBuf;
@@ -91,11 +92,27 @@ pub trait Model: Clone + Serialize + DeserializeOwned + 'static {
     /// Advances from `time` to `time + step`.
     fn do_step(&mut self, time: f64, step: f64, log: &Log) -> Result<(), StepError>;
 
-    /// Called after a state was restored from serialized bytes: rebuild anything that was
-    /// not serialized (from the parameters, or taken over from `current`, the instance's
-    /// model before the restore, such as its resource folder) and check that the state is
-    /// consistent.
-    fn after_restore(&mut self, _current: &Self) -> Result<(), String> {
+    /// Fields of the model (paths as [`crate::restore::check_finite`] names them) whose value
+    /// may be +inf, such as a bound that means "none"; every other number of a restored
+    /// state must be finite.
+    const MAY_BE_INFINITE: &'static [&'static str] = &[];
+
+    /// The first check of a state read from serialized bytes, after the layer's own: the
+    /// lengths that the variable table's getters index into (a vector of per-channel
+    /// settings), so that reading the parameters to check their ranges cannot fail.
+    fn check_shape(&self) -> Result<(), String> {
+        Ok(())
+    }
+
+    /// Called on a state read from serialized bytes, before anything of it is restored: the
+    /// layer has checked its own fields, that every number is finite (but those in
+    /// [`Self::MAY_BE_INFINITE`]) and that every parameter and input is in its range. The
+    /// model checks the rest as data (lengths against the model the parameters build,
+    /// ranges, invariants), naming the field that does not fit, and rebuilds what was not
+    /// serialized (from the parameters, or taken over from `current`, the instance's model
+    /// before the restore, such as its resource folder). `phase` says whether the bytes
+    /// claim an initialised model.
+    fn after_restore(&mut self, _current: &Self, _phase: Phase) -> Result<(), String> {
         Ok(())
     }
 }

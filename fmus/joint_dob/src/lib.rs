@@ -12,14 +12,15 @@ pub mod documentation;
 
 use arm::ArmDescription;
 use dob::channel::{Channel, ChannelDesign, ChannelInputs, ChannelParams, NominalPlant};
+use dob::filter::same_coefficients;
 use dob::margins::{
     worst_margins, Feedbacks, FlexibleJoint, WorstMargins, REQUIRED_DELAY_MARGIN,
     REQUIRED_MODULUS_MARGIN,
 };
 use dob::DesignError;
 use fmi2::{
-    get, set, Choice, ChoiceSpec, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError,
-    Variables,
+    get, set, Choice, ChoiceSpec, DefaultExperiment, Environment, Log, Model, ModelInfo, Phase,
+    StepError, Variables,
 };
 use rigid_arm::{joint_inertia_range, JointVector};
 use serde::{Deserialize, Serialize};
@@ -786,8 +787,57 @@ impl Model for JointDob {
         Ok(())
     }
 
-    fn after_restore(&mut self, current: &Self) -> Result<(), String> {
+    fn check_shape(&self) -> Result<(), String> {
+        for (name, len) in [
+            ("settings", self.settings.len()),
+            ("channels", self.channels.len()),
+        ] {
+            if len != CHANNELS && !(name == "channels" && len == 0) {
+                return Err(format!(
+                    "field '{name}' has {len} channels, the FMU has {CHANNELS}"
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    fn after_restore(&mut self, current: &Self, phase: Phase) -> Result<(), String> {
         self.resource_dir = current.resource_dir.clone();
+        phase.check_initialised(!self.channels.is_empty(), "channels")?;
+        if self.channels.is_empty() {
+            return Ok(());
+        }
+        // The channels must be the ones the parameters design (only their signals are
+        // state): rebuilt and compared, not trusted.
+        let arm = self.load_arm()?;
+        let (designs, used) = self.design(&arm)?;
+        for (i, (channel, design)) in self.channels.iter().zip(&designs).enumerate() {
+            channel
+                .check_runs(design)
+                .map_err(|e| format!("field 'channels[{i}]': {e}"))?;
+        }
+        for (i, (u, design)) in used.iter().zip(&designs).enumerate() {
+            let derived = [
+                (
+                    "torque_per_current",
+                    self.torque_per_current[i],
+                    u.torque_constant * u.gear_ratio,
+                ),
+                ("nominal_viscous", self.nominal_viscous[i], u.viscous),
+                (
+                    "reference_lag",
+                    self.reference_lag[i],
+                    design.reference_lag(),
+                ),
+            ];
+            for (name, given, designed) in derived {
+                if !same_coefficients(&[given], &[designed]) {
+                    return Err(format!(
+                        "field '{name}[{i}]' = {given}, the parameters give {designed}"
+                    ));
+                }
+            }
+        }
         Ok(())
     }
 }

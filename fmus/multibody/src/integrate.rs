@@ -66,6 +66,97 @@ impl PlantState {
     }
 }
 
+/// How far from the constraint manifold (m, rad) and from unit quaternions a state given
+/// from outside (a restored FMU state) may be. The integrator keeps both below
+/// `PROJECTION_TRIGGER`; a thousand times that still reads as a state this model reached,
+/// while a state farther off is one that no run of it did (its joints apart, its
+/// orientations scaled) and that the dynamics would snap back violently.
+pub const GIVEN_STATE_TOLERANCE: f64 = 1e-6;
+
+impl ArmModel {
+    /// Whether `state` is a state of this model, as data: every vector its length, every
+    /// number finite, the step-size memory in its range, the currents within the drives'
+    /// limits, the quaternions unit and the joints together. The error names the field.
+    pub fn check_state(&self, state: &PlantState) -> Result<(), String> {
+        let shape = Coordinates::zeros(self);
+        let joints = self.joint_count();
+        let vectors: [(&str, &[f64], usize); 5] = [
+            ("position", &state.position, shape.position.len()),
+            ("velocity", &state.velocity, shape.velocity.len()),
+            ("rotor_angle", &state.rotor_angle, shape.rotor_angle.len()),
+            ("current", &state.current, joints),
+            ("angle_reference", &state.angle_reference, joints),
+        ];
+        for (name, values, len) in vectors {
+            if values.len() != len {
+                return Err(format!(
+                    "{name} has {} values, this arm's model has {len}",
+                    values.len()
+                ));
+            }
+            if let Some(i) = values.iter().position(|x| !x.is_finite()) {
+                return Err(format!("{name}[{i}] = {:?} is not finite", values[i]));
+            }
+        }
+        if !(state.next_step.is_finite() && state.next_step >= 0.0) {
+            return Err(format!(
+                "next_step = {:?} is not a step size (finite, not negative)",
+                state.next_step
+            ));
+        }
+        if !(state.last_error.is_finite() && state.last_error >= SMALLEST_REMEMBERED_ERROR) {
+            return Err(format!(
+                "last_error = {:?} is not an error the step-size control remembers (finite, at least {SMALLEST_REMEMBERED_ERROR})",
+                state.last_error
+            ));
+        }
+        for (j, (current, joint)) in state.current.iter().zip(&self.joints).enumerate() {
+            let limit = joint.drive.max_current;
+            // The amplifier's lag follows a command clamped to the limit, so it never
+            // passes it; the margin is rounding's.
+            if current.abs() > limit * (1.0 + 1e-9) {
+                return Err(format!(
+                    "current[{j}] = {current} A is beyond joint {}'s max_current {limit} A",
+                    j + 1
+                ));
+            }
+        }
+        let position = DVector::from_column_slice(&state.position);
+        for (body, &p) in self.position_offset.iter().enumerate() {
+            let norm = position.rows(p + 3, 4).norm();
+            if (norm - 1.0).abs() > GIVEN_STATE_TOLERANCE {
+                return Err(format!(
+                    "position[{}..{}], the orientation of body {body}, is a quaternion of norm {norm}, not a unit one",
+                    p + 3,
+                    p + 7
+                ));
+            }
+        }
+        let loads = Loads {
+            motor_current: state.current.clone(),
+            ..Loads::default()
+        };
+        let evaluation = self
+            .evaluate(
+                &state.coordinates(),
+                &loads,
+                &state.angle_reference,
+                Solver::Auto,
+                STABILIZATION,
+            )
+            .map_err(|e| {
+                format!("the dynamics cannot be evaluated at position and velocity: {e}")
+            })?;
+        if evaluation.constraint_violation > GIVEN_STATE_TOLERANCE {
+            return Err(format!(
+                "position violates the joints' constraints by {:.3e} (m, rad), more than {GIVEN_STATE_TOLERANCE:e}: the bodies are not joined",
+                evaluation.constraint_violation
+            ));
+        }
+        Ok(())
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Tolerances {
     pub relative: f64,

@@ -27,8 +27,8 @@ use adaptive_control::{
 };
 use arm::ArmDescription;
 use fmi2::{
-    get, set, Choice, ChoiceSpec, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError,
-    Variables,
+    get, set, Choice, ChoiceSpec, DefaultExperiment, Environment, Log, Model, ModelInfo, Phase,
+    StepError, Variables,
 };
 use nalgebra::Vector3;
 use rigid_arm::{DynamicParameters, JointVector, PayloadParameters, PhysicalBounds, RigidArm};
@@ -167,6 +167,33 @@ fn task_anchor(
     )
 }
 
+/// Per joint, what the controller takes from the arm's drives at initialisation.
+struct DriveLimits {
+    /// The drive's torsional stiffness, N m/rad.
+    joint_stiffness: [f64; JOINTS],
+    /// The rotor's inertia seen at the joint, kg m^2.
+    reflected_inertia: [f64; JOINTS],
+    /// The largest torque the drive gives, N K_t i_max, N m.
+    torque_limit: [f64; JOINTS],
+}
+
+impl DriveLimits {
+    fn of(description: &ArmDescription) -> Self {
+        let mut limits = Self {
+            joint_stiffness: [0.0; JOINTS],
+            reflected_inertia: [0.0; JOINTS],
+            torque_limit: [0.0; JOINTS],
+        };
+        for (i, body) in description.bodies.iter().enumerate().take(JOINTS) {
+            let drive = &body.drive;
+            limits.joint_stiffness[i] = drive.joint_stiffness;
+            limits.reflected_inertia[i] = drive.reflected_inertia();
+            limits.torque_limit[i] = drive.gear_ratio * drive.torque_constant * drive.max_current;
+        }
+        limits
+    }
+}
+
 #[derive(Clone, Debug, Serialize, Deserialize)]
 enum Law {
     Pid(JointPid),
@@ -277,11 +304,13 @@ impl NnAdaptiveCtrl {
         Ok(())
     }
 
+    /// The law of `mode`, for a task that starts at the joint angles `start_pose`.
     fn law(
         &self,
         mode: &str,
         scenario: Scenario,
         description: &ArmDescription,
+        start_pose: &JointVector,
     ) -> Result<Law, String> {
         match mode {
             "pid" => Ok(Law::Pid(JointPid::new(PidGains {
@@ -304,7 +333,7 @@ impl NnAdaptiveCtrl {
                 let adaptive = AdaptiveController::new(gains, initial, PhysicalBounds::default())?;
                 if mode == "nn_adaptive" {
                     return self
-                        .nn_adaptive_law(adaptive, scenario, description)
+                        .nn_adaptive_law(adaptive, scenario, description, start_pose)
                         .map(Law::NnAdaptive);
                 }
                 Ok(Law::Adaptive(adaptive))
@@ -312,6 +341,18 @@ impl NnAdaptiveCtrl {
             other => Err(mode_check(other)
                 .err()
                 .unwrap_or_else(|| format!("unknown mode '{other}'"))),
+        }
+    }
+
+    /// The reference generator's parameters (after the arm-dependent ones followed the arm).
+    fn reference_parameters(&self) -> ReferenceParameters {
+        ReferenceParameters {
+            amplitude: self.amplitude.value,
+            period: self.period.value,
+            null_amplitude: self.null_amplitude.value,
+            ik_gain: self.ik_gain,
+            null_gain: self.null_gain,
+            damping: self.ik_damping,
         }
     }
 
@@ -332,6 +373,7 @@ impl NnAdaptiveCtrl {
         adaptive: AdaptiveController,
         scenario: Scenario,
         description: &ArmDescription,
+        start_pose: &JointVector,
     ) -> Result<network::NnAdaptiveLaw, String> {
         let network = self.load_network(description)?;
         let task = network::TaskParameters {
@@ -340,7 +382,7 @@ impl NnAdaptiveCtrl {
             null_amplitude: self.null_amplitude.value,
             period: self.period.value,
         };
-        network.check_task(&task.task(), &JointVector::from_column_slice(&self.q))?;
+        network.check_task(&task.task(), start_pose)?;
         Ok(network::NnAdaptiveLaw {
             adaptive,
             network: Some(Arc::new(network)),
@@ -808,25 +850,13 @@ impl Model for NnAdaptiveCtrl {
         let (model, description) = self.rigid_model(&arm)?;
         let mut next = self.clone();
         next.follow_arm(&arm, &model)?;
+        let q0 = JointVector::from_column_slice(&self.q);
         let law = next
-            .law(&mode, scenario, &description)
+            .law(&mode, scenario, &description, &q0)
             .map_err(|e| format!("mode {mode}: {e}"))?;
         let mut ws = model.workspace();
-        let q0 = JointVector::from_column_slice(&self.q);
-        let mut reference = ReferenceGenerator::new(
-            &model,
-            &mut ws,
-            scenario,
-            ReferenceParameters {
-                amplitude: next.amplitude.value,
-                period: next.period.value,
-                null_amplitude: next.null_amplitude.value,
-                ik_gain: self.ik_gain,
-                null_gain: self.null_gain,
-                damping: self.ik_damping,
-            },
-            &q0,
-        )?;
+        let mut reference =
+            ReferenceGenerator::new(&model, &mut ws, scenario, next.reference_parameters(), &q0)?;
         let mut warnings = Vec::new();
         if self.anchor_at_measured && scenario != Scenario::External {
             // A flexible arm at rest is not where the rigid model puts it (lab9's booms sag
@@ -840,12 +870,10 @@ impl Model for NnAdaptiveCtrl {
             reference.start_position = anchor;
             warnings.extend(warning);
         }
-        for (i, body) in description.bodies.iter().enumerate().take(JOINTS) {
-            let drive = &body.drive;
-            next.joint_stiffness[i] = drive.joint_stiffness;
-            next.reflected_inertia[i] = drive.reflected_inertia();
-            next.torque_limit[i] = drive.gear_ratio * drive.torque_constant * drive.max_current;
-        }
+        let drives = DriveLimits::of(&description);
+        next.joint_stiffness = drives.joint_stiffness;
+        next.reflected_inertia = drives.reflected_inertia;
+        next.torque_limit = drives.torque_limit;
         next.limiting = [false; JOINTS];
         next.velocity_filter = Some(
             VelocityFilter::new(values(&next.velocity_cutoff).into())
@@ -889,18 +917,99 @@ impl Model for NnAdaptiveCtrl {
         Ok(())
     }
 
-    fn after_restore(&mut self, current: &Self) -> Result<(), String> {
+    const MAY_BE_INFINITE: &'static [&'static str] = &[
+        "law.Adaptive.bounds.max_com_distance",
+        "law.NnAdaptive.adaptive.bounds.max_com_distance",
+    ];
+
+    fn after_restore(&mut self, current: &Self, phase: Phase) -> Result<(), String> {
         self.resource_dir = current.resource_dir.clone();
-        if self.reference.is_some() {
-            let (model, description) = self.rigid_model(&self.arm.value(&ARM)?)?;
-            self.model = Some(Arc::new(model));
-            if matches!(self.law, Some(Law::NnAdaptive(_))) {
-                let network = Arc::new(self.load_network(&description)?);
-                if let Some(Law::NnAdaptive(law)) = &mut self.law {
-                    law.network = Some(network);
-                }
+        let initialised = self.reference.is_some();
+        for (field, present) in [
+            ("law", self.law.is_some()),
+            ("velocity_filter", self.velocity_filter.is_some()),
+            ("reference", initialised),
+        ] {
+            phase.check_initialised(present, field)?;
+            if present != initialised {
+                return Err(format!(
+                    "field '{field}' is {}, field 'reference' is {}: initialisation makes both",
+                    if present { "present" } else { "missing" },
+                    if initialised { "present" } else { "missing" },
+                ));
             }
         }
+        if !initialised {
+            return Ok(());
+        }
+        // What initialisation derived from the parameters is derived again and compared;
+        // only the signals (estimates, integrals, filter states, the reference's motion)
+        // are taken from the bytes.
+        let arm = self.arm.value(&ARM)?;
+        let mode = self.mode.value(&MODE)?;
+        let scenario = Scenario::parse(&self.scenario.value(&SCENARIO)?)
+            .map_err(|e| format!("parameter 'scenario': {e}"))?;
+        let (model, description) = self.rigid_model(&arm)?;
+        let start_pose = self.reference.as_ref().expect("present").start_joints;
+        let designed = self
+            .law(&mode, scenario, &description, &start_pose)
+            .map_err(|e| format!("mode {mode}: {e}"))?;
+        match (self.law.as_mut(), designed) {
+            (Some(Law::Pid(given)), Law::Pid(designed)) if given.gains == designed.gains => {}
+            (Some(Law::Adaptive(given)), Law::Adaptive(designed)) => given
+                .check_is(&designed)
+                .map_err(|e| format!("field 'law.Adaptive.{e}'"))?,
+            (Some(Law::NnAdaptive(given)), Law::NnAdaptive(designed)) => {
+                given
+                    .adaptive
+                    .check_is(&designed.adaptive)
+                    .map_err(|e| format!("field 'law.NnAdaptive.adaptive.{e}'"))?;
+                if given.task != designed.task {
+                    return Err(
+                        "field 'law.NnAdaptive.task' is not the task the parameters give".into(),
+                    );
+                }
+                given.network = designed.network;
+            }
+            _ => {
+                return Err(format!(
+                    "field 'law' is not the {mode} law with the gains of the parameters"
+                ))
+            }
+        }
+        self.velocity_filter
+            .as_ref()
+            .expect("present")
+            .check_is(&values(&self.velocity_cutoff).into())
+            .map_err(|e| format!("field 'velocity_filter': {e}"))?;
+        let reference = self.reference.as_ref().expect("present");
+        if reference.scenario != scenario || reference.parameters != self.reference_parameters() {
+            return Err(format!(
+                "field 'reference' is not the {} reference with the parameters' amplitude, period and gains",
+                Scenario::NAMES[scenario as usize]
+            ));
+        }
+        let drives = DriveLimits::of(&description);
+        for (name, given, derived) in [
+            (
+                "joint_stiffness",
+                &self.joint_stiffness,
+                &drives.joint_stiffness,
+            ),
+            (
+                "reflected_inertia",
+                &self.reflected_inertia,
+                &drives.reflected_inertia,
+            ),
+            ("torque_limit", &self.torque_limit, &drives.torque_limit),
+        ] {
+            if given != derived {
+                return Err(format!(
+                    "field '{name}' = {given:?}, the arm description gives {derived:?}"
+                ));
+            }
+        }
+        self.model = Some(Arc::new(model));
         Ok(())
     }
 }

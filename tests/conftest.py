@@ -858,6 +858,34 @@ def packaged_fmu(file_name: str) -> pathlib.Path:
     return path
 
 
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory) -> dict:
+    """The project's three FMUs (build/fmus or FLEXARM_FMUS), extracted once per module."""
+    out = {}
+    for name in ("flex_arm_plant", "joint_dob", "nn_adaptive_ctrl"):
+        path = packaged_fmu(f"{name}.fmu")
+        md = fmpy.read_model_description(str(path))
+        out[name] = ExtractedFmu(fmpy.extract(str(path), unzipdir=str(tmp_path_factory.mktemp(name))), md)
+    return out
+
+
+@pytest.fixture
+def make(fmus):
+    """make(fmu name, logging_on=...) -> an instantiated Dut of a project FMU, freed after
+    the test."""
+    made: list[Dut] = []
+
+    def instance(name: str, logging_on=True) -> Dut:
+        d = Dut(fmus[name], slave=fmus[name].slave(), logging_on=logging_on)
+        assert d.instantiated, d.messages()
+        made.append(d)
+        return d
+
+    yield instance
+    for d in made:
+        d.free()
+
+
 def pinocchio_arm(urdf: pathlib.Path, gravity=(0.0, 0.0, 0.0), free_flyer: bool = False):
     """Pinocchio's model of a URDF written by arm_urdf: the rotors' armature from the
     .armature.json beside it, the given gravity, a fixed base or a free-flyer root."""

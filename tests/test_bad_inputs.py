@@ -766,6 +766,14 @@ def test_instantiate_resource_folder_without_rate_file(make_dut, tmp_path):
     assert str(tmp_path / "default_decay_rate.txt") in rec.message
 
 
+def test_instantiate_rate_file_that_is_a_fifo_is_refused_at_once(make_dut, tmp_path):
+    """The rate file is read through regular_file: a FIFO is refused from its metadata,
+    not opened (opening one blocks until a writer comes)."""
+    os.mkfifo(tmp_path / "default_decay_rate.txt")
+    rec = _instantiate_refused(make_dut, ["cannot read", "FIFO", "not opened"], resource_uri=tmp_path.as_uri())
+    assert str(tmp_path / "default_decay_rate.txt") in rec.message
+
+
 def test_instantiate_without_resource_location(make_dut):
     _instantiate_refused(make_dut, ["no resource location"], resource_uri=None)
 

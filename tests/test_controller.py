@@ -22,7 +22,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
-from conftest import ERROR, OK, Dut, ExtractedFmu
+from conftest import ERROR, OK, WARNING, Dut, ExtractedFmu
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
 import master  # noqa: E402
@@ -100,27 +100,39 @@ def test_a_gain_beyond_its_bound_is_refused_naming_the_gain_and_the_bound(unzipp
         d.free()
 
 
-def test_a_non_finite_output_is_an_error_naming_it_and_the_state_is_kept(unzipped, md):
-    """A measured angle of 1e160 rad overflows the adaptive law's Lyapunov function (its
-    q~' Lambda E q~) while the torque stays finite: the step returns fmi2Error naming the
-    output (it returned fmi2OK with lyapunov = inf), the instance's data are those from
-    before the step, and the state saved before it continues."""
+def test_a_measurement_no_arm_gives_is_refused_and_the_extremes_it_accepts_stay_finite(unzipped, md):
+    """A measured angle of 1e160 rad overflowed the adaptive law's Lyapunov function (its
+    q~' Lambda E q~) and, once the layer checked the outputs, made the step an fmi2Error
+    naming lyapunov. q now declares its range (arm::limits::MAX_JOINT_ANGLE): 1e160 is
+    refused at fmi2SetReal naming q[1] and the bound, and the worst the ranges accept -- every
+    measured angle and rate at its bound, Lambda and E at theirs -- steps with finite
+    outputs."""
     fmu = ExtractedFmu(unzipped, md)
     d, status, mark = initialise(fmu, mode="adaptive", scenario="hold")
     try:
         assert status == OK, d.messages(mark)
         d.must(d.step(0.0, 1e-3))
-        saved = d.saved()
-        d.must(d.set_real([fmu.vr["q[1]"]], [1e160]))
-        before = d.core()[1]
         mark = d.mark()
-        assert d.step(1e-3, 1e-3) == ERROR, d.messages(mark)
-        d.assert_logged(mark, ERROR, "fmi2DoStep", "outputs not finite: lyapunov")
-        assert d.core() == ("error", before), "the refused step changed the instance"
-        d.must(d.set_state(saved))
-        d.must(d.step(1e-3, 1e-3), "the step from the saved state")
-        status, (lyapunov,) = d.get_real([fmu.vr["lyapunov"]])
-        assert status == OK and np.isfinite(lyapunov)
+        assert d.set_real([fmu.vr["q[1]"]], [1e160]) == ERROR
+        d.assert_logged(mark, ERROR, "fmi2SetReal", "'q[1]'", "above the maximum")
+    finally:
+        d.free()
+    gains = {f"{g}[{i}]": float(fmu.var[f"{g}[{i}]"].max) for g in ("Lambda", "E") for i in range(1, 10)}
+    d, status, mark = initialise(fmu, mode="adaptive", scenario="hold", **gains)
+    try:
+        assert status in (OK, WARNING), d.messages(mark)
+        d.must(d.step(0.0, 1e-3))
+        extremes = {f"q[{i}]": float(fmu.var[f"q[{i}]"].max) for i in range(1, 10)}
+        extremes |= {f"dq[{i}]": float(fmu.var[f"dq[{i}]"].min) for i in range(1, 10)}
+        for name, value in extremes.items():
+            d.must(d.set_real([fmu.vr[name]], [value]), f"set {name}")
+        mark = d.mark()
+        for k in range(3):
+            status = d.step((1 + k) * 1e-3, 1e-3)
+            assert status in (OK, WARNING), d.messages(mark)
+        outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+        status, values = d.get_real(outputs)
+        assert status == OK and np.all(np.isfinite(values)), values
     finally:
         d.free()
 

@@ -25,7 +25,6 @@ import tomllib
 import zipfile
 from pathlib import Path
 
-import fmpy
 import numpy as np
 import pytest
 
@@ -66,33 +65,6 @@ def reach(arm: str) -> tuple[np.ndarray, float]:
     d = arm_description(arm)
     offsets = [b["joint"]["origin"] for b in d["bodies"][1:]] + [d["end_effector"]["origin"]]
     return np.array(d["bodies"][0]["joint"]["origin"]), float(sum(np.linalg.norm(o) for o in offsets))
-
-
-@pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    out = {}
-    for name in ("flex_arm_plant", "joint_dob", "nn_adaptive_ctrl"):
-        path = FMUS / f"{name}.fmu"
-        assert path.is_file(), f"{path} missing: run scripts/package"
-        md = fmpy.read_model_description(str(path))
-        out[name] = ExtractedFmu(fmpy.extract(str(path), unzipdir=str(tmp_path_factory.mktemp(name))), md)
-    return out
-
-
-@pytest.fixture
-def make(fmus):
-    """make(fmu name, logging_on=...) -> an instantiated Dut, freed after the test."""
-    made: list[Dut] = []
-
-    def instance(name: str, logging_on=True) -> Dut:
-        d = Dut(fmus[name], slave=fmus[name].slave(), logging_on=logging_on)
-        assert d.instantiated, d.messages()
-        made.append(d)
-        return d
-
-    yield instance
-    for d in made:
-        d.free()
 
 
 def set_values(d: Dut, values: dict) -> None:

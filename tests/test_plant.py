@@ -675,17 +675,18 @@ def test_non_finite_input_is_refused_and_the_saved_state_continues_identically(m
 
 
 def test_current_beyond_the_amplifier_limit_saturates_at_max_current(make_dut):
-    """i_cmd = +-1e9 A is accepted, and the motion is bit for bit that of i_cmd = +-max_current
-    (the amplifier clamps its command); 0.999 max_current moves the arm differently."""
+    """i_cmd = +-1e3 A (the declared range's bound; 1e9 A was accepted before it) is accepted,
+    and the motion is bit for bit that of i_cmd = +-max_current (the amplifier clamps its
+    command); 0.999 max_current moves the arm differently."""
     limit = np.array([b["drive"]["max_current"] for b in arm_description("lab9")["bodies"]])
     sign = np.array([1, -1, 1, 1, -1, 1, -1, 1, -1])
     outputs = STATE_OUTPUTS + ["ddq"]
     runs = []
-    for command in (1e9 * sign, limit * sign, 0.999 * limit * sign):
+    for command in (1e3 * sign, limit * sign, 0.999 * limit * sign):
         p = Plant(make_dut(), LAB9_POSE, outputs)
         p.set("i_cmd", command)  # asserts fmi2OK
         runs.append(p.run(50, BAD_H))
-    assert np.array_equal(runs[0], runs[1]), "i_cmd = 1e9 A differs from i_cmd = max_current"
+    assert np.array_equal(runs[0], runs[1]), "i_cmd = 1e3 A differs from i_cmd = max_current"
     assert not np.array_equal(runs[1], runs[2]), "the current below the limit changes nothing: test not sensitive"
 
 
@@ -773,7 +774,10 @@ def test_a_step_beyond_the_integrators_step_limit_is_discarded_naming_the_limit(
     assert result["last"] == 0.0 and result["outputs_kept"], result
 
 
-@pytest.mark.parametrize("rtol, atol", [(1e-300, 1e-300), (1e-20, 1e-300)])
+# The smallest tolerances the declared ranges accept (rtol: double precision's epsilon; atol:
+# the smallest normal double, or 1e-300); below them (1e-20, 1e-300) rtol is refused.
+@pytest.mark.parametrize("rtol, atol", [(2.220446049250313e-16, 2.2250738585072014e-308),
+                                        (2.220446049250313e-16, 1e-300)])
 def test_impossible_tolerances_discard_the_step(make_dut, rtol, atol):
     """No step size meets these tolerances (the rounding errors alone exceed them): the first
     step, from t = 0.25 s, returns fmi2Discard with a message that gives the cause (the

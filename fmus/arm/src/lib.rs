@@ -13,6 +13,7 @@
 //! x = `length` of its frame; a child attached to it at `origin.x` moves with the link's
 //! deflection there.
 
+pub mod limits;
 pub mod modes;
 pub mod urdf;
 

@@ -37,7 +37,7 @@ fn read_rate(env: &Environment) -> Result<f64, String> {
         "no resource location was given; the model needs resources/default_decay_rate.txt",
     )?;
     let path = dir.join(RATE_FILE);
-    let text = std::fs::read_to_string(&path)
+    let text = regular_file::read_to_string(&path)
         .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
     let rate: f64 = text
         .trim()

@@ -407,6 +407,11 @@ impl Channel {
             input_fault,
         }
     }
+
+    /// The current limit, A: `i_cmd` is saturated at `±i_max`.
+    pub fn i_max(&self) -> f64 {
+        self.i_max
+    }
 }
 
 #[cfg(test)]

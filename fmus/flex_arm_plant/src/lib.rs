@@ -124,6 +124,10 @@ pub struct FlexArmPlant {
     /// FMU states, made again on the first step after a restore.
     #[serde(skip)]
     buffers: Scratch,
+    /// Per joint: an i_cmd beyond the drive's max_current was reported (once per instance;
+    /// not part of the FMU state).
+    #[serde(skip)]
+    saturation_reported: [bool; JOINTS],
 }
 
 /// What a step works in, so that it allocates nothing.
@@ -199,13 +203,16 @@ pub const MAX_INITIAL_BASE_SPEED: f64 = 1e4;
 /// definiteness in the first step, and from about 1e200 N a step overflows.
 pub const MAX_WRENCH: f64 = 1e4;
 
-fn positive(x: &f64) -> Result<(), String> {
-    if *x > 0.0 {
-        Ok(())
-    } else {
-        Err("must be positive".into())
-    }
-}
+/// The range of `rtol`. Below double precision's relative spacing no step meets it (the
+/// rounding of the step's own arithmetic is larger: the step is discarded at the
+/// integrator's step limit); above 0.1 the error control controls nothing.
+pub const RTOL_RANGE: (f64, f64) = (f64::EPSILON, 0.1);
+
+/// The range of `atol` (m, rad, A and their rates, mixed). Below: the smallest normal
+/// double (a subnormal error scale has lost its precision); 0 would leave states that pass
+/// through zero without control. Above: 1 cm or 10 mA of error per step is the size of
+/// what the model computes (lab9's booms sag 42 mm, its currents are a few amperes).
+pub const ATOL_RANGE: (f64, f64) = (f64::MIN_POSITIVE, 1e-2);
 
 impl FlexArmPlant {
     fn options(&self, description: &ArmDescription) -> ModelOptions {
@@ -394,9 +401,11 @@ impl Model for FlexArmPlant {
         v.real("payload_mass", get!(payload_mass))
             .parameter(set!(payload_mass))
             .unit("kg")
+            // -1 (any negative value down to it) is the documented sentinel for the arm's.
             .min(-1.0)
+            .max(arm::limits::MAX_PAYLOAD_MASS)
             .description(
-                "Payload mass at the end effector; negative: the arm description's payload",
+                "Payload mass at the end effector; negative (-1): the arm description's payload",
             );
         v.real("modal_damping", get!(modal_damping))
             .parameter(set!(modal_damping))
@@ -419,12 +428,13 @@ impl Model for FlexArmPlant {
             .description("Start at q0 in static equilibrium under gravity and payload: booms at their static deflection, joint springs wound up (theta_m = q0 + tau/k), amplifier currents at the holding current tau_joint/(N K_t) (apply it as i_cmd to stay at rest); false: undeformed, unloaded start");
         v.real("rtol", get!(rtol))
             .parameter(set!(rtol))
-            .check(positive)
-            .max(0.1)
+            .min(RTOL_RANGE.0)
+            .max(RTOL_RANGE.1)
             .description("Relative tolerance of the integrator");
         v.real("atol", get!(atol))
             .parameter(set!(atol))
-            .check(positive)
+            .min(ATOL_RANGE.0)
+            .max(ATOL_RANGE.1)
             .description("Absolute tolerance of the integrator");
         v.string("solver", get!(solver))
             .parameter(set!(solver))
@@ -434,6 +444,8 @@ impl Model for FlexArmPlant {
             v.real(format!("q0[{}]", i + 1), get!(q0[i]))
                 .parameter(set!(q0[i]))
                 .unit("rad")
+                .min(-arm::limits::MAX_JOINT_ANGLE)
+                .max(arm::limits::MAX_JOINT_ANGLE)
                 .description(format!("Initial angle of joint {}; default: the shipped system's start pose (systems/flexarm.toml run.q0), the pose the controller's network was trained for", i + 1));
         }
         for i in 0..JOINTS {
@@ -465,7 +477,9 @@ impl Model for FlexArmPlant {
             v.real(format!("i_cmd[{}]", i + 1), get!(i_cmd[i]))
                 .input(set!(i_cmd[i]))
                 .unit("A")
-                .description(format!("Motor current command of joint {} (amplifier saturates at the drive's maximum)", i + 1));
+                .min(-arm::limits::MAX_CURRENT)
+                .max(arm::limits::MAX_CURRENT)
+                .description(format!("Motor current command of joint {} (the amplifier saturates at the drive's max_current, with a warning the first time)", i + 1));
         }
         let wrench = ["Fx", "Fy", "Fz", "Mx", "My", "Mz"];
         for (i, component) in wrench.iter().enumerate() {
@@ -564,6 +578,7 @@ impl Model for FlexArmPlant {
             resource_dir: env.resource_dir.clone(),
             model: None,
             buffers: Scratch::default(),
+            saturation_reported: [false; JOINTS],
         })
     }
 
@@ -603,10 +618,23 @@ impl Model for FlexArmPlant {
         Ok(())
     }
 
-    fn do_step(&mut self, _time: f64, step: f64, _log: &Log) -> Result<(), StepError> {
+    fn do_step(&mut self, _time: f64, step: f64, log: &Log) -> Result<(), StepError> {
         let (Some(model), Some(state)) = (self.model.as_deref(), self.state.as_mut()) else {
             return Err(StepError::Error("the plant was not initialized".into()));
         };
+        // The amplifiers saturate at the drives' max_current (multibody's current lag):
+        // said once per joint, as a command beyond it is not what the plant gets.
+        for (j, joint) in model.joints.iter().enumerate() {
+            let limit = joint.drive.max_current;
+            if self.i_cmd[j].abs() > limit && !self.saturation_reported[j] {
+                log.warning(&format!(
+                    "i_cmd[{n}] = {} A is beyond joint {n}'s max_current {limit} A: the amplifier saturates at +-{limit} A (reported once)",
+                    self.i_cmd[j],
+                    n = j + 1
+                ));
+                self.saturation_reported[j] = true;
+            }
+        }
         let buffers = self
             .buffers
             .0

@@ -10,6 +10,7 @@
 
 pub mod documentation;
 
+use arm::limits::{MAX_JOINT_ANGLE, MAX_JOINT_RATE, MAX_JOINT_TORQUE};
 use arm::ArmDescription;
 use dob::channel::{Channel, ChannelDesign, ChannelInputs, ChannelParams, NominalPlant};
 use dob::margins::{
@@ -117,6 +118,10 @@ pub struct JointDob {
     link_inertia_max: [f64; CHANNELS],
     /// Runtime state of the designed channels, and the K_t N and b_n each uses.
     channels: Vec<Channel>,
+    /// Per channel: a tau_ff beyond the drive's N K_t i_max was reported (once per
+    /// instance; not part of the FMU state).
+    #[serde(skip)]
+    saturation_reported: [bool; CHANNELS],
     torque_per_current: [f64; CHANNELS],
     nominal_viscous: [f64; CHANNELS],
     /// Each servo's reference lag, s: q_ref is advanced by it along dq_ref.
@@ -183,6 +188,39 @@ pub const SAMPLE_TIME_RANGE: (f64, f64) = (1e-5, 1.0);
 /// holds the measurement over more than a million samples, which no master of a closed loop
 /// means (at the smallest T_s it is still 10 s).
 pub const MAX_SAMPLES_PER_STEP: f64 = 1e6;
+
+/// The range of J_n, kg m2: from a tenth of the smallest micro-motor's rotor (1 g cm2)
+/// without a gear to a hundred times the largest joint inertia of the shipped arms (orbit9's
+/// shoulder with its 200 kg payload on 15 m, about 1e5 kg m2), for a servo tuned on M_ii.
+pub const NOMINAL_INERTIA_RANGE: (f64, f64) = (1e-8, 1e7);
+
+/// The largest b_n, N m s/rad: ten thousand times orbit9's N^2 b_motor (100 N m s/rad).
+pub const MAX_NOMINAL_VISCOUS: f64 = 1e6;
+
+/// The range of K_t, N m/A: from micro motors (a few mN m/A) to the largest frameless torque
+/// motors (tens of N m/A); the shipped drives have 0.03 to 0.3.
+pub const TORQUE_CONSTANT_RANGE: (f64, f64) = (1e-4, 1e2);
+
+/// The range of N: a direct drive (1) to multi-stage gears (1e4); the shipped drives have
+/// 100 to 1000.
+pub const GEAR_RATIO_RANGE: (f64, f64) = (1.0, 1e4);
+
+/// The range of i_max, A: a milliampere (below, no motor of a joint moves) to the largest
+/// current any amplifier gives (`arm::limits::MAX_CURRENT`); the shipped drives have 3 to 6.
+pub const CURRENT_LIMIT_RANGE: (f64, f64) = (1e-3, arm::limits::MAX_CURRENT);
+
+/// The range of qf_cutoff, servo_bandwidth and observer_pole, Hz: from a time constant of
+/// about three minutes (slower, nothing is observed or servoed within a run) to the Nyquist
+/// frequency of the shortest T_s (10 us); the design refuses what the T_s in use cannot
+/// sample (the Q-filter below a quarter of its rate).
+pub const FREQUENCY_RANGE: (f64, f64) = (1e-3, 5e4);
+
+/// The range of servo_damping: below 0.01 the servo's poles ring for tens of periods, above
+/// 10 one of them is 400 times slower than the bandwidth says (the shipped 0.8 to 1.3).
+pub const SERVO_DAMPING_RANGE: (f64, f64) = (1e-2, 10.0);
+
+/// The largest workspace_halfwidth, rad: +-pi covers every angle of a revolute joint.
+pub const MAX_WORKSPACE_HALFWIDTH: f64 = std::f64::consts::PI;
 
 fn positive(x: &f64) -> Result<(), String> {
     if *x > 0.0 {
@@ -359,6 +397,23 @@ impl JointDob {
         }
     }
 
+    /// Warns, once per channel, of a feed-forward beyond what the drive gives (N K_t i_max):
+    /// the channel's current saturates at i_max whatever the rest of the loop asks.
+    fn report_saturation(&mut self, log: &Log) {
+        for (i, channel) in self.channels.iter().enumerate() {
+            let limit = self.torque_per_current[i] * channel.i_max();
+            if self.tau_ff[i].abs() > limit && !self.saturation_reported[i] {
+                log.warning(&format!(
+                    "tau_ff[{n}] = {} N m is beyond joint {n}'s drive (N K_t i_max = {limit} N m): its current saturates at i_max[{n}] = {} A (reported once)",
+                    self.tau_ff[i],
+                    channel.i_max(),
+                    n = i + 1
+                ));
+                self.saturation_reported[i] = true;
+            }
+        }
+    }
+
     /// One sample of every channel with the held inputs.
     fn sample(&mut self) {
         for i in 0..CHANNELS {
@@ -420,6 +475,7 @@ impl Model for JointDob {
             .parameter(set!(workspace_halfwidth))
             .unit("rad")
             .min(0.0)
+            .max(MAX_WORKSPACE_HALFWIDTH)
             .description("The servos' margins are checked over the link inertias of the box of poses within this angle of the start pose, every joint");
         v.real("max_payload", get!(max_payload))
             .parameter(|m: &mut Self, x| {
@@ -428,6 +484,7 @@ impl Model for JointDob {
             })
             .unit("kg")
             .min(0.0)
+            .max(arm::limits::MAX_PAYLOAD_MASS)
             .description("The servos' margins are checked for payloads from 0 to this; default: the arm description's payload, a value set here overrides it");
         v.boolean("enforce_margins", get!(enforce_margins))
             .parameter(set!(enforce_margins))
@@ -440,7 +497,8 @@ impl Model for JointDob {
                     m.settings[i].overridden.inertia = true;
                 })
                 .unit("kg.m2")
-                .check(positive)
+                .min(NOMINAL_INERTIA_RANGE.0)
+                .max(NOMINAL_INERTIA_RANGE.1)
                 .description(format!(
                     "Nominal inertia seen at joint {n} (motor side, reflected)"
                 ));
@@ -451,6 +509,7 @@ impl Model for JointDob {
                 })
                 .unit("N.m.s/rad")
                 .min(0.0)
+                .max(MAX_NOMINAL_VISCOUS)
                 .description(format!("Nominal viscous coefficient at joint {n}; default: the arm drive's N^2 b_motor, a value set here overrides it"));
             v.real(format!("K_t[{n}]"), get!(settings[i].torque_constant))
                 .parameter(move |m: &mut Self, x| {
@@ -458,14 +517,16 @@ impl Model for JointDob {
                     m.settings[i].overridden.torque_constant = true;
                 })
                 .unit("N.m/A")
-                .check(positive)
+                .min(TORQUE_CONSTANT_RANGE.0)
+                .max(TORQUE_CONSTANT_RANGE.1)
                 .description(format!("Motor torque constant of joint {n}; default: the arm drive's, a value set here overrides it"));
             v.real(format!("N[{n}]"), get!(settings[i].gear_ratio))
                 .parameter(move |m: &mut Self, x| {
                     m.settings[i].gear_ratio = x;
                     m.settings[i].overridden.gear_ratio = true;
                 })
-                .check(positive)
+                .min(GEAR_RATIO_RANGE.0)
+                .max(GEAR_RATIO_RANGE.1)
                 .description(format!("Gear ratio of joint {n}; default: the arm drive's, a value set here overrides it"));
             v.real(format!("i_max[{n}]"), get!(settings[i].i_max))
                 .parameter(move |m: &mut Self, x| {
@@ -473,13 +534,16 @@ impl Model for JointDob {
                     m.settings[i].overridden.i_max = true;
                 })
                 .unit("A")
-                .check(positive)
+                .min(CURRENT_LIMIT_RANGE.0)
+                .max(CURRENT_LIMIT_RANGE.1)
                 .description(format!("Current limit of channel {n} (the servo's integrator does not wind up beyond it); default: the arm drive's, a value set here overrides it"));
             v.string(format!("nominal_tf[{n}]"), get!(settings[i].nominal_tf))
                 .parameter(set!(settings[i].nominal_tf))
                 .description(format!("General nominal model of channel {n}, current to angle, as 'num | den' (coefficients, highest power first); empty: K_t N / (s (J_n s + b_n))"));
             v.real(format!("cancelation_radius[{n}]"), get!(settings[i].cancelation_radius))
                 .parameter(set!(settings[i].cancelation_radius))
+                // (0, 1]: any positive radius is a design (a tiny one cancels nothing)
+                .min(0.0)
                 .check(positive)
                 .max(1.0)
                 .description(format!("Zeros of channel {n}'s nominal model inside this radius (and away from the negative real axis) are cancelled by the Q-filter"));
@@ -491,7 +555,8 @@ impl Model for JointDob {
             v.real(format!("qf_cutoff[{n}]"), get!(settings[i].qf_cutoff))
                 .parameter(set!(settings[i].qf_cutoff))
                 .unit("Hz")
-                .check(positive)
+                .min(FREQUENCY_RANGE.0)
+                .max(FREQUENCY_RANGE.1)
                 .description(format!("Cut-off frequency of channel {n}'s Q-filter (below a quarter of the sampling rate)"));
             v.real(
                 format!("servo_bandwidth[{n}]"),
@@ -499,7 +564,8 @@ impl Model for JointDob {
             )
             .parameter(set!(settings[i].servo_bandwidth))
             .unit("Hz")
-            .check(positive)
+            .min(FREQUENCY_RANGE.0)
+            .max(FREQUENCY_RANGE.1)
             .description(format!(
                 "Natural frequency of channel {n}'s dominant closed-loop poles A_c"
             ));
@@ -508,7 +574,8 @@ impl Model for JointDob {
                 get!(settings[i].servo_damping),
             )
             .parameter(set!(settings[i].servo_damping))
-            .check(positive)
+            .min(SERVO_DAMPING_RANGE.0)
+            .max(SERVO_DAMPING_RANGE.1)
             .description(format!(
                 "Damping ratio of channel {n}'s dominant closed-loop poles A_c"
             ));
@@ -518,7 +585,8 @@ impl Model for JointDob {
             )
             .parameter(set!(settings[i].observer_pole))
             .unit("Hz")
-            .check(positive)
+            .min(FREQUENCY_RANGE.0)
+            .max(FREQUENCY_RANGE.1)
             .description(format!(
                 "Frequency of channel {n}'s fast real observer poles A_o"
             ));
@@ -534,20 +602,28 @@ impl Model for JointDob {
             v.real(format!("q_ref[{n}]"), get!(q_ref[i]))
                 .input(set!(q_ref[i]))
                 .unit("rad")
+                .min(-MAX_JOINT_ANGLE)
+                .max(MAX_JOINT_ANGLE)
                 .description(format!("Reference angle of joint {n}"));
             v.real(format!("dq_ref[{n}]"), get!(dq_ref[i]))
                 .input(set!(dq_ref[i]))
                 .unit("rad/s")
+                .min(-MAX_JOINT_RATE)
+                .max(MAX_JOINT_RATE)
                 .description(format!("Reference rate of joint {n} (while the servo is on: advances q_ref by the servo's lag along it, and feeds forward the nominal viscous torque b_n dq_ref)"));
             v.real(format!("tau_ff[{n}]"), get!(tau_ff[i]))
                 .input(set!(tau_ff[i]))
                 .unit("N.m")
+                .min(-MAX_JOINT_TORQUE)
+                .max(MAX_JOINT_TORQUE)
                 .description(format!(
-                    "Feed-forward torque of joint {n} from the outer controller: its model of the joint's load, so the observer estimates only the rest"
+                    "Feed-forward torque of joint {n} from the outer controller: its model of the joint's load, so the observer estimates only the rest (beyond the drive's N K_t i_max the current saturates, with a warning the first time)"
                 ));
             v.real(format!("q_meas[{n}]"), get!(q_meas[i]))
                 .input(set!(q_meas[i]))
                 .unit("rad")
+                .min(-MAX_JOINT_ANGLE)
+                .max(MAX_JOINT_ANGLE)
                 .description(format!(
                     "Measured motor-side angle of joint {n} (divided by N)"
                 ));
@@ -654,6 +730,7 @@ impl Model for JointDob {
             link_inertia_min: [0.0; CHANNELS],
             link_inertia_max: [0.0; CHANNELS],
             channels: Vec::new(),
+            saturation_reported: [false; CHANNELS],
             torque_per_current: [1.0; CHANNELS],
             nominal_viscous: [0.0; CHANNELS],
             reference_lag: [0.0; CHANNELS],
@@ -780,6 +857,7 @@ impl Model for JointDob {
             ));
             self.multirate_reported = true;
         }
+        self.report_saturation(log);
         for _ in 0..whole as usize {
             self.sample();
         }

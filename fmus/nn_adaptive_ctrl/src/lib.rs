@@ -25,6 +25,7 @@ use adaptive_control::reference::{ReferenceGenerator, ReferenceParameters, Scena
 use adaptive_control::{
     AdaptiveController, AdaptiveGains, JointPid, JointReference, PidGains, VelocityFilter,
 };
+use arm::limits::{MAX_JOINT_ANGLE, MAX_JOINT_RATE, MAX_POSITION, MAX_SPEED};
 use arm::ArmDescription;
 use fmi2::{
     get, set, Choice, ChoiceSpec, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError,
@@ -79,6 +80,38 @@ pub const MAX_RATE_GAIN: f64 = 1e4;
 /// refused, and the products with the errors, rates and energies of a running arm stay far
 /// from overflow (E = 1e308 made the Lyapunov function infinite).
 pub const MAX_GAIN: f64 = 1e9;
+
+/// The smallest rate gain, 1/s, where one must be positive (Lambda, ik_gain, null_gain): a
+/// time constant of eleven days, slower than any run; orbit9's rule gives Lambda = 0.2.
+pub const MIN_RATE_GAIN: f64 = 1e-6;
+
+/// The smallest of the other gains that must be positive (E in N m s/rad,
+/// adaptation_rate): a millionth of the smallest the rule gives (lab9's E[9], 0.86).
+pub const MIN_GAIN: f64 = 1e-9;
+
+/// The range of `period`, s: faster than 100 Hz the reciprocation is above every mode the
+/// shipped arms have (lab9's gears ring at 75-81 Hz); 1e6 s (eleven days) is beyond any run.
+pub const PERIOD_RANGE: (f64, f64) = (1e-2, 1e6);
+
+/// The largest `amplitude`, m: beyond the reach of any space arm (orbit9's 15 m, the
+/// station's Canadarm2 17 m).
+pub const MAX_AMPLITUDE: f64 = 100.0;
+
+/// The largest `null_amplitude`, rad: half a turn each way.
+pub const MAX_NULL_AMPLITUDE: f64 = std::f64::consts::PI;
+
+/// The range of `ik_damping`, m: from a micrometre (below, the damped solve is the
+/// undamped one near a singularity) to beyond any arm's reach (damping all motion away).
+pub const IK_DAMPING_RANGE: (f64, f64) = (1e-6, 100.0);
+
+/// The range of `eta`, rad/s: a microradian per second to the largest joint rate measured
+/// (`arm::limits::MAX_JOINT_RATE`); the shipped 0.05.
+pub const ETA_RANGE: (f64, f64) = (1e-6, MAX_JOINT_RATE);
+
+/// The largest `velocity_cutoff`, Hz: half the sampling rate of a 50 us communication step
+/// (the shipped ones are 0.5 to 2 ms); the filter refuses a cutoff the step in use cannot
+/// sample.
+pub const MAX_VELOCITY_CUTOFF: f64 = 1e4;
 
 /// A parameter whose default follows the arm in use unless it was set.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -224,14 +257,6 @@ pub struct NnAdaptiveCtrl {
     resource_dir: Option<PathBuf>,
     #[serde(skip)]
     model: Option<Arc<RigidArm>>,
-}
-
-fn positive(x: &f64) -> Result<(), String> {
-    if *x > 0.0 {
-        Ok(())
-    } else {
-        Err("must be positive".into())
-    }
 }
 
 fn mode_check(s: &str) -> Result<(), String> {
@@ -551,19 +576,20 @@ impl Model for NnAdaptiveCtrl {
                 .unit(unit)
                 .description(format!("{doc}; unless set, systems/flexarm.toml's [arms.<arm>] value of the arm in use at initialisation (start value: lab9's)"));
             match name {
-                "period" => b.check(positive),
+                "period" => b.min(PERIOD_RANGE.0).max(PERIOD_RANGE.1),
                 "rho" => b.min(0.0).max(MAX_GAIN),
-                _ => b.min(0.0),
+                "amplitude" => b.min(0.0).max(MAX_AMPLITUDE),
+                _ => b.min(0.0).max(MAX_NULL_AMPLITUDE),
             };
         }
-        for (name, unit, doc, get, set, max) in [
+        for (name, unit, doc, get, set, (min, max)) in [
             (
                 "ik_gain",
                 "1/s",
                 "Gain of the closed-loop inverse kinematics on the end-effector error",
                 (|m: &Self| m.ik_gain) as fn(&Self) -> f64,
                 (|m: &mut Self, x| m.ik_gain = x) as fn(&mut Self, f64),
-                Some(MAX_RATE_GAIN),
+                (MIN_RATE_GAIN, MAX_RATE_GAIN),
             ),
             (
                 "null_gain",
@@ -571,7 +597,7 @@ impl Model for NnAdaptiveCtrl {
                 "Gain towards the null-space target",
                 |m: &Self| m.null_gain,
                 |m: &mut Self, x| m.null_gain = x,
-                Some(MAX_RATE_GAIN),
+                (MIN_RATE_GAIN, MAX_RATE_GAIN),
             ),
             (
                 "ik_damping",
@@ -579,7 +605,7 @@ impl Model for NnAdaptiveCtrl {
                 "Damping of the least-squares inverse kinematics",
                 |m: &Self| m.ik_damping,
                 |m: &mut Self, x| m.ik_damping = x,
-                None,
+                IK_DAMPING_RANGE,
             ),
             (
                 "adaptation_rate",
@@ -587,7 +613,7 @@ impl Model for NnAdaptiveCtrl {
                 "Gamma^-1: adaptation rate of the ten payload parameters",
                 |m: &Self| m.adaptation_rate,
                 |m: &mut Self, x| m.adaptation_rate = x,
-                Some(MAX_GAIN),
+                (MIN_GAIN, MAX_GAIN),
             ),
             (
                 "eta",
@@ -595,16 +621,13 @@ impl Model for NnAdaptiveCtrl {
                 "Boundary layer of the switching term",
                 |m: &Self| m.eta,
                 |m: &mut Self, x| m.eta = x,
-                None,
+                ETA_RANGE,
             ),
         ] {
             let mut b = v.real(name, get);
-            b.parameter(set).check(positive).description(doc);
+            b.parameter(set).min(min).max(max).description(doc);
             if unit != "1" {
                 b.unit(unit);
-            }
-            if let Some(max) = max {
-                b.max(max);
             }
         }
         v.boolean("anchor_at_measured", get!(anchor_at_measured))
@@ -620,7 +643,7 @@ impl Model for NnAdaptiveCtrl {
             v.real(format!("Lambda[{n}]"), get!(lambda[i].value))
                 .parameter(move |m: &mut Self, x| m.lambda[i] = ArmDependent::explicit(x))
                 .unit("1/s")
-                .check(positive)
+                .min(MIN_RATE_GAIN)
                 .max(MAX_RATE_GAIN)
                 .description(format!(
                     "Sliding-surface bandwidth of joint {n}; {rule}: lambda"
@@ -628,7 +651,7 @@ impl Model for NnAdaptiveCtrl {
             v.real(format!("E[{n}]"), get!(e_gain[i].value))
                 .parameter(move |m: &mut Self, x| m.e_gain[i] = ArmDependent::explicit(x))
                 .unit("N.m.s/rad")
-                .check(positive)
+                .min(MIN_GAIN)
                 .max(MAX_GAIN)
                 .description(format!(
                     "Damping gain on the sliding variable of joint {n}; {rule}: damping_rate M_ii(q0)"
@@ -660,6 +683,7 @@ impl Model for NnAdaptiveCtrl {
                 .parameter(move |m: &mut Self, x| m.velocity_cutoff[i] = ArmDependent::explicit(x))
                 .unit("Hz")
                 .min(0.0)
+                .max(MAX_VELOCITY_CUTOFF)
                 .description(format!(
                     "Cutoff of the second-order Butterworth low-pass through which every law takes joint {n}'s measured rate dq (0: unfiltered); below half the sampling rate of the communication step; {rule}: velocity_cutoff"
                 ));
@@ -669,10 +693,14 @@ impl Model for NnAdaptiveCtrl {
             v.real(format!("q[{n}]"), get!(q[i]))
                 .input(set!(q[i]))
                 .unit("rad")
+                .min(-MAX_JOINT_ANGLE)
+                .max(MAX_JOINT_ANGLE)
                 .description(format!("Measured link-side angle of joint {n} (start value: the shipped system's start pose, for which the network was trained)"));
             v.real(format!("dq[{n}]"), get!(dq[i]))
                 .input(set!(dq[i]))
                 .unit("rad/s")
+                .min(-MAX_JOINT_RATE)
+                .max(MAX_JOINT_RATE)
                 .description(format!("Measured link-side rate of joint {n}"));
         }
         for i in 0..3 {
@@ -680,16 +708,22 @@ impl Model for NnAdaptiveCtrl {
             v.real(format!("ee_pos[{n}]"), get!(ee_pos[i]))
                 .input(set!(ee_pos[i]))
                 .unit("m")
+                .min(-MAX_POSITION)
+                .max(MAX_POSITION)
                 .description(format!("Measured end-effector position, component {n} (start value: where lab9's rigid model puts it at the start pose)"));
             v.real(format!("ee_ref_pos[{n}]"), get!(ee_ref_pos[i]))
                 .input(set!(ee_ref_pos[i]))
                 .unit("m")
+                .min(-MAX_POSITION)
+                .max(MAX_POSITION)
                 .description(format!(
                     "External end-effector reference position (scenario external), component {n}"
                 ));
             v.real(format!("ee_ref_vel[{n}]"), get!(ee_ref_vel[i]))
                 .input(set!(ee_ref_vel[i]))
                 .unit("m/s")
+                .min(-MAX_SPEED)
+                .max(MAX_SPEED)
                 .description(format!(
                     "External end-effector reference velocity (scenario external), component {n}"
                 ));

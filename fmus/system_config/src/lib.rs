@@ -159,8 +159,11 @@ impl SystemConfig {
         Self::parse(SHIPPED_TOML, "systems/flexarm.toml (built in)")
     }
 
+    /// Reads and checks the configuration file `path` (a regular file of at most
+    /// `regular_file::SIZE_LIMIT` bytes: a FIFO or a device is refused, not opened).
     pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let text =
+            regular_file::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
         Self::parse(&text, &path.display().to_string())
     }
 
@@ -254,6 +257,20 @@ pub fn rigid_model(description: &ArmDescription) -> Result<RigidArm, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_a_regular_file_is_read() {
+        let folder = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let e = SystemConfig::load(folder).unwrap_err();
+        assert!(e.contains("not a regular file"), "{e}");
+        let e = SystemConfig::load(Path::new("/dev/zero")).unwrap_err();
+        assert!(e.contains("a character device"), "{e}");
+        let shipped = folder.join("../../systems/flexarm.toml");
+        assert_eq!(
+            SystemConfig::load(&shipped).unwrap().run.q0,
+            SystemConfig::shipped().unwrap().run.q0
+        );
+    }
 
     #[test]
     fn the_built_in_configuration_is_the_file_and_parses() {

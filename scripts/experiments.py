@@ -3,14 +3,14 @@
 `adaptive` (DOB off) and `nn_adaptive` + DOB, stepped by the fmpy master (scripts/master.py)
 under one or more coupling schemes (Gauss-Seidel or Jacobi at a communication step, every
 FMU stepped at it). The matrix, its tuning and the coupling schemes are in
-systems/flexarm.toml. Writes, under build/report/: per coupling scheme a folder with one CSV
-per run (the signals every CSV_INTERVAL) and PNG plots in the style of the paper's Figs. 9-12 plus the torque and current
-spectra; summary.md, summary.json and index.html (the report page).
+systems/flexarm.toml. Writes, under build/report/: per coupling scheme a folder with one Parquet
+file per run (the signals every SIGNAL_INTERVAL; CSV with --format csv) and PNG plots in the
+style of the paper's Figs. 9-12 plus the torque and current spectra; summary.md, summary.json and index.html (the report page).
 
     scripts/experiments.py [--quick] [--couplings gs-1ms,jacobi-1ms,jacobi-2ms,jacobi-0.5ms]
                            [--arms lab9,orbit9] [--scenarios hold,track]
                            [--controllers pid,adaptive,nn_adaptive] [--duration S] [--jobs N]
-                           [--out DIR]
+                           [--out DIR] [--interval S] [--format parquet|csv]
 
 What is measured per run (`metrics`):
 - end-effector error (controller.ee_err, reference minus measured): peak and RMS per axis
@@ -66,7 +66,7 @@ QUICK_DURATION = 2.0
 ERROR_BOUND = 0.3  # m, every component of the end-effector error
 # Beyond this the loop is lost for good; the rest of the run would only cost time.
 LOST = 3.0  # m
-CSV_INTERVAL = 0.01  # s, the sample interval of the runs' CSV files
+SIGNAL_INTERVAL = 0.01  # s, the sample interval of the runs' signal files
 CHATTER_HZ = 20.0  # torque content above this counts as chatter (lab9's link modes are 6-13 Hz)
 SPECTRUM_SEGMENT = 1.0  # s, Welch's segment: 1 Hz resolution
 AT_LIMIT_TOLERANCE = 1e-6  # relative: |i| >= i_max (1 - this) is at the limit
@@ -123,16 +123,18 @@ class Run:
         return int(round(self.duration / self.coupling.step))
 
 
-def parameters(config: dict, run: Run) -> dict[str, dict]:
+def parameters(config: dict, run: Run, overrides: dict[str, dict] | None = None) -> dict[str, dict]:
     """The start values of the three FMUs for one run: the arm's tuned configuration from its
     SSP file (written by the packager from systems/flexarm.toml), with this run's controller
-    and scenario, and the DOB sampling at the coupling's T_s."""
+    and scenario, the DOB sampling at the coupling's T_s, then `overrides` (by element, by
+    name: a parameter study's case)."""
     law = config["controllers"][run.controller]
     values = master.parameters_from_ssp(master.SYSTEMS / f"flexarm_{run.arm}.ssp")
     master.choose(values["controller"], "mode", law["mode"])
     master.choose(values["controller"], "scenario", run.scenario)
     values["dob"]["enable_dob"] = bool(law["enable_dob"])
     values["dob"]["T_s"] = run.coupling.dob_sample_time
+    master.apply_overrides(values, overrides)
     return values
 
 
@@ -175,26 +177,50 @@ def modal_signals(system: master.System) -> list[str]:
                   key=lambda s: int(s.split("[")[1].rstrip("]")))
 
 
-def simulate(config: dict, run: Run, progress=None, stop_if_lost: bool = False) -> dict[str, np.ndarray]:
+def simulate(config: dict, run: Run, progress=None, stop_if_lost: bool = False,
+             overrides: dict[str, dict] | None = None, timeout: float | None = None) -> dict[str, np.ndarray]:
     """One run through the fmpy master; the recorded signals by name, with "time". With
-    stop_if_lost the run ends (master.RunStopped) once the end-effector error passes LOST."""
+    stop_if_lost the run ends (master.RunStopped) once the end-effector error passes LOST;
+    with a timeout, once it has taken more than `timeout` seconds of wall time (set-up
+    included). `overrides` change the start values (see `parameters`)."""
+    started = time.perf_counter()
     wiring = master.wiring_from_ssp(master.SYSTEMS / f"flexarm_{run.arm}.ssp")
     paths = {name: master.FMUS / f for name, f in master.FMU_FILES.items()}
-    system = master.System(paths, wiring, parameters(config, run),
+    system = master.System(paths, wiring, parameters(config, run, overrides),
                            order=["controller", "dob", "plant"], scheme=run.coupling.scheme)
     try:
         record = record_list(wiring) + modal_signals(system)
-        stop_if = None
+        checks = []
         if stop_if_lost:
-            columns = [record.index(f"controller.ee_err[{k}]") for k in (1, 2, 3)]
-
-            def stop_if(t, row):
-                worst = float(np.max(np.abs(row[columns])))
-                return f"end-effector error {worst:.3g} m, the loop is lost" if not worst < LOST else None
-
+            checks.append(_lost_check(record))
+        if timeout is not None:
+            checks.append(_timeout_check(started, timeout))
+        stop_if = (lambda t, row: next((r for r in (c(row) for c in checks) if r), None)) if checks else None
         return system.run(run.duration, run.coupling.step, record, progress, stop_if)
     finally:
         system.close()
+
+
+def _lost_check(record: list[str]):
+    """A stop condition: the end-effector error has passed LOST."""
+    columns = [record.index(f"controller.ee_err[{k}]") for k in (1, 2, 3)]
+
+    def lost(row):
+        worst = float(np.max(np.abs(row[columns])))
+        return f"end-effector error {worst:.3g} m, the loop is lost" if not worst < LOST else None
+
+    return lost
+
+
+def _timeout_check(started: float, timeout: float):
+    """A stop condition: more than `timeout` seconds of wall time since `started`. Checked
+    after every step, so a run ends at most one step late (a step returns in bounded time)."""
+
+    def overdue(row):
+        spent = time.perf_counter() - started
+        return f"timeout: {spent:.1f} s of wall time, the limit is {timeout:g} s" if spent > timeout else None
+
+    return overdue
 
 
 # ----------------------------------------------------------------------------------------
@@ -293,27 +319,30 @@ PLOTTED = (["time"] + [f"plant.{n}[{j}]" for n in ("q", "dq", "tau_joint") for j
            + [f"dob.i_cmd[{j}]" for j in JOINTS] + [f"controller.ee_err[{k}]" for k in (1, 2)])
 
 
-def measure(config: dict, run: Run) -> tuple[dict[str, np.ndarray] | None, dict]:
+def measure(config: dict, run: Run, overrides: dict[str, dict] | None = None,
+            timeout: float | None = None) -> tuple[dict[str, np.ndarray] | None, dict]:
     """Runs one experiment: its signals (up to where it stopped; None if it never started)
-    and its metrics. A run that fails or is lost is recorded in the metrics, not raised."""
+    and its metrics. A run that fails, is lost or times out is recorded in the metrics, not
+    raised."""
     failure = None
-    drive = drives(run.arm, parameters(config, run)["dob"])
+    drive = drives(run.arm, parameters(config, run, overrides)["dob"])
     try:
-        result = simulate(config, run, stop_if_lost=True)
+        result = simulate(config, run, stop_if_lost=True, overrides=overrides, timeout=timeout)
     except master.MasterError as e:
         result, failure = e.partial, str(e)
     return result, metrics(result, run.startup, run.coupling.step, drive, failure)
 
 
-def execute(config: dict, run: Run, out: Path, csv_interval: float = CSV_INTERVAL) -> dict:
-    """Runs one experiment, writes its CSV, and returns its metrics, its wall time, the
-    signals the plots need and the spectra of its worst joint."""
+def execute(config: dict, run: Run, out: Path, interval: float = SIGNAL_INTERVAL,
+            signal_format: str = "parquet") -> dict:
+    """Runs one experiment, writes its signals (Parquet or CSV), and returns its metrics, its
+    wall time, the signals the plots need and the spectra of its worst joint."""
     start = time.perf_counter()
     result, m = measure(config, run)
     wall = time.perf_counter() - start
     out.mkdir(parents=True, exist_ok=True)
     if result is not None and len(result["time"]):
-        write_csv(out / f"{run.name}.csv", result, csv_interval)
+        write_signals(out / f"{run.name}.{signal_format}", result, interval, signal_format)
     spectra = None
     if m.get("torque_above_20hz", {}).get("worst_joint"):
         j = m["torque_above_20hz"]["worst_joint"]
@@ -325,16 +354,49 @@ def execute(config: dict, run: Run, out: Path, csv_interval: float = CSV_INTERVA
     return {"metrics": m, "wall": wall, "signals": plotted, "spectra": spectra}
 
 
-def write_csv(path: Path, result: dict[str, np.ndarray], interval: float = CSV_INTERVAL) -> None:
-    """The recorded signals every `interval` seconds, 0: every step (the metrics and plots
-    use every step; at every 1 ms the 48 runs of the matrix wrote 1.5 GB)."""
+def decimate(result: dict[str, np.ndarray], interval: float = SIGNAL_INTERVAL) -> dict[str, np.ndarray]:
+    """The recorded signals every `interval` seconds (the last sample of each), 0: every
+    step (the metrics and plots use every step; at every 1 ms the 48 runs of the matrix
+    wrote 1.5 GB of CSV)."""
     t = result["time"]
     step = float(t[1] - t[0]) if len(t) > 1 else 1.0
     every = max(1, int(round(interval / step))) if interval > 0 else 1
+    return {name: values[every - 1::every] for name, values in result.items()}
+
+
+def write_signals(path: Path, result: dict[str, np.ndarray], interval: float = SIGNAL_INTERVAL,
+                  signal_format: str = "parquet") -> None:
+    """The recorded signals every `interval` seconds as Parquet or CSV."""
+    kept = decimate(result, interval)
+    if signal_format == "csv":
+        write_csv(path, kept)
+    else:
+        write_parquet(path, kept)
+
+
+def write_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
     with path.open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(list(result))
-        w.writerows(np.column_stack(list(result.values()))[every - 1::every].tolist())
+        w.writerow(list(columns))
+        w.writerows(np.column_stack(list(columns.values())).tolist())
+
+
+def write_parquet(path: Path, columns: dict[str, np.ndarray]) -> None:
+    """Float columns, losslessly: each value's bytes split into streams (the exponent bytes of
+    a smooth signal repeat) and zstd, about a quarter of the CSV's size."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    pq.write_table(pa.table(columns), path, compression="zstd", compression_level=9,
+                   use_byte_stream_split=True, use_dictionary=False)
+
+
+def read_parquet(path: Path) -> dict[str, np.ndarray]:
+    """A signals file written by write_parquet, by column name."""
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(path)
+    return {name: table[name].to_numpy() for name in table.column_names}
 
 
 # ----------------------------------------------------------------------------------------
@@ -638,8 +700,10 @@ def main(argv=None) -> int:
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                    help="runs in parallel processes (default: %(default)s)")
     p.add_argument("--out", type=Path, default=REPORT)
-    p.add_argument("--csv-interval", type=float, default=CSV_INTERVAL,
-                   help=f"sample interval of the runs' CSV files, s; 0: every step (default {CSV_INTERVAL:g})")
+    p.add_argument("--interval", "--csv-interval", type=float, default=SIGNAL_INTERVAL, dest="interval",
+                   help=f"sample interval of the runs' signal files, s; 0: every step (default {SIGNAL_INTERVAL:g})")
+    p.add_argument("--format", choices=["parquet", "csv"], default="parquet",
+                   help="the runs' signal files (default %(default)s)")
     p.add_argument("--config", type=Path, default=CONFIG)
     args = p.parse_args(argv)
     from tqdm import tqdm
@@ -686,13 +750,13 @@ def main(argv=None) -> int:
         if args.jobs <= 1:
             for run in runs:
                 bar.set_description(f"{run.coupling.name} {run.name}")
-                done(run, execute(config, run, out / run.coupling.name, args.csv_interval))
+                done(run, execute(config, run, out / run.coupling.name, args.interval, args.format))
         else:
             # processes, not threads: fmpy holds the GIL in each FMU call. spawn: no fork of
             # this process's threads (tqdm's monitor) and loaded libraries
             context = multiprocessing.get_context("spawn")
             with concurrent.futures.ProcessPoolExecutor(args.jobs, mp_context=context) as pool:
-                futures = {pool.submit(execute, config, run, out / run.coupling.name, args.csv_interval): run
+                futures = {pool.submit(execute, config, run, out / run.coupling.name, args.interval, args.format): run
                            for run in sorted(runs, key=_cost, reverse=True)}
                 for f in concurrent.futures.as_completed(futures):
                     done(futures[f], f.result())

@@ -284,6 +284,17 @@ def choose(values: dict, name: str, value: str) -> None:
     values.pop(f"{name}_code", None)
 
 
+def apply_overrides(parameters: dict[str, dict], overrides: dict[str, dict] | None) -> None:
+    """Changes the start values of `parameters` (by element, by name) to `overrides`'; a String
+    whose Integer twin the set carries goes through `choose`, so the two cannot contradict."""
+    for element, values in (overrides or {}).items():
+        for name, value in values.items():
+            if isinstance(value, str) and f"{name}_code" in parameters[element]:
+                choose(parameters[element], name, value)
+            else:
+                parameters[element][name] = value
+
+
 def three_fmus(arm: str, mode: str | None = None, scenario: str | None = None, q0=None,
                scheme: str = "gauss-seidel", fmus: Path = FMUS, overrides: dict[str, dict] | None = None) -> System:
     """The project's system of DESIGN.md section 7 for one arm, with the start values of its
@@ -300,10 +311,5 @@ def three_fmus(arm: str, mode: str | None = None, scenario: str | None = None, q
         choose(parameters["controller"], "scenario", scenario)
     if q0 is not None:
         parameters["plant"].update({f"q0[{i + 1}]": v for i, v in enumerate(q0)})
-    for element, values in (overrides or {}).items():
-        for name, value in values.items():
-            if isinstance(value, str) and f"{name}_code" in parameters[element]:
-                choose(parameters[element], name, value)
-            else:
-                parameters[element][name] = value
+    apply_overrides(parameters, overrides)
     return System(paths, wiring_from_ssp(ssp), parameters, order=["controller", "dob", "plant"], scheme=scheme)

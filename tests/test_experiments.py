@@ -3,7 +3,7 @@
 Its --quick form under the reference coupling (Gauss-Seidel, 1 ms): every arm, scenario and
 controller for 2 s of simulated time through the fmpy master, in two worker processes. Each
 run completes, keeps the constraint violation below 1e-9 and its energy and errors finite;
-the report (CSV, PNG, Markdown, JSON, HTML) is written; and a run repeated from scratch gives
+the report (Parquet, PNG, Markdown, JSON, HTML) is written; and a run repeated from scratch gives
 bit-identical trajectories. A small matrix under two other couplings shows them side by side
 with the DOB sampling at each step. The metrics are checked on synthetic signals whose
 spectral content and time at the current limit are known exactly, and a run that fails or
@@ -35,11 +35,14 @@ REFERENCE = COUPLINGS["gs-1ms"]
 def quick_report(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
     assert experiments.main(["--quick", "--couplings", REFERENCE.name, "--jobs", "2", "--out", str(out),
-                            "--csv-interval", "0"]) == 0
+                            "--interval", "0"]) == 0
     return out
 
 
-def read_csv(path: Path) -> dict[str, np.ndarray]:
+def read_signals(path: Path) -> dict[str, np.ndarray]:
+    """A run's signal file, Parquet (the default) or CSV (--format csv)."""
+    if path.suffix == ".parquet":
+        return experiments.read_parquet(path)
     with path.open() as f:
         rows = list(csv.reader(f))
     data = np.array(rows[1:], dtype=float)
@@ -56,7 +59,7 @@ def test_the_couplings_of_the_issue_are_configured():
 @pytest.mark.parametrize("scenario", ["hold", "track"])
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_each_run_completes_consistent_and_finite(quick_report, arm, scenario, controller):
-    result = read_csv(quick_report / REFERENCE.name / f"{arm}_{scenario}_{controller}.csv")
+    result = read_signals(quick_report / REFERENCE.name / f"{arm}_{scenario}_{controller}.parquet")
     assert result["time"][-1] == pytest.approx(experiments.QUICK_DURATION, abs=1e-9)
     assert len(result["time"]) == round(experiments.QUICK_DURATION / REFERENCE.step)
     violation = result["plant.constraint_violation"].max()
@@ -93,14 +96,14 @@ def test_the_report_is_written(quick_report):
     assert "| lab9 | hold |" in (quick_report / "summary.md").read_text()
 
 
-def test_the_reported_metrics_are_those_of_the_csv(quick_report):
-    """The summary's numbers recomputed from a run's CSV with the limits read from the arm's
+def test_the_reported_metrics_are_those_of_the_signal_file(quick_report):
+    """The summary's numbers recomputed from a run's signal file with the limits read from the arm's
     own description: the peak error, and the fraction of the time after start-up at which
     each joint's current sits at its drive's max_current."""
     summary = json.loads((quick_report / "summary.json").read_text())
     for arm in CONFIG["arms"]:
         m = summary["runs"][REFERENCE.name][f"{arm}/hold"]["nn_adaptive"]
-        result = read_csv(quick_report / REFERENCE.name / f"{arm}_hold_nn_adaptive.csv")
+        result = read_signals(quick_report / REFERENCE.name / f"{arm}_hold_nn_adaptive.parquet")
         assert m["y"]["peak"] == pytest.approx(1e3 * np.abs(result["controller.ee_err[2]"]).max(), rel=1e-12)
         with (ROOT / "fmus" / "arm" / "arms" / f"{arm}.toml").open("rb") as f:
             i_max = [b["drive"]["max_current"] for b in tomllib.load(f)["bodies"]]
@@ -118,7 +121,7 @@ def test_the_reported_metrics_are_those_of_the_csv(quick_report):
 def test_a_run_repeated_from_scratch_is_bit_identical(quick_report):
     run = experiments.Run("lab9", "track", CONTROLLERS[-1], experiments.QUICK_DURATION, 1.0, REFERENCE)
     again = experiments.simulate(CONFIG, run)
-    first = read_csv(quick_report / REFERENCE.name / f"{run.name}.csv")
+    first = read_signals(quick_report / REFERENCE.name / f"{run.name}.parquet")
     assert set(again) == set(first)
     for name in first:
         assert again[name].tobytes() == first[name].tobytes(), f"{name} differs between two runs"
@@ -131,12 +134,12 @@ def test_couplings_side_by_side_with_the_dob_sampling_at_the_step(tmp_path):
     names = ["jacobi-2ms", "jacobi-0.5ms"]
     assert experiments.main(["--couplings", ",".join(names), "--arms", "lab9", "--scenarios", "hold",
                              "--controllers", "adaptive,nn_adaptive", "--duration", "1.5", "--jobs", "1",
-                             "--out", str(tmp_path), "--csv-interval", "0"]) == 0
+                             "--out", str(tmp_path), "--interval", "0", "--format", "csv"]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert list(summary["couplings"]) == names
     for name in names:
         step = COUPLINGS[name].step
-        result = read_csv(tmp_path / name / "lab9_hold_nn_adaptive.csv")
+        result = read_signals(tmp_path / name / "lab9_hold_nn_adaptive.csv")
         m = summary["runs"][name]["lab9/hold"]["nn_adaptive"]
         # the whole run, sampled at the coupling's step, unless the run was stopped as lost
         assert len(result["time"]) == m["steps"]
@@ -187,13 +190,18 @@ def test_the_share_above_20_hz_of_two_sines(step):
     assert band_rms == pytest.approx(0.4 / np.sqrt(2), rel=1e-9)
 
 
-def test_the_csv_is_written_at_its_interval(tmp_path):
-    """Every 10th sample of a 1 ms run at a 10 ms interval, the last one at the end."""
+@pytest.mark.parametrize("signal_format", ["parquet", "csv"])
+def test_the_signals_are_written_at_their_interval(tmp_path, signal_format):
+    """Every 10th sample of a 1 ms run at a 10 ms interval, the last one at the end; Parquet
+    keeps every bit."""
     t = np.arange(1, 1001) * 1e-3
-    experiments.write_csv(tmp_path / "run.csv", {"time": t, "x": 2 * t}, 0.01)
-    written = read_csv(tmp_path / "run.csv")
+    x = np.sin(t) / 3
+    experiments.write_signals(tmp_path / f"run.{signal_format}", {"time": t, "x": x}, 0.01, signal_format)
+    written = read_signals(tmp_path / f"run.{signal_format}")
     np.testing.assert_allclose(written["time"], t[9::10], rtol=1e-12)
-    np.testing.assert_allclose(written["x"], 2 * t[9::10], rtol=1e-12)
+    np.testing.assert_allclose(written["x"], x[9::10], rtol=1e-12)
+    if signal_format == "parquet":
+        assert written["x"].tobytes() == x[9::10].tobytes()
 
 
 def test_the_share_is_of_no_less_than_the_floor():
@@ -296,8 +304,8 @@ def test_a_failed_and_a_lost_run_are_recorded_not_raised(tmp_path, monkeypatch):
     the matrix goes on and writes its report."""
     original = experiments.parameters
 
-    def parameters(config, run):
-        values = original(config, run)
+    def parameters(config, run, overrides=None):
+        values = original(config, run, overrides)
         if run.controller == "pid":
             values["dob"]["T_s"] = 3e-4
         return values
@@ -306,13 +314,13 @@ def test_a_failed_and_a_lost_run_are_recorded_not_raised(tmp_path, monkeypatch):
     monkeypatch.setattr(experiments, "LOST", 1e-4)
     assert experiments.main(["--couplings", "gs-1ms", "--arms", "lab9", "--scenarios", "hold",
                              "--controllers", "pid,nn_adaptive", "--duration", "0.5", "--jobs", "1",
-                             "--out", str(tmp_path), "--csv-interval", "0"]) == 0
+                             "--out", str(tmp_path), "--interval", "0"]) == 0
     runs = json.loads((tmp_path / "summary.json").read_text())["runs"]["gs-1ms"]["lab9/hold"]
     failed, lost = runs["pid"], runs["nn_adaptive"]
     assert not failed["bounded"] and failed["steps"] == 0
     assert "FMU 'dob'" in failed["failure"] and "not a multiple of T_s" in failed["failure"], failed["failure"]
     assert not lost["bounded"] and "the loop is lost" in lost["failure"], lost["failure"]
     assert 0 < lost["steps"] < 500
-    assert len(read_csv(tmp_path / "gs-1ms" / "lab9_hold_nn_adaptive.csv")["time"]) == lost["steps"]
+    assert len(read_signals(tmp_path / "gs-1ms" / "lab9_hold_nn_adaptive.parquet")["time"]) == lost["steps"]
     table = (tmp_path / "summary.md").read_text()
     assert "Unbounded runs:" in table and "the loop is lost" in table

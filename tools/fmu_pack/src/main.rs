@@ -6,6 +6,7 @@
 //!
 //! Usage: `fmu_pack [--out DIR] [--test-models DIR] [--no-build]`
 
+mod arm_files;
 mod documentation;
 mod ssp;
 mod system_config;
@@ -20,6 +21,8 @@ use zip::write::SimpleFileOptions;
 type ExtraDocumentation =
     fn(&Path) -> Result<joint_dob::documentation::DocumentationSection, String>;
 
+type GeneratedResources = fn(&Path) -> Result<String, String>;
+
 /// One FMU this command can write.
 struct Package {
     crate_name: &'static str,
@@ -31,6 +34,9 @@ struct Package {
     shared_resources: &'static [(&'static str, &'static str)],
     /// Model-specific documentation: an HTML section and the files it refers to.
     extra_documentation: Option<ExtraDocumentation>,
+    /// Files generated into the staged `resources/` folder; returns the documentation
+    /// section that names them.
+    generated_resources: Option<GeneratedResources>,
     model_identifier: fn() -> &'static str,
     description: fn(&Path) -> Result<(String, String), String>,
 }
@@ -47,6 +53,7 @@ fn package<M: Model>(
         test_only,
         shared_resources,
         extra_documentation: None,
+        generated_resources: None,
         model_identifier: || M::info().model_identifier,
         description: |resources| {
             let env = Environment {
@@ -70,12 +77,15 @@ fn packages() -> Vec<Package> {
         ("fmus/nn_adaptive_ctrl/weights", "weights"),
     ];
     vec![
-        package::<flex_arm_plant::FlexArmPlant>(
-            "flex_arm_plant",
-            "fmus/flex_arm_plant",
-            false,
-            ARMS,
-        ),
+        Package {
+            generated_resources: Some(arm_files::write_plant_arm_files),
+            ..package::<flex_arm_plant::FlexArmPlant>(
+                "flex_arm_plant",
+                "fmus/flex_arm_plant",
+                false,
+                ARMS,
+            )
+        },
         Package {
             extra_documentation: Some(joint_dob::documentation::design_documentation),
             ..package::<joint_dob::JointDob>("joint_dob", "fmus/joint_dob", false, ARMS)
@@ -156,7 +166,12 @@ fn write_fmu(root: &Path, target: &Path, p: &Package, out_dir: &Path) -> Result<
     for (source, name) in p.shared_resources {
         copy_dir(&root.join(source), &staging.join(name))?;
     }
+    let generated = match p.generated_resources {
+        Some(generate) => generate(&staging)?,
+        None => String::new(),
+    };
     let (xml, mut index) = (p.description)(&staging)?;
+    index = index.replace("</body>", &format!("{generated}</body>"));
     let mut doc_files = Vec::new();
     if let Some(extra) = p.extra_documentation {
         let section = extra(&staging)?;

@@ -212,7 +212,11 @@ def _cell(v) -> str:
         return ""
     if isinstance(v, float):
         return "nan" if not np.isfinite(v) else f"{v:.4g}"
-    return html.escape(str(v).splitlines()[0] if isinstance(v, str) else str(v))
+    if isinstance(v, str) and "\n" in v:
+        # a failure: what failed (the first line) and what the FMU said last
+        lines = [line for line in v.splitlines() if line.strip()]
+        return html.escape(f"{lines[0]} ... {lines[-1]}")
+    return html.escape(str(v))
 
 
 def _table(rows: list[dict], columns: list[str]) -> str:

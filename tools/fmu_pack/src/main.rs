@@ -8,10 +8,12 @@
 
 mod arm_files;
 mod documentation;
+mod reference;
 mod ssp;
 mod system_config;
 
 use fmi2::{Environment, Model};
+use model_description::ModelDescription;
 use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -38,7 +40,8 @@ struct Package {
     /// section that names them.
     generated_resources: Option<GeneratedResources>,
     model_identifier: fn() -> &'static str,
-    description: fn(&Path) -> Result<(String, String), String>,
+    /// The modelDescription.xml and its typed form, for the FMU with this resources folder.
+    description: fn(&Path) -> Result<(String, ModelDescription), String>,
 }
 
 fn package<M: Model>(
@@ -63,8 +66,7 @@ fn package<M: Model>(
             let model = M::new(&env)?;
             let xml = fmi2::model_description_xml::<M>(&model)?;
             let table = fmi2::table::<M>()?;
-            let description = fmi2::describe(&table, Some(&model));
-            Ok((xml, documentation::index_html(&description)))
+            Ok((xml, fmi2::describe(&table, Some(&model))))
         },
     }
 }
@@ -149,7 +151,9 @@ fn copy_dir(dir: &Path, target: &Path) -> Result<(), String> {
     Ok(())
 }
 
-fn write_fmu(root: &Path, target: &Path, p: &Package, out_dir: &Path) -> Result<PathBuf, String> {
+/// The FMU's `resources/` folder staged under `target` exactly as it ships, and the
+/// documentation section of its generated resources.
+fn stage(root: &Path, target: &Path, p: &Package) -> Result<(PathBuf, String), String> {
     let id = (p.model_identifier)();
     let crate_dir = root.join(p.crate_dir);
     // The resources folder exactly as it ships, so that the start values written into the
@@ -170,8 +174,17 @@ fn write_fmu(root: &Path, target: &Path, p: &Package, out_dir: &Path) -> Result<
         Some(generate) => generate(&staging)?,
         None => String::new(),
     };
-    let (xml, mut index) = (p.description)(&staging)?;
-    index = index.replace("</body>", &format!("{generated}</body>"));
+    Ok((staging, generated))
+}
+
+fn write_fmu(root: &Path, target: &Path, p: &Package, out_dir: &Path) -> Result<PathBuf, String> {
+    let id = (p.model_identifier)();
+    let crate_dir = root.join(p.crate_dir);
+    let (staging, generated) = stage(root, target, p)?;
+    let (xml, description) = (p.description)(&staging)?;
+    let index =
+        documentation::index_html(&description).replace("</body>", &format!("{generated}</body>"));
+    let mut index = index;
     let mut doc_files = Vec::new();
     if let Some(extra) = p.extra_documentation {
         let section = extra(&staging)?;
@@ -213,6 +226,7 @@ fn run() -> Result<(), String> {
     let mut out_dir = root.join("build/fmus");
     let mut test_dir: Option<PathBuf> = None;
     let mut build = true;
+    let mut docs: Option<(PathBuf, bool)> = None;
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
         match arg.as_str() {
@@ -223,21 +237,36 @@ fn run() -> Result<(), String> {
                 ))
             }
             "--no-build" => build = false,
+            "--docs" => {
+                docs = Some((
+                    PathBuf::from(args.next().ok_or("--docs needs a file")?),
+                    false,
+                ))
+            }
+            "--check-docs" => {
+                docs = Some((
+                    PathBuf::from(args.next().ok_or("--check-docs needs a file")?),
+                    true,
+                ))
+            }
             "-h" | "--help" => {
-                println!("usage: fmu_pack [--out DIR] [--test-models DIR] [--no-build]");
+                println!("usage: fmu_pack [--out DIR] [--test-models DIR] [--no-build]\n       fmu_pack --docs FILE | --check-docs FILE   (the variables' reference, docs/variables.md)");
                 return Ok(());
             }
             other => return Err(format!("unknown argument '{other}' (try --help)")),
         }
     }
-    let selected: Vec<Package> = packages()
-        .into_iter()
-        .filter(|p| !p.test_only || test_dir.is_some())
-        .collect();
     let target = std::env::var_os("CARGO_TARGET_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| root.join("target"))
         .join("release");
+    if let Some((file, check)) = docs {
+        return variables_reference(&root, &target, &file, check);
+    }
+    let selected: Vec<Package> = packages()
+        .into_iter()
+        .filter(|p| !p.test_only || test_dir.is_some())
+        .collect();
     if build && !selected.is_empty() {
         let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
         let mut cmd = Command::new(cargo);
@@ -272,6 +301,31 @@ fn run() -> Result<(), String> {
             let path = ssp::write_ssp(arm, &config, &out_dir, &systems)?;
             println!("wrote {}", path.display());
         }
+    }
+    Ok(())
+}
+
+/// Writes the variables' reference of the shipped FMUs to `file`, or with `check` compares
+/// it with what is there and fails if they differ.
+fn variables_reference(root: &Path, target: &Path, file: &Path, check: bool) -> Result<(), String> {
+    let mut descriptions = Vec::new();
+    for p in packages().iter().filter(|p| !p.test_only) {
+        let (staging, _) = stage(root, target, p)?;
+        descriptions.push((p.description)(&staging)?.1);
+    }
+    let text = reference::variables_markdown(&descriptions);
+    if check {
+        let there = std::fs::read_to_string(file).unwrap_or_default();
+        if there != text {
+            return Err(format!(
+                "{} is not what the FMUs' variable tables give: run scripts/package --docs and commit it",
+                file.display()
+            ));
+        }
+        println!("{} is current", file.display());
+    } else {
+        std::fs::write(file, text).map_err(|e| format!("{}: {e}", file.display()))?;
+        println!("wrote {}", file.display());
     }
     Ok(())
 }

@@ -18,11 +18,12 @@
 //! states, the observer filters from their second-order sections); the characteristic
 //! polynomial expanded in `z^-1` has roots clustered at `z = 1` that no root finder resolves.
 
-use nalgebra::{Complex, DMatrix, DVector};
+use nalgebra::{Complex, DMatrix, DVector, Schur};
 
 use crate::channel::ChannelDesign;
 use crate::error::{require_positive, DesignError};
 use crate::poly::{unit_circle_point, Poly, Zpk};
+use crate::roots::MAX_SCHUR_ITERATIONS;
 use crate::zoh::expm;
 
 /// The robustness the joint layer asks of every channel (issue 10, after Landau): a
@@ -422,7 +423,19 @@ impl Feedback {
                 m[(o + j, o + j - 1)] = 1.0;
             }
         }
-        let eigenvalues = m.complex_eigenvalues();
+        // nalgebra's complex_eigenvalues() iterates without a bound; the iteration limit
+        // makes a loop matrix that defeats the QR sweeps an error, not a hang.
+        let size = m.nrows();
+        let eigenvalues = Schur::try_new(m, f64::EPSILON, MAX_SCHUR_ITERATIONS)
+            .map(|schur| schur.complex_eigenvalues())
+            .ok_or_else(|| {
+                DesignError::numerical(
+                    "margins",
+                    format!(
+                        "the closed loop's eigenvalues ({size} x {size}) did not converge in {MAX_SCHUR_ITERATIONS} iterations"
+                    ),
+                )
+            })?;
         if eigenvalues
             .iter()
             .any(|e| !e.re.is_finite() || !e.im.is_finite())

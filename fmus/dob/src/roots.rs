@@ -20,7 +20,7 @@ use crate::error::{require_all_finite, DesignError};
 /// Upper bound on the QR iterations of the Schur decomposition; the
 /// companion matrices here are small, so needing more means the input is
 /// pathological, and an error is better than an endless loop.
-const MAX_SCHUR_ITERATIONS: usize = 10_000;
+pub(crate) const MAX_SCHUR_ITERATIONS: usize = 10_000;
 
 /// Newton polishing steps per root. A step is taken only while the residual
 /// is above its round-off floor and kept only if it lowers the residual:

@@ -129,13 +129,9 @@ def parameters(config: dict, run: Run, overrides: dict[str, dict] | None = None)
     and scenario, the DOB sampling at the coupling's T_s, then `overrides` (by element, by
     name: a parameter study's case)."""
     law = config["controllers"][run.controller]
-    values = master.parameters_from_ssp(master.SYSTEMS / f"flexarm_{run.arm}.ssp")
-    master.choose(values["controller"], "mode", law["mode"])
-    master.choose(values["controller"], "scenario", run.scenario)
-    values["dob"]["enable_dob"] = bool(law["enable_dob"])
-    values["dob"]["T_s"] = run.coupling.dob_sample_time
-    master.apply_overrides(values, overrides)
-    return values
+    dob = {"enable_dob": bool(law["enable_dob"]), "T_s": run.coupling.dob_sample_time}
+    return master.system_parameters(run.arm, law["mode"], run.scenario,
+                                    overrides=master.merged({"dob": dob}, overrides))
 
 
 @dataclass(frozen=True)
@@ -184,12 +180,9 @@ def simulate(config: dict, run: Run, progress=None, stop_if_lost: bool = False,
     with a timeout, once it has taken more than `timeout` seconds of wall time (set-up
     included). `overrides` change the start values (see `parameters`)."""
     started = time.perf_counter()
-    wiring = master.wiring_from_ssp(master.SYSTEMS / f"flexarm_{run.arm}.ssp")
-    paths = {name: master.FMUS / f for name, f in master.FMU_FILES.items()}
-    system = master.System(paths, wiring, parameters(config, run, overrides),
-                           order=["controller", "dob", "plant"], scheme=run.coupling.scheme)
+    system = master.wired_system(run.arm, parameters(config, run, overrides), run.coupling.scheme)
     try:
-        record = record_list(wiring) + modal_signals(system)
+        record = record_list(system.wiring) + modal_signals(system)
         checks = []
         if stop_if_lost:
             checks.append(_lost_check(record))
@@ -544,16 +537,28 @@ def _rows(summaries: dict) -> list[tuple[str, str, str]]:
     return seen
 
 
-def markdown(summaries: dict, config: dict, schemes: dict[str, Coupling]) -> str:
-    """summaries: by coupling name, by "arm/scenario", by controller, the metrics."""
+@dataclass(frozen=True)
+class Table:
+    header: list[str]
+    rows: list[list[str]]
+
+
+@dataclass(frozen=True)
+class Item:
+    """A line of a list."""
+
+    text: str
+
+
+def report(summaries: dict, config: dict, schemes: dict[str, Coupling]) -> list[str | Table | Item]:
+    """The summary as blocks (a paragraph's text, a Table, an Item), which `markdown` and
+    `write_html` render. summaries: by coupling name, by "arm/scenario", by controller, the
+    metrics."""
     names = [n for n in schemes if n in summaries]
-    head = lambda first: ("| " + " | ".join(first + [schemes[n].label for n in names]) + " |",  # noqa: E731
-                          "|" + " --- |" * (len(first) + len(names)))
+    head = lambda first: first + [schemes[n].label for n in names]  # noqa: E731
     cell = lambda n, arm, sc, c: summaries[n].get(f"{arm}/{sc}", {}).get(c)  # noqa: E731
     startups = ", ".join(f"{a['startup']:g} s ({n})" for n, a in config["arms"].items())
-    lines = ["Peak end-effector error x / y / z (mm) over the whole run; UNBOUNDED: the run failed or its"
-             f" error passed {ERROR_BOUND * 1e3:.0f} mm (the peaks are those until it stopped).", "",
-             *head(["arm", "scenario", "controller"])]
+    peaks = []
     for arm, sc, c in _rows(summaries):
         cells = []
         for n in names:
@@ -561,14 +566,10 @@ def markdown(summaries: dict, config: dict, schemes: dict[str, Coupling]) -> str
             if m is None:
                 cells.append("")
                 continue
-            peaks = " / ".join(_mm(m, a) for a in "xyz")
-            cells.append(peaks if m["bounded"] else f"UNBOUNDED {peaks}")
-        lines.append(f"| {arm} | {sc} | {c} | " + " | ".join(cells) + " |")
-    lines += ["", f"After start-up (t > {startups}): the worst joint's share of torque RMS above"
-              f" {CHATTER_HZ:g} Hz (joint, frequency of its largest line above {CHATTER_HZ:g} Hz, RMS above"
-              f" {CHATTER_HZ:g} Hz);"
-              " the worst joint's fraction of the time with its current at the limit (joint).", "",
-              *head(["arm", "scenario", "controller"])]
+            text = " / ".join(_mm(m, a) for a in "xyz")
+            cells.append(text if m["bounded"] else f"UNBOUNDED {text}")
+        peaks.append([arm, sc, c] + cells)
+    chatter = []
     for arm, sc, c in _rows(summaries):
         cells = []
         for n in names:
@@ -578,64 +579,82 @@ def markdown(summaries: dict, config: dict, schemes: dict[str, Coupling]) -> str
                 continue
             cur = m["current_at_limit"]
             cells.append(f"{_torque(m['torque_above_20hz'])}; {_pct(cur['worst_fraction'])} (j{cur['worst_joint']})")
-        lines.append(f"| {arm} | {sc} | {c} | " + " | ".join(cells) + " |")
+        chatter.append([arm, sc, c] + cells)
     paper = f"{PAPER['nn_adaptive'][0] / PAPER['adaptive'][0]:.2f} / {PAPER['nn_adaptive'][1] / PAPER['adaptive'][1]:.2f}"
-    lines += ["", "Peak error of nn_adaptive + DOB over adaptive alone, x / y (the paper: "
-              f"{paper}, 6.4/5.7 mm to 3.0/2.6 mm; n/a: no error to compare, or a run unbounded).", "",
-              *head(["arm", "scenario"])]
     by_key = {n: ratios(summaries[n]) for n in names}
     keys = list(dict.fromkeys(k for r in by_key.values() for k in r))
     show = lambda v: "n/a" if v is None else f"{v:.2f}"  # noqa: E731
-    for key in keys:
-        arm, sc = key.split("/")
-        cells = [(f"{show(by_key[n][key]['x'])} / {show(by_key[n][key]['y'])}" if key in by_key[n] else "")
-                 for n in names]
-        lines.append(f"| {arm} | {sc} | " + " | ".join(cells) + " |")
+    ratio_rows = [key.split("/") + [(f"{show(by_key[n][key]['x'])} / {show(by_key[n][key]['y'])}"
+                                     if key in by_key[n] else "") for n in names]
+                  for key in keys]
+    blocks: list[str | Table | Item] = [
+        "Peak end-effector error x / y / z (mm) over the whole run; UNBOUNDED: the run failed or its"
+        f" error passed {ERROR_BOUND * 1e3:.0f} mm (the peaks are those until it stopped).",
+        Table(head(["arm", "scenario", "controller"]), peaks),
+        f"After start-up (t > {startups}): the worst joint's share of torque RMS above"
+        f" {CHATTER_HZ:g} Hz (joint, frequency of its largest line above {CHATTER_HZ:g} Hz, RMS above"
+        f" {CHATTER_HZ:g} Hz);"
+        " the worst joint's fraction of the time with its current at the limit (joint).",
+        Table(head(["arm", "scenario", "controller"]), chatter),
+        "Peak error of nn_adaptive + DOB over adaptive alone, x / y (the paper: "
+        f"{paper}, 6.4/5.7 mm to 3.0/2.6 mm; n/a: no error to compare, or a run unbounded).",
+        Table(head(["arm", "scenario"]), ratio_rows)]
     failures = [(n, arm, sc, c, cell(n, arm, sc, c)["failure"]) for n in names for arm, sc, c in _rows(summaries)
                 if cell(n, arm, sc, c) is not None and not cell(n, arm, sc, c)["bounded"]]
     if failures:
-        lines += ["", "Unbounded runs:", ""]
-        lines += [f"- {schemes[n].label}, {arm} {sc} {c}: {msg.splitlines()[0]}" for n, arm, sc, c, msg in failures]
+        blocks += ["Unbounded runs:"]
+        blocks += [Item(f"{schemes[n].label}, {arm} {sc} {c}: {msg.splitlines()[0]}") for n, arm, sc, c, msg in failures]
     for n in names:
-        lines += ["", f"{schemes[n].label} (scheme {schemes[n].scheme}, step {schemes[n].step * 1e3:g} ms),"
-                  " every run:", "",
-                  "| arm | scenario | controller | bounded | peak x start-up | peak y start-up | peak x | peak y"
-                  f" | RMS x | RMS y | peak z | torque > {CHATTER_HZ:g} Hz | current at limit | violation |",
-                  "|" + " --- |" * 14]
+        rows = []
         for key, runs in summaries[n].items():
             arm, sc = key.split("/")
             for c, m in runs.items():
                 tq, cur = m.get("torque_above_20hz"), m.get("current_at_limit")
                 violation = f"{m['constraint_violation_max']:.1e}" if "constraint_violation_max" in m else "n/a"
-                lines.append(
-                    f"| {arm} | {sc} | {c} | {'yes' if m['bounded'] else 'NO'} | {_mm(m, 'x', 'peak_startup')}"
-                    f" | {_mm(m, 'y', 'peak_startup')} | {_mm(m, 'x')} | {_mm(m, 'y')} | {_mm(m, 'x', 'rms')}"
-                    f" | {_mm(m, 'y', 'rms')} | {_mm(m, 'z')}"
-                    f" | {_torque(tq, brief=True) if tq else 'n/a'}"
-                    f" | {_pct(cur['worst_fraction']) + ' (j' + str(cur['worst_joint']) + ')' if cur else 'n/a'}"
-                    f" | {violation} |")
-    lines += ["", f"End-effector errors in mm; start-up = the first {startups}."]
+                rows.append([arm, sc, c, "yes" if m["bounded"] else "NO", _mm(m, "x", "peak_startup"),
+                             _mm(m, "y", "peak_startup"), _mm(m, "x"), _mm(m, "y"), _mm(m, "x", "rms"),
+                             _mm(m, "y", "rms"), _mm(m, "z"), _torque(tq, brief=True) if tq else "n/a",
+                             _pct(cur["worst_fraction"]) + " (j" + str(cur["worst_joint"]) + ")" if cur else "n/a",
+                             violation])
+        blocks += [f"{schemes[n].label} (scheme {schemes[n].scheme}, step {schemes[n].step * 1e3:g} ms),"
+                   " every run:",
+                   Table(["arm", "scenario", "controller", "bounded", "peak x start-up", "peak y start-up", "peak x",
+                          "peak y", "RMS x", "RMS y", "peak z", f"torque > {CHATTER_HZ:g} Hz", "current at limit",
+                          "violation"], rows)]
+    blocks += [f"End-effector errors in mm; start-up = the first {startups}."]
+    return blocks
+
+
+def markdown(summaries: dict, config: dict, schemes: dict[str, Coupling]) -> str:
+    """The summary (`report`) as Markdown."""
+    lines: list[str] = []
+    previous = None
+    for block in report(summaries, config, schemes):
+        if lines and not (isinstance(block, Item) and isinstance(previous, Item)):
+            lines.append("")
+        if isinstance(block, Table):
+            lines += ["| " + " | ".join(block.header) + " |", "|" + " --- |" * len(block.header)]
+            lines += ["| " + " | ".join(row) + " |" for row in block.rows]
+        else:
+            lines.append(f"- {block.text}" if isinstance(block, Item) else block)
+        previous = block
     return "\n".join(lines) + "\n"
 
 
-def _md_to_html(text: str) -> str:
-    html_rows, blocks = [], []
-    for r in text.splitlines() + [""]:
-        if r.startswith("|"):
-            if "---" in r:
-                continue
-            cells = [html.escape(c.strip()) for c in r.strip("|").split("|")]
-            tag = "th" if not html_rows else "td"
-            html_rows.append("<tr>" + "".join(f"<{tag}>{c}</{tag}>" for c in cells) + "</tr>")
+def _html(blocks: list[str | Table | Item]) -> str:
+    """The summary (`report`) as HTML."""
+    def row(tag: str, cells: list[str]) -> str:
+        return "<tr>" + "".join(f"<{tag}>{html.escape(c)}</{tag}>" for c in cells) + "</tr>"
+
+    out = []
+    for block in blocks:
+        if isinstance(block, Table):
+            out.append("<table>" + row("th", block.header) + "".join(row("td", r) for r in block.rows) + "</table>")
+        elif isinstance(block, Item):
+            out.append(f"<p class=item>{html.escape(block.text)}</p>")
         else:
-            if html_rows:
-                blocks.append("<table>" + "".join(html_rows) + "</table>")
-                html_rows = []
-            if r.startswith("- "):
-                blocks.append(f"<p class=item>{html.escape(r[2:])}</p>")
-            elif r:
-                blocks.append(f"<p>{html.escape(r)}</p>")
-    return "\n".join(blocks)
+            out.append(f"<p>{html.escape(block)}</p>")
+    return "\n".join(out)
 
 
 def write_html(out: Path, summaries: dict, config: dict, schemes: dict[str, Coupling],
@@ -669,7 +688,7 @@ Torque above {CHATTER_HZ:g} Hz: sqrt(P(f &gt; {CHATTER_HZ:g} Hz) / P(all f)) of 
 mean after start-up (Welch, Hann windows of {SPECTRUM_SEGMENT:g} s, half overlapping); current at its limit:
 the fraction of the samples after start-up with |i_cmd| &ge; i_max (1 - {AT_LIMIT_TOLERANCE:g}).
 Tuning: systems/flexarm.toml (the parameter sets of build/systems/flexarm_&lt;arm&gt;.ssp). Wall time per run: {html.escape(walls)}.</p>
-{_md_to_html(markdown(summaries, config, schemes))}
+{_html(report(summaries, config, schemes))}
 {''.join(sections)}
 </body></html>
 """

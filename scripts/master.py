@@ -9,26 +9,16 @@ fails with a MasterError naming the FMU, the call, the time and the FMU's logged
 
 from __future__ import annotations
 
-import ctypes as C
-import itertools
 import time
-import xml.etree.ElementTree as ET
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    fmi2Real,
-    fmi2ValueReference,
-)
-from fmpy.logging import addLoggerProxy
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2Real, fmi2ValueReference
+from fmpy.ssp.ssd import read_ssd
+
+from fmi_logger import Log
 
 ROOT = Path(__file__).resolve().parent.parent
 FMUS = ROOT / "build" / "fmus"
@@ -36,23 +26,31 @@ FMUS = ROOT / "build" / "fmus"
 SYSTEMS = ROOT / "build" / "systems"
 
 
+def read_system(ssp: Path):
+    """The system structure of an SSP file (fmpy's reader, checked against the SSP 1.0 schema)."""
+    if not ssp.is_file():
+        raise MasterError(f"{ssp} does not exist (run scripts/package)")
+    return read_ssd(str(ssp)).system
+
+
 def wiring_from_ssp(ssp: Path) -> list[tuple[str, str]]:
     """The connections of an SSP system file as ("element.connector", "element.connector")
     pairs: the packager writes DESIGN.md section 7's wiring once, into the .ssp files, and
     the master reads it from there."""
-    return [(f"{c.get('startElement')}.{c.get('startConnector')}", f"{c.get('endElement')}.{c.get('endConnector')}")
-            for c in _system_structure(ssp).iterfind(".//ssd:Connection", SSP_NS)]
+    return [(f"{c.startElement}.{c.startConnector}", f"{c.endElement}.{c.endConnector}")
+            for c in read_system(ssp).connections]
 
 
-SSP_NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
-          "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
+_CONVERT = {"Real": float, "Integer": int, "Boolean": lambda v: v == "true", "String": str}
 
 
-def _system_structure(ssp: Path) -> ET.Element:
-    if not ssp.is_file():
-        raise MasterError(f"{ssp} does not exist (run scripts/package)")
-    with zipfile.ZipFile(ssp) as z:
-        return ET.fromstring(z.read("SystemStructure.ssd"))
+def parameters_from_ssp(ssp: Path) -> dict[str, dict]:
+    """The start values of each element's parameter sets in an SSP system file, typed."""
+    return {component.name: {p.name: _CONVERT[p.type](p.value)
+                             for binding in component.parameterBindings
+                             for parameter_set in binding.parameterValues
+                             for p in parameter_set.parameters if p.type in _CONVERT}
+            for component in read_system(ssp).elements}
 
 
 FMU_FILES = {"plant": "flex_arm_plant.fmu", "dob": "joint_dob.fmu", "controller": "nn_adaptive_ctrl.fmu"}
@@ -73,32 +71,17 @@ class RunStopped(MasterError):
     """A run ended early because its stop_if condition said so."""
 
 
-_LOGS: dict[int, list[str]] = {}
-_ENV_IDS = itertools.count(1)
-
-
-def _collect(env, instance, status, category, message):
-    _LOGS.setdefault(env, []).append(
-        f"[{(category or b'').decode(errors='replace')}] {(message or b'').decode(errors='replace')}")
-
-
-_LOGGER = fmi2CallbackLoggerTYPE(_collect)
-_LIBC = C.CDLL(None)
-_CALLOC = fmi2CallbackAllocateMemoryTYPE(_LIBC.calloc)
-_FREE = fmi2CallbackFreeMemoryTYPE(_LIBC.free)
-
-
 @dataclass
 class Unit:
     name: str
     slave: FMU2Slave
     vr: dict[str, int]
     types: dict[str, str]
-    env: int
+    log: Log = field(repr=False)
     callbacks: fmi2CallbackFunctions = field(repr=False)
 
     def messages(self) -> str:
-        return "\n".join(_LOGS.get(self.env, [])[-20:]) or "(no messages)"
+        return "\n".join(f"[{r.category}] {r.message}" for r in self.log.records[-20:]) or "(no messages)"
 
     def call(self, what: str, t: float, f, *args):
         try:
@@ -113,18 +96,13 @@ def load(name: str, path: Path) -> Unit:
         raise MasterError(f"FMU '{name}': {path} does not exist (run scripts/package)")
     folder = extract(str(path))
     md = read_model_description(folder)
-    env = next(_ENV_IDS)
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = _LOGGER
-    callbacks.allocateMemory = _CALLOC
-    callbacks.freeMemory = _FREE
-    callbacks.componentEnvironment = env
-    addLoggerProxy(C.byref(callbacks))
+    log = Log()
+    callbacks = log.callbacks()
     slave = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
                       instanceName=name)
     slave.instantiate(callbacks=callbacks)
     return Unit(name, slave, {v.name: v.valueReference for v in md.modelVariables},
-                {v.name: v.type for v in md.modelVariables}, env, callbacks)
+                {v.name: v.type for v in md.modelVariables}, log, callbacks)
 
 
 class System:
@@ -137,7 +115,8 @@ class System:
         self.scheme = scheme
         self.order = order or list(fmus)
         self.units = {name: load(name, Path(path)) for name, path in fmus.items()}
-        self.connections = [(self._ref(a), self._ref(b)) for a, b in connections]
+        self.wiring = list(connections)  # as given: ("fmu.variable", "fmu.variable")
+        self.connections = [(self._ref(a), self._ref(b)) for a, b in self.wiring]
         grouped: dict[tuple[str, str], tuple[list[int], list[int]]] = {}
         for (src, _, svr), (dst, _, dvr) in self.connections:
             svrs, dvrs = grouped.setdefault((src, dst), ([], []))
@@ -257,22 +236,7 @@ class System:
             except Exception:
                 pass
             u.slave.freeInstance()
-            _LOGS.pop(u.env, None)
-
-
-def parameters_from_ssp(ssp: Path) -> dict[str, dict]:
-    """The start values of each element's parameter set in an SSP system file, typed."""
-    root, ns = _system_structure(ssp), SSP_NS
-    kinds = {"Real": float, "Integer": int, "Boolean": lambda v: v == "true", "String": str}
-    out: dict[str, dict] = {}
-    for component in root.iterfind(".//ssd:Component", ns):
-        values = out.setdefault(component.get("name"), {})
-        for p in component.iterfind(".//ssv:Parameter", ns):
-            for kind, convert in kinds.items():
-                v = p.find(f"ssv:{kind}", ns)
-                if v is not None:
-                    values[p.get("name")] = convert(v.get("value"))
-    return out
+            u.log.close()
 
 
 def choose(values: dict, name: str, value: str) -> None:
@@ -295,16 +259,25 @@ def apply_overrides(parameters: dict[str, dict], overrides: dict[str, dict] | No
                 parameters[element][name] = value
 
 
-def three_fmus(arm: str, mode: str | None = None, scenario: str | None = None, q0=None,
-               scheme: str = "gauss-seidel", fmus: Path = FMUS, overrides: dict[str, dict] | None = None) -> System:
-    """The project's system of DESIGN.md section 7 for one arm, with the start values of its
-    SSP file (the tuned configuration of systems/flexarm.toml), optionally changed."""
-    paths = {name: fmus / f for name, f in FMU_FILES.items()}
-    for name, path in paths.items():
-        if not path.is_file():
-            raise MasterError(f"FMU '{name}': {path} does not exist (run scripts/package)")
-    ssp = fmus.parent / "systems" / f"flexarm_{arm}.ssp"
-    parameters = parameters_from_ssp(ssp)
+def merged(*overrides: dict[str, dict] | None) -> dict[str, dict]:
+    """Sets of start values (by element, by name) as one, a later set's value winning."""
+    out: dict[str, dict] = {}
+    for values in overrides:
+        for element, named in (values or {}).items():
+            out.setdefault(element, {}).update(named)
+    return out
+
+
+def ssp_file(arm: str, fmus: Path = FMUS) -> Path:
+    """The packaged SSP system file of `arm`, beside the folder of the FMUs."""
+    return fmus.parent / "systems" / f"flexarm_{arm}.ssp"
+
+
+def system_parameters(arm: str, mode: str | None = None, scenario: str | None = None, q0=None,
+                      fmus: Path = FMUS, overrides: dict[str, dict] | None = None) -> dict[str, dict]:
+    """The start values of `three_fmus`' system: those of the arm's SSP file, with the
+    controller's mode and scenario, the plant's start pose and then `overrides` changed."""
+    parameters = parameters_from_ssp(ssp_file(arm, fmus))
     if mode is not None:
         choose(parameters["controller"], "mode", mode)
     if scenario is not None:
@@ -312,4 +285,28 @@ def three_fmus(arm: str, mode: str | None = None, scenario: str | None = None, q
     if q0 is not None:
         parameters["plant"].update({f"q0[{i + 1}]": v for i, v in enumerate(q0)})
     apply_overrides(parameters, overrides)
-    return System(paths, wiring_from_ssp(ssp), parameters, order=["controller", "dob", "plant"], scheme=scheme)
+    return parameters
+
+
+def fmu_paths(fmus: Path = FMUS) -> dict[str, Path]:
+    """The packaged FMUs of the system by element; a MasterError names one that is missing."""
+    paths = {name: fmus / f for name, f in FMU_FILES.items()}
+    for name, path in paths.items():
+        if not path.is_file():
+            raise MasterError(f"FMU '{name}': {path} does not exist (run scripts/package)")
+    return paths
+
+
+def wired_system(arm: str, parameters: dict[str, dict], scheme: str = "gauss-seidel", fmus: Path = FMUS) -> System:
+    """The three FMUs wired by the arm's SSP file (DESIGN.md section 7), with these start values."""
+    return System(fmu_paths(fmus), wiring_from_ssp(ssp_file(arm, fmus)), parameters,
+                  order=["controller", "dob", "plant"], scheme=scheme)
+
+
+def three_fmus(arm: str, mode: str | None = None, scenario: str | None = None, q0=None,
+               scheme: str = "gauss-seidel", fmus: Path = FMUS, overrides: dict[str, dict] | None = None) -> System:
+    """The project's system of DESIGN.md section 7 for one arm, with the start values of its
+    SSP file (the tuned configuration of systems/flexarm.toml), optionally changed (see
+    `system_parameters`)."""
+    fmu_paths(fmus)
+    return wired_system(arm, system_parameters(arm, mode, scenario, q0, fmus, overrides), scheme, fmus)

@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import math
 import multiprocessing
-import os
 import random
 import resource
 import sys
@@ -90,12 +89,11 @@ def _fmu(name: str):
         import tempfile
 
         import fmpy
-        from conftest import ExtractedFmu
+        from support.fmi import ExtractedFmu
 
-        root = HERE.parent / "build"
-        folder = os.environ.get("FLEXARM_TEST_FMUS" if name == "dahlquist" else "FLEXARM_FMUS",
-                                root / ("test-fmus" if name == "dahlquist" else "fmus"))
-        path = Path(folder) / f"{name}.fmu"
+        from support import paths
+
+        path = (paths.TEST_FMUS if name == "dahlquist" else paths.FMUS) / f"{name}.fmu"
         unzipped = fmpy.extract(str(path), unzipdir=tempfile.mkdtemp(prefix=f"flexarm-fuzz-{name}-"))
         _EXTRACTED[name] = ExtractedFmu(unzipped, fmpy.read_model_description(str(path)))
     return _EXTRACTED[name]
@@ -103,7 +101,7 @@ def _fmu(name: str):
 
 def run_case(name: str, seed: int) -> list[str]:
     """One case; returns the calls made. Raises AssertionError where the oracle fails."""
-    from conftest import Dut
+    from support.fmi import Dut
 
     rng = random.Random(seed)
     fmu = _fmu(name)

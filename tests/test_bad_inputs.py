@@ -2,9 +2,9 @@
 data stay as they were, fmi2SetFMUstate or fmi2Reset recover) and calls the state table
 does not allow (fmi2Error, nothing changes at all), plus fmi2Instantiate's refusals.
 
-Every bad-argument test runs the reference scenario (conftest.scenario_actions) up to an
+Every bad-argument test runs the reference scenario (support.scenario.scenario_actions) up to an
 injection point, makes the bad call and then checks, with
-``conftest.assert_refused_with_error_state``, status, message, unchanged data, error state
+``support.scenario.assert_refused_with_error_state``, status, message, unchanged data, error state
 and a bit-identical continuation after each of the two recoveries.
 """
 
@@ -19,38 +19,11 @@ import traceback
 import numpy as np
 import pytest
 
-from conftest import (
-    ERROR,
-    H,
-    LAST_SUCCESSFUL_TIME,
-    OK,
-    STOP,
-    assert_refused_with_error_state,
-    assert_refused_without_change,
-    step_time,
-)
-
-RECOVERIES = ["fmu_state", "reset"]
+from support.fmi import ERROR, LAST_SUCCESSFUL_TIME, OK
+from support.scenario import assert_refused_without_change, H, step_time, STOP
 
 # The time of the instance at each injection point of the scenario.
 TIME_AT = {"instantiated": 0.0, "initializationMode": 0.0, "stepComplete": step_time(4)}
-
-
-@pytest.fixture(params=RECOVERIES)
-def recovery(request):
-    return request.param
-
-
-@pytest.fixture
-def refused(make_dut, fmu, reference, recovery):
-    """``refused(phase, bad_call, function, *fragments)`` -> the Dut after the checks."""
-
-    def check(phase, bad_call, function, *fragments):
-        return assert_refused_with_error_state(
-            make_dut, fmu, reference, phase, recovery, bad_call, function, *fragments
-        )
-
-    return check
 
 
 @pytest.fixture

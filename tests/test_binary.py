@@ -1,7 +1,6 @@
 """Checks on the shared libraries inside the packaged FMUs: the exported C API, the runtime
 dependencies, and a valgrind run of a short simulation through the C API."""
 
-import os
 import re
 import shutil
 import subprocess
@@ -9,11 +8,8 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from support.paths import FMUS, HOST_BIN, TEST_FMUS
 
-ROOT = Path(__file__).resolve().parent.parent
-TEST_FMUS = Path(os.environ.get("FLEXARM_TEST_FMUS", ROOT / "build" / "test-fmus"))
-FMUS = Path(os.environ.get("FLEXARM_FMUS", ROOT / "build" / "fmus"))
-HOST_BIN = Path(os.environ.get("FLEXARM_HOST_BIN", ROOT / "target" / "release"))
 
 # The 34 functions of FMI 2.0 for Co-Simulation (common API + Co-Simulation API).
 FMI2_CS_FUNCTIONS = """

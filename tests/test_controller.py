@@ -7,7 +7,6 @@ variable, and runs a track manoeuvre against the plant with a bounded end-effect
 
 from __future__ import annotations
 
-import os
 import subprocess
 from pathlib import Path
 
@@ -22,13 +21,13 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
-from conftest import ERROR, OK, WARNING, Dut, ExtractedFmu
+from support.fmi import Dut, ERROR, ExtractedFmu, OK, WARNING
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
 import master  # noqa: E402
+from support.paths import FMUS, HOST_BIN
 
-ROOT = Path(__file__).resolve().parent.parent
-FMU = Path(os.environ.get("FLEXARM_FMUS", ROOT / "build" / "fmus")) / "nn_adaptive_ctrl.fmu"
+FMU = FMUS / "nn_adaptive_ctrl.fmu"
 
 
 @pytest.fixture(scope="module")
@@ -140,7 +139,7 @@ def test_a_measurement_no_arm_gives_is_refused_and_the_extremes_it_accepts_stay_
 def pinocchio_lab9(tmp_path):
     """lab9's rigid arm in Pinocchio, from the URDF export: an independent kinematics."""
     urdf = tmp_path / "lab9.urdf"
-    binary = Path(os.environ.get("FLEXARM_HOST_BIN", ROOT / "target" / "release")) / "arm_urdf"
+    binary = HOST_BIN / "arm_urdf"
     subprocess.run([str(binary), "lab9", str(urdf)], check=True, capture_output=True)
     model = pin.buildModelFromUrdf(str(urdf))
     return model, model.createData(), model.getFrameId("end_effector")

@@ -28,13 +28,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import ERROR, OK, WARNING, Dut, ExtractedFmu
+from support.fmi import Dut, ERROR, ExtractedFmu, OK, WARNING
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 import master  # noqa: E402
+from support.paths import FMUS
 
-FMUS = Path(os.environ.get("FLEXARM_FMUS", ROOT / "build" / "fmus"))
 SYSTEMS = FMUS.parent / "systems"
 CONFIG = tomllib.loads((ROOT / "systems" / "flexarm.toml").read_text())
 ARMS = ROOT / "fmus" / "arm" / "arms"
@@ -65,24 +65,6 @@ def reach(arm: str) -> tuple[np.ndarray, float]:
     d = arm_description(arm)
     offsets = [b["joint"]["origin"] for b in d["bodies"][1:]] + [d["end_effector"]["origin"]]
     return np.array(d["bodies"][0]["joint"]["origin"]), float(sum(np.linalg.norm(o) for o in offsets))
-
-
-def set_values(d: Dut, values: dict) -> None:
-    for name, value in values.items():
-        var = d.fmu.var[name]
-        vr = [var.valueReference]
-        setter = {"Real": d.set_real, "Integer": d.set_integer, "Boolean": d.set_boolean, "String": d.set_string}[var.type]
-        d.must(setter(vr, [value]), f"set {name} = {value!r}")
-
-
-def initialise(d: Dut, values: dict | None = None) -> tuple[int, int]:
-    set_values(d, values or {})
-    d.must(d.setup(0.0), "setup")
-    mark = d.mark()
-    status = d.enter_init()
-    if status == OK:
-        status = d.exit_init()
-    return status, mark
 
 
 def reals(d: Dut, names: list[str]) -> np.ndarray:
@@ -146,7 +128,7 @@ def test_the_controller_derives_what_was_not_set_for_its_arm_and_a_set_value_win
     orbit9's values of its SSP parameter set (the packager's rule on orbit9's M_ii, orbit9's
     pace and rho), except the gain that was set."""
     d = make("nn_adaptive_ctrl")
-    status, mark = initialise(d, {**select, "Kp[3]": 123.0, "mode": "adaptive"})
+    status, mark = d.initialise({**select, "Kp[3]": 123.0, "mode": "adaptive"})
     assert status == OK, d.messages(mark)
     expected = master.parameters_from_ssp(SYSTEMS / "flexarm_orbit9.ssp")["controller"]
     expected["Kp[3]"] = 123.0
@@ -171,7 +153,7 @@ def test_the_plant_alone_with_its_defaults_falls_passively_and_stays_within_reac
     decayed (a passive arm with friction and damping), the transmitted torques stay within
     the drives' limits and the constraints hold."""
     d = make("flex_arm_plant", logging_on=False)
-    assert initialise(d)[0] == OK
+    assert d.initialise()[0] == OK
     names = named("ee_pos", 3) + named("q", 9) + named("tau_joint", 9) + ["energy", "constraint_violation"] + named("tip_deflection", 2)
     rec = run(d, names, 10.0)
     assert np.all(np.isfinite(rec))
@@ -194,7 +176,7 @@ def test_the_plant_alone_with_its_defaults_falls_passively_and_stays_within_reac
 
 def test_the_dob_alone_with_its_defaults_commands_nothing(make):
     d = make("joint_dob", logging_on=False)
-    assert initialise(d)[0] == OK
+    assert d.initialise()[0] == OK
     rec = run(d, named("i_cmd", 9) + named("d_hat", 9), 10.0)
     assert np.all(rec == 0.0), "with every input at 0 the joint layer commands a current"
 
@@ -207,7 +189,7 @@ def test_the_controller_alone_with_its_defaults_stays_within_the_drives(make, mo
     episode), the joint reference within 1 rad of the start pose and the end-effector error
     within the track amplitude."""
     d = make("nn_adaptive_ctrl")
-    status, mark = initialise(d, {"mode": mode} if mode != "nn_adaptive" else {})
+    status, mark = d.initialise({"mode": mode} if mode != "nn_adaptive" else {})
     assert status == OK, d.messages(mark)
     names = named("tau_ff", 9) + named("q_ref", 9) + named("ee_err", 3) + ["lyapunov"] + named("theta_hat", 10)
     rec = run(d, names, 10.0)
@@ -237,7 +219,7 @@ def test_an_end_effector_the_joint_angles_cannot_explain_is_not_the_anchor(make)
     records = []
     for anchor in (True, False):
         d = make("nn_adaptive_ctrl")
-        status, mark = initialise(d, {**values, "anchor_at_measured": anchor})
+        status, mark = d.initialise({**values, "anchor_at_measured": anchor})
         assert status == OK, d.messages(mark)
         if anchor:
             w = d.assert_logged(mark, WARNING, "ee_pos", "rigid model")
@@ -257,7 +239,7 @@ def test_a_torque_beyond_the_drive_is_limited_and_reported_once(make):
     law's torque, and one warning (status fmi2Warning, category logStatusWarning) names
     tau_ff[2] and the limit."""
     d = make("nn_adaptive_ctrl")
-    status, mark = initialise(d, {"mode": "pid"})
+    status, mark = d.initialise({"mode": "pid"})
     assert status == OK, d.messages(mark)
     limit = drive_torque_limits("lab9")[1]
     kp = start_values(d.fmu)["Kp[2]"]
@@ -277,9 +259,7 @@ RECORD = named("controller.ee_err", 3) + named("dob.i_cmd", 9) + named("controll
 
 
 def run_system(parameters: dict | None, seconds: float, arm="lab9") -> dict:
-    ssp = SYSTEMS / f"flexarm_{arm}.ssp"
-    paths = {n: FMUS / f for n, f in master.FMU_FILES.items()}
-    system = master.System(paths, master.wiring_from_ssp(ssp), parameters, order=["controller", "dob", "plant"])
+    system = master.wired_system(arm, parameters, fmus=FMUS)
     try:
         return system.run(seconds, 1e-3, RECORD)
     finally:
@@ -375,7 +355,7 @@ def test_a_string_and_an_integer_that_contradict_each_other_are_an_error_naming_
     """Initialisation fails with fmi2Error and a message naming both parameters; the same
     instance, reset, initialises once they agree (the String set to the code's value)."""
     d = make(fmu)
-    status, mark = initialise(d, values)
+    status, mark = d.initialise(values)
     assert status == ERROR, d.messages(mark)
     d.assert_logged(mark, ERROR, *names)
     d.must(d.reset(), "fmi2Reset")
@@ -383,7 +363,7 @@ def test_a_string_and_an_integer_that_contradict_each_other_are_an_error_naming_
     code = values[f"{string}_code"]
     agreeing = {**values, string: {"arm": ["lab9", "orbit9"], "mode": list(MODE_CODES),
                                    "scenario": list(SCENARIO_CODES)}[string][code - 1]}
-    status, mark = initialise(d, agreeing)
+    status, mark = d.initialise(agreeing)
     assert status == OK, d.messages(mark)
 
 

@@ -25,7 +25,6 @@ import functools
 import json
 import math
 import sys
-import os
 import subprocess
 import tomllib
 from pathlib import Path
@@ -37,11 +36,11 @@ import pytest
 import scipy.linalg
 import scipy.signal
 
-from conftest import ERROR, OK, WARNING, Dut, ExtractedFmu, packaged_fmu, instances, run_bounded
+from support.bounded import run_bounded
+from support.fmi import extract, Dut, ERROR, ExtractedFmu, instances, OK, WARNING
+from support.paths import HOST_BIN as BIN, packaged_fmu
 
 ROOT = Path(__file__).resolve().parent.parent
-FMUS = Path(os.environ.get("FLEXARM_FMUS", ROOT / "build" / "fmus"))
-BIN = Path(os.environ.get("FLEXARM_HOST_BIN", ROOT / "target" / "release"))
 CHANNELS = 9
 TS = 1e-3
 EPS = np.finfo(float).eps
@@ -438,7 +437,7 @@ def joint_dob_path() -> Path:
 
 
 class JointDobFmu(ExtractedFmu):
-    """An extracted joint_dob.fmu (enough of conftest.Fmu's interface for conftest.Dut)."""
+    """An extracted joint_dob.fmu (enough of support.fmi.Fmu's interface for support.fmi.Dut)."""
 
     def __init__(self, unzipdir, md):
         super().__init__(unzipdir, md)
@@ -450,9 +449,8 @@ class JointDobFmu(ExtractedFmu):
 
 
 @pytest.fixture(scope="module")
-def jd(tmp_path_factory, joint_dob_md) -> JointDobFmu:
-    target = tmp_path_factory.mktemp("joint_dob")
-    return JointDobFmu(fmpy.extract(str(joint_dob_path()), unzipdir=str(target)), joint_dob_md)
+def jd(tmp_path_factory) -> JointDobFmu:
+    return extract(joint_dob_path(), tmp_path_factory.mktemp("joint_dob"), JointDobFmu)
 
 
 @pytest.fixture(scope="module")
@@ -467,19 +465,7 @@ def make_jd(jd, jd_slave):
 
 def set_parameters(dut: Dut, params: dict) -> list[int]:
     """Sets name -> value by the variable's type; returns the statuses."""
-    statuses = []
-    for name, value in params.items():
-        var = dut.fmu.var[name]
-        vr = [var.valueReference]
-        if var.type == "Real":
-            statuses.append(dut.set_real(vr, [value]))
-        elif var.type == "Integer":
-            statuses.append(dut.set_integer(vr, [value]))
-        elif var.type == "Boolean":
-            statuses.append(dut.set_boolean(vr, [value]))
-        else:
-            statuses.append(dut.set_string(vr, [value]))
-    return statuses
+    return [dut.set_value(name, value) for name, value in params.items()]
 
 
 def per_channel(name: str, values) -> dict:

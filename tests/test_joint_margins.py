@@ -26,15 +26,15 @@ import pinocchio as pin
 import pytest
 import scipy.optimize
 import scipy.signal
-from conftest import pinocchio_arm
+from support.arms import pinocchio_arm
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 import master  # noqa: E402
+from support.paths import HOST_BIN as BIN
 
 TS = 1e-3
 ARMS = ROOT / "fmus" / "arm" / "arms"
-BIN = Path(__import__("os").environ.get("FLEXARM_HOST_BIN", ROOT / "target" / "release"))
 CHANNELS = 9
 LINK_INERTIAS = 5  # joint_dob checks five link inertias, log-spaced over the range
 REQUIRED_MODULUS_MARGIN, REQUIRED_DELAY_MARGIN = 0.5, 3

@@ -6,18 +6,8 @@ import struct
 
 import pytest
 
-from conftest import (
-    DISCARD,
-    FATAL,
-    DO_STEP_STATUS,
-    ERROR,
-    LAST_SUCCESSFUL_TIME,
-    OK,
-    PENDING_STATUS,
-    TERMINATED,
-    run_actions,
-    scenario_actions,
-)
+from support.fmi import DISCARD, DO_STEP_STATUS, ERROR, FATAL, LAST_SUCCESSFUL_TIME, OK, PENDING_STATUS, TERMINATED
+from support.scenario import run_actions, scenario_actions
 
 
 def test_version_and_platform(shared_slave):

@@ -4,7 +4,8 @@ categories only when switched on, and fmi2Reset restores the settings of fmi2Ins
 
 import pytest
 
-from conftest import DISCARD, ERROR, OK, K, run_actions, scenario_actions
+from support.fmi import DISCARD, ERROR, OK
+from support.scenario import K, run_actions, scenario_actions
 
 INFO = f"initialized with k = {K} 1/s, integrator exact"
 PERCENTS = "%s%s%n%d%x%p%999999999s%"

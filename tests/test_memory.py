@@ -23,7 +23,7 @@ import ctypes as C
 
 import pytest
 
-from conftest import OK, make_callbacks
+from support.fmi import make_callbacks, OK
 
 BOUND_KB = 256
 WARMUP = 200

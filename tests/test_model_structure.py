@@ -14,14 +14,13 @@ algebraic loop through the three FMUs as they are wired (OMSimulator does exactl
 from __future__ import annotations
 
 import io
-import os
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
 import pytest
 
-from conftest import packaged_fmu
+from support.paths import packaged_fmu, TEST_FMUS
 
 ROOT = Path(__file__).resolve().parent.parent
 SYSTEMS = ROOT / "build" / "systems"
@@ -33,7 +32,7 @@ def fmu_path(name: str) -> Path:
     """A packaged FMU, or the layer's test model from build/test-fmus."""
     if name in FMU_FILES:
         return packaged_fmu(name)
-    folder = Path(os.environ.get("FLEXARM_TEST_FMUS", ROOT / "build" / "test-fmus"))
+    folder = TEST_FMUS
     path = folder / name
     if not path.is_file():
         pytest.fail(f"{path} missing: run scripts/package --test-models", pytrace=False)

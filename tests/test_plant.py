@@ -1,5 +1,5 @@
 """Physics and interface tests of the packaged `flex_arm_plant` FMU (DESIGN.md section 4, the
-paper's section II), driven step by step through the raw FMI 2.0 functions (conftest.Dut, so
+paper's section II), driven step by step through the raw FMI 2.0 functions (support.fmi.Dut, so
 that status codes are returned, not raised).
 
 1. Interface: fmpy's validator, a description on every variable, the outputs, inputs and
@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import ctypes as C
 import math
-import os
 import tomllib
 from pathlib import Path
 
@@ -42,10 +41,11 @@ import scipy.linalg
 import scipy.optimize
 import scipy.signal
 
-from conftest import DISCARD, ERROR, LAST_SUCCESSFUL_TIME, OK, Dut, ExtractedFmu, packaged_fmu, _LOGS, instances, run_bounded
+from support.bounded import run_bounded
+from support.fmi import extract, DISCARD, Dut, ERROR, ExtractedFmu, instances, LAST_SUCCESSFUL_TIME, OK
+from support.paths import packaged_fmu
 
 ROOT = Path(__file__).resolve().parent.parent
-FMUS = Path(os.environ.get("FLEXARM_FMUS", ROOT / "build" / "fmus"))
 ARMS = ROOT / "fmus" / "arm" / "arms"
 JOINTS = 9
 
@@ -63,7 +63,7 @@ def plant_path() -> Path:
 
 
 class PlantFmu(ExtractedFmu):
-    """An extracted flex_arm_plant.fmu (the part of conftest.Fmu's interface Dut uses)."""
+    """An extracted flex_arm_plant.fmu (the part of support.fmi.Fmu's interface Dut uses)."""
 
     def vrs(self, *names: str) -> list[int]:
         """Value references of variables and whole arrays: "q" is q[1..9], "ee_pos" ee_pos[1..3]."""
@@ -86,9 +86,8 @@ def plant_md():
 
 
 @pytest.fixture(scope="module")
-def plant(tmp_path_factory, plant_md) -> PlantFmu:
-    target = tmp_path_factory.mktemp("flex_arm_plant")
-    return PlantFmu(fmpy.extract(str(plant_path()), unzipdir=str(target)), plant_md)
+def plant(tmp_path_factory) -> PlantFmu:
+    return extract(plant_path(), tmp_path_factory.mktemp("flex_arm_plant"), PlantFmu)
 
 
 @pytest.fixture(scope="module")
@@ -109,31 +108,14 @@ def set_parameters(dut: Dut, params: dict) -> None:
             vrs = dut.fmu.vrs(name)
             assert len(vrs) == len(value), name
             dut.must(dut.set_real(vrs, [float(v) for v in value]), f"setting {name}")
-            continue
-        var = dut.fmu.var[name]
-        vr = [var.valueReference]
-        if var.type == "Real":
-            s = dut.set_real(vr, [float(value)])
-        elif var.type == "Integer":
-            s = dut.set_integer(vr, [int(value)])
-        elif var.type == "Boolean":
-            s = dut.set_boolean(vr, [bool(value)])
         else:
-            s = dut.set_string(vr, [str(value)])
-        dut.must(s, f"setting {name} = {value!r}")
+            dut.must(dut.set_value(name, value), f"setting {name} = {value!r}")
 
 
 def initialise(dut: Dut, params: dict) -> tuple[int, int]:
-    """Sets the parameters and initialises at t = 0: the status of the initialisation (that of
-    the first of fmi2EnterInitializationMode, fmi2ExitInitializationMode that is not fmi2OK)
-    and the log mark from before it."""
+    """Sets the parameters and initialises at t = 0 (see Dut.initialise)."""
     set_parameters(dut, params)
-    dut.must(dut.setup(0.0), "fmi2SetupExperiment")
-    mark = dut.mark()
-    status = dut.enter_init()
-    if status == OK:
-        status = dut.exit_init()
-    return status, mark
+    return dut.initialise()
 
 
 class Plant:
@@ -472,7 +454,6 @@ def cantilever_runs(tmp_path_factory, plant, plant_slave):
             rec = p.run(steps, CANTILEVER_H, pulse)
         finally:
             dut.free()
-            _LOGS.pop(dut.env, None)
         modal = p.col(rec, "modal_q")
         t = np.arange(steps + 1) * CANTILEVER_H
         free = slice(PULSE[0], None)  # after the pulse: free vibration
@@ -557,7 +538,6 @@ def free_floating(plant, plant_slave):
     yield run
     for d in made:
         d.free()
-        _LOGS.pop(d.env, None)
 
 
 def momentum_drift(p: Plant, rec: np.ndarray) -> tuple[float, float]:

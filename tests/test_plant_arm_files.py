@@ -5,14 +5,14 @@ documentation, and loadable by Pinocchio from the extracted FMU alone."""
 
 from __future__ import annotations
 
-import os
 import subprocess
 import tomllib
 import zipfile
 from pathlib import Path
 
 import pytest
-from conftest import packaged_fmu, pinocchio_arm
+from support.arms import pinocchio_arm
+from support.paths import HOST_BIN, packaged_fmu
 
 ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = ["lab9", "orbit9"]
@@ -20,7 +20,7 @@ SHIPPED = ["lab9", "orbit9"]
 
 def arm_urdf(arm: str, out: Path) -> Path:
     """Runs the project's arm_urdf (FLEXARM_HOST_BIN's build, or through cargo)."""
-    binary = Path(os.environ.get("FLEXARM_HOST_BIN", ROOT / "target" / "release")) / "arm_urdf"
+    binary = HOST_BIN / "arm_urdf"
     cmd = [str(binary)] if binary.is_file() else ["cargo", "run", "--quiet", "--release", "-p", "arm",
                                                    "--bin", "arm_urdf", "--"]
     subprocess.run([*cmd, arm, str(out)], cwd=ROOT, check=True, capture_output=True, timeout=600)

@@ -14,7 +14,6 @@ Conventions (Pinocchio): the free-flyer quaternion is (x, y, z, w); its velocity
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import tomllib
 from pathlib import Path
@@ -22,10 +21,10 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import pinocchio_arm
+from support.arms import pinocchio_arm
+from support.paths import HOST_BIN as BIN
 
 ROOT = Path(__file__).resolve().parent.parent
-BIN = Path(os.environ.get("FLEXARM_HOST_BIN", ROOT / "target" / "release"))
 PAYLOAD = {"lab9": 0.5, "orbit9": 200.0}
 
 

@@ -13,7 +13,8 @@ import math
 
 import pytest
 
-from conftest import ERROR, OK, WARNING, Dut, ExtractedFmu, run_bounded
+from support.bounded import run_bounded
+from support.fmi import Dut, ERROR, ExtractedFmu, OK, WARNING
 
 NAMES = ["flex_arm_plant", "joint_dob", "nn_adaptive_ctrl"]
 

@@ -5,7 +5,7 @@ ever, and a device was read without end; now each is refused at initialisation, 
 opening it, with fmi2Error naming the path and what it is.
 
 Every initialisation runs in a process of its own with a timeout and a bounded address
-space (conftest.run_bounded): a call that blocks or reads without end fails its test."""
+space (support.bounded.run_bounded): a call that blocks or reads without end fails its test."""
 
 from __future__ import annotations
 
@@ -16,7 +16,9 @@ from pathlib import Path
 import fmpy
 import pytest
 
-from conftest import ERROR, packaged_fmu, run_bounded
+from support.bounded import run_bounded
+from support.fmi import ERROR
+from support.paths import packaged_fmu
 
 FMUS = ["flex_arm_plant", "joint_dob", "nn_adaptive_ctrl"]
 

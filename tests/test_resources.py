@@ -9,7 +9,7 @@ import urllib.parse
 
 import pytest
 
-from conftest import ERROR, OK, Fmu
+from support.fmi import ERROR, Fmu, OK
 
 AWKWARD = [
     "dir with spaces/ünïcødé 模型",

@@ -26,19 +26,18 @@ folder in FLEXARM_HOST_BIN (default target/release).
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import tomllib
 from pathlib import Path
 
 import numpy as np
-from conftest import fmt, pinocchio_arm, skewed_arm
+from support.arms import pinocchio_arm, skewed_arm
 import pinocchio as pin
 import pytest
+from support.paths import HOST_BIN as BIN
 
 ROOT = Path(__file__).resolve().parent.parent
 ARMS = ROOT / "fmus" / "arm" / "arms"
-BIN = Path(os.environ.get("FLEXARM_HOST_BIN", ROOT / "target" / "release"))
 PAYLOAD = {"lab9": 0.5, "orbit9": 200.0, "skewed": 0.5}
 COUNT = 100
 

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from fmpy.fmi2 import FMU2Slave, fmi2LastSuccessfulTime
 
-from conftest import packaged_fmu
+from support.paths import packaged_fmu
 
 H = 1e-3
 STOP = 10.0

@@ -103,7 +103,7 @@ def test_the_parameter_sets_follow_the_tuning_rule_with_pinocchios_inertias(arm,
 
     import pinocchio as pin
 
-    from conftest import pinocchio_arm
+    from support.arms import pinocchio_arm
 
     config = tomllib.loads((ROOT / "systems" / "flexarm.toml").read_text())
     values = master.parameters_from_ssp(master.SYSTEMS / f"flexarm_{arm}.ssp")

@@ -12,37 +12,9 @@ import struct
 
 import pytest
 
-from conftest import (
-    Dut,
-    ERROR,
-    K,
-    OK,
-    PHASES,
-    STATE_MAGIC,
-    STATES,
-    X0,
-    assert_refused_with_error_state,
-    build_state,
-    parse_state,
-    run_actions,
-    scenario_actions,
-    step_time,
-)
-
-
-@pytest.fixture(params=["fmu_state", "reset"])
-def recovery(request):
-    return request.param
-
-
-@pytest.fixture
-def refused(make_dut, fmu, reference, recovery):
-    def check(phase, bad_call, function, *fragments):
-        return assert_refused_with_error_state(
-            make_dut, fmu, reference, phase, recovery, bad_call, function, *fragments
-        )
-
-    return check
+from support.fmi import Dut, ERROR, OK
+from support.scenario import K, PHASES, run_actions, scenario_actions, step_time, X0
+from support.states import build_state, parse_state, STATE_MAGIC, STATES
 
 
 def run_to(dut, fmu, phase):

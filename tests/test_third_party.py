@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import packaged_fmu
+from support.paths import packaged_fmu, TEST_FMUS
 
 ROOT = Path(__file__).resolve().parent.parent
 SYSTEMS = ROOT / "build" / "systems"
@@ -62,7 +62,7 @@ def system_file(arm: str) -> Path:
 
 
 def dahlquist_fmu() -> Path:
-    path = Path(os.environ.get("FLEXARM_TEST_FMUS", ROOT / "build" / "test-fmus")) / "dahlquist.fmu"
+    path = TEST_FMUS / "dahlquist.fmu"
     if not path.is_file():
         pytest.fail(f"{path} missing: run scripts/package --test-models", pytrace=False)
     return path

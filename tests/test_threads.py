@@ -6,7 +6,8 @@ The layer has no process-global mutable state; this is what would catch one."""
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
-from conftest import OK, Dut, scenario_actions
+from support.fmi import Dut, OK
+from support.scenario import scenario_actions
 
 N_INSTANCES = 16
 N_THREADS = 8

@@ -29,7 +29,7 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
-from conftest import fmt, skewed_arm
+from support.arms import skewed_arm
 import pytest
 
 import pinocchio as pin

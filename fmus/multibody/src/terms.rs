@@ -8,6 +8,12 @@
 //!   M = ∫ρ [1, −Aũ, AS]ᵀ [1, −Aũ, AS],
 //!   q_v = ∫ρ [1, −Aũ, AS]ᵀ A (ω̃ω̃u + 2 ω̃ S q̇_f),
 //! which this module evaluates from the modal integrals (no integration at run time).
+//!
+//! This is the one implementation of the deformation-dependent modal quantities (the
+//! constant integrals they are made of are `arm::modes::LinkModes`'): the step, the
+//! invariants and the statics all use it, and `tests/terms.rs` checks it against direct
+//! integration over the deformed beam. (The arm crate had a second implementation, for the
+//! beam alone, 3 to 4 times slower; it was removed in favour of this one.)
 
 use crate::model::BodyModel;
 use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut, Matrix3, Vector3};

@@ -9,6 +9,7 @@
 //! attachment point and turns by the small rotation Θ q_f of the cross-section there, so
 //! the modes couple into the chain.
 
+use crate::layout::{ANGULAR, LINEAR, MODAL_VELOCITY};
 use crate::model::{ArmModel, JointModel};
 use crate::state::{BodyFrame, Coordinates};
 use crate::terms::skew;
@@ -216,12 +217,11 @@ impl ArmModel {
         let joint = &self.joints[j];
         let mut columns = Vec::with_capacity(2);
         if let Some(pb) = joint.parent {
-            columns.push((self.velocity_offset[pb], 6 + self.bodies[pb].modal_count()));
+            let parent = self.layout.body(pb);
+            columns.push((parent.velocity, parent.velocity_len()));
         }
-        columns.push((
-            self.velocity_offset[joint.child],
-            6 + self.bodies[joint.child].modal_count(),
-        ));
+        let child = self.layout.body(joint.child);
+        columns.push((child.velocity, child.velocity_len()));
         JointTerms {
             block: ConstraintBlock::new(5, &columns),
             angle: 0.0,
@@ -289,11 +289,11 @@ impl ArmModel {
             let child_jac = &mut block.parts[child_part].1;
             child_jac.fill(0.0);
             for i in 0..3 {
-                child_jac[(i, i)] = 1.0;
+                child_jac[(i, LINEAR + i)] = 1.0;
             }
             for (row, term) in [(3, &att1), (4, &att2)] {
                 for k in 0..3 {
-                    child_jac[(row, 3 + k)] = term.child_omega[k];
+                    child_jac[(row, ANGULAR + k)] = term.child_omega[k];
                 }
             }
         }
@@ -301,26 +301,26 @@ impl ArmModel {
             let parent_jac = &mut block.parts[0].1;
             parent_jac.fill(0.0);
             for i in 0..3 {
-                parent_jac[(i, i)] = -1.0;
+                parent_jac[(i, LINEAR + i)] = -1.0;
             }
             parent_jac
-                .fixed_view_mut::<3, 3>(0, 3)
+                .fixed_view_mut::<3, 3>(0, ANGULAR)
                 .copy_from(&(ap * skew(&u_joint)));
             if let Some(s) = shape {
                 for k in 0..np {
                     let column = ap * Vector3::new(s[(0, k)], s[(1, k)], s[(2, k)]);
                     for a in 0..3 {
-                        parent_jac[(a, 6 + k)] = -column[a];
+                        parent_jac[(a, MODAL_VELOCITY + k)] = -column[a];
                     }
                 }
             }
             for (row, term) in [(3, &att1), (4, &att2)] {
                 for k in 0..3 {
-                    parent_jac[(row, 3 + k)] = term.parent_omega[k];
+                    parent_jac[(row, ANGULAR + k)] = term.parent_omega[k];
                 }
                 if let Some(s) = slope {
                     for k in 0..np {
-                        parent_jac[(row, 6 + k)] = term.parent_modal(s, k);
+                        parent_jac[(row, MODAL_VELOCITY + k)] = term.parent_modal(s, k);
                     }
                 }
             }
@@ -352,16 +352,16 @@ impl ArmModel {
                 } else {
                     (sin_term.child_omega[k], cos_term.child_omega[k])
                 };
-                s_rate += rs * v[3 + k];
-                c_rate += rc * v[3 + k];
-                row[3 + k] = (co * rs - s * rc) / rho2;
+                s_rate += rs * v[ANGULAR + k];
+                c_rate += rc * v[ANGULAR + k];
+                row[ANGULAR + k] = (co * rs - s * rc) / rho2;
             }
             if let (true, Some(sl)) = (on_parent, slope) {
                 for k in 0..np {
                     let (rs, rc) = (sin_term.parent_modal(sl, k), cos_term.parent_modal(sl, k));
-                    s_rate += rs * v[6 + k];
-                    c_rate += rc * v[6 + k];
-                    row[6 + k] = (co * rs - s * rc) / rho2;
+                    s_rate += rs * v[MODAL_VELOCITY + k];
+                    c_rate += rc * v[MODAL_VELOCITY + k];
+                    row[MODAL_VELOCITY + k] = (co * rs - s * rc) / rho2;
                 }
             }
         }

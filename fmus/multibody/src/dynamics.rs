@@ -5,6 +5,7 @@
 //! (24)-(25) with a numerical rank test.
 
 use crate::constraints::{ConstraintBlock, JointTerms};
+use crate::layout::{ANGULAR, LINEAR, MODAL_VELOCITY};
 use crate::linalg::{
     add_transpose_product, banded_cholesky_solve, cholesky_in_place, clear_lower_band,
     inverse_from_cholesky, product_skipping_zeros,
@@ -162,16 +163,16 @@ impl ArmModel {
     /// The buffers of the dynamics for this model (with its current anchor).
     pub fn workspace(&self) -> Workspace {
         let nj = self.joint_count();
-        let nv = self.velocity_size + nj;
+        let nv = self.layout.velocity_len();
         let inertia = self
             .bodies
             .iter()
             .map(|b| BodyInertia::new(b.modal_count()))
             .collect();
         let mut mass_blocks = Vec::with_capacity(self.bodies.len() + nj);
-        for (b, body) in self.bodies.iter().enumerate() {
-            let w = 6 + body.modal_count();
-            mass_blocks.push((self.velocity_offset[b], DMatrix::zeros(w, w)));
+        for body in self.layout.bodies() {
+            let w = body.velocity_len();
+            mass_blocks.push((body.velocity, DMatrix::zeros(w, w)));
         }
         for j in 0..nj {
             mass_blocks.push((self.rotor_offset(j), DMatrix::zeros(1, 1)));
@@ -197,13 +198,8 @@ impl ArmModel {
         let last = self.bodies.len() - 1;
         let anchor = self.end_effector_anchor.map(|_| {
             order.push(BlockId::Anchor);
-            ConstraintBlock::new(
-                3,
-                &[(
-                    self.velocity_offset[last],
-                    6 + self.bodies[last].modal_count(),
-                )],
-            )
+            let body = self.layout.body(last);
+            ConstraintBlock::new(3, &[(body.velocity, body.velocity_len())])
         });
         let mut ws = Workspace {
             inertia,
@@ -309,9 +305,9 @@ impl ArmModel {
             let bi = &mut ws.inertia[b];
             body_inertia(body, &qf, bi);
             mass_matrix(body, bi, &frame.rotation, &mut ws.mass_blocks[b].1);
-            let o = self.velocity_offset[b];
-            let width = 6 + body.modal_count();
-            let mut q = ws.force.rows_mut(o, width);
+            let l = self.layout.body(b);
+            let width = l.velocity_len();
+            let mut q = ws.force.rows_mut(l.velocity, width);
             quadratic_velocity(
                 body,
                 bi,
@@ -329,7 +325,7 @@ impl ArmModel {
                 q.rows_mut(0, width),
             );
             if let Some(modes) = &body.modes {
-                let mut tail = q.rows_mut(6, modes.count);
+                let mut tail = q.rows_mut(MODAL_VELOCITY, modes.count);
                 tail.gemv(-1.0, &modes.stiffness, &qf, 1.0);
                 tail.gemv(-1.0, &modes.damping, &qf_dot, 1.0);
             }
@@ -341,20 +337,21 @@ impl ArmModel {
             let w = &loads.end_effector_wrench;
             let f = Vector3::new(w[0], w[1], w[2]);
             let t = Vector3::new(w[3], w[4], w[5]);
-            let o = self.velocity_offset[last];
+            let l = self.layout.body(last);
             let moment = self.ee_origin.cross(&(ee_frame.rotation.transpose() * f))
                 + ee_frame.rotation.transpose() * t;
             for k in 0..3 {
-                ws.force[o + k] += f[k];
-                ws.force[o + 3 + k] += moment[k];
+                ws.force[l.linear() + k] += f[k];
+                ws.force[l.angular() + k] += moment[k];
             }
             if self.base_kind == arm::BaseKind::FreeFloating {
                 let base = self.body_frame(c, 0);
                 let w = &loads.base_wrench;
                 let moment = base.rotation.transpose() * Vector3::new(w[3], w[4], w[5]);
+                let l = self.layout.body(0);
                 for k in 0..3 {
-                    ws.force[k] += w[k];
-                    ws.force[3 + k] += moment[k];
+                    ws.force[l.linear() + k] += w[k];
+                    ws.force[l.angular() + k] += moment[k];
                 }
             }
         }
@@ -423,10 +420,10 @@ impl ArmModel {
         let jac = &mut block.parts[0].1;
         jac.fill(0.0);
         for i in 0..3 {
-            jac[(i, i)] = 1.0;
+            jac[(i, LINEAR + i)] = 1.0;
         }
         // d/dt (A ū) = A (ω̄ × ū) = −A ũ ω̄
-        jac.fixed_view_mut::<3, 3>(0, 3)
+        jac.fixed_view_mut::<3, 3>(0, ANGULAR)
             .copy_from(&(-(f.rotation * crate::terms::skew(&u))));
         let vp = f.rotation * w.cross(&w.cross(&u));
         for i in 0..3 {
@@ -573,22 +570,23 @@ fn invert_mass_blocks(ws: &mut Workspace) -> Result<(), String> {
 /// its mass, J_c = J − BᵀB/m (the inertia about the centre of mass): a 3×3 inverse instead
 /// of a 6×6 factorisation. `None` if it is not positive definite.
 fn rigid_body_inverse(m: &DMatrix<f64>) -> Option<Matrix6<f64>> {
-    let mass = m[(0, 0)];
+    let mass = m[(LINEAR, LINEAR)];
     if !(mass > 0.0 && mass.is_finite()) {
         return None;
     }
-    let b: Matrix3<f64> = m.fixed_view::<3, 3>(0, 3).into_owned();
-    let j: Matrix3<f64> = m.fixed_view::<3, 3>(3, 3).into_owned();
+    let b: Matrix3<f64> = m.fixed_view::<3, 3>(LINEAR, ANGULAR).into_owned();
+    let j: Matrix3<f64> = m.fixed_view::<3, 3>(ANGULAR, ANGULAR).into_owned();
     let centre_inertia = j - b.transpose() * b / mass;
     let centre_inverse = centre_inertia.cholesky()?.inverse();
     let g = b * centre_inverse / mass;
     let mut inv = Matrix6::zeros();
-    inv.fixed_view_mut::<3, 3>(0, 0)
+    inv.fixed_view_mut::<3, 3>(LINEAR, LINEAR)
         .copy_from(&(Matrix3::identity() / mass + g * b.transpose() / mass));
-    inv.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-g));
-    inv.fixed_view_mut::<3, 3>(3, 0)
+    inv.fixed_view_mut::<3, 3>(LINEAR, ANGULAR).copy_from(&(-g));
+    inv.fixed_view_mut::<3, 3>(ANGULAR, LINEAR)
         .copy_from(&(-g.transpose()));
-    inv.fixed_view_mut::<3, 3>(3, 3).copy_from(&centre_inverse);
+    inv.fixed_view_mut::<3, 3>(ANGULAR, ANGULAR)
+        .copy_from(&centre_inverse);
     Some(inv)
 }
 
@@ -856,21 +854,20 @@ impl ArmModel {
     /// Moves the positions by a displacement given in velocity coordinates (δr, body-axes
     /// rotation δπ, δq_f, rotor angles).
     pub fn displace(&self, c: &mut Coordinates, delta: &DVector<f64>) {
-        for (b, body) in self.bodies.iter().enumerate() {
-            let p = self.position_offset[b];
-            let v = self.velocity_offset[b];
+        for b in self.layout.bodies() {
             for k in 0..3 {
-                c.position[p + k] += delta[v + k];
+                c.position[b.origin() + k] += delta[b.linear() + k];
             }
+            let w = b.angular();
             let rotation = nalgebra::UnitQuaternion::from_scaled_axis(Vector3::new(
-                delta[v + 3],
-                delta[v + 4],
-                delta[v + 5],
+                delta[w],
+                delta[w + 1],
+                delta[w + 2],
             ));
-            let q = crate::state::quaternion_at(&c.position, p) * rotation;
-            crate::state::set_quaternion(&mut c.position, p, &q);
-            for k in 0..body.modal_count() {
-                c.position[p + 7 + k] += delta[v + 6 + k];
+            let q = crate::state::quaternion_at(&c.position, b) * rotation;
+            crate::state::set_quaternion(&mut c.position, b, &q);
+            for k in 0..b.modal_count {
+                c.position[b.modal_position() + k] += delta[b.modal_velocity() + k];
             }
         }
         for j in 0..self.joint_count() {

@@ -6,6 +6,7 @@
 //! violation stays below 1e-9.
 
 use crate::dynamics::{Evaluation, Loads, Solver, Stabilization, Workspace};
+use crate::layout::PackedLayout;
 use crate::model::ArmModel;
 use crate::state::Coordinates;
 use nalgebra::{DVector, Quaternion};
@@ -122,13 +123,13 @@ impl ArmModel {
             }
         }
         let position = DVector::from_column_slice(&state.position);
-        for (body, &p) in self.position_offset.iter().enumerate() {
-            let norm = position.rows(p + 3, 4).norm();
+        for (body, l) in self.layout.bodies().iter().enumerate() {
+            let norm = position.rows(l.quaternion(), 4).norm();
             if (norm - 1.0).abs() > GIVEN_STATE_TOLERANCE {
                 return Err(format!(
                     "position[{}..{}], the orientation of body {body}, is a quaternion of norm {norm}, not a unit one",
-                    p + 3,
-                    p + 7
+                    l.quaternion(),
+                    l.quaternion() + 4
                 ));
             }
         }
@@ -307,38 +308,22 @@ impl Integrator {
     }
 }
 
-struct Layout {
-    np: usize,
-    nj: usize,
-    nv: usize,
-}
-
-impl Layout {
-    fn len(&self) -> usize {
-        self.np + self.nj + self.nv + self.nj
-    }
-}
-
 impl ArmModel {
-    fn layout(&self) -> Layout {
-        Layout {
-            np: self.position_size,
-            nj: self.joint_count(),
-            nv: self.velocity_size + self.joint_count(),
-        }
+    fn packed(&self) -> PackedLayout {
+        self.layout.packed()
     }
 
     /// The buffers of the integrator for this model.
     pub fn integrator(&self) -> Integrator {
-        let l = self.layout();
+        let l = self.packed();
         let zeros = || DVector::zeros(l.len());
         let c = Coordinates::zeros(self);
         Integrator {
             dynamics: self.workspace(),
-            work: PlantState::new(&c, &vec![0.0; l.nj]),
+            work: PlantState::new(&c, &vec![0.0; l.joints]),
             coordinates: c,
             loads: Loads {
-                motor_current: vec![0.0; l.nj],
+                motor_current: vec![0.0; l.joints],
                 ..Loads::default()
             },
             y: zeros(),
@@ -349,7 +334,7 @@ impl ArmModel {
             first_stage_valid: false,
             first_stage_state: zeros(),
             first_stage_inputs: StepInputs {
-                current_command: vec![0.0; l.nj],
+                current_command: vec![0.0; l.joints],
                 ..StepInputs::default()
             },
             first_stage_solver: Solver::Auto,
@@ -358,36 +343,54 @@ impl ArmModel {
     }
 
     fn pack(&self, s: &PlantState, y: &mut DVector<f64>) {
-        let l = self.layout();
-        y.rows_mut(0, l.np).copy_from_slice(&s.position);
-        y.rows_mut(l.np, l.nj).copy_from_slice(&s.rotor_angle);
-        y.rows_mut(l.np + l.nj, l.nv).copy_from_slice(&s.velocity);
-        y.rows_mut(l.np + l.nj + l.nv, l.nj)
+        self.pack_mechanical(&s.position, &s.rotor_angle, &s.velocity, y);
+        let l = self.packed();
+        y.rows_mut(l.currents(), l.joints)
             .copy_from_slice(&s.current);
     }
 
     fn unpack(&self, y: &DVector<f64>, s: &mut PlantState) {
-        let l = self.layout();
-        s.position.copy_from_slice(y.rows(0, l.np).as_slice());
-        s.rotor_angle.copy_from_slice(y.rows(l.np, l.nj).as_slice());
+        let l = self.packed();
+        s.position
+            .copy_from_slice(y.rows(0, l.positions).as_slice());
+        s.rotor_angle
+            .copy_from_slice(y.rows(l.rotor_angles(), l.joints).as_slice());
         s.velocity
-            .copy_from_slice(y.rows(l.np + l.nj, l.nv).as_slice());
+            .copy_from_slice(y.rows(l.velocity(), l.velocities).as_slice());
         s.current
-            .copy_from_slice(y.rows(l.np + l.nj + l.nv, l.nj).as_slice());
+            .copy_from_slice(y.rows(l.currents(), l.joints).as_slice());
     }
 
     fn unpack_coordinates(&self, y: &DVector<f64>, c: &mut Coordinates) {
-        let l = self.layout();
-        c.position.copy_from(&y.rows(0, l.np));
-        c.rotor_angle.copy_from(&y.rows(l.np, l.nj));
-        c.velocity.copy_from(&y.rows(l.np + l.nj, l.nv));
+        let l = self.packed();
+        c.position.copy_from(&y.rows(0, l.positions));
+        c.rotor_angle.copy_from(&y.rows(l.rotor_angles(), l.joints));
+        c.velocity.copy_from(&y.rows(l.velocity(), l.velocities));
     }
 
     fn pack_coordinates(&self, c: &Coordinates, y: &mut DVector<f64>) {
-        let l = self.layout();
-        y.rows_mut(0, l.np).copy_from(&c.position);
-        y.rows_mut(l.np, l.nj).copy_from(&c.rotor_angle);
-        y.rows_mut(l.np + l.nj, l.nv).copy_from(&c.velocity);
+        self.pack_mechanical(
+            c.position.as_slice(),
+            c.rotor_angle.as_slice(),
+            c.velocity.as_slice(),
+            y,
+        );
+    }
+
+    /// Positions, rotor angles and velocities into their rows of the packed state.
+    fn pack_mechanical(
+        &self,
+        position: &[f64],
+        rotor_angle: &[f64],
+        velocity: &[f64],
+        y: &mut DVector<f64>,
+    ) {
+        let l = self.packed();
+        y.rows_mut(0, l.positions).copy_from_slice(position);
+        y.rows_mut(l.rotor_angles(), l.joints)
+            .copy_from_slice(rotor_angle);
+        y.rows_mut(l.velocity(), l.velocities)
+            .copy_from_slice(velocity);
     }
 
     /// ẏ = f(y) for the packed state, into `dy`; the evaluation stays in `dynamics`.
@@ -404,9 +407,9 @@ impl ArmModel {
         report: &mut StepReport,
         dy: &mut DVector<f64>,
     ) -> Result<(), String> {
-        let l = self.layout();
+        let l = self.packed();
         self.unpack_coordinates(y, c);
-        let current = y.rows(l.np + l.nj + l.nv, l.nj);
+        let current = y.rows(l.currents(), l.joints);
         loads.motor_current.copy_from_slice(current.as_slice());
         loads.end_effector_wrench = inputs.end_effector_wrench;
         loads.base_wrench = inputs.base_wrench;
@@ -415,33 +418,35 @@ impl ArmModel {
         if e.used_null_space {
             report.null_space_evaluations += 1;
         }
-        for (b, body) in self.bodies.iter().enumerate() {
-            let p = self.position_offset[b];
-            let v = self.velocity_offset[b];
+        for b in self.layout.bodies() {
+            let (r, v) = (b.origin(), b.linear());
             for k in 0..3 {
-                dy[p + k] = c.velocity[v + k];
+                dy[r + k] = c.velocity[v + k];
             }
             // ṗ = ½ p ⊗ (0, ω̄)
+            let (p, w) = (b.quaternion(), b.angular());
             let q = Quaternion::new(
+                c.position[p],
+                c.position[p + 1],
+                c.position[p + 2],
                 c.position[p + 3],
-                c.position[p + 4],
-                c.position[p + 5],
-                c.position[p + 6],
             );
-            let w = Quaternion::new(0.0, c.velocity[v + 3], c.velocity[v + 4], c.velocity[v + 5]);
+            let w = Quaternion::new(0.0, c.velocity[w], c.velocity[w + 1], c.velocity[w + 2]);
             let q_dot = (q * w) * 0.5;
-            dy[p + 3] = q_dot.w;
-            dy[p + 4] = q_dot.i;
-            dy[p + 5] = q_dot.j;
-            dy[p + 6] = q_dot.k;
-            for k in 0..body.modal_count() {
-                dy[p + 7 + k] = c.velocity[v + 6 + k];
+            dy[p] = q_dot.w;
+            dy[p + 1] = q_dot.i;
+            dy[p + 2] = q_dot.j;
+            dy[p + 3] = q_dot.k;
+            let (qf, vf) = (b.modal_position(), b.modal_velocity());
+            for k in 0..b.modal_count {
+                dy[qf + k] = c.velocity[vf + k];
             }
         }
-        for j in 0..l.nj {
-            dy[l.np + j] = c.velocity[self.rotor_offset(j)];
+        for j in 0..l.joints {
+            dy[l.rotor_angles() + j] = c.velocity[self.layout.rotor_rate(j)];
         }
-        dy.rows_mut(l.np + l.nj, l.nv).copy_from(&e.acceleration);
+        dy.rows_mut(l.velocity(), l.velocities)
+            .copy_from(&e.acceleration);
         self.current_rates(y, inputs, dy);
         Ok(())
     }
@@ -449,8 +454,7 @@ impl ArmModel {
     /// The amplifier lags' part of ẏ = f(y): the only part the current commands enter (the
     /// dynamics see the currents, which are state).
     fn current_rates(&self, y: &DVector<f64>, inputs: &StepInputs, dy: &mut DVector<f64>) {
-        let l = self.layout();
-        let first = l.np + l.nj + l.nv;
+        let first = self.packed().currents();
         for (j, joint) in self.joints.iter().enumerate() {
             let drive = &joint.drive;
             let command = inputs.current_command[j].clamp(-drive.max_current, drive.max_current);
@@ -685,16 +689,17 @@ impl ArmModel {
 
     /// The largest deviation of a quaternion's norm from 1.
     fn quaternion_drift(&self, y: &DVector<f64>) -> f64 {
-        self.position_offset
+        self.layout
+            .bodies()
             .iter()
-            .map(|&p| (y.rows(p + 3, 4).norm() - 1.0).abs())
+            .map(|b| (y.rows(b.quaternion(), 4).norm() - 1.0).abs())
             .fold(0.0, f64::max)
     }
 
     fn normalize_quaternions(&self, y: &mut DVector<f64>) {
-        for &p in &self.position_offset {
-            let norm = y.rows(p + 3, 4).norm();
-            y.rows_mut(p + 3, 4).unscale_mut(norm);
+        for b in self.layout.bodies() {
+            let norm = y.rows(b.quaternion(), 4).norm();
+            y.rows_mut(b.quaternion(), 4).unscale_mut(norm);
         }
     }
 }

@@ -42,7 +42,7 @@ impl ArmModel {
             let (bi, m) = ws.body_buffers(b);
             body_inertia(body, &qf, bi);
             mass_matrix(body, bi, &f.rotation, m);
-            let v = c.velocity.rows(self.velocity_offset[b], m.nrows());
+            let v = c.velocity.rows(self.layout.body(b).velocity, m.nrows());
             energy += 0.5 * quadratic_form(m, &v);
             if let Some(modes) = &body.modes {
                 energy += 0.5 * quadratic_form(&modes.stiffness, &qf);

@@ -99,18 +99,17 @@ impl ArmModel {
             omega: Vector3::zeros(),
         };
         let write = |c: &mut Coordinates, body: usize, m: &Moving| {
-            let p = self.position_offset[body];
-            let v = self.velocity_offset[body];
+            let l = self.layout.body(body);
             for k in 0..3 {
-                c.position[p + k] = m.origin[k];
-                c.velocity[v + k] = m.velocity[k];
+                c.position[l.origin() + k] = m.origin[k];
+                c.velocity[l.linear() + k] = m.velocity[k];
             }
             let q =
                 UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m.rotation));
-            set_quaternion(&mut c.position, p, &q);
+            set_quaternion(&mut c.position, &l, &q);
             let omega_body = m.rotation.transpose() * m.omega;
             for k in 0..3 {
-                c.velocity[v + 3 + k] = omega_body[k];
+                c.velocity[l.angular() + k] = omega_body[k];
             }
         };
         if self.first_link == 1 {
@@ -124,7 +123,7 @@ impl ArmModel {
             write(&mut c, 0, &parent);
         }
         for (b, qf) in modal_of.iter().enumerate() {
-            let p = self.position_offset[b] + 7;
+            let p = self.layout.body(b).modal_position();
             c.position.rows_mut(p, qf.len()).copy_from(qf);
         }
         for (j, joint) in self.joints.iter().enumerate() {

@@ -14,6 +14,7 @@ pub mod dynamics;
 pub mod integrate;
 pub mod invariants;
 pub mod kinematics;
+pub mod layout;
 pub mod linalg;
 pub mod model;
 pub mod state;
@@ -21,5 +22,6 @@ pub mod statics;
 pub mod terms;
 
 pub use dynamics::{Evaluation, Loads, Solver, Stabilization, Workspace};
+pub use layout::{BodyLayout, CoordinateLayout};
 pub use model::{ArmModel, ModelOptions};
 pub use state::Coordinates;

@@ -2,6 +2,7 @@
 //! description. Constant after construction (Pinocchio's `Model`); the buffers of the
 //! algorithms live in [`crate::Workspace`].
 
+use crate::layout::CoordinateLayout;
 use arm::{ArmDescription, BaseKind, Drive};
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
 
@@ -124,11 +125,8 @@ pub struct ArmModel {
     /// handle): three more constraint rows, which make the Jacobian rank-deficient where the
     /// arm is singular (stretched), so that the null-space method takes over.
     pub end_effector_anchor: Option<Vector3<f64>>,
-    /// Offsets of each body's coordinates in the velocity vector, and its size (6 + n).
-    pub velocity_offset: Vec<usize>,
-    pub position_offset: Vec<usize>,
-    pub velocity_size: usize,
-    pub position_size: usize,
+    /// Where each body's coordinates and the rotor rates sit in the coordinate vectors.
+    pub layout: CoordinateLayout,
 }
 
 pub fn rpy_matrix(rpy: &[f64; 3]) -> Matrix3<f64> {
@@ -262,15 +260,7 @@ impl ArmModel {
                 drive: link.drive.clone(),
             });
         }
-        let mut velocity_offset = Vec::new();
-        let mut position_offset = Vec::new();
-        let (mut nv, mut np) = (0, 0);
-        for b in &bodies {
-            velocity_offset.push(nv);
-            position_offset.push(np);
-            nv += 6 + b.modal_count();
-            np += 7 + b.modal_count();
-        }
+        let layout = CoordinateLayout::new(bodies.iter().map(BodyModel::modal_count), joints.len());
         Ok(Self {
             description: description.clone(),
             options,
@@ -282,10 +272,7 @@ impl ArmModel {
             ee_origin,
             ee_rotation,
             end_effector_anchor: None,
-            velocity_offset,
-            position_offset,
-            velocity_size: nv,
-            position_size: np,
+            layout,
         })
     }
 

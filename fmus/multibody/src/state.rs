@@ -2,6 +2,7 @@
 //! first, modal coordinates q_f) and the velocity vector (per body: ṙ in the inertial frame,
 //! angular velocity ω̄ in body axes, q̇_f; then one rotor angle rate per joint).
 
+use crate::layout::BodyLayout;
 use crate::model::ArmModel;
 use nalgebra::{DVector, DVectorView, Matrix3, Quaternion, UnitQuaternion, Vector3};
 
@@ -16,13 +17,14 @@ pub struct Coordinates {
 
 impl Coordinates {
     pub fn zeros(model: &ArmModel) -> Self {
-        let mut position = DVector::zeros(model.position_size);
-        for &o in &model.position_offset {
-            position[o + 3] = 1.0;
+        let layout = &model.layout;
+        let mut position = DVector::zeros(layout.position_len());
+        for body in layout.bodies() {
+            position[body.quaternion()] = 1.0;
         }
         Self {
             position,
-            velocity: DVector::zeros(model.velocity_size + model.joint_count()),
+            velocity: DVector::zeros(layout.velocity_len()),
             rotor_angle: DVector::zeros(model.joint_count()),
         }
     }
@@ -37,39 +39,43 @@ pub struct BodyFrame {
     pub angular_velocity: Vector3<f64>,
 }
 
-pub fn quaternion_at(position: &DVector<f64>, offset: usize) -> UnitQuaternion<f64> {
+/// The (normalised) orientation of `body` in `position`.
+pub fn quaternion_at(position: &DVector<f64>, body: &BodyLayout) -> UnitQuaternion<f64> {
+    let p = body.quaternion();
     UnitQuaternion::new_normalize(Quaternion::new(
-        position[offset + 3],
-        position[offset + 4],
-        position[offset + 5],
-        position[offset + 6],
+        position[p],
+        position[p + 1],
+        position[p + 2],
+        position[p + 3],
     ))
 }
 
-pub fn set_quaternion(position: &mut DVector<f64>, offset: usize, q: &UnitQuaternion<f64>) {
-    position[offset + 3] = q.w;
-    position[offset + 4] = q.i;
-    position[offset + 5] = q.j;
-    position[offset + 6] = q.k;
+/// Writes the orientation `q` of `body` into `position`.
+pub fn set_quaternion(position: &mut DVector<f64>, body: &BodyLayout, q: &UnitQuaternion<f64>) {
+    let p = body.quaternion();
+    position[p] = q.w;
+    position[p + 1] = q.i;
+    position[p + 2] = q.j;
+    position[p + 3] = q.k;
 }
 
 impl ArmModel {
     pub fn body_frame(&self, c: &Coordinates, body: usize) -> BodyFrame {
-        let p = self.position_offset[body];
-        let v = self.velocity_offset[body];
+        let l = self.layout.body(body);
+        let (r, v, w) = (l.origin(), l.linear(), l.angular());
         BodyFrame {
-            origin: Vector3::new(c.position[p], c.position[p + 1], c.position[p + 2]),
-            rotation: quaternion_at(&c.position, p)
+            origin: Vector3::new(c.position[r], c.position[r + 1], c.position[r + 2]),
+            rotation: quaternion_at(&c.position, &l)
                 .to_rotation_matrix()
                 .into_inner(),
             linear_velocity: Vector3::new(c.velocity[v], c.velocity[v + 1], c.velocity[v + 2]),
-            angular_velocity: Vector3::new(c.velocity[v + 3], c.velocity[v + 4], c.velocity[v + 5]),
+            angular_velocity: Vector3::new(c.velocity[w], c.velocity[w + 1], c.velocity[w + 2]),
         }
     }
 
     /// Offset of joint `j`'s rotor rate in the velocity vector.
     pub fn rotor_offset(&self, j: usize) -> usize {
-        self.velocity_size + j
+        self.layout.rotor_rate(j)
     }
 
     /// Modal coordinates and rates of `body` (empty for a rigid body), as views into `c`.
@@ -78,9 +84,10 @@ impl ArmModel {
         c: &'a Coordinates,
         body: usize,
     ) -> (DVectorView<'a, f64>, DVectorView<'a, f64>) {
-        let n = self.bodies[body].modal_count();
-        let p = self.position_offset[body] + 7;
-        let v = self.velocity_offset[body] + 6;
-        (c.position.rows(p, n), c.velocity.rows(v, n))
+        let l = self.layout.body(body);
+        (
+            c.position.rows(l.modal_position(), l.modal_count),
+            c.velocity.rows(l.modal_velocity(), l.modal_count),
+        )
     }
 }

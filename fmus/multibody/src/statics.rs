@@ -188,9 +188,8 @@ impl ArmModel {
         let e = self.evaluate(&c, &loads, &at_rest.joint_angle, Solver::Auto, AT_REST)?;
         let mut r = DVector::zeros(modes + joints);
         let mut k = 0;
-        for (b, body) in self.bodies.iter().enumerate() {
-            let count = body.modal_count();
-            let first = self.velocity_offset[b] + 6;
+        for body in self.layout.bodies() {
+            let (first, count) = (body.modal_velocity(), body.modal_count);
             r.rows_mut(k, count)
                 .copy_from(&e.acceleration.rows(first, count));
             k += count;

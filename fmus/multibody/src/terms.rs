@@ -15,6 +15,7 @@
 //! integration over the deformed beam. (The arm crate had a second implementation, for the
 //! beam alone, 3 to 4 times slower; it was removed in favour of this one.)
 
+use crate::layout::{ANGULAR, LINEAR, MODAL_VELOCITY};
 use crate::model::BodyModel;
 use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut, Matrix3, Vector3};
 
@@ -122,10 +123,12 @@ pub fn mass_matrix(
         m[(i, i)] = body.mass;
     }
     let m_rtheta = -rotation * skew(&bi.first_moment);
-    m.fixed_view_mut::<3, 3>(0, 3).copy_from(&m_rtheta);
-    m.fixed_view_mut::<3, 3>(3, 0)
+    m.fixed_view_mut::<3, 3>(LINEAR, ANGULAR)
+        .copy_from(&m_rtheta);
+    m.fixed_view_mut::<3, 3>(ANGULAR, LINEAR)
         .copy_from(&m_rtheta.transpose());
-    m.fixed_view_mut::<3, 3>(3, 3).copy_from(&bi.inertia);
+    m.fixed_view_mut::<3, 3>(ANGULAR, ANGULAR)
+        .copy_from(&bi.inertia);
     if let Some(modes) = &body.modes {
         let n = modes.count;
         for j in 0..n {
@@ -137,13 +140,15 @@ pub fn mass_matrix(
             );
             let rs = rotation * s;
             for a in 0..3 {
-                m[(a, 6 + j)] = rs[a];
-                m[(6 + j, a)] = rs[a];
-                m[(3 + a, 6 + j)] = bi.rotation_modal[(a, j)];
-                m[(6 + j, 3 + a)] = bi.rotation_modal[(a, j)];
+                let (linear, angular, modal) = (LINEAR + a, ANGULAR + a, MODAL_VELOCITY + j);
+                m[(linear, modal)] = rs[a];
+                m[(modal, linear)] = rs[a];
+                m[(angular, modal)] = bi.rotation_modal[(a, j)];
+                m[(modal, angular)] = bi.rotation_modal[(a, j)];
             }
         }
-        m.view_mut((6, 6), (n, n)).copy_from(&bi.modal_mass);
+        m.view_mut((MODAL_VELOCITY, MODAL_VELOCITY), (n, n))
+            .copy_from(&bi.modal_mass);
     }
 }
 
@@ -172,8 +177,8 @@ pub fn quadratic_velocity(
     }
     // ∫ρ u × (ω × (ω × u)) = ω × (I ω); 2 ∫ρ u × (ω × ḋ) = 2 (ω tr C − Cᵀ ω)
     let theta_part = w.cross(&(bi.inertia * w)) + 2.0 * (w * c.trace() - c.transpose() * w);
-    out.fixed_rows_mut::<3>(0).copy_from(&r_part);
-    out.fixed_rows_mut::<3>(3).copy_from(&theta_part);
+    out.fixed_rows_mut::<3>(LINEAR).copy_from(&r_part);
+    out.fixed_rows_mut::<3>(ANGULAR).copy_from(&theta_part);
     if let Some(m) = &body.modes {
         let w2 = w.norm_squared();
         // Σ_m ε_lmk ω_m = (ω̃)_lk, so 2 ∫ρ S_jᵀ (ω × S q̇_f) = 2 Σ_lk (ω̃)_lk (S_lᵀS_k q̇_f)_j.
@@ -201,7 +206,7 @@ pub fn quadratic_velocity(
                     }
                 }
             }
-            out[6 + j] = centrifugal + 2.0 * coriolis;
+            out[MODAL_VELOCITY + j] = centrifugal + 2.0 * coriolis;
         }
     }
 }
@@ -216,11 +221,11 @@ pub fn add_gravity_force(
 ) {
     let g_body = rotation.transpose() * gravity;
     for k in 0..3 {
-        out[k] += body.mass * gravity[k];
+        out[LINEAR + k] += body.mass * gravity[k];
     }
     let moment = bi.first_moment.cross(&g_body);
     for k in 0..3 {
-        out[3 + k] += moment[k];
+        out[ANGULAR + k] += moment[k];
     }
     if let Some(m) = &body.modes {
         for j in 0..m.count {
@@ -228,7 +233,7 @@ pub fn add_gravity_force(
             for a in 0..3 {
                 f += m.first_moment[(a, j)] * g_body[a];
             }
-            out[6 + j] += f;
+            out[MODAL_VELOCITY + j] += f;
         }
     }
 }

@@ -120,10 +120,10 @@ fn a_deformed_placement_satisfies_every_constraint_and_keeps_the_joint_angles() 
         }
         // The modal coordinates are written as given, their rates zero.
         let mut k = 0;
-        for (b, body) in model.bodies.iter().enumerate() {
-            for i in 0..body.modal_count() {
-                assert_eq!(c.position[model.position_offset[b] + 7 + i], modal[k]);
-                assert_eq!(c.velocity[model.velocity_offset[b] + 6 + i], 0.0);
+        for body in model.layout.bodies() {
+            for i in 0..body.modal_count {
+                assert_eq!(c.position[body.modal_position() + i], modal[k]);
+                assert_eq!(c.velocity[body.modal_velocity() + i], 0.0);
                 k += 1;
             }
         }

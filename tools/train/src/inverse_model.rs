@@ -137,7 +137,7 @@ impl FlexibleInverseModel {
         let mut body_modal: Vec<Option<DVector<f64>>> = vec![None; model.bodies.len()];
         for &(b, column, n) in &self.flexible_bodies {
             let values = DVector::from_column_slice(&modal[column..column + n]);
-            let p = model.position_offset[b] + 7;
+            let p = model.layout.body(b).modal_position();
             c.position.rows_mut(p, n).copy_from(&values);
             body_modal[b] = Some(values);
         }
@@ -167,19 +167,18 @@ impl FlexibleInverseModel {
             let child_velocity = velocity + omega.cross(&(joint_origin - origin));
             let child_omega = omega + joint_rotation * joint.axis * dq[j];
             let b = joint.child;
-            let p = model.position_offset[b];
-            let v = model.velocity_offset[b];
+            let l = model.layout.body(b);
             for k in 0..3 {
-                c.position[p + k] = joint_origin[k];
-                c.velocity[v + k] = child_velocity[k];
+                c.position[l.origin() + k] = joint_origin[k];
+                c.velocity[l.linear() + k] = child_velocity[k];
             }
             let quaternion = UnitQuaternion::from_rotation_matrix(
                 &Rotation3::from_matrix_unchecked(child_rotation),
             );
-            set_quaternion(&mut c.position, p, &quaternion);
+            set_quaternion(&mut c.position, &l, &quaternion);
             let omega_body = child_rotation.transpose() * child_omega;
             for k in 0..3 {
-                c.velocity[v + 3 + k] = omega_body[k];
+                c.velocity[l.angular() + k] = omega_body[k];
             }
             c.rotor_angle[j] = q[j];
             c.velocity[model.rotor_offset(j)] = dq[j];
@@ -219,7 +218,7 @@ impl FlexibleInverseModel {
         )?;
         let mut r = DVector::zeros(nf + 9);
         for &(b, column, n) in &self.flexible_bodies {
-            let v = self.flexible.velocity_offset[b] + 6;
+            let v = self.flexible.layout.body(b).modal_velocity();
             r.rows_mut(column, n)
                 .copy_from(&evaluation.acceleration.rows(v, n));
         }

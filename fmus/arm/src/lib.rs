@@ -224,12 +224,17 @@ fn check_inertial(what: &str, i: &Inertial) -> Result<(), String> {
     Ok(())
 }
 
-fn positive(what: &str, name: &str, x: f64) -> Result<(), String> {
+/// `Ok` if `x` is finite and above zero; else the error "`{name} = {x} must be positive`".
+pub fn require_positive(name: &str, x: f64) -> Result<(), String> {
     if x.is_finite() && x > 0.0 {
         Ok(())
     } else {
-        Err(format!("{what}: {name} = {x} must be positive"))
+        Err(format!("{name} = {x} must be positive"))
     }
+}
+
+fn positive(what: &str, name: &str, x: f64) -> Result<(), String> {
+    require_positive(&format!("{what}: {name}"), x)
 }
 
 fn non_negative(what: &str, name: &str, x: f64) -> Result<(), String> {

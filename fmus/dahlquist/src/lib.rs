@@ -12,6 +12,7 @@
 //! - `panic_on_step` (Boolean input) makes the next step panic, so that the tests can see
 //!   the layer turn a panic into `fmi2Fatal` instead of unwinding into the host.
 
+use fmi2::checks::positive;
 use fmi2::{get, set, DefaultExperiment, Environment, Log, Model, ModelInfo, StepError, Variables};
 use serde::{Deserialize, Serialize};
 
@@ -50,14 +51,6 @@ fn read_rate(env: &Environment) -> Result<f64, String> {
         ));
     }
     Ok(rate)
-}
-
-fn positive(x: &f64) -> Result<(), String> {
-    if *x > 0.0 {
-        Ok(())
-    } else {
-        Err("must be positive".into())
-    }
 }
 
 impl Dahlquist {

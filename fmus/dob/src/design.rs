@@ -25,6 +25,9 @@ pub const MAX_CANCELABLE_ARGUMENT: f64 = 0.75 * PI;
 /// Highest supported `Q_f` order.
 pub const MAX_Q_FILTER_ORDER: usize = 4;
 
+/// Default order of `Q_f`: the lowest with -20 dB at three times its cut-off.
+pub const DEFAULT_Q_FILTER_ORDER: usize = 3;
+
 /// Parameters of the disturbance-observer design.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DobSpec {
@@ -42,7 +45,7 @@ impl Default for DobSpec {
     fn default() -> Self {
         Self {
             cancelation_radius: DEFAULT_CANCELATION_RADIUS,
-            q_filter_order: 3,
+            q_filter_order: DEFAULT_Q_FILTER_ORDER,
             cutoff_hz: 20.0,
         }
     }

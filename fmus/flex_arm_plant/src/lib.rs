@@ -19,10 +19,16 @@ use std::sync::Arc;
 
 pub mod driver;
 
-pub const JOINTS: usize = 9;
+pub use arm::JOINTS;
+/// Flexible links (booms) whose tip deflection is an output, in chain order.
+pub const BOOM_OUTPUTS: usize = 2;
 /// Modal coordinates exposed: two booms × two bending directions × up to five modes.
-pub const MAX_MODES_PER_DIRECTION: i32 = 5;
 pub const MODAL_OUTPUTS: usize = 20;
+/// The largest `modes_per_direction`: what the modal outputs show on `BOOM_OUTPUTS` booms
+/// (the most a link accepts, `arm::modes::MAX_MODES_PER_DIRECTION`, is more).
+pub const MAX_SHOWN_MODES_PER_DIRECTION: i32 = (MODAL_OUTPUTS / (2 * BOOM_OUTPUTS)) as i32;
+const _: () =
+    assert!(MAX_SHOWN_MODES_PER_DIRECTION as usize <= arm::modes::MAX_MODES_PER_DIRECTION);
 
 /// The String parameter `arm` and its Integer twin `arm_code` (`fmi2::choice`).
 pub const ARM: ChoiceSpec = ChoiceSpec {
@@ -56,7 +62,7 @@ const OUTPUT_GROUPS: [OutputGroup; 17] = [
     ("base_quat", 4, "1", "Base attitude quaternion (w, x, y, z), component", |o, i| o.base_quat[i]),
     ("base_vel", 6, "", "Base twist (linear, angular; inertial frame), component", |o, i| o.base_vel[i]),
     ("modal_q", MODAL_OUTPUTS, "m", "Modal coordinate (boom 1 y, z modes, then boom 2; unused are 0)", |o, i| o.modal_q[i]),
-    ("tip_deflection", 2, "m", "Tip deflection of boom", |o, i| o.tip_deflection[i]),
+    ("tip_deflection", BOOM_OUTPUTS, "m", "Tip deflection of boom", |o, i| o.tip_deflection[i]),
     ("momentum", 6, "", "Linear momentum, then angular momentum about the centre of mass (inertial frame), component", |o, i| o.momentum[i]),
     ("energy", 0, "J", "Kinetic + strain + gravitational potential energy", |o, _| o.energy),
     ("constraint_violation", 0, "1", "Largest position-level constraint residual (m, rad)", |o, _| o.constraint_violation),
@@ -88,7 +94,7 @@ pub struct Outputs {
     pub base_quat: [f64; 4],
     pub base_vel: [f64; 6],
     pub modal_q: [f64; MODAL_OUTPUTS],
-    pub tip_deflection: [f64; 2],
+    pub tip_deflection: [f64; BOOM_OUTPUTS],
     pub energy: f64,
     pub momentum: [f64; 6],
     pub constraint_violation: f64,
@@ -235,12 +241,33 @@ impl FlexArmPlant {
         let description = ArmDescription::load(&arm, self.resource_dir.as_deref())
             .map_err(|e| format!("parameter 'arm': {e}"))?;
         solver_of(&self.solver).map_err(|e| format!("parameter 'solver': {e}"))?;
-        ArmModel::new(
+        let model = ArmModel::new(
             &description,
             self.options(&description),
             &multibody::beam::BeamModes,
         )
-        .map_err(|e| format!("arm '{arm}': {e}"))
+        .map_err(|e| format!("arm '{arm}': {e}"))?;
+        Self::check_outputs_show(&model).map_err(|e| format!("arm '{arm}': {e}"))?;
+        Ok(model)
+    }
+
+    /// Whether the outputs can show all of `model`'s flexible links and modal coordinates.
+    /// The variable table, and so the length of `tip_deflection` and `modal_q`, is fixed
+    /// when the FMU is built (one modelDescription.xml for every arm), while `arm` accepts
+    /// any description: an arm with more booms or modal coordinates than the outputs have
+    /// room for is refused here, naming why, rather than shown in part.
+    fn check_outputs_show(model: &ArmModel) -> Result<(), String> {
+        let booms = model.bodies.iter().filter(|b| b.modal_count() > 0).count();
+        let modal = model.total_modes();
+        if booms > BOOM_OUTPUTS || modal > MODAL_OUTPUTS {
+            return Err(format!(
+                "{booms} flexible links with {modal} modal coordinates in all; the outputs \
+                 (fixed when the FMU is built) show at most {BOOM_OUTPUTS} booms \
+                 (tip_deflection) and {MODAL_OUTPUTS} modal coordinates (modal_q): give the \
+                 arm at most {BOOM_OUTPUTS} flexible links, or set modes_per_direction = 0"
+            ));
+        }
+        Ok(())
     }
 
     /// The model and the initial state from the current parameters.
@@ -343,7 +370,7 @@ impl FlexArmPlant {
             let half = n / 2;
             let y: f64 = qf.rows(0, half).sum();
             let z: f64 = qf.rows(half, half).sum();
-            if boom < 2 {
+            if boom < BOOM_OUTPUTS {
                 o.tip_deflection[boom] = (y * y + z * z).sqrt();
             }
             boom += 1;
@@ -415,7 +442,7 @@ impl Model for FlexArmPlant {
         v.integer("modes_per_direction", get!(modes_per_direction))
             .parameter(set!(modes_per_direction))
             .min(0)
-            .max(MAX_MODES_PER_DIRECTION)
+            .max(MAX_SHOWN_MODES_PER_DIRECTION)
             .description("Assumed modes per bending direction of each boom (0: rigid links)");
         v.boolean("rigid_joints", get!(rigid_joints))
             .parameter(set!(rigid_joints))

@@ -6,6 +6,7 @@
 //! through the host's callback, FMU states and their serialized form, panic containment.
 //! There is no process-global mutable state: all of it lives in the instance.
 
+pub mod checks;
 pub mod choice;
 mod describe;
 pub mod driver;

@@ -13,12 +13,14 @@ pub mod documentation;
 use arm::limits::{MAX_JOINT_ANGLE, MAX_JOINT_RATE, MAX_JOINT_TORQUE};
 use arm::ArmDescription;
 use dob::channel::{Channel, ChannelDesign, ChannelInputs, ChannelParams, NominalPlant};
+use dob::design::{DEFAULT_CANCELATION_RADIUS, DEFAULT_Q_FILTER_ORDER, MAX_Q_FILTER_ORDER};
 use dob::filter::same_coefficients;
 use dob::margins::{
     worst_margins, Feedbacks, FlexibleJoint, WorstMargins, REQUIRED_DELAY_MARGIN,
     REQUIRED_MODULUS_MARGIN,
 };
 use dob::DesignError;
+use fmi2::checks::positive;
 use fmi2::{
     get, set, Choice, ChoiceSpec, DefaultExperiment, Environment, Log, Model, ModelInfo, Phase,
     StepError, Variables,
@@ -27,7 +29,8 @@ use rigid_arm::{joint_inertia_range, JointVector};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
-pub const CHANNELS: usize = 9;
+/// One channel per joint.
+pub const CHANNELS: usize = arm::JOINTS;
 
 // The default design, per channel, is the shipped lab9 tuning (systems/flexarm.toml,
 // [arms.lab9.joint_layer]; the packager's tests check that the two agree): a servo on the
@@ -223,14 +226,6 @@ pub const SERVO_DAMPING_RANGE: (f64, f64) = (1e-2, 10.0);
 /// The largest workspace_halfwidth, rad: +-pi covers every angle of a revolute joint.
 pub const MAX_WORKSPACE_HALFWIDTH: f64 = std::f64::consts::PI;
 
-fn positive(x: &f64) -> Result<(), String> {
-    if *x > 0.0 {
-        Ok(())
-    } else {
-        Err("must be positive".into())
-    }
-}
-
 impl JointDob {
     fn settings_from(arm: &ArmDescription) -> Vec<ChannelSettings> {
         arm.bodies
@@ -243,8 +238,8 @@ impl JointDob {
                 gear_ratio: b.drive.gear_ratio,
                 i_max: b.drive.max_current,
                 nominal_tf: String::new(),
-                cancelation_radius: 0.8,
-                qf_order: 3,
+                cancelation_radius: DEFAULT_CANCELATION_RADIUS,
+                qf_order: DEFAULT_Q_FILTER_ORDER as i32,
                 qf_cutoff: DEFAULT_QF_CUTOFF[i],
                 servo_bandwidth: DEFAULT_SERVO_BANDWIDTH[i],
                 servo_damping: DEFAULT_SERVO_DAMPING[i],
@@ -551,7 +546,7 @@ impl Model for JointDob {
             v.integer(format!("qf_order[{n}]"), get!(settings[i].qf_order))
                 .parameter(set!(settings[i].qf_order))
                 .min(1)
-                .max(4)
+                .max(MAX_Q_FILTER_ORDER as i32)
                 .description(format!("Order of channel {n}'s Q-filter low-pass"));
             v.real(format!("qf_cutoff[{n}]"), get!(settings[i].qf_cutoff))
                 .parameter(set!(settings[i].qf_cutoff))

@@ -40,7 +40,7 @@ use system_config::SystemConfig;
 
 pub mod network;
 
-pub const JOINTS: usize = 9;
+pub use arm::JOINTS;
 
 /// The control laws, in the order of `mode_code` (1, 2, 3).
 pub const MODES: [&str; 3] = ["pid", "adaptive", "nn_adaptive"];

@@ -97,13 +97,7 @@ impl Default for IkOptions {
 impl IkOptions {
     /// Checks every field, naming the one that is wrong.
     pub fn validate(&self) -> Result<(), String> {
-        let positive = |name: &str, x: f64| {
-            if x.is_finite() && x > 0.0 {
-                Ok(())
-            } else {
-                Err(format!("IkOptions.{name} = {x} must be positive"))
-            }
-        };
+        let positive = |name: &str, x: f64| arm::require_positive(&format!("IkOptions.{name}"), x);
         positive("damping", self.damping)?;
         positive("tolerance", self.tolerance)?;
         positive("null_space_tolerance", self.null_space_tolerance)?;

@@ -65,8 +65,8 @@ use arm::{ArmDescription, BaseKind};
 use nalgebra::{IsometryMatrix3, Rotation3, SMatrix, SVector, Translation3, Unit, Vector3};
 use spatial::{Force, Motion};
 
-/// The number of joints.
-pub const JOINTS: usize = arm::JOINTS;
+/// The number of joints (the arm description's).
+pub use arm::JOINTS;
 
 /// A joint-space vector (q, q̇, q̈, τ).
 pub type JointVector = SVector<f64, JOINTS>;

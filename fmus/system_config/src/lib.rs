@@ -17,7 +17,7 @@ use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-pub const JOINTS: usize = rigid_arm::JOINTS;
+pub use arm::JOINTS;
 
 /// `systems/flexarm.toml` as it was when this crate was built.
 pub const SHIPPED_TOML: &str = include_str!("../../../systems/flexarm.toml");

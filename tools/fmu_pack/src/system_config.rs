@@ -16,7 +16,7 @@ use std::collections::BTreeMap;
 use system_config::JointValue;
 pub use system_config::SystemConfig;
 
-pub const JOINTS: usize = system_config::JOINTS;
+pub use arm::JOINTS;
 
 /// A start value as the SSP parameter set writes it.
 #[derive(Clone, Debug, PartialEq)]

@@ -26,7 +26,7 @@
 //! puts it at these link angles; `tools/train` corrects q until that point is on the
 //! desired path.
 
-use arm::{ArmDescription, BaseKind};
+use arm::{ArmDescription, BaseKind, JOINTS};
 use multibody::model::ModeProvider;
 use multibody::state::set_quaternion;
 use multibody::{ArmModel, Coordinates, Loads, ModelOptions, Solver, Stabilization};
@@ -216,13 +216,13 @@ impl FlexibleInverseModel {
                 beta: 0.0,
             },
         )?;
-        let mut r = DVector::zeros(nf + 9);
+        let mut r = DVector::zeros(nf + JOINTS);
         for &(b, column, n) in &self.flexible_bodies {
             let v = self.flexible.layout.body(b).modal_velocity();
             r.rows_mut(column, n)
                 .copy_from(&evaluation.acceleration.rows(v, n));
         }
-        for j in 0..9 {
+        for j in 0..JOINTS {
             r[nf + j] = evaluation.joint_acceleration[j] - ddq[j];
         }
         Ok((r, c))
@@ -262,16 +262,16 @@ impl FlexibleInverseModel {
         linearization: &mut Option<Linearization>,
     ) -> Result<QuasiStatic, String> {
         let nf = self.modal_count();
-        let mut z = DVector::zeros(nf + 9);
+        let mut z = DVector::zeros(nf + JOINTS);
         match start {
             Some(s) => {
                 z.rows_mut(0, nf).copy_from_slice(&s.modal);
-                z.rows_mut(nf, 9).copy_from(&s.current);
+                z.rows_mut(nf, JOINTS).copy_from(&s.current);
             }
             None => {
                 let mut ws = self.rigid.workspace();
                 let tau = self.rigid.rnea(&mut ws, q, dq, ddq);
-                z.rows_mut(nf, 9)
+                z.rows_mut(nf, JOINTS)
                     .copy_from(&tau.component_div(&self.torque_per_current));
             }
         }

@@ -26,7 +26,7 @@
 //! puts it at these link angles; `tools/train` corrects q until that point is on the
 //! desired path.
 
-use arm::{ArmDescription, BaseKind};
+use arm::{ArmDescription, BaseKind, JOINTS};
 use multibody::model::ModeProvider;
 use multibody::state::set_quaternion;
 use multibody::{ArmModel, Coordinates, Loads, ModelOptions, Solver, Stabilization};
@@ -137,7 +137,7 @@ impl FlexibleInverseModel {
         let mut body_modal: Vec<Option<DVector<f64>>> = vec![None; model.bodies.len()];
         for &(b, column, n) in &self.flexible_bodies {
             let values = DVector::from_column_slice(&modal[column..column + n]);
-            let p = model.position_offset[b] + 7;
+            let p = model.layout.body(b).modal_position();
             c.position.rows_mut(p, n).copy_from(&values);
             body_modal[b] = Some(values);
         }
@@ -167,19 +167,18 @@ impl FlexibleInverseModel {
             let child_velocity = velocity + omega.cross(&(joint_origin - origin));
             let child_omega = omega + joint_rotation * joint.axis * dq[j];
             let b = joint.child;
-            let p = model.position_offset[b];
-            let v = model.velocity_offset[b];
+            let l = model.layout.body(b);
             for k in 0..3 {
-                c.position[p + k] = joint_origin[k];
-                c.velocity[v + k] = child_velocity[k];
+                c.position[l.origin() + k] = joint_origin[k];
+                c.velocity[l.linear() + k] = child_velocity[k];
             }
             let quaternion = UnitQuaternion::from_rotation_matrix(
                 &Rotation3::from_matrix_unchecked(child_rotation),
             );
-            set_quaternion(&mut c.position, p, &quaternion);
+            set_quaternion(&mut c.position, &l, &quaternion);
             let omega_body = child_rotation.transpose() * child_omega;
             for k in 0..3 {
-                c.velocity[v + 3 + k] = omega_body[k];
+                c.velocity[l.angular() + k] = omega_body[k];
             }
             c.rotor_angle[j] = q[j];
             c.velocity[model.rotor_offset(j)] = dq[j];
@@ -217,13 +216,13 @@ impl FlexibleInverseModel {
                 beta: 0.0,
             },
         )?;
-        let mut r = DVector::zeros(nf + 9);
+        let mut r = DVector::zeros(nf + JOINTS);
         for &(b, column, n) in &self.flexible_bodies {
-            let v = self.flexible.velocity_offset[b] + 6;
+            let v = self.flexible.layout.body(b).modal_velocity();
             r.rows_mut(column, n)
                 .copy_from(&evaluation.acceleration.rows(v, n));
         }
-        for j in 0..9 {
+        for j in 0..JOINTS {
             r[nf + j] = evaluation.joint_acceleration[j] - ddq[j];
         }
         Ok((r, c))
@@ -263,16 +262,16 @@ impl FlexibleInverseModel {
         linearization: &mut Option<Linearization>,
     ) -> Result<QuasiStatic, String> {
         let nf = self.modal_count();
-        let mut z = DVector::zeros(nf + 9);
+        let mut z = DVector::zeros(nf + JOINTS);
         match start {
             Some(s) => {
                 z.rows_mut(0, nf).copy_from_slice(&s.modal);
-                z.rows_mut(nf, 9).copy_from(&s.current);
+                z.rows_mut(nf, JOINTS).copy_from(&s.current);
             }
             None => {
                 let mut ws = self.rigid.workspace();
                 let tau = self.rigid.rnea(&mut ws, q, dq, ddq);
-                z.rows_mut(nf, 9)
+                z.rows_mut(nf, JOINTS)
                     .copy_from(&tau.component_div(&self.torque_per_current));
             }
         }

@@ -53,7 +53,7 @@ import master
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "systems" / "flexarm.toml"
-ARMS = ROOT / "fmus" / "arm" / "arms"
+ARMS = ROOT / "crates" / "arm" / "arms"
 REPORT = ROOT / "build" / "report"
 JOINTS = range(1, 10)
 PAPER = {"adaptive": (6.4, 5.7), "nn_adaptive": (3.0, 2.6)}  # peak error x, y in mm (section V)

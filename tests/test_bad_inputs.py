@@ -110,7 +110,7 @@ def test_null_arrays_with_nvr_zero_are_accepted(dut, fmu):
 # --------------------------------------------------------------------------------------
 # Counts far beyond any model: refused before the arrays are read or anything is allocated
 
-MAX_VALUES_PER_CALL = 1 << 20  # fmus/fmi2/src/instance.rs
+MAX_VALUES_PER_CALL = 1 << 20  # fmi/fmi2/src/instance.rs
 HUGE_NVR = 1 << 36
 # Linux's value; the mmap module of Python 3.11 does not name it.
 MAP_NORESERVE = getattr(mmap, "MAP_NORESERVE", 0x4000)

@@ -37,7 +37,7 @@ from support.paths import FMUS
 
 SYSTEMS = FMUS.parent / "systems"
 CONFIG = tomllib.loads((ROOT / "systems" / "flexarm.toml").read_text())
-ARMS = ROOT / "fmus" / "arm" / "arms"
+ARMS = ROOT / "crates" / "arm" / "arms"
 JOINTS = range(1, 10)
 # The codes of the Integer twins, as their descriptions document them.
 ARM_CODES = {"lab9": 1, "orbit9": 2}

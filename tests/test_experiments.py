@@ -105,7 +105,7 @@ def test_the_reported_metrics_are_those_of_the_signal_file(quick_report):
         m = summary["runs"][REFERENCE.name][f"{arm}/hold"]["nn_adaptive"]
         result = read_signals(quick_report / REFERENCE.name / f"{arm}_hold_nn_adaptive.parquet")
         assert m["y"]["peak"] == pytest.approx(1e3 * np.abs(result["controller.ee_err[2]"]).max(), rel=1e-12)
-        with (ROOT / "fmus" / "arm" / "arms" / f"{arm}.toml").open("rb") as f:
+        with (ROOT / "crates" / "arm" / "arms" / f"{arm}.toml").open("rb") as f:
             i_max = [b["drive"]["max_current"] for b in tomllib.load(f)["bodies"]]
         after = result["time"] > min(CONFIG["arms"][arm]["startup"], experiments.QUICK_DURATION)
         if not after.any():  # orbit9's start-up outlasts a quick run

@@ -47,7 +47,7 @@ EPS = np.finfo(float).eps
 V_COULOMB = 0.01  # rad/s, the tanh regularisation of the simulated Coulomb friction
 INERTIA_ERROR = 1.3  # J_true = 1.3 J_n
 
-LAB9 = tomllib.loads((ROOT / "fmus" / "arm" / "arms" / "lab9.toml").read_text())
+LAB9 = tomllib.loads((ROOT / "crates" / "arm" / "arms" / "lab9.toml").read_text())
 DRIVES = [b["drive"] for b in LAB9["bodies"]]
 # Joint 1 of lab9 (shoulder): reflected inertia N^2 J_rotor, reflected viscous N^2 b_motor.
 J1 = DRIVES[0]["gear_ratio"] ** 2 * DRIVES[0]["rotor_inertia"]
@@ -1217,7 +1217,7 @@ def test_initial_outputs_use_the_drives_in_effect(make_jd, arm):
     """Before the first step i_cmd = tau_ff / (K_t N), limited to i_max, with the drive values
     the channels are designed with: the arm's unless set explicitly (for orbit9 not the
     lab9 start values of K_t[i], N[i], i_max[i])."""
-    drives = [b["drive"] for b in tomllib.loads((ROOT / "fmus" / "arm" / "arms" / f"{arm}.toml").read_text())["bodies"]]
+    drives = [b["drive"] for b in tomllib.loads((ROOT / "crates" / "arm" / "arms" / f"{arm}.toml").read_text())["bodies"]]
     tau_ff = [10.0, 1e5, -1e5] + [0.5 * k for k in range(CHANNELS - 3)]
     expected = [
         float(np.clip(t / (dr["torque_constant"] * dr["gear_ratio"]), -dr["max_current"], dr["max_current"]))
@@ -1245,7 +1245,7 @@ def test_an_explicit_drive_value_overrides_the_arms(make_jd):
     """DESIGN.md section 5: the nominal models default to the arm's drives and explicitly set
     parameters override them. On orbit9, K_t[1] set to 0.5 N m/A (orbit9's is 0.3) changes
     the current of channel 1 only; channel 2 keeps orbit9's drive."""
-    drives = [b["drive"] for b in tomllib.loads((ROOT / "fmus" / "arm" / "arms" / "orbit9.toml").read_text())["bodies"]]
+    drives = [b["drive"] for b in tomllib.loads((ROOT / "crates" / "arm" / "arms" / "orbit9.toml").read_text())["bodies"]]
     dut = make_jd()
     dut.must(set_parameters(dut, {"arm": "orbit9"})[0])
     for status in set_parameters(dut, {"K_t[1]": 0.5, "enforce_margins": False}):

@@ -34,7 +34,7 @@ import master  # noqa: E402
 from support.paths import HOST_BIN as BIN
 
 TS = 1e-3
-ARMS = ROOT / "fmus" / "arm" / "arms"
+ARMS = ROOT / "crates" / "arm" / "arms"
 CHANNELS = 9
 LINK_INERTIAS = 5  # joint_dob checks five link inertias, log-spaced over the range
 REQUIRED_MODULUS_MARGIN, REQUIRED_DELAY_MARGIN = 0.5, 3

@@ -46,7 +46,7 @@ from support.fmi import extract, DISCARD, Dut, ERROR, ExtractedFmu, instances, L
 from support.paths import packaged_fmu
 
 ROOT = Path(__file__).resolve().parent.parent
-ARMS = ROOT / "fmus" / "arm" / "arms"
+ARMS = ROOT / "crates" / "arm" / "arms"
 JOINTS = 9
 
 

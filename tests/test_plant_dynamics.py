@@ -43,7 +43,7 @@ def reference(request, tmp_path_factory):
     name = request.param
     out = tmp_path_factory.mktemp(name) / f"{name}.urdf"
     subprocess.run([str(binary("arm_urdf")), name, str(out), str(PAYLOAD[name])], check=True, capture_output=True)
-    description = tomllib.loads((ROOT / "fmus" / "arm" / "arms" / f"{name}.toml").read_text())
+    description = tomllib.loads((ROOT / "crates" / "arm" / "arms" / f"{name}.toml").read_text())
     floating = description["base"]["kind"] == "free_floating"
     model = pinocchio_arm(out, description["gravity"], free_flyer=floating)
     return name, floating, model
@@ -122,7 +122,7 @@ def test_transmitted_torque_is_the_applied_torque_minus_the_rotor_inertia(refere
     name, floating, model = reference
     states = random_states(floating, 10, seed=11)
     results = probe(name, states, "kkt")
-    description = tomllib.loads((ROOT / "fmus" / "arm" / "arms" / f"{name}.toml").read_text())
+    description = tomllib.loads((ROOT / "crates" / "arm" / "arms" / f"{name}.toml").read_text())
     armature = np.array([b["drive"]["gear_ratio"] ** 2 * b["drive"]["rotor_inertia"] for b in description["bodies"]])
     for s, r in zip(states, results):
         expected = np.array(s["tau"]) - armature * np.array(r["ddq"])

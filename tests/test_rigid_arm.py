@@ -37,7 +37,7 @@ import pytest
 from support.paths import HOST_BIN as BIN
 
 ROOT = Path(__file__).resolve().parent.parent
-ARMS = ROOT / "fmus" / "arm" / "arms"
+ARMS = ROOT / "crates" / "arm" / "arms"
 PAYLOAD = {"lab9": 0.5, "orbit9": 200.0, "skewed": 0.5}
 COUNT = 100
 

@@ -4,7 +4,7 @@ fmpy's ``FMU2Slave``.
 A master that accumulates its time (``t += h``) is not at 10 s after 10^4 steps of 1 ms:
 IEEE 754 arithmetic gives t = 9.999999999999897, and such a master (OMSimulator 3.0, see
 ../shared/tools/README.md) ends with ``fmi2DoStep(9.999999999999897, 1.03e-13)``. The layer
-(fmus/fmi2, ROUNDING_STEP_FRACTION) completes a step of at most 1e-9 of the FMU's
+(fmi/fmi2, ROUNDING_STEP_FRACTION) completes a step of at most 1e-9 of the FMU's
 communication step without the model: fmi2OK, the FMU's time becomes the master's t + h, and
 nothing else changes. Steps within 1e-9 (relative) of the nominal one are ordinary steps,
 also for joint_dob, which only runs whole samples.

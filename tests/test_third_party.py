@@ -140,7 +140,7 @@ def test_system_file_carries_omsimulators_annotation(arm):
 # --------------------------------------------------------------------------------------
 # b. Each FMU alone in fmusim and the FMU Compliance Checker, with its default start values
 
-LAB9 = tomllib.loads((ROOT / "fmus" / "arm" / "arms" / "lab9.toml").read_text())
+LAB9 = tomllib.loads((ROOT / "crates" / "arm" / "arms" / "lab9.toml").read_text())
 DRIVES = [b["drive"] for b in LAB9["bodies"]]
 I_MAX = [d["max_current"] for d in DRIVES]
 # What each drive can give at its joint: N K_t i_max.

@@ -35,7 +35,7 @@ import pytest
 import pinocchio as pin
 
 ROOT = Path(__file__).resolve().parent.parent
-ARMS = ROOT / "fmus" / "arm" / "arms"
+ARMS = ROOT / "crates" / "arm" / "arms"
 BINARY_ENV = "FLEXARM_ARM_URDF"
 
 # (arm, payload_mass given on the command line; None: the description's default)

@@ -10,7 +10,7 @@ import numpy as np
 
 from support.paths import ROOT
 
-ARMS = ROOT / "fmus" / "arm" / "arms"
+ARMS = ROOT / "crates" / "arm" / "arms"
 
 
 def fmt(values) -> str:

@@ -1,4 +1,4 @@
-"""The serialized FMU state of the layer (format in fmus/fmi2/src/snapshot.rs)."""
+"""The serialized FMU state of the layer (format in fmi/fmi2/src/snapshot.rs)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import struct
 import zlib
 from dataclasses import dataclass
 
-# Order of the layer's `State` enum (fmus/fmi2/src/state.rs); the first byte of the
+# Order of the layer's `State` enum (fmi/fmi2/src/state.rs); the first byte of the
 # postcard payload of a serialized FMU state is this index.
 STATES = [
     "instantiated",

@@ -1060,7 +1060,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("nn_ctrl_{name}_{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
-        std::os::unix::fs::symlink(crate_dir.join("../arm/arms"), dir.join("arms")).unwrap();
+        std::os::unix::fs::symlink(arm::shipped_dir(), dir.join("arms")).unwrap();
         std::os::unix::fs::symlink(crate_dir.join("weights"), dir.join("weights")).unwrap();
         let env = Environment {
             instance_name: name.into(),

@@ -433,7 +433,7 @@ mod tests {
 
     fn shipped(arm: &str) -> (PathBuf, String) {
         let crate_dir = Path::new(env!("CARGO_MANIFEST_DIR"));
-        let description = arm::ArmDescription::load(arm, Some(&crate_dir.join("../arm")))
+        let description = arm::ArmDescription::load(arm, Some(&arm::shipped_dir().join("..")))
             .expect("shipped description");
         (weights_path(crate_dir, arm), description.content_hash())
     }

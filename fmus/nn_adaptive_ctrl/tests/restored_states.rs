@@ -23,7 +23,7 @@ fn resources(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("restored_{name}_{}_{n}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    std::os::unix::fs::symlink(crate_dir.join("../arm/arms"), dir.join("arms")).unwrap();
+    std::os::unix::fs::symlink(arm::shipped_dir(), dir.join("arms")).unwrap();
     std::os::unix::fs::symlink(crate_dir.join("weights"), dir.join("weights")).unwrap();
     dir
 }

@@ -25,8 +25,6 @@
 //! initial weights and the batch order, so that changing, say, the batch size
 //! does not change the initial network.
 
-use indicatif::{ProgressBar, ProgressStyle};
-
 use crate::error::{invalid_parameter, Error, Result};
 use crate::kmeans::{k_means, widths_from_spacing};
 use crate::network::{Architecture, BackpropBuffers, Network, ParameterGroup, Parameters};
@@ -353,44 +351,4 @@ pub fn train(
             kmeans_converged: clustering.converged,
         },
     })
-}
-
-/// [`train`] with an indicatif progress bar on standard error showing the
-/// epoch, the current SSE and the time left (hidden when stderr is not a
-/// terminal, as indicatif does by default).
-pub fn train_with_progress_bar(
-    architecture: Architecture,
-    samples: &Samples,
-    config: &TrainingConfig,
-) -> Result<Trained> {
-    let bar = ProgressBar::new(config.max_epochs as u64);
-    let style = ProgressStyle::with_template(
-        "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} epochs, {msg} (eta {eta})",
-    )
-    .unwrap_or_else(|_| ProgressStyle::default_bar());
-    bar.set_style(style);
-    // Formatting the message every epoch would cost more than a small epoch;
-    // about a thousand updates over the run are plenty for a human.
-    let message_stride = (config.max_epochs / 1000).max(1);
-    let target_sse = config.target_sse;
-    let result = train(architecture, samples, config, |epoch, sse| {
-        bar.set_position(epoch as u64);
-        if epoch % message_stride == 0 {
-            bar.set_message(format!("SSE {sse:.4e} (target {target_sse:.1e})"));
-        }
-    });
-    match &result {
-        Ok(trained) => bar.finish_with_message(format!(
-            "SSE {:.4e} after {} epochs: {}",
-            trained.report.final_sse,
-            trained.report.epochs,
-            if trained.report.converged {
-                "target reached"
-            } else {
-                "iteration limit reached"
-            }
-        )),
-        Err(error) => bar.abandon_with_message(format!("training failed: {error}")),
-    }
-    result
 }

@@ -72,10 +72,10 @@ fn package<M: Model>(
 }
 
 fn packages() -> Vec<Package> {
-    const ARMS: &[(&str, &str)] = &[("fmus/arm/arms", "arms")];
+    const ARMS: &[(&str, &str)] = &[("crates/arm/arms", "arms")];
     // The controller also ships the trained networks of the shipped arms (tools/train).
     const CONTROLLER: &[(&str, &str)] = &[
-        ("fmus/arm/arms", "arms"),
+        ("crates/arm/arms", "arms"),
         ("fmus/nn_adaptive_ctrl/weights", "weights"),
     ];
     vec![
@@ -106,7 +106,7 @@ fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .ancestors()
         .nth(2)
-        .expect("tools/fmu_pack is two levels below the workspace root")
+        .expect("fmi/fmu_pack is two levels below the workspace root")
         .to_path_buf()
 }
 

@@ -3,7 +3,7 @@
 
 mod common;
 
-use rbf_bp::{train, train_with_progress_bar, Architecture, Error, Samples, TrainingConfig};
+use rbf_bp::{train, Architecture, Error, Samples, TrainingConfig};
 
 const ARCHITECTURE: Architecture = Architecture {
     inputs: 2,
@@ -394,35 +394,6 @@ fn forward_refuses_wrong_lengths_and_foreign_workspaces() {
         .forward(&mut workspace, &[1e6, -1e6], &mut output)
         .expect("valid lengths");
     assert!(output.iter().all(|value| value.is_finite()));
-}
-
-#[test]
-fn the_progress_bar_convenience_trains_the_same_network() {
-    // Under `cargo test` stderr is captured, so indicatif draws nothing; the
-    // point is that the wrapper changes nothing about the result.
-    let samples = common::grid_samples(5, -1.0, 0.5);
-    let small = Architecture {
-        rbf_units: 5,
-        hidden_units: 4,
-        ..ARCHITECTURE
-    };
-    let with_bar =
-        train_with_progress_bar(small, &samples, &short_config(8)).expect("training runs");
-    let without = train(small, &samples, &short_config(8), |_, _| {}).expect("training runs");
-    assert_eq!(with_bar, without);
-    assert_eq!(
-        common::parameter_bits(&with_bar.network),
-        common::parameter_bits(&without.network)
-    );
-    assert!(train_with_progress_bar(
-        small,
-        &samples,
-        &TrainingConfig {
-            momentum: -0.1,
-            ..short_config(8)
-        }
-    )
-    .is_err());
 }
 
 #[test]

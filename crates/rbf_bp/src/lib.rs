@@ -11,8 +11,8 @@
 //! - [`kmeans`]: deterministic k-means++ / Lloyd and widths from centre spacing.
 //! - [`network`]: the forward pass (27)-(30), allocation-free through a
 //!   [`Workspace`], and the exact gradient of the SSE (31).
-//! - [`mod@train`]: Steps 1-8 with momentum (32)-(33), progress callback and an
-//!   indicatif bar.
+//! - [`mod@train`]: Steps 1-8 with momentum (32)-(33), with a progress callback (the
+//!   trainer, `tools/train`, draws its bars from it).
 //! - [`weights`]: the JSON file, refused on any inconsistency.
 //! - [`prng`], [`math`]: a seeded xoshiro256** and an fdlibm `exp`, so that
 //!   training gives the same bits on every machine.
@@ -57,7 +57,7 @@ pub use network::{Architecture, Evaluation, Network, ParameterGroup, Parameters,
 pub use prng::Xoshiro256StarStar;
 pub use samples::Samples;
 pub use scaling::LinearScaling;
-pub use train::{train, train_with_progress_bar, Trained, TrainingConfig, TrainingReport};
+pub use train::{train, Trained, TrainingConfig, TrainingReport};
 pub use weights::{Weights, FORMAT_VERSION};
 
 use sha2::{Digest, Sha256};

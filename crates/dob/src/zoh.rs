@@ -324,7 +324,7 @@ mod tests {
         exact_den: &'static [f64],
     }
 
-    // Generated with `.venv/bin/python fmus/dob/scripts/zoh_reference.py` run
+    // Generated with `.venv/bin/python crates/dob/scripts/zoh_reference.py` run
     // from the workspace root (scipy 1.17.1, mpmath 1.4.1): the scipy values
     // are `scipy.signal.cont2discrete((num, den), ts, method='zoh')`, printed
     // with repr; the exact ones are the same discretisation in 50-digit

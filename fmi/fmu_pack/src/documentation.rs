@@ -10,7 +10,7 @@ fn escape(text: &str) -> String {
         .replace('"', "&quot;")
 }
 
-fn start_text(kind: &VariableType) -> String {
+pub(crate) fn start_text(kind: &VariableType) -> String {
     match kind {
         VariableType::Real { start, .. } => start.map(|x| format!("{x:?}")),
         VariableType::Integer { start, .. } => start.map(|x| x.to_string()),

@@ -3,6 +3,7 @@
 //! modelDescription.xml files, so the document cannot drift from the FMUs (`fmu_pack
 //! --check-docs` fails when it has).
 
+use crate::documentation::start_text;
 use model_description::{Causality, ModelDescription, ScalarVariable, Variability, VariableType};
 
 /// The name without a trailing `[k]`, and k.
@@ -41,16 +42,6 @@ fn generalise(text: &str, k: usize) -> String {
         }
     }
     out
-}
-
-fn start(kind: &VariableType) -> String {
-    match kind {
-        VariableType::Real { start, .. } => start.map(|x| format!("{x:?}")),
-        VariableType::Integer { start, .. } => start.map(|x| x.to_string()),
-        VariableType::Boolean { start } => start.map(|x| x.to_string()),
-        VariableType::String { start } => start.clone().map(|s| format!("\"{s}\"")),
-    }
-    .unwrap_or_default()
 }
 
 fn range(kind: &VariableType) -> String {
@@ -136,7 +127,7 @@ fn escape(text: &str) -> String {
 
 fn row_text(row: &Row) -> String {
     let first = row.variables[0];
-    let starts: Vec<String> = row.variables.iter().map(|v| start(&v.kind)).collect();
+    let starts: Vec<String> = row.variables.iter().map(|v| start_text(&v.kind)).collect();
     let start_text = if starts.iter().all(|s| s == &starts[0]) {
         starts[0].clone()
     } else {

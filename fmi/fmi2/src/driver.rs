@@ -10,6 +10,7 @@ use crate::state::Function;
 use crate::variables::{Binding, Causality, Variables};
 use std::path::PathBuf;
 
+pub mod counting;
 pub mod crafted;
 
 pub struct Driver<M: Model> {

@@ -5,44 +5,10 @@
 //! out: its SVD allocates (it is the fallback for rank-deficient Jacobians only).
 
 use flex_arm_plant::driver::{self, Driver};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
-thread_local! {
-    // Per thread, so that the test harness's own threads do not count.
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-/// The system allocator, counting the allocations (and reallocations) of each thread.
-struct Counting;
-
-// SAFETY: every call is forwarded unchanged to the system allocator; counting touches only
-// a const-initialised thread-local cell without destructor, which does not allocate.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.with(|c| c.set(c.get() + 1));
-        // SAFETY: forwarded contract.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded contract.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.with(|c| c.set(c.get() + 1));
-        // SAFETY: forwarded contract.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+use fmi2::driver::counting::{allocations, Counting};
 
 #[global_allocator]
 static COUNTING: Counting = Counting;
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
 
 /// An initialized plant with the given parameters, moving.
 fn plant(arm: &str, solver: &str, rigid_joints: bool) -> Driver {
@@ -61,22 +27,19 @@ fn a_step_allocates_nothing() {
     for arm in ["orbit9", "lab9"] {
         for (solver, rigid_joints) in [("kkt", false), ("auto", false), ("kkt", true)] {
             let mut d = plant(arm, solver, rigid_joints);
-            let h = 1e-3;
-            let mut t = 0.0;
-            let mut counted = 0;
-            for step in 0..20 {
-                // A new current command keeps the integrator's first stage (its lag rates
-                // are recomputed); a new wrench makes it evaluate the first stage again.
-                let value = 0.1 * step as f64;
-                d.set_reals(&[("i_cmd[2]", value)]).unwrap();
-                if step % 5 == 0 {
-                    d.set_reals(&[("F_ee[3]", -value)]).unwrap();
-                }
-                let before = allocations();
-                d.step(t, h).unwrap();
-                counted += allocations() - before;
-                t += h;
-            }
+            let counted = d
+                .allocations_of_steps(20, 1e-3, |d, step| {
+                    // A new current command keeps the integrator's first stage (its lag
+                    // rates are recomputed); a new wrench makes it evaluate the first stage
+                    // again.
+                    let value = 0.1 * step as f64;
+                    d.set_reals(&[("i_cmd[2]", value)])?;
+                    if step % 5 == 0 {
+                        d.set_reals(&[("F_ee[3]", -value)])?;
+                    }
+                    Ok(())
+                })
+                .unwrap();
             assert_eq!(
                 counted, 0,
                 "{arm}, solver {solver}, rigid_joints {rigid_joints}: 20 steps allocated {counted} times"

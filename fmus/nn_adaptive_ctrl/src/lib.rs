@@ -200,6 +200,52 @@ fn task_anchor(
     )
 }
 
+/// What a step of the controller changes (the law's state, the velocity filter, the
+/// reference, the outputs), taken before the step to put back if it fails. All of it is
+/// plain data (the network is shared by its `Arc`), so taking it allocates nothing.
+struct StepUndo {
+    law: Option<Law>,
+    velocity_filter: Option<VelocityFilter>,
+    reference: Option<ReferenceGenerator>,
+    limiting: [bool; JOINTS],
+    lyapunov: f64,
+    theta_hat: [f64; 10],
+    q_ref: [f64; JOINTS],
+    dq_ref: [f64; JOINTS],
+    tau_ff: [f64; JOINTS],
+    ee_err: [f64; 3],
+}
+
+impl StepUndo {
+    fn of(c: &NnAdaptiveCtrl) -> Self {
+        Self {
+            law: c.law.clone(),
+            velocity_filter: c.velocity_filter.clone(),
+            reference: c.reference.clone(),
+            limiting: c.limiting,
+            lyapunov: c.lyapunov,
+            theta_hat: c.theta_hat,
+            q_ref: c.q_ref,
+            dq_ref: c.dq_ref,
+            tau_ff: c.tau_ff,
+            ee_err: c.ee_err,
+        }
+    }
+
+    fn restore(self, c: &mut NnAdaptiveCtrl) {
+        c.law = self.law;
+        c.velocity_filter = self.velocity_filter;
+        c.reference = self.reference;
+        c.limiting = self.limiting;
+        c.lyapunov = self.lyapunov;
+        c.theta_hat = self.theta_hat;
+        c.q_ref = self.q_ref;
+        c.dq_ref = self.dq_ref;
+        c.tau_ff = self.tau_ff;
+        c.ee_err = self.ee_err;
+    }
+}
+
 /// Per joint, what the controller takes from the arm's drives at initialisation.
 struct DriveLimits {
     /// The drive's torsional stiffness, N m/rad.
@@ -367,6 +413,25 @@ impl NnAdaptiveCtrl {
                 .err()
                 .unwrap_or_else(|| format!("unknown mode '{other}'"))),
         }
+    }
+
+    /// One step of the law and the reference, in place; on an error the caller puts back
+    /// what it changed ([`StepUndo`]).
+    fn step_in_place(&mut self, step: f64) -> Result<Vec<String>, StepError> {
+        let warnings = self.control(Some(step)).map_err(StepError::Error)?;
+        let model = self
+            .model
+            .clone()
+            .ok_or_else(|| StepError::Error("not initialized".into()))?;
+        let external = self.external();
+        let mut ws = model.workspace();
+        self.reference
+            .as_mut()
+            .ok_or_else(|| StepError::Error("not initialized".into()))?
+            .advance(&model, &mut ws, step, (&external.0, &external.1))
+            .map_err(StepError::Discard)?;
+        self.check_outputs().map_err(StepError::Error)?;
+        Ok(warnings)
     }
 
     /// The reference generator's parameters (after the arm-dependent ones followed the arm).
@@ -930,25 +995,21 @@ impl Model for NnAdaptiveCtrl {
     }
 
     fn do_step(&mut self, _time: f64, step: f64, log: &Log) -> Result<(), StepError> {
-        let mut next = self.clone();
-        let warnings = next.control(Some(step)).map_err(StepError::Error)?;
-        let model = next
-            .model
-            .clone()
-            .ok_or_else(|| StepError::Error("not initialized".into()))?;
-        let external = next.external();
-        let mut ws = model.workspace();
-        next.reference
-            .as_mut()
-            .ok_or_else(|| StepError::Error("not initialized".into()))?
-            .advance(&model, &mut ws, step, (&external.0, &external.1))
-            .map_err(StepError::Discard)?;
-        next.check_outputs().map_err(StepError::Error)?;
-        for w in &warnings {
-            log.warning(w);
+        // All or nothing without a copy of the whole model (its Strings would be allocated
+        // at every step): what a step changes is put back if it fails.
+        let undo = StepUndo::of(self);
+        match self.step_in_place(step) {
+            Ok(warnings) => {
+                for w in &warnings {
+                    log.warning(w);
+                }
+                Ok(())
+            }
+            Err(e) => {
+                undo.restore(self);
+                Err(e)
+            }
         }
-        *self = next;
-        Ok(())
     }
 
     const MAY_BE_INFINITE: &'static [&'static str] = &[

@@ -9,29 +9,15 @@ use nn_adaptive_ctrl::NnAdaptiveCtrl;
 use proptest::prelude::*;
 use serde_value::Value;
 use std::cell::RefCell;
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
+
+mod common;
 
 const STEP: f64 = 1e-3;
-
-/// A resources folder laid out as the FMU's (arms/, weights/), linked into the source
-/// tree; one per controller, as tests run in parallel.
-fn resources(name: &str) -> PathBuf {
-    static MADE: AtomicUsize = AtomicUsize::new(0);
-    let n = MADE.fetch_add(1, Ordering::Relaxed);
-    let crate_dir = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let dir = std::env::temp_dir().join(format!("restored_{name}_{}_{n}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    std::os::unix::fs::symlink(arm::shipped_dir(), dir.join("arms")).unwrap();
-    std::os::unix::fs::symlink(crate_dir.join("weights"), dir.join("weights")).unwrap();
-    dir
-}
 
 /// lab9's controller in `mode` on the `hold` task at the trained pose, the measurement
 /// drifting, after `steps` steps, and the serialized state.
 fn controlling(mode: &str, steps: usize) -> (Driver<NnAdaptiveCtrl>, Vec<u8>) {
-    let mut d = Driver::<NnAdaptiveCtrl>::new(resources(mode)).unwrap();
+    let mut d = Driver::<NnAdaptiveCtrl>::new(common::resources(mode)).unwrap();
     d.set_string("arm", "lab9").unwrap();
     d.set_string("mode", mode).unwrap();
     d.set_string("scenario", "hold").unwrap();

@@ -66,6 +66,9 @@ pub fn check_value_count(nvr: usize) -> Outcome {
 
 pub struct Instance<M: Model> {
     table: Variables<M>,
+    /// The value references of the Real outputs, which every step checks for finiteness:
+    /// found once, so that the check does not walk the whole table at every step.
+    real_outputs: Vec<usize>,
     guid: String,
     logger: Logger,
     logging_at_instantiate: Vec<bool>,
@@ -124,6 +127,15 @@ impl<M: Model> Instance<M> {
                 "GUID {expected_guid} does not match this binary's {guid}: the modelDescription.xml belongs to another build"
             ));
         }
+        let real_outputs = table
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| {
+                v.causality == crate::variables::Causality::Output
+                    && matches!(v.binding, crate::variables::Binding::Real { .. })
+            })
+            .map(|(vr, _)| vr)
+            .collect();
         let model = M::new(env)?;
         let core = Core {
             state: State::Instantiated,
@@ -134,6 +146,7 @@ impl<M: Model> Instance<M> {
         };
         Ok(Self {
             table,
+            real_outputs,
             guid,
             logging_at_instantiate: logger.enabled().to_vec(),
             logger,
@@ -472,11 +485,12 @@ impl<M: Model> Instance<M> {
             // The models refuse such a step themselves and keep their state; this is the
             // layer's guarantee that no fmi2OK ever hands out a NaN, should one miss it.
             // It cannot put the model back without a copy per step, so it is an error.
-            Ok(()) if self.non_finite_outputs().is_some() => Err(Refusal::Error(format!(
-                "step from {current} to {end} gave non-finite outputs: {}",
-                self.non_finite_outputs().unwrap_or_default()
-            ))),
             Ok(()) => {
+                if let Some(names) = self.non_finite_outputs() {
+                    return Err(Refusal::Error(format!(
+                        "step from {current} to {end} gave non-finite outputs: {names}"
+                    )));
+                }
                 self.core.time = end;
                 self.core.last_successful_time = end;
                 Ok(Status::Ok)
@@ -611,12 +625,11 @@ impl<M: Model> Instance<M> {
     /// The Real outputs that are NaN or infinite, named (the first few), or `None`. Finding
     /// none allocates nothing, so it may run at every step.
     fn non_finite_outputs(&self) -> Option<String> {
-        use crate::variables::{Binding, Causality};
+        use crate::variables::Binding;
         const SHOWN: usize = 8;
         let model = &self.core.model;
-        let mut bad = self.table.iter().filter(|v| {
-            v.causality == Causality::Output
-                && matches!(&v.binding, Binding::Real { access, .. } if !(access.get)(model).is_finite())
+        let mut bad = self.real_outputs.iter().map(|&vr| &self.table.list[vr]).filter(|v| {
+            matches!(&v.binding, Binding::Real { access, .. } if !(access.get)(model).is_finite())
         });
         let first = bad.next()?;
         let mut names = vec![first.name.as_str()];

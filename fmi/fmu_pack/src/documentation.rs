@@ -20,7 +20,7 @@ pub(crate) fn start_text(kind: &VariableType) -> String {
     .unwrap_or_default()
 }
 
-fn range_text(kind: &VariableType) -> String {
+pub(crate) fn range_text(kind: &VariableType) -> String {
     let (min, max) = match kind {
         VariableType::Real { min, max, .. } => {
             (min.map(|x| format!("{x:?}")), max.map(|x| format!("{x:?}")))

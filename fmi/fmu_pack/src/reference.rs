@@ -3,8 +3,8 @@
 //! modelDescription.xml files, so the document cannot drift from the FMUs (`fmu_pack
 //! --check-docs` fails when it has).
 
-use crate::documentation::start_text;
-use model_description::{Causality, ModelDescription, ScalarVariable, Variability, VariableType};
+use crate::documentation::{range_text, start_text};
+use model_description::{Causality, ModelDescription, ScalarVariable, Variability};
 
 /// The name without a trailing `[k]`, and k.
 fn element(name: &str) -> (&str, Option<usize>) {
@@ -44,23 +44,6 @@ fn generalise(text: &str, k: usize) -> String {
     out
 }
 
-fn range(kind: &VariableType) -> String {
-    let bound = |b: Option<String>, none: &str| b.unwrap_or_else(|| none.to_string());
-    match kind {
-        VariableType::Real { min, max, .. } if min.is_some() || max.is_some() => format!(
-            "[{}, {}]",
-            bound(min.map(|x| format!("{x:e}")), "-inf"),
-            bound(max.map(|x| format!("{x:e}")), "inf")
-        ),
-        VariableType::Integer { min, max, .. } if min.is_some() || max.is_some() => format!(
-            "[{}, {}]",
-            bound(min.map(|x| x.to_string()), "-inf"),
-            bound(max.map(|x| x.to_string()), "inf")
-        ),
-        _ => String::new(),
-    }
-}
-
 /// What the rows of an array's elements share.
 fn attributes(v: &ScalarVariable) -> (String, &'static str, &'static str, String, String) {
     (
@@ -68,7 +51,7 @@ fn attributes(v: &ScalarVariable) -> (String, &'static str, &'static str, String
         v.causality.as_str(),
         v.variability.as_str(),
         v.kind.unit().unwrap_or("").to_string(),
-        range(&v.kind),
+        range_text(&v.kind),
     )
 }
 
@@ -148,7 +131,7 @@ fn row_text(row: &Row) -> String {
         row.name,
         first.kind.type_name(),
         escape(first.kind.unit().unwrap_or("")),
-        range(&first.kind),
+        range_text(&first.kind),
         escape(&start_text),
         escape(&description),
         tunable

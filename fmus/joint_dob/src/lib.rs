@@ -861,11 +861,17 @@ impl Model for JointDob {
     }
 
     fn check_shape(&self) -> Result<(), String> {
-        for (name, len) in [
-            ("settings", self.settings.len()),
-            ("channels", self.channels.len()),
+        // The channels exist from initialisation on (after_restore checks which).
+        let channels_fit = self.channels.is_empty() || self.channels.len() == CHANNELS;
+        for (name, len, fits) in [
+            (
+                "settings",
+                self.settings.len(),
+                self.settings.len() == CHANNELS,
+            ),
+            ("channels", self.channels.len(), channels_fit),
         ] {
-            if len != CHANNELS && !(name == "channels" && len == 0) {
+            if !fits {
                 return Err(format!(
                     "field '{name}' has {len} channels, the FMU has {CHANNELS}"
                 ));

@@ -1,7 +1,7 @@
 //! The modelDescription of a model, derived from its variable table.
 
 use crate::logger::LAYER_CATEGORIES;
-use crate::model::Model;
+use crate::model::{Data, Model};
 use crate::variables::{Binding, Causality, Dependencies, Initial, Variables};
 use model_description as md;
 
@@ -37,7 +37,10 @@ fn dependency_indices<M: 'static>(table: &Variables<M>, deps: &Dependencies) -> 
 
 /// Builds the description. `start_model` supplies the start values (a freshly instantiated
 /// model); without it the start values are left out, which is enough for the GUID.
-pub fn describe<M: Model>(table: &Variables<M>, start_model: Option<&M>) -> md::ModelDescription {
+pub fn describe<M: Model>(
+    table: &Variables<Data<M>>,
+    start_model: Option<&Data<M>>,
+) -> md::ModelDescription {
     let info = M::info();
     let mut variables = Vec::with_capacity(table.len());
     let mut outputs = Vec::new();
@@ -129,7 +132,7 @@ pub fn describe<M: Model>(table: &Variables<M>, start_model: Option<&M>) -> md::
 }
 
 /// The table of `M`, validated.
-pub fn table<M: Model>() -> Result<Variables<M>, String> {
+pub fn table<M: Model>() -> Result<Variables<Data<M>>, String> {
     let mut table = Variables::default();
     M::declare(&mut table);
     table.validate()?;
@@ -137,7 +140,7 @@ pub fn table<M: Model>() -> Result<Variables<M>, String> {
 }
 
 /// The complete modelDescription.xml of `M`, with start values from `start_model`.
-pub fn model_description_xml<M: Model>(start_model: &M) -> Result<String, String> {
+pub fn model_description_xml<M: Model>(start_model: &Data<M>) -> Result<String, String> {
     let table = table::<M>()?;
     let mut description = describe(&table, Some(start_model));
     description.derive_unit_definitions()?;

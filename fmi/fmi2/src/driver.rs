@@ -15,7 +15,7 @@ pub mod crafted;
 
 pub struct Driver<M: Model> {
     pub instance: Instance<M>,
-    table: Variables<M>,
+    table: Variables<crate::Data<M>>,
 }
 
 fn message<T>(outcome: Outcome<T>) -> Result<T, String> {
@@ -134,10 +134,10 @@ impl<M: Model> Driver<M> {
         edit: impl FnOnce(&mut serde_value::Value),
     ) -> Result<Option<Vec<u8>>, String> {
         let guid = self.instance.guid();
-        let core: snapshot::Core<M> = snapshot::decode(guid, bytes)?;
+        let core: snapshot::Core<crate::Data<M>> = snapshot::decode(guid, bytes)?;
         let mut tree = serde_value::to_value(&core).map_err(|e| e.to_string())?;
         edit(&mut tree);
-        let Ok(core) = tree.deserialize_into::<snapshot::Core<M>>() else {
+        let Ok(core) = tree.deserialize_into::<snapshot::Core<crate::Data<M>>>() else {
             return Ok(None);
         };
         snapshot::encode(guid, &core).map(Some)

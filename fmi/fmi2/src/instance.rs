@@ -3,13 +3,14 @@
 
 use crate::describe;
 use crate::logger::{Log, Logger};
-use crate::model::{Environment, Model, StepError};
+use crate::model::{Data, Environment, Initialize, Model, Step, StepError};
 use crate::restore::{self, Phase};
-use crate::snapshot::{self, Core, Snapshot};
+use crate::snapshot::{self, BuiltFrom, Core, Snapshot};
 use crate::state::{Function, State};
 use crate::types::{self, Status};
 use crate::variables::{accepts, ScalarValue, Variable, Variables};
 use std::ffi::{c_int, CString};
+use std::sync::Arc;
 
 /// Why a call was refused.
 pub enum Refusal {
@@ -64,16 +65,30 @@ pub fn check_value_count(nvr: usize) -> Outcome {
     Ok(())
 }
 
+/// What an initialised instance runs with besides its data: the Built part, the workspace
+/// made for it, and the copy of the State and Outputs that a failed step is undone with.
+struct Running<M: Model> {
+    built: Arc<BuiltFrom<M>>,
+    workspace: M::Workspace,
+    /// Refreshed with `clone_from` before each step, so that it reuses its allocations.
+    undo: Option<(M::State, M::Outputs)>,
+}
+
 pub struct Instance<M: Model> {
-    table: Variables<M>,
+    table: Variables<Data<M>>,
     /// The value references of the Real outputs, which every step checks for finiteness:
     /// found once, so that the check does not walk the whole table at every step.
     real_outputs: Vec<usize>,
     guid: String,
     logger: Logger,
     logging_at_instantiate: Vec<bool>,
-    core: Core<M>,
-    pristine: Core<M>,
+    env: Environment,
+    core: Core<Data<M>>,
+    pristine: Core<Data<M>>,
+    running: Option<Running<M>>,
+    /// The Built part made last (in initialization mode, or for a restored state), kept so
+    /// that equal parameters are not built again.
+    recent: Option<Arc<BuiltFrom<M>>>,
     /// Set by `fmi2Set*` in initialization mode: outputs must be recalculated before a get.
     outputs_stale: bool,
     /// The FMU states this instance handed out, owned here so that a pointer that is not
@@ -136,13 +151,12 @@ impl<M: Model> Instance<M> {
             })
             .map(|(vr, _)| vr)
             .collect();
-        let model = M::new(env)?;
         let core = Core {
             state: State::Instantiated,
             time: 0.0,
             stop_time: None,
             last_successful_time: 0.0,
-            model,
+            data: Data::at_start(env)?,
         };
         Ok(Self {
             table,
@@ -150,8 +164,11 @@ impl<M: Model> Instance<M> {
             guid,
             logging_at_instantiate: logger.enabled().to_vec(),
             logger,
+            env: env.clone(),
             pristine: core.clone(),
             core,
+            running: None,
+            recent: None,
             outputs_stale: false,
             snapshots: Vec::new(),
             strings: Vec::new(),
@@ -227,12 +244,6 @@ impl<M: Model> Instance<M> {
         }
     }
 
-    fn log(&self) -> Log<'_> {
-        Log {
-            logger: &self.logger,
-        }
-    }
-
     pub fn set_debug_logging(&mut self, on: bool, categories: &[&str]) -> Outcome<Status> {
         self.allowed(Function::SetDebugLogging)?;
         self.logger
@@ -267,11 +278,6 @@ impl<M: Model> Instance<M> {
                 )));
             }
         }
-        let mut model = self.core.model.clone();
-        model
-            .setup_experiment(start_time, tolerance)
-            .map_err(Refusal::Error)?;
-        self.core.model = model;
         self.core.time = start_time;
         self.core.last_successful_time = start_time;
         self.core.stop_time = stop_time;
@@ -280,34 +286,94 @@ impl<M: Model> Instance<M> {
 
     pub fn enter_initialization_mode(&mut self) -> Outcome<Status> {
         self.allowed(Function::EnterInitializationMode)?;
-        let log = Log {
-            logger: &self.logger,
-        };
-        self.core
-            .model
-            .calculate_initial_outputs(&log)
-            .map_err(Refusal::Error)?;
+        self.calculate_initial_outputs().map_err(Refusal::Error)?;
         self.core.state = State::InitializationMode;
         self.outputs_stale = false;
         Ok(Status::Ok)
     }
 
-    pub fn exit_initialization_mode(&mut self) -> Outcome<Status> {
-        self.allowed(Function::ExitInitializationMode)?;
+    /// The Built part of `parameters`: the one running or made last if their parameters
+    /// are equal, else a new one.
+    fn built_for(&self, parameters: &M::Parameters) -> Result<Arc<BuiltFrom<M>>, String> {
+        let known = self.running.as_ref().map(|r| &r.built);
+        if let Some(b) = known
+            .into_iter()
+            .chain(&self.recent)
+            .find(|b| b.parameters == *parameters)
+        {
+            return Ok(b.clone());
+        }
+        Ok(Arc::new(BuiltFrom {
+            parameters: parameters.clone(),
+            built: M::build(parameters, &self.env)?,
+        }))
+    }
+
+    /// The model initialised from the current parameters and inputs, not yet committed:
+    /// the resolved parameters, the start State and outputs, the Built part and a workspace.
+    #[allow(clippy::type_complexity)]
+    fn initialized(&mut self) -> Result<(Data<M>, Arc<BuiltFrom<M>>, M::Workspace), String> {
+        let mut parameters = self.core.data.parameters.clone();
+        M::resolve(&mut parameters, &self.env)?;
+        let built = self.built_for(&parameters)?;
+        self.recent = Some(built.clone());
+        let mut workspace = M::workspace(&built.built);
+        let mut outputs = self.core.data.outputs.clone();
         let log = Log {
             logger: &self.logger,
         };
-        let before = self.core.model.clone();
-        self.core
-            .model
-            .exit_initialization(&log)
-            .map_err(Refusal::Error)?;
-        if let Some(names) = self.non_finite_outputs() {
-            self.core.model = before;
+        let state = M::initialize(Initialize {
+            start_time: self.core.time,
+            parameters: &parameters,
+            inputs: &self.core.data.inputs,
+            outputs: &mut outputs,
+            built: &built.built,
+            workspace: &mut workspace,
+            log: &log,
+        })?;
+        let data = Data {
+            parameters,
+            inputs: self.core.data.inputs.clone(),
+            outputs,
+            state: Some(state),
+        };
+        Ok((data, built, workspace))
+    }
+
+    /// The outputs in initialization mode: those of the model initialised from the current
+    /// parameters and inputs (the parameters themselves are resolved on exit only).
+    fn calculate_initial_outputs(&mut self) -> Result<(), String> {
+        if let Some(result) = M::initial_outputs(
+            &self.core.data.parameters,
+            &self.core.data.inputs,
+            &mut self.core.data.outputs,
+            &self.env,
+        ) {
+            return result;
+        }
+        let (data, _, _) = self.initialized()?;
+        self.core.data.outputs = data.outputs;
+        Ok(())
+    }
+
+    pub fn exit_initialization_mode(&mut self) -> Outcome<Status> {
+        self.allowed(Function::ExitInitializationMode)?;
+        let (data, built, workspace) = self.initialized().map_err(Refusal::Error)?;
+        if let Some(names) = self.non_finite_outputs(&data) {
             return Err(Refusal::Error(format!(
                 "initialization would give non-finite outputs: {names}"
             )));
         }
+        let undo = data
+            .state
+            .as_ref()
+            .map(|state| (state.clone(), data.outputs.clone()));
+        self.core.data = data;
+        self.running = Some(Running {
+            built,
+            workspace,
+            undo,
+        });
         self.core.state = State::StepComplete;
         self.core.last_successful_time = self.core.time;
         self.outputs_stale = false;
@@ -325,13 +391,14 @@ impl<M: Model> Instance<M> {
     pub fn reset(&mut self) -> Outcome<Status> {
         self.allowed(Function::Reset)?;
         self.core = self.pristine.clone();
+        self.running = None;
         self.logger.restore_enabled(&self.logging_at_instantiate);
         self.outputs_stale = false;
         self.strings.clear();
         Ok(Status::Ok)
     }
 
-    fn variable<T: ScalarValue>(&self, vr: u32) -> Result<&Variable<M>, Refusal> {
+    fn variable<T: ScalarValue>(&self, vr: u32) -> Result<&Variable<Data<M>>, Refusal> {
         let var = self.table.get(vr).ok_or_else(|| {
             Refusal::Error(format!(
                 "unknown value reference {vr} (this FMU has 0..{})",
@@ -360,16 +427,12 @@ impl<M: Model> Instance<M> {
             self.variable::<T>(vr)?;
         }
         if self.core.state == State::InitializationMode && self.outputs_stale {
-            let mut model = self.core.model.clone();
-            model
-                .calculate_initial_outputs(&self.log())
-                .map_err(Refusal::Error)?;
-            self.core.model = model;
+            self.calculate_initial_outputs().map_err(Refusal::Error)?;
             self.outputs_stale = false;
         }
         for (slot, &vr) in out.iter_mut().zip(vrs) {
             let access = T::access(&self.table.list[vr as usize].binding).expect("checked");
-            *slot = (access.get)(&self.core.model);
+            *slot = (access.get)(&self.core.data);
         }
         Ok(Status::Ok)
     }
@@ -417,7 +480,7 @@ impl<M: Model> Instance<M> {
                 .set
                 .as_ref()
                 .expect("settable variables have setters");
-            set(&mut self.core.model, value.clone());
+            set(&mut self.core.data, value.clone());
         }
         if state == State::InitializationMode {
             self.outputs_stale = true;
@@ -481,16 +544,47 @@ impl<M: Model> Instance<M> {
             self.core.last_successful_time = end;
             return Ok(Status::Ok);
         }
-        match self.core.model.do_step(current, step, &log) {
-            // The models refuse such a step themselves and keep their state; this is the
-            // layer's guarantee that no fmi2OK ever hands out a NaN, should one miss it.
-            // It cannot put the model back without a copy per step, so it is an error.
+        let Some(running) = self.running.as_mut() else {
+            return Err(Refusal::Error("the model was not initialized".into()));
+        };
+        let (Some(state), Some(undo)) = (self.core.data.state.as_mut(), running.undo.as_mut())
+        else {
+            return Err(Refusal::Error("the model was not initialized".into()));
+        };
+        undo.0.clone_from(state);
+        undo.1.clone_from(&self.core.data.outputs);
+        let outcome = M::do_step(Step {
+            time: current,
+            step,
+            parameters: &self.core.data.parameters,
+            inputs: &self.core.data.inputs,
+            state,
+            outputs: &mut self.core.data.outputs,
+            built: &running.built.built,
+            workspace: &mut running.workspace,
+            log: &log,
+        });
+        // The models refuse such a step themselves; this is the layer's guarantee that no
+        // fmi2OK ever hands out a NaN, should one miss it.
+        let outcome = match outcome {
+            Ok(()) => match self.non_finite_outputs(&self.core.data) {
+                Some(names) => Err(StepError::Error(format!(
+                    "it gave non-finite outputs: {names}"
+                ))),
+                None => Ok(()),
+            },
+            Err(e) => Err(e),
+        };
+        if outcome.is_err() {
+            // All or nothing: the State and the Outputs as they were before the step.
+            let running = self.running.as_mut().expect("checked above");
+            let undo = running.undo.as_mut().expect("checked above");
+            let state = self.core.data.state.as_mut().expect("checked above");
+            std::mem::swap(state, &mut undo.0);
+            std::mem::swap(&mut self.core.data.outputs, &mut undo.1);
+        }
+        match outcome {
             Ok(()) => {
-                if let Some(names) = self.non_finite_outputs() {
-                    return Err(Refusal::Error(format!(
-                        "step from {current} to {end} gave non-finite outputs: {names}"
-                    )));
-                }
                 self.core.time = end;
                 self.core.last_successful_time = end;
                 Ok(Status::Ok)
@@ -523,9 +617,18 @@ impl<M: Model> Instance<M> {
     }
 
     /// Stores `core` in the snapshot `*slot` (reused if it is one of ours) or in a new one.
-    fn store(&mut self, slot: *mut Snapshot<M>, core: Core<M>) -> Outcome<*mut Snapshot<M>> {
+    fn store(
+        &mut self,
+        slot: *mut Snapshot<M>,
+        core: Core<Data<M>>,
+        built: Option<Arc<BuiltFrom<M>>>,
+    ) -> Outcome<*mut Snapshot<M>> {
         if slot.is_null() {
-            let p = Box::into_raw(Box::new(Snapshot { core, bytes: None }));
+            let p = Box::into_raw(Box::new(Snapshot {
+                core,
+                built,
+                bytes: None,
+            }));
             self.snapshots.push(p);
             return Ok(p);
         }
@@ -538,18 +641,44 @@ impl<M: Model> Instance<M> {
         // reference to it exists during this call.
         let snapshot = unsafe { &mut *slot };
         snapshot.core = core;
+        snapshot.built = built;
         snapshot.bytes = None;
         Ok(slot)
     }
 
     pub fn get_fmu_state(&mut self, slot: *mut Snapshot<M>) -> Outcome<*mut Snapshot<M>> {
         self.allowed(Function::GetFmuState)?;
-        self.store(slot, self.core.clone())
+        let built = self.running.as_ref().map(|r| r.built.clone());
+        let built = built.filter(|_| self.core.data.state.is_some());
+        self.store(slot, self.core.clone(), built)
     }
 
     pub fn set_fmu_state(&mut self, p: *mut Snapshot<M>) -> Outcome<Status> {
         self.allowed(Function::SetFmuState)?;
-        let core = self.own_snapshot(p, "FMUstate")?.core.clone();
+        let snapshot = self.own_snapshot(p, "FMUstate")?;
+        let core = snapshot.core.clone();
+        let built = snapshot.built.clone();
+        if let Some(built) = built {
+            // The workspace belongs to the Built part: a state of another is given a new one.
+            let same = self
+                .running
+                .as_ref()
+                .is_some_and(|r| Arc::ptr_eq(&r.built, &built));
+            if !same {
+                let workspace = M::workspace(&built.built);
+                self.running = Some(Running {
+                    built,
+                    workspace,
+                    undo: None,
+                });
+            }
+            let running = self.running.as_mut().expect("just set");
+            running.undo = core
+                .data
+                .state
+                .as_ref()
+                .map(|state| (state.clone(), core.data.outputs.clone()));
+        }
         self.core = core;
         // A state saved in initialization mode may have been saved between a set and a get:
         // recalculate the outputs before the next get rather than trust them.
@@ -611,23 +740,71 @@ impl<M: Model> Instance<M> {
     ) -> Outcome<*mut Snapshot<M>> {
         self.allowed(Function::DeSerializeFmuState)?;
         let refused = |e: String| Refusal::Error(format!("refused {} bytes: {e}", bytes.len()));
-        let mut core: Core<M> = snapshot::decode(&self.guid, bytes).map_err(refused)?;
+        let core: Core<Data<M>> = snapshot::decode(&self.guid, bytes).map_err(refused)?;
         restore::check_core(&core).map_err(refused)?;
-        restore::check_finite(&core.model, M::MAY_BE_INFINITE).map_err(refused)?;
-        core.model.check_shape().map_err(refused)?;
-        self.check_settable_values(&core.model).map_err(refused)?;
-        core.model
-            .after_restore(&self.core.model, Phase::of(core.state))
-            .map_err(|e| Refusal::Error(format!("the restored state is inconsistent: {e}")))?;
-        self.store(slot, core)
+        restore::check_finite(&core.data, M::MAY_BE_INFINITE).map_err(refused)?;
+        M::check_shape(&core.data).map_err(refused)?;
+        self.check_settable_values(&core.data).map_err(refused)?;
+        let inconsistent =
+            |e: String| Refusal::Error(format!("the restored state is inconsistent: {e}"));
+        Phase::of(core.state)
+            .check_initialised(core.data.state.is_some(), "state")
+            .map_err(inconsistent)?;
+        let built = match &core.data.state {
+            Some(state) => {
+                self.check_resolved(&core.data.parameters)
+                    .map_err(inconsistent)?;
+                let built = self
+                    .built_for(&core.data.parameters)
+                    .map_err(inconsistent)?;
+                M::check_restored(&core.data, state, &built.built).map_err(inconsistent)?;
+                self.recent = Some(built.clone());
+                Some(built)
+            }
+            None => None,
+        };
+        self.store(slot, core, built)
+    }
+
+    /// That the parameters of an initialised state are resolved: initialisation resolved
+    /// them ([`Model::resolve`]), and resolving them again changes nothing.
+    fn check_resolved(&self, parameters: &M::Parameters) -> Result<(), String> {
+        let mut resolved = parameters.clone();
+        M::resolve(&mut resolved, &self.env)?;
+        if resolved == *parameters {
+            return Ok(());
+        }
+        let given = Data::<M> {
+            parameters: parameters.clone(),
+            inputs: self.core.data.inputs.clone(),
+            outputs: self.core.data.outputs.clone(),
+            state: None,
+        };
+        let derived = Data::<M> {
+            parameters: resolved,
+            ..given.clone()
+        };
+        let differs = self
+            .table
+            .iter()
+            .filter(|v| v.causality == crate::variables::Causality::Parameter)
+            .find(|v| v.binding.text_of(&given) != v.binding.text_of(&derived));
+        Err(match differs {
+            Some(v) => format!(
+                "parameter '{}' = {} is not what initialisation makes of the parameters, {}",
+                v.name,
+                v.binding.text_of(&given),
+                v.binding.text_of(&derived)
+            ),
+            None => "the parameters are not what initialisation makes of them".into(),
+        })
     }
 
     /// The Real outputs that are NaN or infinite, named (the first few), or `None`. Finding
     /// none allocates nothing, so it may run at every step.
-    fn non_finite_outputs(&self) -> Option<String> {
+    fn non_finite_outputs(&self, model: &Data<M>) -> Option<String> {
         use crate::variables::Binding;
         const SHOWN: usize = 8;
-        let model = &self.core.model;
         let mut bad = self.real_outputs.iter().map(|&vr| &self.table.list[vr]).filter(|v| {
             matches!(&v.binding, Binding::Real { access, .. } if !(access.get)(model).is_finite())
         });
@@ -650,7 +827,7 @@ impl<M: Model> Instance<M> {
 
     /// Every parameter and input of `model` within its declared range and accepted by its
     /// check: restored bytes must describe a state that the setters could have produced.
-    fn check_settable_values(&self, model: &M) -> Result<(), String> {
+    fn check_settable_values(&self, model: &Data<M>) -> Result<(), String> {
         use crate::variables::Binding;
         for v in self.table.iter() {
             let result = match &v.binding {
@@ -709,20 +886,23 @@ impl<M: Model> Instance<M> {
         &self.guid
     }
 
-    pub fn model(&self) -> &M {
-        &self.core.model
+    /// The model's data: parameters, inputs, outputs, state.
+    pub fn data(&self) -> &Data<M> {
+        &self.core.data
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::{DefaultExperiment, ModelInfo};
+    use crate::model::{DefaultExperiment, ModelInfo, Start};
     use serde::{Deserialize, Serialize};
 
     /// Counts the steps it is given and adds up their sizes.
+    struct Counter;
+
     #[derive(Clone, Serialize, Deserialize)]
-    struct Counter {
+    struct Count {
         steps: i32,
         elapsed: f64,
     }
@@ -730,6 +910,13 @@ mod tests {
     const STEP: f64 = 1e-3;
 
     impl Model for Counter {
+        type Parameters = ();
+        type Inputs = ();
+        type Outputs = Count;
+        type State = ();
+        type Built = ();
+        type Workspace = ();
+
         fn info() -> ModelInfo {
             ModelInfo {
                 model_identifier: "counter",
@@ -739,25 +926,33 @@ mod tests {
                 log_categories: &[],
             }
         }
-        fn declare(v: &mut Variables<Self>) {
-            v.integer("steps", |m: &Self| m.steps)
+        fn declare(v: &mut Variables<Data<Self>>) {
+            v.integer("steps", |m: &Data<Self>| m.outputs.steps)
                 .output()
                 .depends_on(&[])
                 .initially_depends_on::<&str>(&[])
                 .description("steps the model was given");
         }
-        fn new(_env: &Environment) -> Result<Self, String> {
-            Ok(Self {
-                steps: 0,
-                elapsed: 0.0,
+        fn start(_env: &Environment) -> Result<Start<Self>, String> {
+            Ok(Start {
+                parameters: (),
+                inputs: (),
+                outputs: Count {
+                    steps: 0,
+                    elapsed: 0.0,
+                },
             })
         }
-        fn exit_initialization(&mut self, _log: &Log) -> Result<(), String> {
+        fn build(_: &(), _env: &Environment) -> Result<(), String> {
             Ok(())
         }
-        fn do_step(&mut self, _time: f64, step: f64, _log: &Log) -> Result<(), StepError> {
-            self.steps += 1;
-            self.elapsed += step;
+        fn workspace(_: &()) {}
+        fn initialize(_: Initialize<'_, Self>) -> Result<(), String> {
+            Ok(())
+        }
+        fn do_step(s: Step<'_, Self>) -> Result<(), StepError> {
+            s.outputs.steps += 1;
+            s.outputs.elapsed += s.step;
             Ok(())
         }
     }
@@ -801,13 +996,17 @@ mod tests {
         assert_eq!(t, 9.999999999999897);
         let h = 10.0 - t;
         assert!(h > 0.0 && h < 1.1e-13, "{h}");
-        let before = i.model().clone();
+        let before = i.data().outputs.clone();
         ok(i.do_step(t, h), "the rounding step to the stop time");
         assert_eq!(i.time(), t + h, "the FMU's time is the master's t + h");
         assert_eq!(i.time(), 10.0);
-        assert_eq!(i.model().steps, before.steps, "the model was stepped");
-        assert_eq!(i.model().elapsed.to_bits(), before.elapsed.to_bits());
-        assert_eq!(i.model().steps, 10_000);
+        assert_eq!(
+            i.data().outputs.steps,
+            before.steps,
+            "the model was stepped"
+        );
+        assert_eq!(i.data().outputs.elapsed.to_bits(), before.elapsed.to_bits());
+        assert_eq!(i.data().outputs.steps, 10_000);
         // The stop time is reached: a real step further is refused.
         assert!(matches!(i.do_step(10.0, STEP), Err(Refusal::Error(_))));
     }
@@ -821,7 +1020,7 @@ mod tests {
             ok(i.do_step(t, h), &format!("step {n} from {t}"));
             t += h;
         }
-        assert_eq!(i.model().steps, 1000);
+        assert_eq!(i.data().outputs.steps, 1000);
         assert_eq!(i.time(), t);
     }
 
@@ -830,13 +1029,13 @@ mod tests {
         let threshold = ROUNDING_STEP_FRACTION * STEP;
         let mut i = initialized(None);
         ok(i.do_step(0.0, threshold), "a step of the threshold");
-        assert_eq!(i.model().steps, 0);
+        assert_eq!(i.data().outputs.steps, 0);
         assert_eq!(i.time(), threshold);
         // Ten times the threshold is a step the master means (10 ps after 1 ms steps).
         let t = i.time();
         ok(i.do_step(t, 10.0 * threshold), "a step above the threshold");
-        assert_eq!(i.model().steps, 1);
-        assert_eq!(i.model().elapsed, 10.0 * threshold);
+        assert_eq!(i.data().outputs.steps, 1);
+        assert_eq!(i.data().outputs.elapsed, 10.0 * threshold);
         // A rounding step still needs the right communication point.
         let t = i.time();
         assert!(matches!(
@@ -866,11 +1065,11 @@ mod tests {
                 && m.contains("communicationStepSize = 0.001"),
             "{m}"
         );
-        assert_eq!(i.model().steps, 0, "the model was stepped");
+        assert_eq!(i.data().outputs.steps, 0, "the model was stepped");
         assert_eq!((i.time(), i.core.last_successful_time), (t, t));
         // A step the doubles can hold there is an ordinary step.
         ok(i.do_step(t, 2.0), "a step of 2 s at 2^53 s");
-        assert_eq!((i.model().steps, i.time()), (1, t + 2.0));
+        assert_eq!((i.data().outputs.steps, i.time()), (1, t + 2.0));
 
         // A rounding-sized step is refused too where it cannot move the time (half the
         // spacing of the doubles at 1 s is 1.1e-16 s), and completed where it can.
@@ -879,7 +1078,7 @@ mod tests {
         assert!(m.contains("1e-17") && m.contains("= 1.0"), "{m}");
         assert_eq!(i.time(), 1.0);
         ok(i.do_step(1.0, 2.3e-16), "a step of 2.3e-16 s at 1 s");
-        assert_eq!((i.model().steps, i.time()), (0, 1.0 + f64::EPSILON));
+        assert_eq!((i.data().outputs.steps, i.time()), (0, 1.0 + f64::EPSILON));
     }
 
     #[test]
@@ -900,7 +1099,7 @@ mod tests {
             i.do_step(0.0, f64::MIN_POSITIVE),
             "a step of the smallest normal double",
         );
-        assert_eq!((i.model().steps, i.time()), (0, f64::MIN_POSITIVE));
+        assert_eq!((i.data().outputs.steps, i.time()), (0, f64::MIN_POSITIVE));
     }
 
     #[test]
@@ -917,13 +1116,16 @@ mod tests {
     }
 
     /// Puts out `1 / divisor`: a model that forgets to check its outputs.
-    #[derive(Clone, Serialize, Deserialize)]
-    struct Reciprocal {
-        divisor: f64,
-        y: f64,
-    }
+    struct Reciprocal;
 
     impl Model for Reciprocal {
+        type Parameters = ();
+        type Inputs = f64;
+        type Outputs = f64;
+        type State = ();
+        type Built = ();
+        type Workspace = ();
+
         fn info() -> ModelInfo {
             ModelInfo {
                 model_identifier: "reciprocal",
@@ -933,28 +1135,33 @@ mod tests {
                 log_categories: &[],
             }
         }
-        fn declare(v: &mut Variables<Self>) {
-            v.real("divisor", |m: &Self| m.divisor)
-                .input(|m: &mut Self, x| m.divisor = x)
+        fn declare(v: &mut Variables<Data<Self>>) {
+            v.real("divisor", |m: &Data<Self>| m.inputs)
+                .input(|m: &mut Data<Self>, x| m.inputs = x)
                 .description("divides one");
-            v.real("y", |m: &Self| m.y)
+            v.real("y", |m: &Data<Self>| m.outputs)
                 .output()
                 .depends_on(&[])
                 .initially_depends_on(&["divisor"])
                 .description("1 / divisor");
         }
-        fn new(_env: &Environment) -> Result<Self, String> {
-            Ok(Self {
-                divisor: 1.0,
-                y: 1.0,
+        fn start(_env: &Environment) -> Result<Start<Self>, String> {
+            Ok(Start {
+                parameters: (),
+                inputs: 1.0,
+                outputs: 1.0,
             })
         }
-        fn exit_initialization(&mut self, _log: &Log) -> Result<(), String> {
-            self.y = 1.0 / self.divisor;
+        fn build(_: &(), _env: &Environment) -> Result<(), String> {
             Ok(())
         }
-        fn do_step(&mut self, _time: f64, _step: f64, _log: &Log) -> Result<(), StepError> {
-            self.y = 1.0 / self.divisor;
+        fn workspace(_: &()) {}
+        fn initialize(init: Initialize<'_, Self>) -> Result<(), String> {
+            *init.outputs = 1.0 / *init.inputs;
+            Ok(())
+        }
+        fn do_step(s: Step<'_, Self>) -> Result<(), StepError> {
+            *s.outputs = 1.0 / *s.inputs;
             Ok(())
         }
     }
@@ -981,7 +1188,7 @@ mod tests {
         let mut i = reciprocal(0.0);
         let m = error(i.exit_initialization_mode(), "exit with y = inf");
         assert!(m.contains("non-finite outputs: y"), "{m}");
-        assert_eq!(i.model().y, 1.0, "the model was left as it was");
+        assert_eq!(i.data().outputs, 1.0, "the model was left as it was");
 
         // At a step: an error, and the time stays.
         let mut i = reciprocal(2.0);

@@ -26,7 +26,9 @@ pub use describe::{describe, guid, model_description_xml, table};
 pub use driver::Driver;
 pub use instance::{Instance, Outcome, Refusal, MAX_VALUES_PER_CALL, ROUNDING_STEP_FRACTION};
 pub use logger::{Log, Logger, LAYER_CATEGORIES};
-pub use model::{DefaultExperiment, Environment, Model, ModelInfo, StepError};
+pub use model::{
+    Data, DefaultExperiment, Environment, Initialize, Model, ModelInfo, Start, Step, StepError,
+};
 pub use restore::Phase;
 pub use state::{Function, State};
 pub use types::Status;
@@ -35,19 +37,20 @@ pub use variables::{
     Binding, Causality, Initial, Variability, Variable, VariableBuilder, Variables,
 };
 
-/// Binds a field (or element of an array field) of the model to a variable:
-/// `vars.real("k", get!(k))` or, for array element `i`, `vars.real(name, get!(x[i]))`.
+/// Binds a field (or element of an array field) of the model's [`Data`] to a variable:
+/// `vars.real("k", get!(parameters.k))` or, for array element `i`,
+/// `vars.real(name, get!(outputs.x[i]))`.
 #[macro_export]
 macro_rules! get {
     ($($path:tt)+) => {
-        move |m: &Self| m.$($path)+.clone()
+        move |m: &$crate::Data<Self>| m.$($path)+.clone()
     };
 }
 
-/// The setter matching [`get!`]: `.parameter(set!(k))`.
+/// The setter matching [`get!`]: `.parameter(set!(parameters.k))`.
 #[macro_export]
 macro_rules! set {
     ($($path:tt)+) => {
-        move |m: &mut Self, v| m.$($path)+ = v
+        move |m: &mut $crate::Data<Self>, v| m.$($path)+ = v
     };
 }

@@ -201,7 +201,7 @@ mod tests {
             time,
             stop_time: stop,
             last_successful_time: last,
-            model: (),
+            data: (),
         };
         assert!(check_core(&core(State::StepComplete, 1.0, 1.0, Some(2.0))).is_ok());
         assert!(check_core(&core(State::StepFailed, 1.0, 0.5, None)).is_ok());

@@ -6,36 +6,48 @@
 //! `postcard`. A state holds values only, no pointers, so it can be written to disk and read
 //! back by another process.
 
+use crate::model::{Data, Model};
 use crate::state::State;
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
+use std::sync::Arc;
 
 const MAGIC: &[u8; 8] = b"FXFMUST\0";
-const FORMAT_VERSION: u32 = 1;
+/// 2: the model's data as parameters, inputs, outputs and state (`fmi2::Data`).
+const FORMAT_VERSION: u32 = 2;
 
 /// Everything that `fmi2GetFMUstate` saves and `fmi2SetFMUstate` restores: the state
-/// machine's state, time and the model. Logging settings are the master's, not the model's,
-/// and are not part of it.
+/// machine's state, time and the model's data. Logging settings are the master's, not the
+/// model's, and are not part of it.
 #[derive(Clone, Serialize, Deserialize)]
-#[serde(bound = "M: Serialize + DeserializeOwned")]
-pub struct Core<M> {
+#[serde(bound = "D: Serialize + DeserializeOwned")]
+pub struct Core<D> {
     pub state: State,
     pub time: f64,
     pub stop_time: Option<f64>,
     pub last_successful_time: f64,
-    pub model: M,
+    pub data: D,
+}
+
+/// A model's Built part and the parameters it was built from: equal parameters reuse it.
+pub struct BuiltFrom<M: Model> {
+    pub parameters: M::Parameters,
+    pub built: M::Built,
 }
 
 /// The object behind an `fmi2FMUstate` pointer.
-pub struct Snapshot<M> {
-    pub core: Core<M>,
+pub struct Snapshot<M: Model> {
+    pub core: Core<Data<M>>,
+    /// The Built part the state runs with (shared, not serialized); `None` before
+    /// initialisation.
+    pub built: Option<Arc<BuiltFrom<M>>>,
     /// The serialized bytes, made once by `fmi2SerializedFMUstateSize` and reused by
     /// `fmi2SerializeFMUstate`.
     pub bytes: Option<Vec<u8>>,
 }
 
-pub fn encode<M: Serialize + DeserializeOwned>(
+pub fn encode<D: Serialize + DeserializeOwned>(
     guid: &str,
-    core: &Core<M>,
+    core: &Core<D>,
 ) -> Result<Vec<u8>, String> {
     let payload = postcard::to_stdvec(core).map_err(|e| format!("cannot encode the state: {e}"))?;
     let guid_len = u16::try_from(guid.len()).map_err(|_| "GUID too long".to_string())?;
@@ -71,10 +83,10 @@ impl<'a> Reader<'a> {
     }
 }
 
-pub fn decode<M: Serialize + DeserializeOwned>(
+pub fn decode<D: Serialize + DeserializeOwned>(
     guid: &str,
     bytes: &[u8],
-) -> Result<Core<M>, String> {
+) -> Result<Core<D>, String> {
     let mut r = Reader { bytes, at: 0 };
     if r.take(MAGIC.len(), "header")? != MAGIC {
         return Err("not a serialized FMU state of this project (wrong magic number)".into());
@@ -120,7 +132,7 @@ mod tests {
             time: 0.25,
             stop_time: Some(1.0),
             last_successful_time: 0.25,
-            model: vec![1.0, f64::MIN_POSITIVE, -0.0],
+            data: vec![1.0, f64::MIN_POSITIVE, -0.0],
         }
     }
 
@@ -129,7 +141,7 @@ mod tests {
         let bytes = encode("{g}", &core()).unwrap();
         let back: Core<Vec<f64>> = decode("{g}", &bytes).unwrap();
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&back.model), bits(&core().model));
+        assert_eq!(bits(&back.data), bits(&core().data));
         assert_eq!(back.time.to_bits(), 0.25f64.to_bits());
         assert_eq!(back.state, State::StepComplete);
     }

@@ -40,6 +40,16 @@ impl<M> Binding<M> {
             Binding::String(_) => "String",
         }
     }
+
+    /// The variable's value in `data`, as text for a message.
+    pub fn text_of(&self, data: &M) -> String {
+        match self {
+            Binding::Real { access, .. } => format!("{:?}", (access.get)(data)),
+            Binding::Integer(a) => (a.get)(data).to_string(),
+            Binding::Boolean(a) => (a.get)(data).to_string(),
+            Binding::String(a) => format!("'{}'", (a.get)(data)),
+        }
+    }
 }
 
 /// Dependencies of an output or initial unknown, by name; `None`: not declared, which

@@ -63,7 +63,7 @@ fn package<M: Model>(
                 instance_name: "fmu_pack".into(),
                 resource_dir: Some(resources.to_path_buf()),
             };
-            let model = M::new(&env)?;
+            let model = fmi2::Data::<M>::at_start(&env)?;
             let xml = fmi2::model_description_xml::<M>(&model)?;
             let table = fmi2::table::<M>()?;
             Ok((xml, fmi2::describe(&table, Some(&model))))

@@ -11,8 +11,9 @@ use crate::model::ArmModel;
 use crate::state::Coordinates;
 use nalgebra::{DVector, Quaternion};
 
-/// The complete dynamic state of the plant.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+/// The complete dynamic state of the plant. Its `clone_from` reuses the vectors' storage:
+/// the FMI layer copies the state before every step to undo a failed one.
+#[derive(clone_from::CloneFrom, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PlantState {
     pub position: Vec<f64>,
     pub velocity: Vec<f64>,

@@ -6,16 +6,14 @@
 
 use arm::{ArmDescription, BaseKind};
 use fmi2::{
-    get, set, Causality, Choice, ChoiceSpec, DefaultExperiment, Environment, Log, Model, ModelInfo,
-    Phase, StepError, Variables,
+    get, set, Causality, Choice, ChoiceSpec, Data, DefaultExperiment, Environment, Initialize,
+    Model, ModelInfo, Start, Step, StepError, Variables,
 };
 use multibody::integrate::{Integrator, PlantState, StepInputs, Tolerances};
 use multibody::kinematics::Placement;
-use multibody::{ArmModel, Coordinates, Loads, ModelOptions, Solver, Workspace};
+use multibody::{ArmModel, Coordinates, Loads, ModelOptions, Solver};
 use nalgebra::{Rotation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
-use std::path::PathBuf;
-use std::sync::Arc;
 
 pub mod driver;
 
@@ -100,8 +98,12 @@ pub struct Outputs {
     pub constraint_violation: f64,
 }
 
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct FlexArmPlant {
+/// The plant as an FMU: the physics is `multibody`'s, the data is [`fmi2::Data`] of the
+/// structs below.
+pub struct FlexArmPlant;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Parameters {
     arm: Choice,
     payload_mass: f64,
     modal_damping: f64,
@@ -115,33 +117,31 @@ pub struct FlexArmPlant {
     q0: [f64; JOINTS],
     dq0: [f64; JOINTS],
     base_vel0: [f64; 6],
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Inputs {
     i_cmd: [f64; JOINTS],
     f_ee: [f64; 6],
     f_base: [f64; 6],
-    state: Option<PlantState>,
-    out: Outputs,
-    /// Not serialized: taken over from the instance on restore.
-    #[serde(skip)]
-    resource_dir: Option<PathBuf>,
-    /// Derived from the parameters at initialization; shared by the FMU states.
-    #[serde(skip)]
-    model: Option<Arc<ArmModel>>,
-    /// The integrator's and the outputs' buffers: not part of the state, not copied into
-    /// FMU states, made again on the first step after a restore.
-    #[serde(skip)]
-    buffers: Scratch,
-    /// Per joint: an i_cmd beyond the drive's max_current was reported (once per instance;
-    /// not part of the FMU state).
-    #[serde(skip)]
-    saturation_reported: [bool; JOINTS],
+}
+
+/// What the parameters make: the arm's model and the acceleration solve.
+#[derive(Debug)]
+pub struct Built {
+    model: ArmModel,
+    solver: Solver,
 }
 
 /// What a step works in, so that it allocates nothing.
 #[derive(Debug)]
-struct Buffers {
+pub struct Buffers {
     integrator: Integrator,
     inputs: StepInputs,
     coordinates: Coordinates,
+    /// Per joint: an i_cmd beyond the drive's max_current was reported (once per
+    /// initialisation, not part of the FMU state).
+    saturation_reported: [bool; JOINTS],
 }
 
 impl Buffers {
@@ -153,18 +153,8 @@ impl Buffers {
                 ..StepInputs::default()
             },
             coordinates: Coordinates::zeros(model),
+            saturation_reported: [false; JOINTS],
         }
-    }
-}
-
-/// Buffers that a clone (an FMU state) does not carry: they hold no state, and copying
-/// them would only cost time and memory.
-#[derive(Debug, Default)]
-struct Scratch(Option<Box<Buffers>>);
-
-impl Clone for Scratch {
-    fn clone(&self) -> Self {
-        Self(None)
     }
 }
 
@@ -220,7 +210,7 @@ pub const RTOL_RANGE: (f64, f64) = (f64::EPSILON, 0.1);
 /// what the model computes (lab9's booms sag 42 mm, its currents are a few amperes).
 pub const ATOL_RANGE: (f64, f64) = (f64::MIN_POSITIVE, 1e-2);
 
-impl FlexArmPlant {
+impl Parameters {
     fn options(&self, description: &ArmDescription) -> ModelOptions {
         ModelOptions {
             payload_mass: if self.payload_mass < 0.0 {
@@ -235,44 +225,44 @@ impl FlexArmPlant {
         }
     }
 
-    /// The model from the current parameters.
-    fn build_model(&self) -> Result<ArmModel, String> {
+    /// The model from the parameters, with the arms of `env`'s resources.
+    fn build_model(&self, env: &Environment) -> Result<ArmModel, String> {
         let arm = self.arm.value(&ARM)?;
-        let description = ArmDescription::load(&arm, self.resource_dir.as_deref())
+        let description = ArmDescription::load(&arm, env.resource_dir.as_deref())
             .map_err(|e| format!("parameter 'arm': {e}"))?;
-        solver_of(&self.solver).map_err(|e| format!("parameter 'solver': {e}"))?;
         let model = ArmModel::new(
             &description,
             self.options(&description),
             &multibody::beam::BeamModes,
         )
         .map_err(|e| format!("arm '{arm}': {e}"))?;
-        Self::check_outputs_show(&model).map_err(|e| format!("arm '{arm}': {e}"))?;
+        check_outputs_show(&model).map_err(|e| format!("arm '{arm}': {e}"))?;
         Ok(model)
     }
+}
 
-    /// Whether the outputs can show all of `model`'s flexible links and modal coordinates.
-    /// The variable table, and so the length of `tip_deflection` and `modal_q`, is fixed
-    /// when the FMU is built (one modelDescription.xml for every arm), while `arm` accepts
-    /// any description: an arm with more booms or modal coordinates than the outputs have
-    /// room for is refused here, naming why, rather than shown in part.
-    fn check_outputs_show(model: &ArmModel) -> Result<(), String> {
-        let booms = model.bodies.iter().filter(|b| b.modal_count() > 0).count();
-        let modal = model.total_modes();
-        if booms > BOOM_OUTPUTS || modal > MODAL_OUTPUTS {
-            return Err(format!(
-                "{booms} flexible links with {modal} modal coordinates in all; the outputs \
+/// Whether the outputs can show all of `model`'s flexible links and modal coordinates.
+/// The variable table, and so the length of `tip_deflection` and `modal_q`, is fixed
+/// when the FMU is built (one modelDescription.xml for every arm), while `arm` accepts
+/// any description: an arm with more booms or modal coordinates than the outputs have
+/// room for is refused here, naming why, rather than shown in part.
+fn check_outputs_show(model: &ArmModel) -> Result<(), String> {
+    let booms = model.bodies.iter().filter(|b| b.modal_count() > 0).count();
+    let modal = model.total_modes();
+    if booms > BOOM_OUTPUTS || modal > MODAL_OUTPUTS {
+        return Err(format!(
+            "{booms} flexible links with {modal} modal coordinates in all; the outputs \
                  (fixed when the FMU is built) show at most {BOOM_OUTPUTS} booms \
                  (tip_deflection) and {MODAL_OUTPUTS} modal coordinates (modal_q): give the \
                  arm at most {BOOM_OUTPUTS} flexible links, or set modes_per_direction = 0"
-            ));
-        }
-        Ok(())
+        ));
     }
+    Ok(())
+}
 
-    /// The model and the initial state from the current parameters.
-    fn build(&self) -> Result<(Arc<ArmModel>, PlantState), String> {
-        let model = self.build_model()?;
+impl Parameters {
+    /// The initial state of `model` (built from these parameters).
+    fn start_state(&self, model: &ArmModel) -> Result<PlantState, String> {
         let placement = Placement {
             joint_angle: self.q0.to_vec(),
             joint_rate: self.dq0.to_vec(),
@@ -304,16 +294,18 @@ impl FlexArmPlant {
         } else {
             PlantState::new(&model.place(&placement)?, &self.q0)
         };
-        Ok((Arc::new(model), state))
+        Ok(state)
     }
+}
 
+impl FlexArmPlant {
     /// The outputs at `state` from the evaluation of the dynamics there that `ws` holds
     /// (with the inputs of the step to it).
     fn write_outputs(
         o: &mut Outputs,
         model: &ArmModel,
         state: &PlantState,
-        ws: &mut Workspace,
+        ws: &mut multibody::Workspace,
         c: &mut Coordinates,
     ) {
         state.coordinates_into(c);
@@ -383,34 +375,40 @@ impl FlexArmPlant {
 
     /// The outputs at `state` from a new evaluation of the dynamics (at initialization).
     fn outputs(
-        &self,
-        model: &ArmModel,
+        built: &Built,
+        inputs: &Inputs,
         state: &PlantState,
         buffers: &mut Buffers,
     ) -> Result<Outputs, String> {
         state.coordinates_into(&mut buffers.coordinates);
         let loads = Loads {
             motor_current: state.current.clone(),
-            end_effector_wrench: self.f_ee,
-            base_wrench: self.f_base,
+            end_effector_wrench: inputs.f_ee,
+            base_wrench: inputs.f_base,
         };
-        let solver = solver_of(&self.solver)?;
         let ws = buffers.integrator.dynamics();
-        model.evaluate_with(
+        built.model.evaluate_with(
             ws,
             &buffers.coordinates,
             &loads,
             &state.angle_reference,
-            solver,
+            built.solver,
             multibody::integrate::STABILIZATION,
         )?;
         let mut out = Outputs::default();
-        Self::write_outputs(&mut out, model, state, ws, &mut buffers.coordinates);
+        Self::write_outputs(&mut out, &built.model, state, ws, &mut buffers.coordinates);
         Ok(out)
     }
 }
 
 impl Model for FlexArmPlant {
+    type Parameters = Parameters;
+    type Inputs = Inputs;
+    type Outputs = Outputs;
+    type State = PlantState;
+    type Built = Built;
+    type Workspace = Buffers;
+
     fn info() -> ModelInfo {
         ModelInfo {
             model_identifier: "flex_arm_plant",
@@ -421,12 +419,12 @@ impl Model for FlexArmPlant {
         }
     }
 
-    fn declare(v: &mut Variables<Self>) {
-        v.choice(&ARM, |m| &m.arm, |m| &mut m.arm).description(
+    fn declare(v: &mut Variables<Data<Self>>) {
+        v.choice(&ARM, |m| &m.parameters.arm, |m| &mut m.parameters.arm).description(
             "Arm description: orbit9 | lab9 | path of a TOML description file (or set arm_code)",
         );
-        v.real("payload_mass", get!(payload_mass))
-            .parameter(set!(payload_mass))
+        v.real("payload_mass", get!(parameters.payload_mass))
+            .parameter(set!(parameters.payload_mass))
             .unit("kg")
             // -1 (any negative value down to it) is the documented sentinel for the arm's.
             .min(-1.0)
@@ -434,50 +432,50 @@ impl Model for FlexArmPlant {
             .description(
                 "Payload mass at the end effector; negative (-1): the arm description's payload",
             );
-        v.real("modal_damping", get!(modal_damping))
-            .parameter(set!(modal_damping))
+        v.real("modal_damping", get!(parameters.modal_damping))
+            .parameter(set!(parameters.modal_damping))
             .min(0.0)
             .max(0.99)
             .description("Modal damping ratio of the flexible links");
-        v.integer("modes_per_direction", get!(modes_per_direction))
-            .parameter(set!(modes_per_direction))
+        v.integer("modes_per_direction", get!(parameters.modes_per_direction))
+            .parameter(set!(parameters.modes_per_direction))
             .min(0)
             .max(MAX_SHOWN_MODES_PER_DIRECTION)
             .description("Assumed modes per bending direction of each boom (0: rigid links)");
-        v.boolean("rigid_joints", get!(rigid_joints))
-            .parameter(set!(rigid_joints))
+        v.boolean("rigid_joints", get!(parameters.rigid_joints))
+            .parameter(set!(parameters.rigid_joints))
             .description("Motor and link side locked (rotor as armature), no joint compliance");
-        v.boolean("friction", get!(friction))
-            .parameter(set!(friction))
+        v.boolean("friction", get!(parameters.friction))
+            .parameter(set!(parameters.friction))
             .description("Viscous and smooth Coulomb friction on the motor side");
-        v.boolean("start_in_equilibrium", get!(start_in_equilibrium))
-            .parameter(set!(start_in_equilibrium))
+        v.boolean("start_in_equilibrium", get!(parameters.start_in_equilibrium))
+            .parameter(set!(parameters.start_in_equilibrium))
             .description("Start at q0 in static equilibrium under gravity and payload: booms at their static deflection, joint springs wound up (theta_m = q0 + tau/k), amplifier currents at the holding current tau_joint/(N K_t) (apply it as i_cmd to stay at rest); false: undeformed, unloaded start");
-        v.real("rtol", get!(rtol))
-            .parameter(set!(rtol))
+        v.real("rtol", get!(parameters.rtol))
+            .parameter(set!(parameters.rtol))
             .min(RTOL_RANGE.0)
             .max(RTOL_RANGE.1)
             .description("Relative tolerance of the integrator");
-        v.real("atol", get!(atol))
-            .parameter(set!(atol))
+        v.real("atol", get!(parameters.atol))
+            .parameter(set!(parameters.atol))
             .min(ATOL_RANGE.0)
             .max(ATOL_RANGE.1)
             .description("Absolute tolerance of the integrator");
-        v.string("solver", get!(solver))
-            .parameter(set!(solver))
+        v.string("solver", get!(parameters.solver))
+            .parameter(set!(parameters.solver))
             .check(|s: &String| solver_of(s).map(|_| ()))
             .description("Acceleration solve: auto (KKT, null space where rank-deficient) | kkt | null_space");
         for i in 0..JOINTS {
-            v.real(format!("q0[{}]", i + 1), get!(q0[i]))
-                .parameter(set!(q0[i]))
+            v.real(format!("q0[{}]", i + 1), get!(parameters.q0[i]))
+                .parameter(set!(parameters.q0[i]))
                 .unit("rad")
                 .min(-arm::limits::MAX_JOINT_ANGLE)
                 .max(arm::limits::MAX_JOINT_ANGLE)
                 .description(format!("Initial angle of joint {}; default: the shipped system's start pose (systems/flexarm.toml run.q0), the pose the controller's network was trained for", i + 1));
         }
         for i in 0..JOINTS {
-            v.real(format!("dq0[{}]", i + 1), get!(dq0[i]))
-                .parameter(set!(dq0[i]))
+            v.real(format!("dq0[{}]", i + 1), get!(parameters.dq0[i]))
+                .parameter(set!(parameters.dq0[i]))
                 .unit("rad/s")
                 .min(-MAX_INITIAL_JOINT_RATE)
                 .max(MAX_INITIAL_JOINT_RATE)
@@ -490,19 +488,22 @@ impl Model for FlexArmPlant {
             } else {
                 ("rad/s", MAX_INITIAL_JOINT_RATE)
             };
-            v.real(format!("base_vel0[{}]", i + 1), get!(base_vel0[i]))
-                .parameter(set!(base_vel0[i]))
-                .unit(unit)
-                .min(-bound)
-                .max(bound)
-                .description(format!(
-                    "Initial base twist, {} (inertial frame; free-floating base only)",
-                    component
-                ));
+            v.real(
+                format!("base_vel0[{}]", i + 1),
+                get!(parameters.base_vel0[i]),
+            )
+            .parameter(set!(parameters.base_vel0[i]))
+            .unit(unit)
+            .min(-bound)
+            .max(bound)
+            .description(format!(
+                "Initial base twist, {} (inertial frame; free-floating base only)",
+                component
+            ));
         }
         for i in 0..JOINTS {
-            v.real(format!("i_cmd[{}]", i + 1), get!(i_cmd[i]))
-                .input(set!(i_cmd[i]))
+            v.real(format!("i_cmd[{}]", i + 1), get!(inputs.i_cmd[i]))
+                .input(set!(inputs.i_cmd[i]))
                 .unit("A")
                 .min(-arm::limits::MAX_CURRENT)
                 .max(arm::limits::MAX_CURRENT)
@@ -511,8 +512,8 @@ impl Model for FlexArmPlant {
         let wrench = ["Fx", "Fy", "Fz", "Mx", "My", "Mz"];
         for (i, component) in wrench.iter().enumerate() {
             let unit = if i < 3 { "N" } else { "N.m" };
-            v.real(format!("F_ee[{}]", i + 1), get!(f_ee[i]))
-                .input(set!(f_ee[i]))
+            v.real(format!("F_ee[{}]", i + 1), get!(inputs.f_ee[i]))
+                .input(set!(inputs.f_ee[i]))
                 .unit(unit)
                 .min(-MAX_WRENCH)
                 .max(MAX_WRENCH)
@@ -523,8 +524,8 @@ impl Model for FlexArmPlant {
         }
         for (i, component) in wrench.iter().enumerate() {
             let unit = if i < 3 { "N" } else { "N.m" };
-            v.real(format!("F_base[{}]", i + 1), get!(f_base[i]))
-                .input(set!(f_base[i]))
+            v.real(format!("F_base[{}]", i + 1), get!(inputs.f_base[i]))
+                .input(set!(inputs.f_base[i]))
                 .unit(unit)
                 .min(-MAX_WRENCH)
                 .max(MAX_WRENCH)
@@ -566,7 +567,7 @@ impl Model for FlexArmPlant {
                 } else {
                     &start_parameters
                 };
-                let mut b = v.real(full, move |m: &Self| read(&m.out, i));
+                let mut b = v.real(full, move |m: &Data<Self>| read(&m.outputs, i));
                 // Outputs change only in fmi2DoStep: no input reaches them at a
                 // communication point.
                 b.output()
@@ -580,46 +581,51 @@ impl Model for FlexArmPlant {
         }
     }
 
-    fn new(env: &Environment) -> Result<Self, String> {
+    fn start(_env: &Environment) -> Result<Start<Self>, String> {
         // Wired by hand with its defaults, the plant starts where the shipped system does.
         let start_pose = system_config::SystemConfig::shipped()?.run.q0;
-        Ok(Self {
-            arm: Choice::new("lab9"),
-            payload_mass: -1.0,
-            modal_damping: 0.01,
-            modes_per_direction: 2,
-            rigid_joints: false,
-            friction: true,
-            start_in_equilibrium: true,
-            rtol: 1e-6,
-            atol: 1e-8,
-            solver: "auto".into(),
-            q0: start_pose,
-            dq0: [0.0; JOINTS],
-            base_vel0: [0.0; 6],
-            i_cmd: [0.0; JOINTS],
-            f_ee: [0.0; 6],
-            f_base: [0.0; 6],
-            state: None,
-            out: Outputs::default(),
-            resource_dir: env.resource_dir.clone(),
-            model: None,
-            buffers: Scratch::default(),
-            saturation_reported: [false; JOINTS],
+        Ok(Start {
+            parameters: Parameters {
+                arm: Choice::new("lab9"),
+                payload_mass: -1.0,
+                modal_damping: 0.01,
+                modes_per_direction: 2,
+                rigid_joints: false,
+                friction: true,
+                start_in_equilibrium: true,
+                rtol: 1e-6,
+                atol: 1e-8,
+                solver: "auto".into(),
+                q0: start_pose,
+                dq0: [0.0; JOINTS],
+                base_vel0: [0.0; 6],
+            },
+            inputs: Inputs {
+                i_cmd: [0.0; JOINTS],
+                f_ee: [0.0; 6],
+                f_base: [0.0; 6],
+            },
+            outputs: Outputs::default(),
         })
     }
 
-    fn calculate_initial_outputs(&mut self, _log: &Log) -> Result<(), String> {
-        let (model, state) = self.build()?;
-        let out = self.outputs(&model, &state, &mut Buffers::new(&model))?;
-        self.out = out;
-        Ok(())
+    fn build(parameters: &Parameters, env: &Environment) -> Result<Built, String> {
+        let solver =
+            solver_of(&parameters.solver).map_err(|e| format!("parameter 'solver': {e}"))?;
+        Ok(Built {
+            model: parameters.build_model(env)?,
+            solver,
+        })
     }
 
-    fn exit_initialization(&mut self, log: &Log) -> Result<(), String> {
-        let (model, state) = self.build()?;
-        let mut buffers = Box::new(Buffers::new(&model));
-        let out = self.outputs(&model, &state, &mut buffers)?;
+    fn workspace(built: &Built) -> Buffers {
+        Buffers::new(&built.model)
+    }
+
+    fn initialize(init: Initialize<'_, Self>) -> Result<PlantState, String> {
+        let model = &init.built.model;
+        let state = init.parameters.start_state(model)?;
+        let out = Self::outputs(init.built, init.inputs, &state, init.workspace)?;
         let non_finite = out.non_finite();
         if !non_finite.is_empty() {
             return Err(format!(
@@ -628,75 +634,67 @@ impl Model for FlexArmPlant {
                 non_finite.join(", ")
             ));
         }
-        log.info(
+        init.log.info(
             "logEvents",
             &format!(
                 "arm {}: {} bodies, {} modal coordinates, {} constraints",
-                self.arm.shown(&ARM),
+                init.parameters.arm.shown(&ARM),
                 model.bodies.len(),
                 model.total_modes(),
                 model.constraint_count()
             ),
         );
-        self.out = out;
-        self.state = Some(state);
-        self.model = Some(model);
-        self.buffers = Scratch(Some(buffers));
-        Ok(())
+        *init.outputs = out;
+        Ok(state)
     }
 
-    fn do_step(&mut self, _time: f64, step: f64, log: &Log) -> Result<(), StepError> {
-        let (Some(model), Some(state)) = (self.model.as_deref(), self.state.as_mut()) else {
-            return Err(StepError::Error("the plant was not initialized".into()));
-        };
+    fn do_step(s: Step<'_, Self>) -> Result<(), StepError> {
+        let model = &s.built.model;
+        let buffers = s.workspace;
         // The amplifiers saturate at the drives' max_current (multibody's current lag):
         // said once per joint, as a command beyond it is not what the plant gets.
         for (j, joint) in model.joints.iter().enumerate() {
             let limit = joint.drive.max_current;
-            if self.i_cmd[j].abs() > limit && !self.saturation_reported[j] {
-                log.warning(&format!(
+            if s.inputs.i_cmd[j].abs() > limit && !buffers.saturation_reported[j] {
+                s.log.warning(&format!(
                     "i_cmd[{n}] = {} A is beyond joint {n}'s max_current {limit} A: the amplifier saturates at +-{limit} A (reported once)",
-                    self.i_cmd[j],
+                    s.inputs.i_cmd[j],
                     n = j + 1
                 ));
-                self.saturation_reported[j] = true;
+                buffers.saturation_reported[j] = true;
             }
         }
-        let buffers = self
-            .buffers
-            .0
-            .get_or_insert_with(|| Box::new(Buffers::new(model)));
         let inputs = &mut buffers.inputs;
-        inputs.current_command.copy_from_slice(&self.i_cmd);
-        inputs.end_effector_wrench = self.f_ee;
-        inputs.base_wrench = self.f_base;
+        inputs.current_command.copy_from_slice(&s.inputs.i_cmd);
+        inputs.end_effector_wrench = s.inputs.f_ee;
+        inputs.base_wrench = s.inputs.f_base;
         let tol = Tolerances {
-            relative: self.rtol,
-            absolute: self.atol,
+            relative: s.parameters.rtol,
+            absolute: s.parameters.atol,
         };
-        let solver = solver_of(&self.solver).map_err(StepError::Error)?;
         model
-            .advance_with(&mut buffers.integrator, state, step, inputs, &tol, solver)
+            .advance_with(
+                &mut buffers.integrator,
+                s.state,
+                s.step,
+                inputs,
+                &tol,
+                s.built.solver,
+            )
             .map_err(StepError::Discard)?;
         // The integrator ends with the evaluation at the new state: the outputs need no
         // evaluation of their own.
         let ws = buffers.integrator.dynamics();
-        Self::write_outputs(&mut self.out, model, state, ws, &mut buffers.coordinates);
+        Self::write_outputs(s.outputs, model, s.state, ws, &mut buffers.coordinates);
         Ok(())
     }
 
-    fn after_restore(&mut self, current: &Self, phase: Phase) -> Result<(), String> {
-        self.resource_dir = current.resource_dir.clone();
-        phase.check_initialised(self.state.is_some(), "state")?;
-        if let Some(state) = &self.state {
-            // The restored state is complete: only the model is rebuilt, not the start.
-            let model = self.build_model()?;
-            model
-                .check_state(state)
-                .map_err(|e| format!("field 'state': {e}"))?;
-            self.model = Some(Arc::new(model));
-        }
-        Ok(())
+    fn check_restored(_data: &Data<Self>, state: &PlantState, built: &Built) -> Result<(), String> {
+        // The restored state is complete: only the model is rebuilt, not the start.
+        built
+            .model
+            .check_state(state)
+            .map_err(|e| format!("field 'state': {e}"))
     }
 }
 

@@ -42,28 +42,28 @@ fn crafted_plant_states_are_refused_naming_the_field() {
         (
             "velocity has",
             Box::new(|t| {
-                if let Value::Seq(v) = at(t, &["model", "state", "velocity"]) {
+                if let Value::Seq(v) = at(t, &["data", "state", "velocity"]) {
                     v.push(Value::F64(0.0));
                 }
             }),
         ),
         (
             "field 'state.velocity[3]' is NaN",
-            Box::new(|t| *at(t, &["model", "state", "velocity", "3"]) = Value::F64(f64::NAN)),
+            Box::new(|t| *at(t, &["data", "state", "velocity", "3"]) = Value::F64(f64::NAN)),
         ),
         (
             "quaternion of norm",
-            Box::new(|t| *at(t, &["model", "state", "position", "3"]) = Value::F64(2.0)),
+            Box::new(|t| *at(t, &["data", "state", "position", "3"]) = Value::F64(2.0)),
         ),
         (
             "max_current",
-            Box::new(|t| *at(t, &["model", "state", "current", "0"]) = Value::F64(1e3)),
+            Box::new(|t| *at(t, &["data", "state", "current", "0"]) = Value::F64(1e3)),
         ),
         (
             "violates the joints' constraints",
             // Body 1's origin moved by 1 mm: the joint at its root is torn open.
             Box::new(|t| {
-                let x = at(t, &["model", "state", "position", "7"]);
+                let x = at(t, &["data", "state", "position", "7"]);
                 if let Value::F64(v) = x {
                     *v += 1e-3;
                 }
@@ -84,7 +84,7 @@ fn crafted_plant_states_are_refused_naming_the_field() {
 fn a_state_without_its_dynamic_state_is_refused_after_initialization() {
     let (mut d, base) = moving("orbit9", 2);
     let why = d.refusal_of(&base, |t| {
-        *at(t, &["model", "state"]) = Value::Option(None);
+        *at(t, &["data", "state"]) = Value::Option(None);
     });
     assert!(why.contains("field 'state' is missing"), "{why}");
 }

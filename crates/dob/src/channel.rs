@@ -1,11 +1,16 @@
 //! One DOB channel (the paper's Fig. 7 plus the servo of (56)-(57)): design
-//! from physical or general parameters, and the allocation-free runtime.
+//! from physical or general parameters, and the allocation-free runtime. The
+//! [`ChannelDesign`] holds everything the parameters make, the filters to run
+//! included; a [`ChannelState`] holds the signals, which alone change as the
+//! channel runs.
+
+use clone_from::CloneFrom;
 
 use crate::design::{design_dob, DesignedFilter, DobDesign, DobSpec, DEFAULT_CANCELATION_RADIUS};
-use crate::error::{require_positive, DesignError};
-use crate::filter::Filter;
+use crate::error::{require_positive, DesignError, StateMismatch};
+use crate::filter::{Filter, FilterState};
 use crate::poly::{Poly, TransferFunction, Zpk};
-use crate::servo::{design_servo, Servo, ServoDesign, ServoSpec};
+use crate::servo::{design_servo, Servo, ServoDesign, ServoSpec, ServoState};
 use crate::zoh::{joint_module, zoh, ContinuousTf, DiscretePlant};
 
 /// `|d_hat|` is clamped to this multiple of `i_max`. Any estimate beyond
@@ -105,7 +110,7 @@ impl Default for ChannelParams {
 }
 
 /// A validated channel design: every polynomial, and the runtime filters
-/// built from them.
+/// built from them, which [`ChannelDesign::step`] runs on a [`ChannelState`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct ChannelDesign {
     params: ChannelParams,
@@ -238,6 +243,111 @@ impl ChannelDesign {
     pub fn d_hat_bound(&self) -> f64 {
         D_HAT_BOUND_FACTOR * self.params.i_max
     }
+
+    /// The signals of the channel at rest (all zero).
+    pub fn rest(&self) -> ChannelState {
+        ChannelState {
+            f_y: self.f_y_filter.rest(),
+            f_u_advanced: self.f_u_advanced_filter.rest(),
+            servo: self.servo_runtime.rest(),
+            previous_unexplained: 0.0,
+            last_q_ref: 0.0,
+            last_q_meas: 0.0,
+            last_i_ff: 0.0,
+        }
+    }
+
+    /// Whether `state`, given from outside (a restored FMU state), is one this design can
+    /// run: every filter memory of its filter's length. Its numbers are the caller's to
+    /// check (finite); the error names the field.
+    pub fn check_state(&self, state: &ChannelState) -> Result<(), StateMismatch> {
+        self.f_y_filter
+            .check_state(&state.f_y)
+            .map_err(|e| e.within("f_y"))?;
+        self.f_u_advanced_filter
+            .check_state(&state.f_u_advanced)
+            .map_err(|e| e.within("f_u_advanced"))?;
+        self.servo_runtime
+            .check_state(&state.servo)
+            .map_err(|e| e.within("servo"))
+    }
+
+    /// `state` back to rest at the measured angle `q_meas` (with `q_ref = q_meas`
+    /// and no current), so that a joint that starts away from zero gets no
+    /// start-up transient from the observer (a step from 0 to `q_meas`
+    /// through `F_y`) or the servo. A non-finite `q_meas` gives
+    /// [`ChannelState::reset`].
+    pub fn reset_at(&self, state: &mut ChannelState, q_meas: f64) {
+        state.reset();
+        if q_meas.is_finite() {
+            self.f_y_filter.settle(&mut state.f_y, q_meas);
+            state.servo.settle(q_meas);
+            state.last_q_ref = q_meas;
+            state.last_q_meas = q_meas;
+        }
+    }
+
+    /// One sample of the channel in `state`:
+    /// `d_hat = F_y q_meas - F_u (i_cmd - i_ff)` (the applied, saturated
+    /// current, so the estimate stays consistent while the actuator
+    /// saturates, less the feed-forward: the outer controller's torque is its
+    /// model of the joint's load, so the observer estimates only what that
+    /// model misses, and `i_ff` keeps acting within the Q-filter's band
+    /// instead of being fought by the servo there),
+    /// `i_cmd = sat(i_ff + v - d_hat)` with the terms switched by the flags,
+    /// and the servo told the share of `i_cmd` it actually got (anti-windup).
+    /// Does not allocate.
+    pub fn step(&self, state: &mut ChannelState, inputs: &ChannelInputs) -> ChannelOutputs {
+        let mut input_fault = false;
+        let q_ref = sanitize(inputs.q_ref, &mut state.last_q_ref, &mut input_fault);
+        let q_meas = sanitize(inputs.q_meas, &mut state.last_q_meas, &mut input_fault);
+        let i_ff = sanitize(inputs.i_ff, &mut state.last_i_ff, &mut input_fault);
+
+        let mut d_hat = self.f_y_filter.step(&mut state.f_y, q_meas)
+            - self
+                .f_u_advanced_filter
+                .step(&mut state.f_u_advanced, state.previous_unexplained);
+        if !d_hat.is_finite() {
+            // Only an overflow of the filter states (a measurement of ~1e300)
+            // gets here; restart the observer rather than carry NaN forever.
+            state.f_y.reset();
+            state.f_u_advanced.reset();
+            d_hat = 0.0;
+        }
+        let bound = self.d_hat_bound();
+        let d_hat = d_hat.clamp(-bound, bound);
+
+        let v = self.servo_runtime.step(&mut state.servo, q_ref, q_meas);
+        let servo_u = if inputs.enable_servo && v.is_finite() {
+            v
+        } else {
+            0.0
+        };
+        let compensation = if inputs.enable_dob { d_hat } else { 0.0 };
+        let unsaturated = i_ff + servo_u - compensation;
+        let i_max = self.params.i_max;
+        let i_cmd = unsaturated.clamp(-i_max, i_max);
+
+        // The servo's share of what is applied; with the servo off it runs
+        // as if saturated at 0, so its state stays bounded.
+        if inputs.enable_servo {
+            state.servo.applied(i_cmd - i_ff + compensation);
+        } else {
+            state.servo.applied(0.0);
+        }
+        if !state.servo.is_finite() {
+            state.servo.reset();
+        }
+        state.previous_unexplained = i_cmd - i_ff;
+
+        ChannelOutputs {
+            i_cmd,
+            d_hat,
+            servo_u,
+            saturated: unsaturated != i_cmd,
+            input_fault,
+        }
+    }
 }
 
 fn rename(error: DesignError, from: &'static str, to: &'static str) -> DesignError {
@@ -283,14 +393,13 @@ pub struct ChannelOutputs {
     pub input_fault: bool,
 }
 
-/// The runtime state of one channel. [`Channel::step`] does not allocate.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Channel {
-    f_y: Filter,
-    f_u_advanced: Filter,
-    servo: Servo,
-    i_max: f64,
-    d_hat_bound: f64,
+/// The signals of one channel: the memories of its filters and the last finite inputs,
+/// what [`ChannelDesign::step`] changes.
+#[derive(Debug, CloneFrom, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ChannelState {
+    f_y: FilterState,
+    f_u_advanced: FilterState,
+    servo: ServoState,
     /// The applied current less the feed-forward, of the previous sample.
     previous_unexplained: f64,
     last_q_ref: f64,
@@ -309,48 +418,7 @@ fn sanitize(value: f64, fallback: &mut f64, fault: &mut bool) -> f64 {
     }
 }
 
-impl Channel {
-    /// A channel at rest (all states zero) for `design`.
-    pub fn new(design: &ChannelDesign) -> Self {
-        Self {
-            f_y: design.f_y_filter.clone(),
-            f_u_advanced: design.f_u_advanced_filter.clone(),
-            servo: design.servo_runtime.clone(),
-            i_max: design.params.i_max,
-            d_hat_bound: design.d_hat_bound(),
-            previous_unexplained: 0.0,
-            last_q_ref: 0.0,
-            last_q_meas: 0.0,
-            last_i_ff: 0.0,
-        }
-    }
-
-    /// Whether `self`, given from outside (a restored FMU state), is a state of the channel
-    /// that `design` makes: the same filters, servo and limits. Its signals are the
-    /// caller's to check (finite); the error names the part that differs.
-    pub fn check_runs(&self, design: &ChannelDesign) -> Result<(), String> {
-        let fresh = Channel::new(design);
-        self.f_y
-            .check_is(&fresh.f_y)
-            .map_err(|e| format!("f_y: {e}"))?;
-        self.f_u_advanced
-            .check_is(&fresh.f_u_advanced)
-            .map_err(|e| format!("f_u_advanced: {e}"))?;
-        self.servo
-            .check_is(&fresh.servo)
-            .map_err(|e| format!("servo: {e}"))?;
-        let limits = [
-            ("i_max", self.i_max, fresh.i_max),
-            ("d_hat_bound", self.d_hat_bound, fresh.d_hat_bound),
-        ];
-        for (name, given, designed) in limits {
-            if !crate::filter::same_coefficients(&[given], &[designed]) {
-                return Err(format!("{name} = {given}, the design's is {designed}"));
-            }
-        }
-        Ok(())
-    }
-
+impl ChannelState {
     /// Back to rest.
     pub fn reset(&mut self) {
         self.f_y.reset();
@@ -360,83 +428,6 @@ impl Channel {
         self.last_q_ref = 0.0;
         self.last_q_meas = 0.0;
         self.last_i_ff = 0.0;
-    }
-
-    /// Back to rest at the measured angle `q_meas` (with `q_ref = q_meas`
-    /// and no current), so that a joint that starts away from zero gets no
-    /// start-up transient from the observer (a step from 0 to `q_meas`
-    /// through `F_y`) or the servo. A non-finite `q_meas` gives [`reset`].
-    ///
-    /// [`reset`]: Channel::reset
-    pub fn reset_at(&mut self, q_meas: f64) {
-        self.reset();
-        if q_meas.is_finite() {
-            self.f_y.settle(q_meas);
-            self.servo.settle(q_meas);
-            self.last_q_ref = q_meas;
-            self.last_q_meas = q_meas;
-        }
-    }
-
-    /// One sample of the channel:
-    /// `d_hat = F_y q_meas - F_u (i_cmd - i_ff)` (the applied, saturated
-    /// current, so the estimate stays consistent while the actuator
-    /// saturates, less the feed-forward: the outer controller's torque is its
-    /// model of the joint's load, so the observer estimates only what that
-    /// model misses, and `i_ff` keeps acting within the Q-filter's band
-    /// instead of being fought by the servo there),
-    /// `i_cmd = sat(i_ff + v - d_hat)` with the terms switched by the flags,
-    /// and the servo told the share of `i_cmd` it actually got (anti-windup).
-    pub fn step(&mut self, inputs: &ChannelInputs) -> ChannelOutputs {
-        let mut input_fault = false;
-        let q_ref = sanitize(inputs.q_ref, &mut self.last_q_ref, &mut input_fault);
-        let q_meas = sanitize(inputs.q_meas, &mut self.last_q_meas, &mut input_fault);
-        let i_ff = sanitize(inputs.i_ff, &mut self.last_i_ff, &mut input_fault);
-
-        let mut d_hat = self.f_y.step(q_meas) - self.f_u_advanced.step(self.previous_unexplained);
-        if !d_hat.is_finite() {
-            // Only an overflow of the filter states (a measurement of ~1e300)
-            // gets here; restart the observer rather than carry NaN forever.
-            self.f_y.reset();
-            self.f_u_advanced.reset();
-            d_hat = 0.0;
-        }
-        let d_hat = d_hat.clamp(-self.d_hat_bound, self.d_hat_bound);
-
-        let v = self.servo.step(q_ref, q_meas);
-        let servo_u = if inputs.enable_servo && v.is_finite() {
-            v
-        } else {
-            0.0
-        };
-        let compensation = if inputs.enable_dob { d_hat } else { 0.0 };
-        let unsaturated = i_ff + servo_u - compensation;
-        let i_cmd = unsaturated.clamp(-self.i_max, self.i_max);
-
-        // The servo's share of what is applied; with the servo off it runs
-        // as if saturated at 0, so its state stays bounded.
-        if inputs.enable_servo {
-            self.servo.applied(i_cmd - i_ff + compensation);
-        } else {
-            self.servo.applied(0.0);
-        }
-        if !self.servo.is_finite() {
-            self.servo.reset();
-        }
-        self.previous_unexplained = i_cmd - i_ff;
-
-        ChannelOutputs {
-            i_cmd,
-            d_hat,
-            servo_u,
-            saturated: unsaturated != i_cmd,
-            input_fault,
-        }
-    }
-
-    /// The current limit, A: `i_cmd` is saturated at `±i_max`.
-    pub fn i_max(&self) -> f64 {
-        self.i_max
     }
 }
 
@@ -474,7 +465,7 @@ mod tests {
         enable_servo: bool,
     ) -> Run {
         let mut plant = joint_simulation(inertia, 0.02, design.params().sample_time);
-        let mut channel = Channel::new(design);
+        let mut channel = design.rest();
         let mut result = Run {
             q: Vec::with_capacity(steps),
             d_hat: Vec::with_capacity(steps),
@@ -482,13 +473,16 @@ mod tests {
         };
         for _ in 0..steps {
             let q = plant.output();
-            let out = channel.step(&ChannelInputs {
-                q_ref,
-                q_meas: q,
-                i_ff: 0.0,
-                enable_dob,
-                enable_servo,
-            });
+            let out = design.step(
+                &mut channel,
+                &ChannelInputs {
+                    q_ref,
+                    q_meas: q,
+                    i_ff: 0.0,
+                    enable_dob,
+                    enable_servo,
+                },
+            );
             plant.apply(out.i_cmd + disturbance);
             result.q.push(q);
             result.d_hat.push(out.d_hat);
@@ -548,18 +542,21 @@ mod tests {
         let design = default_design();
         for (i_ff, unexplained) in [(-0.8, 0.0), (-0.5, 0.3)] {
             let mut plant = joint_simulation(0.05, 0.02, 1e-3);
-            let mut channel = Channel::new(&design);
+            let mut channel = design.rest();
             let mut last = None;
             let mut q = 0.0;
             for _ in 0..10_000 {
                 q = plant.output();
-                let out = channel.step(&ChannelInputs {
-                    q_ref: 0.5,
-                    q_meas: q,
-                    i_ff,
-                    enable_dob: true,
-                    enable_servo: true,
-                });
+                let out = design.step(
+                    &mut channel,
+                    &ChannelInputs {
+                        q_ref: 0.5,
+                        q_meas: q,
+                        i_ff,
+                        enable_dob: true,
+                        enable_servo: true,
+                    },
+                );
                 plant.apply(out.i_cmd + 0.8);
                 last = Some(out);
             }
@@ -598,19 +595,22 @@ mod tests {
         let rate = 0.2;
         for (advance, expected) in [(0.0, rate * lag), (lag, 0.0)] {
             let mut plant = joint_simulation(0.05, 0.02, 1e-3);
-            let mut channel = Channel::new(&design);
+            let mut channel = design.rest();
             let mut error = f64::NAN;
             for k in 0..20_000 {
                 let t = k as f64 * 1e-3;
                 let q = plant.output();
-                let out = channel.step(&ChannelInputs {
-                    q_ref: rate * (t + advance),
-                    q_meas: q,
-                    // the viscous torque of the ramp, as joint_dob feeds it forward
-                    i_ff: 0.02 * rate / 10.0,
-                    enable_dob: false,
-                    enable_servo: true,
-                });
+                let out = design.step(
+                    &mut channel,
+                    &ChannelInputs {
+                        q_ref: rate * (t + advance),
+                        q_meas: q,
+                        // the viscous torque of the ramp, as joint_dob feeds it forward
+                        i_ff: 0.02 * rate / 10.0,
+                        enable_dob: false,
+                        enable_servo: true,
+                    },
+                );
                 plant.apply(out.i_cmd);
                 error = rate * t - q;
             }
@@ -674,15 +674,18 @@ mod tests {
     #[test]
     fn both_flags_off_passes_the_feed_forward_through_saturated() {
         let design = default_design();
-        let mut channel = Channel::new(&design);
+        let mut channel = design.rest();
         for (k, i_ff) in [0.3, -2.0, 7.5, -9.0, 0.0].into_iter().enumerate() {
-            let out = channel.step(&ChannelInputs {
-                q_ref: 1.0,
-                q_meas: 0.1 * k as f64,
-                i_ff,
-                enable_dob: false,
-                enable_servo: false,
-            });
+            let out = design.step(
+                &mut channel,
+                &ChannelInputs {
+                    q_ref: 1.0,
+                    q_meas: 0.1 * k as f64,
+                    i_ff,
+                    enable_dob: false,
+                    enable_servo: false,
+                },
+            );
             assert_eq!(out.i_cmd, i_ff.clamp(-5.0, 5.0));
             assert_eq!(out.servo_u, 0.0);
             assert_eq!(out.saturated, i_ff.abs() > 5.0);
@@ -694,7 +697,7 @@ mod tests {
         let design = default_design();
         let bound = design.d_hat_bound();
         assert_eq!(bound, 10.0);
-        let mut channel = Channel::new(&design);
+        let mut channel = design.rest();
         let faults = [
             0.0,
             1e6,
@@ -708,26 +711,32 @@ mod tests {
         ];
         for step in 0..2000 {
             let q_meas = faults[step % faults.len()];
-            let out = channel.step(&ChannelInputs {
-                q_ref: f64::NAN,
-                q_meas,
-                i_ff: 0.0,
-                enable_dob: true,
-                enable_servo: true,
-            });
+            let out = design.step(
+                &mut channel,
+                &ChannelInputs {
+                    q_ref: f64::NAN,
+                    q_meas,
+                    i_ff: 0.0,
+                    enable_dob: true,
+                    enable_servo: true,
+                },
+            );
             assert!(out.d_hat.is_finite() && out.d_hat.abs() <= bound, "{out:?}");
             assert!(out.i_cmd.is_finite() && out.i_cmd.abs() <= 5.0, "{out:?}");
             assert!(out.input_fault);
         }
         // and it recovers: after the faults, a plain simulation settles
         channel.reset();
-        let out = channel.step(&ChannelInputs {
-            q_ref: 0.0,
-            q_meas: 0.0,
-            i_ff: 0.0,
-            enable_dob: true,
-            enable_servo: true,
-        });
+        let out = design.step(
+            &mut channel,
+            &ChannelInputs {
+                q_ref: 0.0,
+                q_meas: 0.0,
+                i_ff: 0.0,
+                enable_dob: true,
+                enable_servo: true,
+            },
+        );
         assert_eq!(out.i_cmd, 0.0);
         assert!(!out.input_fault);
     }
@@ -735,7 +744,7 @@ mod tests {
     #[test]
     fn reset_at_a_nonzero_angle_starts_without_a_transient() {
         let design = default_design();
-        let mut channel = Channel::new(&design);
+        let mut channel = design.rest();
         let inputs = ChannelInputs {
             q_ref: 1.3,
             q_meas: 1.3,
@@ -743,14 +752,14 @@ mod tests {
             enable_dob: true,
             enable_servo: true,
         };
-        let kick = channel.step(&inputs);
+        let kick = design.step(&mut channel, &inputs);
         assert!(
             kick.i_cmd.abs() > 0.1,
             "from rest at 0 there is a kick: {kick:?}"
         );
-        channel.reset_at(1.3);
+        design.reset_at(&mut channel, 1.3);
         for _ in 0..100 {
-            let out = channel.step(&inputs);
+            let out = design.step(&mut channel, &inputs);
             assert!(out.i_cmd.abs() < 1e-9 && out.d_hat.abs() < 1e-9, "{out:?}");
         }
     }
@@ -865,6 +874,26 @@ mod tests {
                 ..base
             }),
             Some("num")
+        );
+    }
+
+    #[test]
+    fn a_state_of_another_design_is_refused_naming_the_field() {
+        let design = default_design();
+        let mut state = design.rest();
+        design.reset_at(&mut state, 0.4);
+        assert_eq!(design.check_state(&state), Ok(()));
+        // A Q-filter of order 4 makes F_u of three sections, the default order 3 of two.
+        let other = ChannelDesign::new(ChannelParams {
+            q_filter_order: 4,
+            ..ChannelParams::default()
+        })
+        .unwrap();
+        let mismatch = other.check_state(&state).unwrap_err();
+        assert_eq!(
+            mismatch.to_string(),
+            "field 'f_u_advanced.sections': the states of 2 second-order sections, the filter \
+             has 3"
         );
     }
 

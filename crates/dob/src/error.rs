@@ -1,4 +1,5 @@
-//! The one error type of the crate.
+//! The errors of the crate: a design that cannot be made, and a state that its design
+//! cannot run.
 
 use std::fmt;
 
@@ -61,6 +62,44 @@ impl fmt::Display for DesignError {
 }
 
 impl std::error::Error for DesignError {}
+
+/// Why a state given from outside (a restored FMU state) cannot be run by its design: a
+/// memory of another length than the design's filters need, which would make a step panic
+/// or compute with the wrong values. Whether its numbers are finite is the caller's to check.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StateMismatch {
+    /// The field that does not fit, as a path of field names and indices from the state
+    /// checked (`servo.observer.delay_line`).
+    pub field: String,
+    /// What is wrong with it.
+    pub reason: String,
+}
+
+impl StateMismatch {
+    pub(crate) fn new(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// The same mismatch, its field seen from the state that holds the one checked as its
+    /// field `parent`.
+    pub fn within(self, parent: &str) -> Self {
+        Self {
+            field: format!("{parent}.{}", self.field),
+            reason: self.reason,
+        }
+    }
+}
+
+impl fmt::Display for StateMismatch {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "field '{}': {}", self.field, self.reason)
+    }
+}
+
+impl std::error::Error for StateMismatch {}
 
 /// `value` must be a finite number.
 pub(crate) fn require_finite(name: &'static str, value: f64) -> Result<f64, DesignError> {

@@ -1,13 +1,14 @@
 //! Test support: a discrete plant simulated exactly, for closing the loop around a channel or
 //! a servo in the unit tests.
 
-use crate::filter::Filter;
+use crate::filter::{Filter, FilterState};
 use crate::poly::{Poly, Zpk};
 use crate::zoh::DiscretePlant;
 
 /// The exact discrete plant `B/A` as a filter fed with `u(k-1)`.
 pub(crate) struct ExactPlant {
     filter: Filter,
+    state: FilterState,
     previous_input: f64,
 }
 
@@ -24,6 +25,7 @@ impl ExactPlant {
         })
         .unwrap();
         Self {
+            state: filter.rest(),
             filter,
             previous_input: 0.0,
         }
@@ -31,7 +33,7 @@ impl ExactPlant {
 
     /// The output at this sample; the input given to `apply` acts after it.
     pub(crate) fn output(&mut self) -> f64 {
-        self.filter.step(self.previous_input)
+        self.filter.step(&mut self.state, self.previous_input)
     }
 
     pub(crate) fn apply(&mut self, input: f64) {

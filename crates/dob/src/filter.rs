@@ -4,64 +4,57 @@
 //! direct form II), built from the zeros and poles so that no polynomial of
 //! degree above two is ever evaluated in direct form: the high-order direct
 //! form's pole sensitivity grows with the pole clustering near `z = 1` that
-//! every fast-sampled plant has. All storage is allocated when the filter is
-//! built; [`Filter::step`] only does arithmetic.
+//! every fast-sampled plant has.
+//!
+//! A filter holds its coefficients only; its signal memory is a [`FilterState`]
+//! ([`FirState`] for a [`Fir`]), made by the filter at rest and passed to each
+//! step, so that one design runs any number of states and a state can be
+//! copied, saved and restored without the coefficients. All memory is
+//! allocated when the state is made; a step only does arithmetic.
 
+use clone_from::CloneFrom;
 use nalgebra::Complex;
 
-use crate::error::DesignError;
+use crate::error::{DesignError, StateMismatch};
 use crate::poly::{split_conjugate_pairs, TransferFunction, Zpk};
 
 /// One second-order section
 /// `(b0 + b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2)`
-/// in transposed direct form II.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+/// in transposed direct form II; its two state variables are kept by the
+/// [`FilterState`].
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Biquad {
     /// Numerator `[b0, b1, b2]`.
     pub b: [f64; 3],
     /// Denominator `[a1, a2]` (`a0 = 1`).
     pub a: [f64; 2],
-    state: [f64; 2],
 }
 
 impl Biquad {
-    fn new(b: [f64; 3], a: [f64; 2]) -> Self {
-        Self {
-            b,
-            a,
-            state: [0.0; 2],
-        }
-    }
-
     #[inline]
-    fn step(&mut self, x: f64) -> f64 {
-        let y = self.b[0] * x + self.state[0];
-        self.state[0] = self.b[1] * x - self.a[0] * y + self.state[1];
-        self.state[1] = self.b[2] * x - self.a[1] * y;
+    fn step(&self, state: &mut [f64; 2], x: f64) -> f64 {
+        let y = self.b[0] * x + state[0];
+        state[0] = self.b[1] * x - self.a[0] * y + state[1];
+        state[1] = self.b[2] * x - self.a[1] * y;
         y
     }
 }
 
 /// A causal discrete filter: `gain * z^-delay * prod(sections)`.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Filter {
     sections: Vec<Biquad>,
     gain: f64,
-    delay_line: Vec<f64>,
-    delay_position: usize,
+    delay: usize,
 }
 
-/// Coefficients given from outside (a restored FMU state) that must be the ones a design
-/// gives agree with them to this relative difference: the same binary computes them
-/// bit for bit; the margin is for another build of the same source.
-const SAME_COEFFICIENT: f64 = 1e-9;
-
-/// Whether `given` are `designed`, element by element, to `SAME_COEFFICIENT`.
-pub fn same_coefficients(given: &[f64], designed: &[f64]) -> bool {
-    given.len() == designed.len()
-        && given.iter().zip(designed).all(|(g, d)| {
-            (g - d).abs() <= SAME_COEFFICIENT * g.abs().max(d.abs()).max(f64::MIN_POSITIVE)
-        })
+/// The signal memory of a [`Filter`]: the state variables of each section and
+/// the delay line.
+#[derive(Debug, CloneFrom, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FilterState {
+    sections: Vec<[f64; 2]>,
+    delay_line: Vec<f64>,
+    delay_position: usize,
 }
 
 /// A root (or conjugate pair of roots) still to be placed into a section.
@@ -170,12 +163,18 @@ impl Filter {
                 },
             };
             let num = zeros_for_section(&mut zeros, target);
-            sections.push(Biquad::new(num, [den[1], den[2]]));
+            sections.push(Biquad {
+                b: num,
+                a: [den[1], den[2]],
+            });
         }
         while !zeros.is_empty() {
             let target = zeros[0].location();
             let num = zeros_for_section(&mut zeros, target);
-            sections.push(Biquad::new(num, [0.0, 0.0]));
+            sections.push(Biquad {
+                b: num,
+                a: [0.0, 0.0],
+            });
         }
         if sections
             .iter()
@@ -189,8 +188,7 @@ impl Filter {
         Ok(Self {
             sections,
             gain: zpk.gain,
-            delay_line: vec![0.0; zpk.delay],
-            delay_position: 0,
+            delay: zpk.delay,
         })
     }
 
@@ -226,113 +224,99 @@ impl Filter {
         })
     }
 
+    /// The memory of the filter at rest (as if the input had always been 0).
+    pub fn rest(&self) -> FilterState {
+        FilterState {
+            sections: vec![[0.0; 2]; self.sections.len()],
+            delay_line: vec![0.0; self.delay],
+            delay_position: 0,
+        }
+    }
+
     /// One sample: feeds `x`, returns the output.
-    pub fn step(&mut self, x: f64) -> f64 {
+    pub fn step(&self, state: &mut FilterState, x: f64) -> f64 {
         let mut signal = x;
-        if !self.delay_line.is_empty() {
-            let delayed = self.delay_line[self.delay_position];
-            self.delay_line[self.delay_position] = signal;
-            self.delay_position = (self.delay_position + 1) % self.delay_line.len();
+        if !state.delay_line.is_empty() {
+            let delayed = state.delay_line[state.delay_position];
+            state.delay_line[state.delay_position] = signal;
+            state.delay_position = (state.delay_position + 1) % state.delay_line.len();
             signal = delayed;
         }
-        for section in &mut self.sections {
-            signal = section.step(signal);
+        for (section, memory) in self.sections.iter().zip(&mut state.sections) {
+            signal = section.step(memory, signal);
         }
         // The gain goes last so that the section states are scaled like the
         // input, whatever the (possibly large) overall gain.
         self.gain * signal
     }
 
-    /// Whether `self`, given from outside, is the filter `designed` in some state: the
-    /// same sections, gain and delay, its delay line of the delay's length. The error says
-    /// what differs.
-    pub fn check_is(&self, designed: &Filter) -> Result<(), String> {
-        if self.sections.len() != designed.sections.len() {
-            return Err(format!(
-                "{} second-order sections, the design has {}",
-                self.sections.len(),
-                designed.sections.len()
+    /// Whether `state`, given from outside, is a memory of this filter: one
+    /// state per section, a delay line of the delay's length and a position
+    /// on it.
+    pub fn check_state(&self, state: &FilterState) -> Result<(), StateMismatch> {
+        if state.sections.len() != self.sections.len() {
+            return Err(StateMismatch::new(
+                "sections",
+                format!(
+                    "the states of {} second-order sections, the filter has {}",
+                    state.sections.len(),
+                    self.sections.len()
+                ),
             ));
         }
-        for (k, (given, section)) in self.sections.iter().zip(&designed.sections).enumerate() {
-            if !(same_coefficients(&given.b, &section.b) && same_coefficients(&given.a, &section.a))
-            {
-                return Err(format!(
-                    "section {k} has the coefficients {:?} / {:?}, the design {:?} / {:?}",
-                    given.b, given.a, section.b, section.a
-                ));
-            }
-        }
-        if !same_coefficients(&[self.gain], &[designed.gain]) {
-            return Err(format!(
-                "gain {}, the design's is {}",
-                self.gain, designed.gain
+        if state.delay_line.len() != self.delay {
+            return Err(StateMismatch::new(
+                "delay_line",
+                format!(
+                    "{} values, the filter's delay is {} samples",
+                    state.delay_line.len(),
+                    self.delay
+                ),
             ));
         }
-        if self.delay_line.len() != designed.delay_line.len() {
-            return Err(format!(
-                "a delay of {} samples, the design's is {}",
-                self.delay_line.len(),
-                designed.delay_line.len()
-            ));
-        }
-        let position_ok = if self.delay_line.is_empty() {
-            self.delay_position == 0
+        let position_ok = if state.delay_line.is_empty() {
+            state.delay_position == 0
         } else {
-            self.delay_position < self.delay_line.len()
+            state.delay_position < state.delay_line.len()
         };
         if !position_ok {
-            return Err(format!(
-                "delay position {} outside its line of {}",
-                self.delay_position,
-                self.delay_line.len()
+            return Err(StateMismatch::new(
+                "delay_position",
+                format!(
+                    "{} is outside the delay line of {}",
+                    state.delay_position,
+                    state.delay_line.len()
+                ),
             ));
         }
         Ok(())
     }
 
-    /// Zeroes all state (as if the input had always been 0).
-    pub fn reset(&mut self) {
-        for section in &mut self.sections {
-            section.state = [0.0; 2];
-        }
-        self.delay_line.fill(0.0);
-        self.delay_position = 0;
-    }
-
-    /// Sets the state to the steady state for the constant input `x` (as if
+    /// Sets `state` to the steady state for the constant input `x` (as if
     /// `x` had always been applied), so that a filter started on a non-zero
     /// signal shows no start-up transient. A section with a pole at `z = 1`
     /// has no steady state; the cascade is then left at zero from it on.
-    pub fn settle(&mut self, x: f64) {
-        self.delay_line.fill(x);
-        self.delay_position = 0;
+    pub fn settle(&self, state: &mut FilterState, x: f64) {
+        state.delay_line.fill(x);
+        state.delay_position = 0;
         let mut input = x;
         let mut settled = true;
-        for section in &mut self.sections {
+        for (section, memory) in self.sections.iter().zip(&mut state.sections) {
             let den_dc = 1.0 + section.a[0] + section.a[1];
             if !settled || den_dc == 0.0 || !input.is_finite() {
                 settled = false;
-                section.state = [0.0; 2];
+                *memory = [0.0; 2];
                 continue;
             }
             let output = (section.b[0] + section.b[1] + section.b[2]) / den_dc * input;
             // TDF-II at rest: y = b0 x + s0, s0 = b1 x - a1 y + s1,
             // s1 = b2 x - a2 y.
-            section.state = [
+            *memory = [
                 output - section.b[0] * input,
                 section.b[2] * input - section.a[1] * output,
             ];
             input = output;
         }
-    }
-
-    /// Whether every state variable is finite.
-    pub fn is_finite(&self) -> bool {
-        self.sections
-            .iter()
-            .all(|s| s.state.iter().all(|v| v.is_finite()))
-            && self.delay_line.iter().all(|v| v.is_finite())
     }
 
     /// The second-order sections, input side first.
@@ -347,16 +331,37 @@ impl Filter {
 
     /// The pure delay in samples.
     pub fn delay(&self) -> usize {
-        self.delay_line.len()
+        self.delay
     }
 }
 
-/// A finite-impulse-response filter `sum_k coeffs[k] x(n - k)` with a
-/// history allocated at construction. Direct form is safe here: without
-/// feedback there is no pole to be sensitive.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+impl FilterState {
+    /// Zeroes all state (as if the input had always been 0).
+    pub fn reset(&mut self) {
+        self.sections.fill([0.0; 2]);
+        self.delay_line.fill(0.0);
+        self.delay_position = 0;
+    }
+
+    /// Whether every state variable is finite.
+    pub fn is_finite(&self) -> bool {
+        self.sections
+            .iter()
+            .all(|s| s.iter().all(|v| v.is_finite()))
+            && self.delay_line.iter().all(|v| v.is_finite())
+    }
+}
+
+/// A finite-impulse-response filter `sum_k coeffs[k] x(n - k)`. Direct form
+/// is safe here: without feedback there is no pole to be sensitive.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Fir {
     coeffs: Vec<f64>,
+}
+
+/// The signal memory of a [`Fir`]: its last inputs, newest first.
+#[derive(Debug, CloneFrom, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FirState {
     history: Vec<f64>,
 }
 
@@ -368,40 +373,45 @@ impl Fir {
         } else {
             coeffs.to_vec()
         };
-        let history = vec![0.0; coeffs.len()];
-        Self { coeffs, history }
+        Self { coeffs }
+    }
+
+    /// The memory of the filter at rest: a history of zeros, one per tap.
+    pub fn rest(&self) -> FirState {
+        FirState {
+            history: vec![0.0; self.coeffs.len()],
+        }
     }
 
     /// One sample: feeds `x`, returns the output.
-    pub fn step(&mut self, x: f64) -> f64 {
-        self.history.rotate_right(1);
-        self.history[0] = x;
+    pub fn step(&self, state: &mut FirState, x: f64) -> f64 {
+        state.history.rotate_right(1);
+        state.history[0] = x;
         self.coeffs
             .iter()
-            .zip(&self.history)
+            .zip(&state.history)
             .map(|(c, h)| c * h)
             .sum()
     }
 
-    /// Whether `self`, given from outside, is the filter `designed` in some state: the
-    /// same taps and a history as long.
-    pub fn check_is(&self, designed: &Fir) -> Result<(), String> {
-        if !same_coefficients(&self.coeffs, &designed.coeffs) {
-            return Err(format!(
-                "taps {:?}, the design's are {:?}",
-                self.coeffs, designed.coeffs
-            ));
-        }
-        if self.history.len() != self.coeffs.len() {
-            return Err(format!(
-                "a history of {} values for {} taps",
-                self.history.len(),
-                self.coeffs.len()
+    /// Whether `state`, given from outside, is a memory of this filter: a
+    /// history as long as the taps.
+    pub fn check_state(&self, state: &FirState) -> Result<(), StateMismatch> {
+        if state.history.len() != self.coeffs.len() {
+            return Err(StateMismatch::new(
+                "history",
+                format!(
+                    "{} values for {} taps",
+                    state.history.len(),
+                    self.coeffs.len()
+                ),
             ));
         }
         Ok(())
     }
+}
 
+impl FirState {
     /// Zeroes the history.
     pub fn reset(&mut self) {
         self.history.fill(0.0);
@@ -495,15 +505,17 @@ mod tests {
             let tf = zpk.to_tf().unwrap();
             let input = noise(400, k as u64 + 1);
             let expected = direct_form(&tf, &input);
-            let mut filter = Filter::from_zpk(zpk).unwrap();
-            let found: Vec<f64> = input.iter().map(|&x| filter.step(x)).collect();
+            let filter = Filter::from_zpk(zpk).unwrap();
+            let mut state = filter.rest();
+            let found: Vec<f64> = input.iter().map(|&x| filter.step(&mut state, x)).collect();
             let scale = expected.iter().fold(0.0f64, |m, v| m.max(v.abs()));
             for (f, e) in found.iter().zip(&expected) {
                 assert!((f - e).abs() <= 1e-12 * scale, "case {k}: {f} vs {e}");
             }
             // from_tf (re-rooting) realises the same filter
-            let mut again = Filter::from_tf(&tf).unwrap();
-            let found_again: Vec<f64> = input.iter().map(|&x| again.step(x)).collect();
+            let again = Filter::from_tf(&tf).unwrap();
+            let mut state = again.rest();
+            let found_again: Vec<f64> = input.iter().map(|&x| again.step(&mut state, x)).collect();
             for (f, e) in found_again.iter().zip(&expected) {
                 assert!((f - e).abs() <= 1e-10 * scale, "case {k}: {f} vs {e}");
             }
@@ -516,11 +528,12 @@ mod tests {
         for zpk in cases().into_iter().filter(|z| z.spectral_radius() < 0.99) {
             for frequency in [3.0, 40.0, 170.0] {
                 let response = zpk.frequency_response(frequency, sample_time);
-                let mut filter = Filter::from_zpk(&zpk).unwrap();
+                let filter = Filter::from_zpk(&zpk).unwrap();
+                let mut state = filter.rest();
                 let omega = 2.0 * std::f64::consts::PI * frequency * sample_time;
                 let mut worst: f64 = 0.0;
                 for n in 0..3000 {
-                    let y = filter.step((omega * n as f64).cos());
+                    let y = filter.step(&mut state, (omega * n as f64).cos());
                     if n >= 2000 {
                         let expected = (response * Complex::from_polar(1.0, omega * n as f64)).re;
                         worst = worst.max((y - expected).abs());
@@ -537,24 +550,27 @@ mod tests {
     #[test]
     fn sections_have_at_most_two_poles_and_zeros_and_reset_clears_state() {
         let zpk = &cases()[2];
-        let mut filter = Filter::from_zpk(zpk).unwrap();
+        let filter = Filter::from_zpk(zpk).unwrap();
         assert_eq!(filter.sections().len(), 2);
         assert_eq!(filter.delay(), 2);
-        let first: Vec<f64> = (0..20).map(|n| filter.step(n as f64)).collect();
-        filter.reset();
-        let second: Vec<f64> = (0..20).map(|n| filter.step(n as f64)).collect();
+        let mut state = filter.rest();
+        let first: Vec<f64> = (0..20).map(|n| filter.step(&mut state, n as f64)).collect();
+        state.reset();
+        assert_eq!(state, filter.rest());
+        let second: Vec<f64> = (0..20).map(|n| filter.step(&mut state, n as f64)).collect();
         assert_eq!(first, second);
-        assert!(filter.is_finite());
+        assert!(state.is_finite());
     }
 
     #[test]
     fn settle_starts_in_the_steady_state() {
         for zpk in cases().into_iter().filter(|z| z.spectral_radius() < 1.0) {
-            let mut filter = Filter::from_zpk(&zpk).unwrap();
-            filter.settle(2.5);
+            let filter = Filter::from_zpk(&zpk).unwrap();
+            let mut state = filter.rest();
+            filter.settle(&mut state, 2.5);
             let expected = zpk.dc_gain() * 2.5;
             for _ in 0..50 {
-                let y = filter.step(2.5);
+                let y = filter.step(&mut state, 2.5);
                 assert!(
                     (y - expected).abs() < 1e-12 * expected.abs().max(1.0),
                     "{y} vs {expected}"
@@ -588,14 +604,38 @@ mod tests {
     }
 
     #[test]
+    fn a_state_of_another_shape_is_named() {
+        let filter = Filter::from_zpk(&cases()[2]).unwrap();
+        assert_eq!(filter.check_state(&filter.rest()), Ok(()));
+        let field = |edit: fn(&mut FilterState)| {
+            let mut state = filter.rest();
+            edit(&mut state);
+            filter.check_state(&state).unwrap_err().field
+        };
+        assert_eq!(field(|s| s.sections.push([0.0; 2])), "sections");
+        assert_eq!(
+            field(|s| {
+                s.delay_line.pop();
+            }),
+            "delay_line"
+        );
+        assert_eq!(field(|s| s.delay_position = 2), "delay_position");
+        let fir = Fir::new(&[1.0, 2.0]);
+        let mut state = fir.rest();
+        state.history.push(0.0);
+        assert_eq!(fir.check_state(&state).unwrap_err().field, "history");
+    }
+
+    #[test]
     fn fir_is_a_convolution() {
-        let mut fir = Fir::new(&[1.0, -2.0, 0.5]);
+        let fir = Fir::new(&[1.0, -2.0, 0.5]);
+        let mut state = fir.rest();
         let out: Vec<f64> = [1.0, 0.0, 0.0, 0.0, 2.0]
             .iter()
-            .map(|&x| fir.step(x))
+            .map(|&x| fir.step(&mut state, x))
             .collect();
         assert_eq!(out, vec![1.0, -2.0, 0.5, 0.0, 2.0]);
-        fir.reset();
-        assert_eq!(fir.step(3.0), 3.0);
+        state.reset();
+        assert_eq!(fir.step(&mut state, 3.0), 3.0);
     }
 }

@@ -10,21 +10,26 @@
 //!   that `d_hat = F_y y - F_u u`.
 //! - [`servo`]: `K = S / R` with `R = (1 - z^-1) R'` (56) from
 //!   `A R + B S = A_c A_o` (57), run in Åström's anti-windup form.
-//! - [`channel`]: parameters -> [`channel::ChannelDesign`] -> runtime
-//!   [`channel::Channel`] with `step(inputs) -> outputs`.
+//! - [`channel`]: parameters -> [`channel::ChannelDesign`], which runs the
+//!   signals of a [`channel::ChannelState`] with `step(state, inputs) -> outputs`.
 //! - [`poly`], [`roots`], [`filter`]: polynomials in `z^-1`, their roots, and
 //!   an allocation-free second-order-section filter.
+//!
+//! The runtime types come in pairs: the design (coefficients, made once from
+//! the parameters) and its state (the signal memory, made at rest by the
+//! design), so that a state can be copied, saved and restored on its own, and
+//! checked against its design ([`StateMismatch`]).
 //!
 //! Every design function validates its inputs and returns
 //! [`DesignError`] naming the parameter; the runtime `step` methods neither
 //! allocate nor panic.
 //!
 //! ```
-//! use dob::channel::{Channel, ChannelDesign, ChannelInputs, ChannelParams};
+//! use dob::channel::{ChannelDesign, ChannelInputs, ChannelParams};
 //!
 //! let design = ChannelDesign::new(ChannelParams::default())?;
-//! let mut channel = Channel::new(&design);
-//! let out = channel.step(&ChannelInputs {
+//! let mut channel = design.rest();
+//! let out = design.step(&mut channel, &ChannelInputs {
 //!     q_ref: 0.1,
 //!     q_meas: 0.0,
 //!     i_ff: 0.0,
@@ -50,6 +55,6 @@ pub mod roots;
 pub mod servo;
 pub mod zoh;
 
-pub use error::DesignError;
+pub use error::{DesignError, StateMismatch};
 /// Complex numbers of frequency responses and roots.
 pub use nalgebra::Complex;

@@ -603,7 +603,7 @@ pub fn open_loop_response(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::channel::{Channel, ChannelInputs, ChannelParams, NominalPlant};
+    use crate::channel::{ChannelInputs, ChannelParams, NominalPlant};
 
     const ROTOR: f64 = 160.0 * 160.0 * 3.3e-5;
     const ROTOR_VISCOUS: f64 = 160.0 * 160.0 * 1e-5;
@@ -656,18 +656,21 @@ mod tests {
     ) -> f64 {
         let plant = joint.discretise(design.params().sample_time).unwrap();
         let mut x = DVector::<f64>::zeros(plant.order());
-        let mut channel = Channel::new(design);
+        let mut channel = design.rest();
         let mut pending = vec![0.0; delay + 1];
         let mut late = 0.0_f64;
         for k in 0..steps {
             let angle = plant.c.dot(&x);
-            let out = channel.step(&ChannelInputs {
-                q_ref: 1e-3,
-                q_meas: angle,
-                i_ff: 0.0,
-                enable_dob: feedbacks.observer(),
-                enable_servo: feedbacks.servo(),
-            });
+            let out = design.step(
+                &mut channel,
+                &ChannelInputs {
+                    q_ref: 1e-3,
+                    q_meas: angle,
+                    i_ff: 0.0,
+                    enable_dob: feedbacks.observer(),
+                    enable_servo: feedbacks.servo(),
+                },
+            );
             pending.rotate_right(1);
             pending[0] = out.i_cmd;
             x = &plant.a * &x + &plant.b * pending[delay];

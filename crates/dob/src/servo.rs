@@ -4,10 +4,11 @@
 
 use std::f64::consts::PI;
 
+use clone_from::CloneFrom;
 use nalgebra::{Complex, DMatrix, DVector, SVD};
 
-use crate::error::{require_positive, DesignError};
-use crate::filter::{Filter, Fir};
+use crate::error::{require_positive, DesignError, StateMismatch};
+use crate::filter::{Filter, FilterState, Fir, FirState};
 use crate::poly::{Poly, Zpk};
 use crate::zoh::DiscretePlant;
 
@@ -288,22 +289,31 @@ impl ServoDesign {
 /// without saturation (`u = v`) it is `R v = T r - S y`; with it, the
 /// controller state is driven by the actually applied `u`, so the integrator
 /// in `R` cannot wind up and the recovery from saturation is governed by the
-/// stable `A_o`.
+/// stable `A_o`. It holds the filters; their memory is a [`ServoState`].
 ///
-/// Use: `let v = servo.step(reference, measurement);` compute what is
-/// actually applied, then `servo.applied(u)` before the next step. Without
-/// the `applied` call the servo assumes `u = v` (no saturation).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+/// Use: `let v = servo.step(&mut state, reference, measurement);` compute
+/// what is actually applied, then `state.applied(u)` before the next step.
+/// Without the `applied` call the servo assumes `u = v` (no saturation).
+#[derive(Debug, Clone, PartialEq)]
 pub struct Servo {
     reference_path: Fir,
     measurement_path: Fir,
     applied_path: Fir,
     observer: Filter,
+}
+
+/// The signal memory of a [`Servo`].
+#[derive(Debug, CloneFrom, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ServoState {
+    reference_path: FirState,
+    measurement_path: FirState,
+    applied_path: FirState,
+    observer: FilterState,
     pending_applied: f64,
 }
 
 impl Servo {
-    /// The runtime controller for `design` (allocates; `step` does not).
+    /// The runtime controller for `design`.
     pub fn new(design: &ServoDesign) -> Result<Self, DesignError> {
         let mut feedback = &design.a_o - &design.r;
         // Both are monic, so the leading coefficient is zero by construction;
@@ -320,21 +330,64 @@ impl Servo {
             measurement_path: Fir::new(&design.s.coeffs),
             applied_path: Fir::new(&feedback.coeffs[1..]),
             observer,
-            pending_applied: 0.0,
         })
+    }
+
+    /// The memory of the controller at rest (allocates; `step` does not).
+    pub fn rest(&self) -> ServoState {
+        ServoState {
+            reference_path: self.reference_path.rest(),
+            measurement_path: self.measurement_path.rest(),
+            applied_path: self.applied_path.rest(),
+            observer: self.observer.rest(),
+            pending_applied: 0.0,
+        }
     }
 
     /// One sample: returns the unsaturated control `v(k)` for the reference
     /// `r(k)` and measurement `y(k)`.
-    pub fn step(&mut self, reference: f64, measurement: f64) -> f64 {
-        let applied_term = self.applied_path.step(self.pending_applied);
-        let drive = self.reference_path.step(reference) - self.measurement_path.step(measurement)
+    pub fn step(&self, state: &mut ServoState, reference: f64, measurement: f64) -> f64 {
+        let applied_term = self
+            .applied_path
+            .step(&mut state.applied_path, state.pending_applied);
+        let drive = self
+            .reference_path
+            .step(&mut state.reference_path, reference)
+            - self
+                .measurement_path
+                .step(&mut state.measurement_path, measurement)
             + applied_term;
-        let v = self.observer.step(drive);
-        self.pending_applied = v;
+        let v = self.observer.step(&mut state.observer, drive);
+        state.pending_applied = v;
         v
     }
 
+    /// Whether `state`, given from outside, is a memory of this controller;
+    /// the error names the path that does not fit.
+    pub fn check_state(&self, state: &ServoState) -> Result<(), StateMismatch> {
+        let paths = [
+            (
+                "reference_path",
+                &self.reference_path,
+                &state.reference_path,
+            ),
+            (
+                "measurement_path",
+                &self.measurement_path,
+                &state.measurement_path,
+            ),
+            ("applied_path", &self.applied_path, &state.applied_path),
+        ];
+        for (name, path, memory) in paths {
+            path.check_state(memory).map_err(|e| e.within(name))?;
+        }
+        self.observer
+            .check_state(&state.observer)
+            .map_err(|e| e.within("observer"))
+    }
+}
+
+impl ServoState {
     /// Reports the value actually applied after the last `step` (e.g. the
     /// saturated `v`). Non-finite values are ignored, so that a fault
     /// elsewhere cannot poison the controller state.
@@ -342,30 +395,6 @@ impl Servo {
         if u_applied.is_finite() {
             self.pending_applied = u_applied;
         }
-    }
-
-    /// Whether `self`, given from outside, is the servo `designed` in some state; the
-    /// error names the path that differs.
-    pub fn check_is(&self, designed: &Servo) -> Result<(), String> {
-        let paths = [
-            (
-                "reference_path",
-                &self.reference_path,
-                &designed.reference_path,
-            ),
-            (
-                "measurement_path",
-                &self.measurement_path,
-                &designed.measurement_path,
-            ),
-            ("applied_path", &self.applied_path, &designed.applied_path),
-        ];
-        for (name, given, design) in paths {
-            given.check_is(design).map_err(|e| format!("{name}: {e}"))?;
-        }
-        self.observer
-            .check_is(&designed.observer)
-            .map_err(|e| format!("observer: {e}"))
     }
 
     /// Zeroes all state.
@@ -524,15 +553,16 @@ mod tests {
         let plant_model =
             DiscretePlant::from_polys(design.b.clone(), design.a.clone(), TS).unwrap();
         let mut plant = ExactPlant::new(&plant_model);
-        let mut servo = Servo::new(design).unwrap();
+        let servo = Servo::new(design).unwrap();
+        let mut state = servo.rest();
         let mut outputs = Vec::with_capacity(steps);
         let mut inputs = Vec::with_capacity(steps);
         for _ in 0..steps {
             let y = plant.output();
-            let v = servo.step(reference, y);
+            let v = servo.step(&mut state, reference, y);
             let u = v.clamp(-limit, limit);
             if anti_windup {
-                servo.applied(u);
+                state.applied(u);
             }
             plant.apply(u + disturbance);
             outputs.push(y);

@@ -107,13 +107,13 @@ pub fn design_documentation(resources: &Path) -> Result<DocumentationSection, St
         instance_name: "documentation".into(),
         resource_dir: Some(resources.to_path_buf()),
     };
-    let mut model = JointDob::new(&env)?;
+    let mut parameters = JointDob::start(&env)?.parameters;
+    JointDob::resolve(&mut parameters, &env)?;
+    let built = JointDob::build(&parameters, &env)?;
     // the margins at the start pose of the shipped system
     let config = system_config::SystemConfig::shipped()?;
-    model.q_meas = config.run.q0;
-    let arm = model.load_arm()?;
-    let (designs, used) = model.design(&arm)?;
-    let (robustness, max_payload) = model.robustness(&arm, &designs)?;
+    let robustness = parameters.robustness(&built.arm, &built.designs, &config.run.q0)?;
+    let max_payload = parameters.max_payload;
     let mut margins = String::new();
     for (i, (worst, low, high)) in robustness.iter().enumerate() {
         let _ = write!(
@@ -124,7 +124,7 @@ pub fn design_documentation(resources: &Path) -> Result<DocumentationSection, St
             worst.delay_margin
         );
     }
-    let design: &ChannelDesign = &designs[0];
+    let design: &ChannelDesign = &built.designs[0];
     let ts = design.params().sample_time;
     let curves = [
         Curve {
@@ -141,7 +141,7 @@ pub fn design_documentation(resources: &Path) -> Result<DocumentationSection, St
     let svg = bode_svg(
         &format!(
             "Channel 1, default design: Q_f order {} at {} Hz, T_s = {} s",
-            used[0].qf_order, used[0].qf_cutoff, ts
+            built.effective_settings[0].qf_order, built.effective_settings[0].qf_cutoff, ts
         ),
         0.5 / ts,
         &curves,

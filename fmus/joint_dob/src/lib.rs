@@ -2,6 +2,8 @@
 //! the current loop (the paper's section IV, Fig. 7) and a pole-placement joint servo with
 //! integral action (56)-(57), as an FMI 2.0 Co-Simulation FMU. The design and the runtime
 //! are the `dob` crate; this crate binds them to the variables of DESIGN.md section 5.
+//! The channels' designs are what the parameters make ([`Built`], made again from the
+//! parameters of a restored state); an FMU state holds only their signals ([`State`]).
 //!
 //! Timing: during `fmi2DoStep(t, h)` each channel runs h / T_s samples with the inputs held
 //! at their values at t; the outputs hold the last sample's command. A Gauss-Seidel master
@@ -12,9 +14,9 @@ pub mod documentation;
 
 use arm::limits::{MAX_JOINT_ANGLE, MAX_JOINT_RATE, MAX_JOINT_TORQUE};
 use arm::ArmDescription;
-use dob::channel::{Channel, ChannelDesign, ChannelInputs, ChannelParams, NominalPlant};
+use clone_from::CloneFrom;
+use dob::channel::{ChannelDesign, ChannelInputs, ChannelParams, ChannelState, NominalPlant};
 use dob::design::{DEFAULT_CANCELATION_RADIUS, DEFAULT_Q_FILTER_ORDER, MAX_Q_FILTER_ORDER};
-use dob::filter::same_coefficients;
 use dob::margins::{
     worst_margins, Feedbacks, FlexibleJoint, WorstMargins, REQUIRED_DELAY_MARGIN,
     REQUIRED_MODULUS_MARGIN,
@@ -22,12 +24,11 @@ use dob::margins::{
 use dob::DesignError;
 use fmi2::checks::positive;
 use fmi2::{
-    get, set, Choice, ChoiceSpec, DefaultExperiment, Environment, Log, Model, ModelInfo, Phase,
-    StepError, Variables,
+    get, set, Choice, ChoiceSpec, Data, DefaultExperiment, Environment, Initialize, Log, Model,
+    ModelInfo, Start, Step, StepError, Variables,
 };
 use rigid_arm::{joint_inertia_range, JointVector};
 use serde::{Deserialize, Serialize};
-use std::path::PathBuf;
 
 /// One channel per joint.
 pub const CHANNELS: usize = arm::JOINTS;
@@ -52,7 +53,7 @@ pub const ARM: ChoiceSpec = ChoiceSpec {
 };
 
 /// Parameters of one channel's nominal model and design.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ChannelSettings {
     pub inertia: f64,
     pub viscous: f64,
@@ -70,17 +71,14 @@ pub struct ChannelSettings {
     /// Whether this channel has a servo and an observer at all (the global `enable_servo`
     /// and `enable_dob` switch what there is): a joint without either is torque
     /// controlled, its current the feed-forward alone.
-    #[serde(default = "yes")]
     pub servo_active: bool,
-    #[serde(default = "yes")]
     pub dob_active: bool,
     /// Which drive values were set explicitly: those override the arm's.
-    #[serde(default)]
     pub overridden: DriveOverrides,
 }
 
 /// The drive values of one channel that were set through their parameters.
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct DriveOverrides {
     pub inertia: bool,
     pub viscous: bool,
@@ -89,53 +87,80 @@ pub struct DriveOverrides {
     pub i_max: bool,
 }
 
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct JointDob {
+/// The model: nine channels, each designed from its [`ChannelSettings`] and the arm's drive.
+pub struct JointDob;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Parameters {
     arm: Choice,
     sample_time: f64,
-    /// A step of several samples was reported (once per instance).
-    multirate_reported: bool,
+    /// Tunable: read at each sample, not built in.
     enable_dob: bool,
+    /// Tunable: read at each sample, not built in.
     enable_servo: bool,
     settings: Vec<ChannelSettings>,
     /// The servos must keep their margins over the inertias of this box of poses around
     /// the start (rad, every joint) ...
     workspace_halfwidth: f64,
     /// ... with any payload from 0 to this (kg); the arm description's payload unless set
-    /// explicitly (then `max_payload_set`).
+    /// explicitly (then `max_payload_set`), filled in by `resolve`.
     max_payload: f64,
     max_payload_set: bool,
     /// Refuse a design that misses the margins (false: report them only).
     enforce_margins: bool,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Inputs {
     q_ref: [f64; CHANNELS],
     dq_ref: [f64; CHANNELS],
     tau_ff: [f64; CHANNELS],
-    pub(crate) q_meas: [f64; CHANNELS],
+    q_meas: [f64; CHANNELS],
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Outputs {
     i_cmd: [f64; CHANNELS],
     d_hat: [f64; CHANNELS],
     servo_u: [f64; CHANNELS],
     /// Each channel's worst margins on the arm's flexible joint, and the range of link-side
-    /// inertia (M_ii less the rotor's) they were checked over.
+    /// inertia (M_ii less the rotor's) they were checked over: set at initialisation, since
+    /// they depend on the start pose (the measured angles).
     modulus_margin: [f64; CHANNELS],
     delay_margin: [i32; CHANNELS],
     link_inertia_min: [f64; CHANNELS],
     link_inertia_max: [f64; CHANNELS],
-    /// Runtime state of the designed channels, and the K_t N and b_n each uses.
-    channels: Vec<Channel>,
-    /// Per channel: a tau_ff beyond the drive's N K_t i_max was reported (once per
-    /// instance; not part of the FMU state).
-    #[serde(skip)]
-    saturation_reported: [bool; CHANNELS],
+}
+
+/// What the channels' designs run on: their signals, one [`ChannelState`] per channel.
+#[derive(Debug, CloneFrom, Serialize, Deserialize)]
+pub struct State {
+    channels: Vec<ChannelState>,
+}
+
+/// What the parameters make: the arm description they name and the channels designed on
+/// its drives.
+pub struct Built {
+    /// The margins at initialisation are computed on its drives and inertias.
+    arm: ArmDescription,
+    /// The settings in effect: the parameters, with J_n, b_n, K_t, N and i_max taken from
+    /// the arm's drives unless they were set explicitly.
+    effective_settings: Vec<ChannelSettings>,
+    designs: Vec<ChannelDesign>,
+    /// K_t N of each channel, from the effective settings.
     torque_per_current: [f64; CHANNELS],
+    /// b_n of each channel, from the effective settings.
     nominal_viscous: [f64; CHANNELS],
     /// Each servo's reference lag, s: q_ref is advanced by it along dq_ref.
     reference_lag: [f64; CHANNELS],
-    #[serde(skip)]
-    resource_dir: Option<PathBuf>,
 }
 
-fn yes() -> bool {
-    true
+/// What is reported once per instance (not part of the FMU state).
+pub struct Workspace {
+    /// A step of several samples was reported.
+    multirate_reported: bool,
+    /// Per channel: a tau_ff beyond the drive's N K_t i_max was reported.
+    saturation_reported: [bool; CHANNELS],
 }
 
 fn parse_tf(text: &str) -> Result<(Vec<f64>, Vec<f64>), String> {
@@ -226,43 +251,45 @@ pub const SERVO_DAMPING_RANGE: (f64, f64) = (1e-2, 10.0);
 /// The largest workspace_halfwidth, rad: +-pi covers every angle of a revolute joint.
 pub const MAX_WORKSPACE_HALFWIDTH: f64 = std::f64::consts::PI;
 
-impl JointDob {
-    fn settings_from(arm: &ArmDescription) -> Vec<ChannelSettings> {
-        arm.bodies
-            .iter()
-            .enumerate()
-            .map(|(i, b)| ChannelSettings {
-                inertia: b.drive.reflected_inertia(),
-                viscous: b.drive.reflected_viscous_friction(),
-                torque_constant: b.drive.torque_constant,
-                gear_ratio: b.drive.gear_ratio,
-                i_max: b.drive.max_current,
-                nominal_tf: String::new(),
-                cancelation_radius: DEFAULT_CANCELATION_RADIUS,
-                qf_order: DEFAULT_Q_FILTER_ORDER as i32,
-                qf_cutoff: DEFAULT_QF_CUTOFF[i],
-                servo_bandwidth: DEFAULT_SERVO_BANDWIDTH[i],
-                servo_damping: DEFAULT_SERVO_DAMPING[i],
-                observer_pole: DEFAULT_OBSERVER_POLE[i],
-                servo_active: true,
-                dob_active: true,
-                overridden: DriveOverrides::default(),
-            })
-            .collect()
-    }
+fn settings_from(arm: &ArmDescription) -> Vec<ChannelSettings> {
+    arm.bodies
+        .iter()
+        .enumerate()
+        .map(|(i, b)| ChannelSettings {
+            inertia: b.drive.reflected_inertia(),
+            viscous: b.drive.reflected_viscous_friction(),
+            torque_constant: b.drive.torque_constant,
+            gear_ratio: b.drive.gear_ratio,
+            i_max: b.drive.max_current,
+            nominal_tf: String::new(),
+            cancelation_radius: DEFAULT_CANCELATION_RADIUS,
+            qf_order: DEFAULT_Q_FILTER_ORDER as i32,
+            qf_cutoff: DEFAULT_QF_CUTOFF[i],
+            servo_bandwidth: DEFAULT_SERVO_BANDWIDTH[i],
+            servo_damping: DEFAULT_SERVO_DAMPING[i],
+            observer_pole: DEFAULT_OBSERVER_POLE[i],
+            servo_active: true,
+            dob_active: true,
+            overridden: DriveOverrides::default(),
+        })
+        .collect()
+}
 
+impl Parameters {
     /// The arm description of the parameter `arm` (or `arm_code`).
-    fn load_arm(&self) -> Result<ArmDescription, String> {
-        ArmDescription::load(&self.arm.value(&ARM)?, self.resource_dir.as_deref())
+    fn load_arm(&self, env: &Environment) -> Result<ArmDescription, String> {
+        ArmDescription::load(&self.arm.value(&ARM)?, env.resource_dir.as_deref())
             .map_err(|e| format!("parameter 'arm': {e}"))
     }
 
     /// The settings in effect: the parameters, with J_n, b_n, K_t, N and i_max taken from
     /// the arm's drives unless they were set explicitly (DESIGN.md section 5: the nominal
-    /// models default to the arm's drives, explicit parameters override them).
+    /// models default to the arm's drives, explicit parameters override them). They are not
+    /// written back into the parameters: J_n[n] and the others show what was set, or
+    /// their start values.
     fn effective_settings(&self, arm: &ArmDescription) -> Vec<ChannelSettings> {
-        let mut used = self.settings.clone();
-        for (u, from_arm) in used.iter_mut().zip(Self::settings_from(arm)) {
+        let mut effective = self.settings.clone();
+        for (u, from_arm) in effective.iter_mut().zip(settings_from(arm)) {
             let o = &u.overridden;
             if !o.inertia {
                 u.inertia = from_arm.inertia;
@@ -280,17 +307,14 @@ impl JointDob {
                 u.i_max = from_arm.i_max;
             }
         }
-        used
+        effective
     }
 
-    /// The designed channels, or an error naming the channel and the parameter.
-    fn design(
-        &self,
-        arm: &ArmDescription,
-    ) -> Result<(Vec<ChannelDesign>, Vec<ChannelSettings>), String> {
-        let used = self.effective_settings(arm);
+    /// The channels designed with the settings in effect, or an error naming the channel
+    /// and the parameter.
+    fn design(&self, effective: &[ChannelSettings]) -> Result<Vec<ChannelDesign>, String> {
         let mut designs = Vec::with_capacity(CHANNELS);
-        for (i, s) in used.iter().enumerate() {
+        for (i, s) in effective.iter().enumerate() {
             let plant = if s.nominal_tf.trim().is_empty() {
                 NominalPlant::Joint {
                     inertia: s.inertia,
@@ -325,27 +349,22 @@ impl JointDob {
             })?;
             designs.push(design);
         }
-        Ok((designs, used))
+        Ok(designs)
     }
 
     /// Each channel's worst margins on the joint it really drives: the arm's drive (rotor,
     /// compliant gear, current amplifier) carrying a link whose inertia spans what the arm
     /// presents over the workspace box around the start pose (the measured angles) and the
-    /// payloads from none to `max_payload`.
-    /// Returns them with the link-inertia range of each channel, and the payload used.
-    #[allow(clippy::type_complexity)]
+    /// payloads from none to `max_payload` (resolved: the arm's unless set).
+    /// Returns them with the link-inertia range of each channel.
     fn robustness(
         &self,
         arm: &ArmDescription,
         designs: &[ChannelDesign],
-    ) -> Result<(Vec<(WorstMargins, f64, f64)>, f64), String> {
-        let centre = JointVector::from_fn(|i, _| self.q_meas[i]);
-        let max_payload = if self.max_payload_set {
-            self.max_payload
-        } else {
-            arm.payload.mass
-        };
-        let range = joint_inertia_range(arm, &centre, self.workspace_halfwidth, max_payload)
+        q_meas: &[f64; CHANNELS],
+    ) -> Result<Vec<(WorstMargins, f64, f64)>, String> {
+        let centre = JointVector::from_fn(|i, _| q_meas[i]);
+        let range = joint_inertia_range(arm, &centre, self.workspace_halfwidth, self.max_payload)
             .map_err(|e| format!("parameters workspace_halfwidth, max_payload: {e}"))?;
         let mut out = Vec::with_capacity(CHANNELS);
         for (i, design) in designs.iter().enumerate() {
@@ -378,70 +397,88 @@ impl JointDob {
                 .map_err(|e| format!("channel {}: the margins: {e}", i + 1))?;
             out.push((worst, low, high));
         }
-        Ok((out, max_payload))
+        Ok(out)
     }
+}
 
-    /// The command before the first sample: the feed-forward alone, scaled and limited with
-    /// the drive values `used`.
-    fn feed_forward_only(&mut self, used: &[ChannelSettings]) {
-        for (i, s) in used.iter().enumerate() {
-            let limit = s.i_max;
-            self.i_cmd[i] =
-                (self.tau_ff[i] / (s.torque_constant * s.gear_ratio)).clamp(-limit, limit);
-            self.d_hat[i] = 0.0;
-            self.servo_u[i] = 0.0;
-        }
+/// The command before the first sample: the feed-forward alone, scaled and limited with
+/// the drive values of `settings`.
+fn feed_forward_only(settings: &[ChannelSettings], inputs: &Inputs, outputs: &mut Outputs) {
+    for (i, s) in settings.iter().enumerate() {
+        let limit = s.i_max;
+        outputs.i_cmd[i] =
+            (inputs.tau_ff[i] / (s.torque_constant * s.gear_ratio)).clamp(-limit, limit);
+        outputs.d_hat[i] = 0.0;
+        outputs.servo_u[i] = 0.0;
     }
+}
 
-    /// Warns, once per channel, of a feed-forward beyond what the drive gives (N K_t i_max):
-    /// the channel's current saturates at i_max whatever the rest of the loop asks.
-    fn report_saturation(&mut self, log: &Log) {
-        for (i, channel) in self.channels.iter().enumerate() {
-            let limit = self.torque_per_current[i] * channel.i_max();
-            if self.tau_ff[i].abs() > limit && !self.saturation_reported[i] {
-                log.warning(&format!(
-                    "tau_ff[{n}] = {} N m is beyond joint {n}'s drive (N K_t i_max = {limit} N m): its current saturates at i_max[{n}] = {} A (reported once)",
-                    self.tau_ff[i],
-                    channel.i_max(),
-                    n = i + 1
-                ));
-                self.saturation_reported[i] = true;
-            }
-        }
-    }
-
-    /// One sample of every channel with the held inputs.
-    fn sample(&mut self) {
-        for i in 0..CHANNELS {
-            let enable_servo = self.enable_servo && self.settings[i].servo_active;
-            let enable_dob = self.enable_dob && self.settings[i].dob_active;
-            let viscous_feedforward = if enable_servo {
-                self.nominal_viscous[i] * self.dq_ref[i]
-            } else {
-                0.0
-            };
-            // The servo follows its reference with the lag of its closed loop (72 ms at
-            // 4 Hz); dq_ref advances the reference by it, so that a moving q_ref is met.
-            let lead = if enable_servo {
-                self.reference_lag[i] * self.dq_ref[i]
-            } else {
-                0.0
-            };
-            let out = self.channels[i].step(&ChannelInputs {
-                q_ref: self.q_ref[i] + lead,
-                q_meas: self.q_meas[i],
-                i_ff: (self.tau_ff[i] + viscous_feedforward) / self.torque_per_current[i],
-                enable_dob,
-                enable_servo,
-            });
-            self.i_cmd[i] = out.i_cmd;
-            self.d_hat[i] = out.d_hat * self.torque_per_current[i];
-            self.servo_u[i] = out.servo_u;
+/// Warns, once per channel, of a feed-forward beyond what the drive gives (N K_t i_max):
+/// the channel's current saturates at i_max whatever the rest of the loop asks.
+fn report_saturation(inputs: &Inputs, built: &Built, workspace: &mut Workspace, log: &Log) {
+    for (i, design) in built.designs.iter().enumerate() {
+        let i_max = design.params().i_max;
+        let limit = built.torque_per_current[i] * i_max;
+        if inputs.tau_ff[i].abs() > limit && !workspace.saturation_reported[i] {
+            log.warning(&format!(
+                "tau_ff[{n}] = {} N m is beyond joint {n}'s drive (N K_t i_max = {limit} N m): its current saturates at i_max[{n}] = {} A (reported once)",
+                inputs.tau_ff[i],
+                i_max,
+                n = i + 1
+            ));
+            workspace.saturation_reported[i] = true;
         }
     }
 }
 
+/// One sample of every channel with the held inputs.
+fn sample(
+    parameters: &Parameters,
+    inputs: &Inputs,
+    built: &Built,
+    state: &mut State,
+    outputs: &mut Outputs,
+) {
+    let channels = built.designs.iter().zip(&mut state.channels);
+    for (i, (design, channel)) in channels.enumerate() {
+        let enable_servo = parameters.enable_servo && parameters.settings[i].servo_active;
+        let enable_dob = parameters.enable_dob && parameters.settings[i].dob_active;
+        let viscous_feedforward = if enable_servo {
+            built.nominal_viscous[i] * inputs.dq_ref[i]
+        } else {
+            0.0
+        };
+        // The servo follows its reference with the lag of its closed loop (72 ms at
+        // 4 Hz); dq_ref advances the reference by it, so that a moving q_ref is met.
+        let lead = if enable_servo {
+            built.reference_lag[i] * inputs.dq_ref[i]
+        } else {
+            0.0
+        };
+        let out = design.step(
+            channel,
+            &ChannelInputs {
+                q_ref: inputs.q_ref[i] + lead,
+                q_meas: inputs.q_meas[i],
+                i_ff: (inputs.tau_ff[i] + viscous_feedforward) / built.torque_per_current[i],
+                enable_dob,
+                enable_servo,
+            },
+        );
+        outputs.i_cmd[i] = out.i_cmd;
+        outputs.d_hat[i] = out.d_hat * built.torque_per_current[i];
+        outputs.servo_u[i] = out.servo_u;
+    }
+}
+
 impl Model for JointDob {
+    type Parameters = Parameters;
+    type Inputs = Inputs;
+    type Outputs = Outputs;
+    type State = State;
+    type Built = Built;
+    type Workspace = Workspace;
+
     fn info() -> ModelInfo {
         ModelInfo {
             model_identifier: "joint_dob",
@@ -452,45 +489,45 @@ impl Model for JointDob {
         }
     }
 
-    fn declare(v: &mut Variables<Self>) {
-        v.choice(&ARM, |m| &m.arm, |m| &mut m.arm)
+    fn declare(v: &mut Variables<Data<Self>>) {
+        v.choice(&ARM, |m| &m.parameters.arm, |m| &mut m.parameters.arm)
             .description("Arm description whose joint drives give the nominal models: orbit9 | lab9 | path of a TOML file (or set arm_code)");
-        v.real("T_s", get!(sample_time))
-            .parameter(set!(sample_time))
+        v.real("T_s", get!(parameters.sample_time))
+            .parameter(set!(parameters.sample_time))
             .unit("s")
             .min(SAMPLE_TIME_RANGE.0)
             .max(SAMPLE_TIME_RANGE.1)
             .description("Sample time of the observers and servos; communication steps must be multiples of it, and should equal it: within a longer step the measurement is held and the plant gets only the step's last current, which is not the loop whose margins were computed (a warning says so)");
-        v.boolean("enable_dob", get!(enable_dob))
-            .tunable_parameter(set!(enable_dob))
+        v.boolean("enable_dob", get!(parameters.enable_dob))
+            .tunable_parameter(set!(parameters.enable_dob))
             .description("Subtract the disturbance estimate from the current command");
-        v.boolean("enable_servo", get!(enable_servo))
-            .tunable_parameter(set!(enable_servo))
+        v.boolean("enable_servo", get!(parameters.enable_servo))
+            .tunable_parameter(set!(parameters.enable_servo))
             .description("Close the joint servo; false passes tau_ff through as current");
-        v.real("workspace_halfwidth", get!(workspace_halfwidth))
-            .parameter(set!(workspace_halfwidth))
+        v.real("workspace_halfwidth", get!(parameters.workspace_halfwidth))
+            .parameter(set!(parameters.workspace_halfwidth))
             .unit("rad")
             .min(0.0)
             .max(MAX_WORKSPACE_HALFWIDTH)
             .description("The servos' margins are checked over the link inertias of the box of poses within this angle of the start pose, every joint");
-        v.real("max_payload", get!(max_payload))
-            .parameter(|m: &mut Self, x| {
-                m.max_payload = x;
-                m.max_payload_set = true;
+        v.real("max_payload", get!(parameters.max_payload))
+            .parameter(|m: &mut Data<Self>, x| {
+                m.parameters.max_payload = x;
+                m.parameters.max_payload_set = true;
             })
             .unit("kg")
             .min(0.0)
             .max(arm::limits::MAX_PAYLOAD_MASS)
             .description("The servos' margins are checked for payloads from 0 to this; default: the arm description's payload, a value set here overrides it");
-        v.boolean("enforce_margins", get!(enforce_margins))
-            .parameter(set!(enforce_margins))
+        v.boolean("enforce_margins", get!(parameters.enforce_margins))
+            .parameter(set!(parameters.enforce_margins))
             .description("Refuse (at fmi2ExitInitializationMode) a channel whose modulus margin is below 0.5 or whose delay margin is below 3 samples on the arm's flexible joint; false: only report them");
         for i in 0..CHANNELS {
             let n = i + 1;
-            v.real(format!("J_n[{n}]"), get!(settings[i].inertia))
-                .parameter(move |m: &mut Self, x| {
-                    m.settings[i].inertia = x;
-                    m.settings[i].overridden.inertia = true;
+            v.real(format!("J_n[{n}]"), get!(parameters.settings[i].inertia))
+                .parameter(move |m: &mut Data<Self>, x| {
+                    m.parameters.settings[i].inertia = x;
+                    m.parameters.settings[i].overridden.inertia = true;
                 })
                 .unit("kg.m2")
                 .min(NOMINAL_INERTIA_RANGE.0)
@@ -498,67 +535,70 @@ impl Model for JointDob {
                 .description(format!(
                     "Nominal inertia seen at joint {n} (motor side, reflected)"
                 ));
-            v.real(format!("b_n[{n}]"), get!(settings[i].viscous))
-                .parameter(move |m: &mut Self, x| {
-                    m.settings[i].viscous = x;
-                    m.settings[i].overridden.viscous = true;
+            v.real(format!("b_n[{n}]"), get!(parameters.settings[i].viscous))
+                .parameter(move |m: &mut Data<Self>, x| {
+                    m.parameters.settings[i].viscous = x;
+                    m.parameters.settings[i].overridden.viscous = true;
                 })
                 .unit("N.m.s/rad")
                 .min(0.0)
                 .max(MAX_NOMINAL_VISCOUS)
                 .description(format!("Nominal viscous coefficient at joint {n}; default: the arm drive's N^2 b_motor, a value set here overrides it"));
-            v.real(format!("K_t[{n}]"), get!(settings[i].torque_constant))
-                .parameter(move |m: &mut Self, x| {
-                    m.settings[i].torque_constant = x;
-                    m.settings[i].overridden.torque_constant = true;
+            v.real(format!("K_t[{n}]"), get!(parameters.settings[i].torque_constant))
+                .parameter(move |m: &mut Data<Self>, x| {
+                    m.parameters.settings[i].torque_constant = x;
+                    m.parameters.settings[i].overridden.torque_constant = true;
                 })
                 .unit("N.m/A")
                 .min(TORQUE_CONSTANT_RANGE.0)
                 .max(TORQUE_CONSTANT_RANGE.1)
                 .description(format!("Motor torque constant of joint {n}; default: the arm drive's, a value set here overrides it"));
-            v.real(format!("N[{n}]"), get!(settings[i].gear_ratio))
-                .parameter(move |m: &mut Self, x| {
-                    m.settings[i].gear_ratio = x;
-                    m.settings[i].overridden.gear_ratio = true;
+            v.real(format!("N[{n}]"), get!(parameters.settings[i].gear_ratio))
+                .parameter(move |m: &mut Data<Self>, x| {
+                    m.parameters.settings[i].gear_ratio = x;
+                    m.parameters.settings[i].overridden.gear_ratio = true;
                 })
                 .min(GEAR_RATIO_RANGE.0)
                 .max(GEAR_RATIO_RANGE.1)
                 .description(format!("Gear ratio of joint {n}; default: the arm drive's, a value set here overrides it"));
-            v.real(format!("i_max[{n}]"), get!(settings[i].i_max))
-                .parameter(move |m: &mut Self, x| {
-                    m.settings[i].i_max = x;
-                    m.settings[i].overridden.i_max = true;
+            v.real(format!("i_max[{n}]"), get!(parameters.settings[i].i_max))
+                .parameter(move |m: &mut Data<Self>, x| {
+                    m.parameters.settings[i].i_max = x;
+                    m.parameters.settings[i].overridden.i_max = true;
                 })
                 .unit("A")
                 .min(CURRENT_LIMIT_RANGE.0)
                 .max(CURRENT_LIMIT_RANGE.1)
                 .description(format!("Current limit of channel {n} (the servo's integrator does not wind up beyond it); default: the arm drive's, a value set here overrides it"));
-            v.string(format!("nominal_tf[{n}]"), get!(settings[i].nominal_tf))
-                .parameter(set!(settings[i].nominal_tf))
+            v.string(format!("nominal_tf[{n}]"), get!(parameters.settings[i].nominal_tf))
+                .parameter(set!(parameters.settings[i].nominal_tf))
                 .description(format!("General nominal model of channel {n}, current to angle, as 'num | den' (coefficients, highest power first); empty: K_t N / (s (J_n s + b_n))"));
-            v.real(format!("cancelation_radius[{n}]"), get!(settings[i].cancelation_radius))
-                .parameter(set!(settings[i].cancelation_radius))
+            v.real(format!("cancelation_radius[{n}]"), get!(parameters.settings[i].cancelation_radius))
+                .parameter(set!(parameters.settings[i].cancelation_radius))
                 // (0, 1]: any positive radius is a design (a tiny one cancels nothing)
                 .min(0.0)
                 .check(positive)
                 .max(1.0)
                 .description(format!("Zeros of channel {n}'s nominal model inside this radius (and away from the negative real axis) are cancelled by the Q-filter"));
-            v.integer(format!("qf_order[{n}]"), get!(settings[i].qf_order))
-                .parameter(set!(settings[i].qf_order))
-                .min(1)
-                .max(MAX_Q_FILTER_ORDER as i32)
-                .description(format!("Order of channel {n}'s Q-filter low-pass"));
-            v.real(format!("qf_cutoff[{n}]"), get!(settings[i].qf_cutoff))
-                .parameter(set!(settings[i].qf_cutoff))
+            v.integer(
+                format!("qf_order[{n}]"),
+                get!(parameters.settings[i].qf_order),
+            )
+            .parameter(set!(parameters.settings[i].qf_order))
+            .min(1)
+            .max(MAX_Q_FILTER_ORDER as i32)
+            .description(format!("Order of channel {n}'s Q-filter low-pass"));
+            v.real(format!("qf_cutoff[{n}]"), get!(parameters.settings[i].qf_cutoff))
+                .parameter(set!(parameters.settings[i].qf_cutoff))
                 .unit("Hz")
                 .min(FREQUENCY_RANGE.0)
                 .max(FREQUENCY_RANGE.1)
                 .description(format!("Cut-off frequency of channel {n}'s Q-filter (below a quarter of the sampling rate)"));
             v.real(
                 format!("servo_bandwidth[{n}]"),
-                get!(settings[i].servo_bandwidth),
+                get!(parameters.settings[i].servo_bandwidth),
             )
-            .parameter(set!(settings[i].servo_bandwidth))
+            .parameter(set!(parameters.settings[i].servo_bandwidth))
             .unit("Hz")
             .min(FREQUENCY_RANGE.0)
             .max(FREQUENCY_RANGE.1)
@@ -567,9 +607,9 @@ impl Model for JointDob {
             ));
             v.real(
                 format!("servo_damping[{n}]"),
-                get!(settings[i].servo_damping),
+                get!(parameters.settings[i].servo_damping),
             )
-            .parameter(set!(settings[i].servo_damping))
+            .parameter(set!(parameters.settings[i].servo_damping))
             .min(SERVO_DAMPING_RANGE.0)
             .max(SERVO_DAMPING_RANGE.1)
             .description(format!(
@@ -577,46 +617,46 @@ impl Model for JointDob {
             ));
             v.real(
                 format!("observer_pole[{n}]"),
-                get!(settings[i].observer_pole),
+                get!(parameters.settings[i].observer_pole),
             )
-            .parameter(set!(settings[i].observer_pole))
+            .parameter(set!(parameters.settings[i].observer_pole))
             .unit("Hz")
             .min(FREQUENCY_RANGE.0)
             .max(FREQUENCY_RANGE.1)
             .description(format!(
                 "Frequency of channel {n}'s fast real observer poles A_o"
             ));
-            v.boolean(format!("servo_active[{n}]"), get!(settings[i].servo_active))
-                .parameter(set!(settings[i].servo_active))
+            v.boolean(format!("servo_active[{n}]"), get!(parameters.settings[i].servo_active))
+                .parameter(set!(parameters.settings[i].servo_active))
                 .description(format!("Channel {n} has a servo (switched by enable_servo); false: joint {n} is not position-servoed, its margins are not checked for loops through the servo"));
-            v.boolean(format!("dob_active[{n}]"), get!(settings[i].dob_active))
-                .parameter(set!(settings[i].dob_active))
+            v.boolean(format!("dob_active[{n}]"), get!(parameters.settings[i].dob_active))
+                .parameter(set!(parameters.settings[i].dob_active))
                 .description(format!("Channel {n} has a disturbance observer (switched by enable_dob); false with servo_active[{n}] false: joint {n} is torque controlled, its current the feed-forward alone"));
         }
         for i in 0..CHANNELS {
             let n = i + 1;
-            v.real(format!("q_ref[{n}]"), get!(q_ref[i]))
-                .input(set!(q_ref[i]))
+            v.real(format!("q_ref[{n}]"), get!(inputs.q_ref[i]))
+                .input(set!(inputs.q_ref[i]))
                 .unit("rad")
                 .min(-MAX_JOINT_ANGLE)
                 .max(MAX_JOINT_ANGLE)
                 .description(format!("Reference angle of joint {n}"));
-            v.real(format!("dq_ref[{n}]"), get!(dq_ref[i]))
-                .input(set!(dq_ref[i]))
+            v.real(format!("dq_ref[{n}]"), get!(inputs.dq_ref[i]))
+                .input(set!(inputs.dq_ref[i]))
                 .unit("rad/s")
                 .min(-MAX_JOINT_RATE)
                 .max(MAX_JOINT_RATE)
                 .description(format!("Reference rate of joint {n} (while the servo is on: advances q_ref by the servo's lag along it, and feeds forward the nominal viscous torque b_n dq_ref)"));
-            v.real(format!("tau_ff[{n}]"), get!(tau_ff[i]))
-                .input(set!(tau_ff[i]))
+            v.real(format!("tau_ff[{n}]"), get!(inputs.tau_ff[i]))
+                .input(set!(inputs.tau_ff[i]))
                 .unit("N.m")
                 .min(-MAX_JOINT_TORQUE)
                 .max(MAX_JOINT_TORQUE)
                 .description(format!(
                     "Feed-forward torque of joint {n} from the outer controller: its model of the joint's load, so the observer estimates only the rest (beyond the drive's N K_t i_max the current saturates, with a warning the first time)"
                 ));
-            v.real(format!("q_meas[{n}]"), get!(q_meas[i]))
-                .input(set!(q_meas[i]))
+            v.real(format!("q_meas[{n}]"), get!(inputs.q_meas[i]))
+                .input(set!(inputs.q_meas[i]))
                 .unit("rad")
                 .min(-MAX_JOINT_ANGLE)
                 .max(MAX_JOINT_ANGLE)
@@ -628,8 +668,8 @@ impl Model for JointDob {
             let n = i + 1;
             // The outputs change only in fmi2DoStep: no input reaches them at a communication
             // point. In initialization mode the command is the feed-forward alone, scaled and
-            // limited by the drive (calculate_initial_outputs).
-            v.real(format!("i_cmd[{n}]"), get!(i_cmd[i]))
+            // limited by the drive (initial_outputs).
+            v.real(format!("i_cmd[{n}]"), get!(outputs.i_cmd[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
@@ -643,7 +683,7 @@ impl Model for JointDob {
                 ])
                 .unit("A")
                 .description(format!("Current command of joint {n}, saturated at i_max"));
-            v.real(format!("d_hat[{n}]"), get!(d_hat[i]))
+            v.real(format!("d_hat[{n}]"), get!(outputs.d_hat[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
@@ -652,7 +692,7 @@ impl Model for JointDob {
                 .description(format!(
                     "Estimate of the disturbance torque of joint {n} that tau_ff does not account for (bounded)"
                 ));
-            v.real(format!("servo_u[{n}]"), get!(servo_u[i]))
+            v.real(format!("servo_u[{n}]"), get!(outputs.servo_u[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
@@ -662,7 +702,7 @@ impl Model for JointDob {
         }
         for i in 0..CHANNELS {
             let n = i + 1;
-            v.real(format!("modulus_margin[{n}]"), get!(modulus_margin[i]))
+            v.real(format!("modulus_margin[{n}]"), get!(outputs.modulus_margin[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
@@ -670,7 +710,7 @@ impl Model for JointDob {
                 // pose; inside it they are 0
                 .initially_depends_on::<&str>(&[])
                 .description(format!("Channel {n}'s smallest modulus margin min|1 + L| on the arm's flexible joint over the checked link inertias, observer on and off (0: a loop that does not settle); set at initialization"));
-            v.integer(format!("delay_margin[{n}]"), get!(delay_margin[i]))
+            v.integer(format!("delay_margin[{n}]"), get!(outputs.delay_margin[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
@@ -678,7 +718,7 @@ impl Model for JointDob {
                 // pose; inside it they are 0
                 .initially_depends_on::<&str>(&[])
                 .description(format!("Channel {n}'s smallest delay margin: extra samples of loop delay at which its loop no longer settles (a Jacobi master adds one); set at initialization"));
-            v.real(format!("link_inertia_min[{n}]"), get!(link_inertia_min[i]))
+            v.real(format!("link_inertia_min[{n}]"), get!(outputs.link_inertia_min[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
@@ -687,7 +727,7 @@ impl Model for JointDob {
                 .initially_depends_on::<&str>(&[])
                 .unit("kg.m2")
                 .description(format!("Smallest link-side inertia behind joint {n}'s gear over which its margins were checked"));
-            v.real(format!("link_inertia_max[{n}]"), get!(link_inertia_max[i]))
+            v.real(format!("link_inertia_max[{n}]"), get!(outputs.link_inertia_max[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
@@ -699,61 +739,105 @@ impl Model for JointDob {
         }
     }
 
-    fn new(env: &Environment) -> Result<Self, String> {
+    fn start(env: &Environment) -> Result<Start<Self>, String> {
         let arm = "lab9";
         let description = ArmDescription::load(arm, env.resource_dir.as_deref())
             .map_err(|e| format!("the default arm: {e}"))?;
-        Ok(Self {
-            arm: Choice::new(arm),
-            sample_time: 1e-3,
-            multirate_reported: false,
-            enable_dob: true,
-            enable_servo: true,
-            settings: Self::settings_from(&description),
-            workspace_halfwidth: DEFAULT_WORKSPACE_HALFWIDTH,
-            max_payload: description.payload.mass,
-            max_payload_set: false,
-            enforce_margins: true,
-            q_ref: [0.0; CHANNELS],
-            dq_ref: [0.0; CHANNELS],
-            tau_ff: [0.0; CHANNELS],
-            q_meas: [0.0; CHANNELS],
-            i_cmd: [0.0; CHANNELS],
-            d_hat: [0.0; CHANNELS],
-            servo_u: [0.0; CHANNELS],
-            modulus_margin: [0.0; CHANNELS],
-            delay_margin: [0; CHANNELS],
-            link_inertia_min: [0.0; CHANNELS],
-            link_inertia_max: [0.0; CHANNELS],
-            channels: Vec::new(),
-            saturation_reported: [false; CHANNELS],
-            torque_per_current: [1.0; CHANNELS],
-            nominal_viscous: [0.0; CHANNELS],
-            reference_lag: [0.0; CHANNELS],
-            resource_dir: env.resource_dir.clone(),
+        let zero = [0.0; CHANNELS];
+        Ok(Start {
+            parameters: Parameters {
+                arm: Choice::new(arm),
+                sample_time: 1e-3,
+                enable_dob: true,
+                enable_servo: true,
+                settings: settings_from(&description),
+                workspace_halfwidth: DEFAULT_WORKSPACE_HALFWIDTH,
+                max_payload: description.payload.mass,
+                max_payload_set: false,
+                enforce_margins: true,
+            },
+            inputs: Inputs {
+                q_ref: zero,
+                dq_ref: zero,
+                tau_ff: zero,
+                q_meas: zero,
+            },
+            outputs: Outputs {
+                i_cmd: zero,
+                d_hat: zero,
+                servo_u: zero,
+                modulus_margin: zero,
+                delay_margin: [0; CHANNELS],
+                link_inertia_min: zero,
+                link_inertia_max: zero,
+            },
         })
     }
 
-    fn calculate_initial_outputs(&mut self, _log: &Log) -> Result<(), String> {
-        // Before the first sample the command is the feed-forward alone, scaled and limited
-        // with the drive values in effect (the arm's, unless set explicitly). An arm that
-        // cannot be loaded is reported by fmi2ExitInitializationMode; until then the
-        // parameters stand in.
-        let used = self
-            .load_arm()
-            .map(|arm| self.effective_settings(&arm))
-            .unwrap_or_else(|_| self.settings.clone());
-        self.feed_forward_only(&used);
+    fn resolve(parameters: &mut Parameters, env: &Environment) -> Result<(), String> {
+        // max_payload shows the payload the margins were checked for; the drive values are
+        // not filled in (see `effective_settings`).
+        if !parameters.max_payload_set {
+            parameters.max_payload = parameters.load_arm(env)?.payload.mass;
+        }
         Ok(())
     }
 
-    fn exit_initialization(&mut self, log: &Log) -> Result<(), String> {
-        let arm = self.load_arm()?;
-        let (designs, used) = self.design(&arm)?;
-        let (robustness, max_payload) = self.robustness(&arm, &designs)?;
+    fn initial_outputs(
+        parameters: &Parameters,
+        inputs: &Inputs,
+        outputs: &mut Outputs,
+        env: &Environment,
+    ) -> Option<Result<(), String>> {
+        // Before the first sample the command is the feed-forward alone, scaled and limited
+        // with the drive values in effect (the arm's, unless set explicitly): no design and
+        // no margins are needed for it. An arm that cannot be loaded is reported by
+        // fmi2ExitInitializationMode; until then the parameters stand in.
+        let settings = parameters
+            .load_arm(env)
+            .map(|arm| parameters.effective_settings(&arm))
+            .unwrap_or_else(|_| parameters.settings.clone());
+        feed_forward_only(&settings, inputs, outputs);
+        Some(Ok(()))
+    }
+
+    fn build(parameters: &Parameters, env: &Environment) -> Result<Built, String> {
+        let arm = parameters.load_arm(env)?;
+        let effective_settings = parameters.effective_settings(&arm);
+        let designs = parameters.design(&effective_settings)?;
+        let mut torque_per_current = [0.0; CHANNELS];
+        let mut nominal_viscous = [0.0; CHANNELS];
+        let mut reference_lag = [0.0; CHANNELS];
+        for (i, (u, design)) in effective_settings.iter().zip(&designs).enumerate() {
+            torque_per_current[i] = u.torque_constant * u.gear_ratio;
+            nominal_viscous[i] = u.viscous;
+            reference_lag[i] = design.reference_lag();
+        }
+        Ok(Built {
+            arm,
+            effective_settings,
+            designs,
+            torque_per_current,
+            nominal_viscous,
+            reference_lag,
+        })
+    }
+
+    fn workspace(_built: &Built) -> Workspace {
+        Workspace {
+            multirate_reported: false,
+            saturation_reported: [false; CHANNELS],
+        }
+    }
+
+    fn initialize(init: Initialize<'_, Self>) -> Result<State, String> {
+        let (built, log) = (init.built, init.log);
+        let robustness =
+            init.parameters
+                .robustness(&built.arm, &built.designs, &init.inputs.q_meas)?;
         for (i, (worst, low, high)) in robustness.iter().enumerate() {
             let n = i + 1;
-            if self.enforce_margins && !worst.are_sufficient() {
+            if init.parameters.enforce_margins && !worst.are_sufficient() {
                 let observer = |feedbacks: Feedbacks| match feedbacks {
                     Feedbacks::Servo => "servo alone",
                     Feedbacks::ServoAndObserver => "servo and observer",
@@ -776,12 +860,11 @@ impl Model for JointDob {
                 ));
             }
         }
-        self.max_payload = max_payload;
         for (i, (worst, low, high)) in robustness.iter().enumerate() {
-            self.modulus_margin[i] = worst.modulus_margin;
-            self.delay_margin[i] = worst.delay_margin.min(i32::MAX as usize) as i32;
-            self.link_inertia_min[i] = *low;
-            self.link_inertia_max[i] = *high;
+            init.outputs.modulus_margin[i] = worst.modulus_margin;
+            init.outputs.delay_margin[i] = worst.delay_margin.min(i32::MAX as usize) as i32;
+            init.outputs.link_inertia_min[i] = *low;
+            init.outputs.link_inertia_max[i] = *high;
             if !worst.are_sufficient() {
                 log.warning(&format!(
                     "channel {}: modulus margin {:.3}, delay margin {} samples: below the \
@@ -793,129 +876,87 @@ impl Model for JointDob {
                 ));
             }
         }
-        let mut channels = Vec::with_capacity(CHANNELS);
-        for (i, d) in designs.iter().enumerate() {
-            let mut ch = Channel::new(d);
-            ch.reset_at(self.q_meas[i]);
-            channels.push(ch);
-        }
-        for (i, u) in used.iter().enumerate() {
-            self.torque_per_current[i] = u.torque_constant * u.gear_ratio;
-            self.nominal_viscous[i] = u.viscous;
-            self.reference_lag[i] = designs[i].reference_lag();
-        }
-        self.channels = channels;
+        let channels = built
+            .designs
+            .iter()
+            .zip(&init.inputs.q_meas)
+            .map(|(design, &q_meas)| {
+                let mut channel = design.rest();
+                design.reset_at(&mut channel, q_meas);
+                channel
+            })
+            .collect();
         log.info(
             "logEvents",
             &format!(
                 "designed {CHANNELS} channels at T_s = {} s (Q-filter cut-off of channel 1: {} Hz)",
-                self.sample_time, used[0].qf_cutoff
+                init.parameters.sample_time, built.effective_settings[0].qf_cutoff
             ),
         );
-        self.feed_forward_only(&used);
-        Ok(())
+        feed_forward_only(&built.effective_settings, init.inputs, init.outputs);
+        Ok(State { channels })
     }
 
-    fn do_step(&mut self, _time: f64, step: f64, log: &Log) -> Result<(), StepError> {
-        if self.channels.len() != CHANNELS {
-            return Err(StepError::Error("the channels were not designed".into()));
-        }
+    fn do_step(s: Step<'_, Self>) -> Result<(), StepError> {
+        let (step, sample_time) = (s.step, s.parameters.sample_time);
         // Steps are whole numbers of samples up to the rounding of the master's time
         // arithmetic; a step that is all rounding (the last one of a master accumulating
         // its time) runs no sample, like the layer's rounding-sized steps.
         let rounding = fmi2::ROUNDING_STEP_FRACTION;
-        if step <= rounding * self.sample_time {
+        if step <= rounding * sample_time {
             return Ok(());
         }
-        let samples = step / self.sample_time;
+        let samples = step / sample_time;
         if samples > MAX_SAMPLES_PER_STEP {
             return Err(StepError::Error(format!(
-                "communication step {step:e} s is {samples:.3e} samples of T_s = {} s, more than \
-                 the {MAX_SAMPLES_PER_STEP:.0e} samples one step runs; make shorter steps",
-                self.sample_time
+                "communication step {step:e} s is {samples:.3e} samples of T_s = {sample_time} s, more than \
+                 the {MAX_SAMPLES_PER_STEP:.0e} samples one step runs; make shorter steps"
             )));
         }
         let whole = samples.round();
         if whole < 1.0 || (samples - whole).abs() > rounding * whole {
             return Err(StepError::Error(format!(
-                "communication step {step} s is not a multiple of T_s = {} s",
-                self.sample_time
+                "communication step {step} s is not a multiple of T_s = {sample_time} s"
             )));
         }
-        if whole > 1.0 && !self.multirate_reported {
+        if whole > 1.0 && !s.workspace.multirate_reported {
             // Within the step the measurement is held and only the last sample's current
             // reaches the plant, while each channel's observer and servo take every
             // sample's current as applied: on lab9 under a 2 ms Jacobi master with 1 ms
             // samples this loses the arm where 2 ms samples keep it.
-            log.warning(&format!(
-                "T_s: the communication step {step} s is {whole} samples of T_s = {} s; within it q_meas is held and the plant gets only the last i_cmd, so the loop is not the one whose margins were computed (set T_s to the communication step)",
-                self.sample_time
+            s.log.warning(&format!(
+                "T_s: the communication step {step} s is {whole} samples of T_s = {sample_time} s; within it q_meas is held and the plant gets only the last i_cmd, so the loop is not the one whose margins were computed (set T_s to the communication step)"
             ));
-            self.multirate_reported = true;
+            s.workspace.multirate_reported = true;
         }
-        self.report_saturation(log);
+        report_saturation(s.inputs, s.built, s.workspace, s.log);
         for _ in 0..whole as usize {
-            self.sample();
+            sample(s.parameters, s.inputs, s.built, s.state, s.outputs);
         }
         Ok(())
     }
 
-    fn check_shape(&self) -> Result<(), String> {
-        // The channels exist from initialisation on (after_restore checks which).
-        let channels_fit = self.channels.is_empty() || self.channels.len() == CHANNELS;
-        for (name, len, fits) in [
-            (
-                "settings",
-                self.settings.len(),
-                self.settings.len() == CHANNELS,
-            ),
-            ("channels", self.channels.len(), channels_fit),
-        ] {
-            if !fits {
-                return Err(format!(
-                    "field '{name}' has {len} channels, the FMU has {CHANNELS}"
-                ));
-            }
+    fn check_shape(data: &Data<Self>) -> Result<(), String> {
+        let len = data.parameters.settings.len();
+        if len != CHANNELS {
+            return Err(format!(
+                "field 'parameters.settings' has {len} channels, the FMU has {CHANNELS}"
+            ));
         }
         Ok(())
     }
 
-    fn after_restore(&mut self, current: &Self, phase: Phase) -> Result<(), String> {
-        self.resource_dir = current.resource_dir.clone();
-        phase.check_initialised(!self.channels.is_empty(), "channels")?;
-        if self.channels.is_empty() {
-            return Ok(());
+    fn check_restored(_data: &Data<Self>, state: &State, built: &Built) -> Result<(), String> {
+        let len = state.channels.len();
+        if len != CHANNELS {
+            return Err(format!(
+                "field 'state.channels' has {len} channels, the FMU has {CHANNELS}"
+            ));
         }
-        // The channels must be the ones the parameters design (only their signals are
-        // state): rebuilt and compared, not trusted.
-        let arm = self.load_arm()?;
-        let (designs, used) = self.design(&arm)?;
-        for (i, (channel, design)) in self.channels.iter().zip(&designs).enumerate() {
-            channel
-                .check_runs(design)
-                .map_err(|e| format!("field 'channels[{i}]': {e}"))?;
-        }
-        for (i, (u, design)) in used.iter().zip(&designs).enumerate() {
-            let derived = [
-                (
-                    "torque_per_current",
-                    self.torque_per_current[i],
-                    u.torque_constant * u.gear_ratio,
-                ),
-                ("nominal_viscous", self.nominal_viscous[i], u.viscous),
-                (
-                    "reference_lag",
-                    self.reference_lag[i],
-                    design.reference_lag(),
-                ),
-            ];
-            for (name, given, designed) in derived {
-                if !same_coefficients(&[given], &[designed]) {
-                    return Err(format!(
-                        "field '{name}[{i}]' = {given}, the parameters give {designed}"
-                    ));
-                }
-            }
+        for (i, (channel, design)) in state.channels.iter().zip(&built.designs).enumerate() {
+            design
+                .check_state(channel)
+                .map_err(|e| e.within(&format!("state.channels[{i}]")).to_string())?;
         }
         Ok(())
     }

@@ -1,7 +1,8 @@
-//! A restored FMU state is validated as data (issue 16): its channels must be the ones the
-//! parameters design (only their signals are state), its vectors their lengths; crafted
-//! states are refused naming the field, the instance keeping its state, and whatever passes
-//! continues with finite outputs.
+//! A restored FMU state is validated as data (issue 16): its channels' signals must be
+//! ones that the channels the parameters design can run (every filter memory of its
+//! filter's length), its numbers finite, its vectors their lengths; crafted states are
+//! refused naming the field, the instance keeping its state, and whatever passes continues
+//! with finite outputs.
 
 use fmi2::driver::crafted::{field_mut as at, strategy, Edit};
 use fmi2::Driver;
@@ -39,38 +40,53 @@ fn a_genuine_state_restores_bit_for_bit() {
 #[test]
 fn crafted_channel_states_are_refused_naming_the_field() {
     let (mut d, base) = servoing(10);
-    let cases: [(&str, Edit); 5] = [
+    let cases: [(&str, Edit); 7] = [
         (
-            "field 'settings' has 8 channels",
+            "field 'parameters.settings' has 8 channels",
             Box::new(|t| {
-                if let Value::Seq(v) = at(t, &["model", "settings"]) {
+                if let Value::Seq(v) = at(t, &["data", "parameters", "settings"]) {
                     v.pop();
                 }
             }),
         ),
         (
-            "field 'channels[2]': i_max",
-            // The panic of issue 16's finding 7: a negative current limit reached clamp().
-            Box::new(|t| *at(t, &["model", "channels", "2", "i_max"]) = Value::F64(-1.0)),
-        ),
-        (
-            "field 'channels[0]': servo: observer: section 0",
+            // The panic of issue 16's finding 7 was a negative current limit reaching
+            // clamp(); the limit is now the design's, made from parameters in range.
+            "'i_max[3]' in the state",
             Box::new(|t| {
-                *at(
-                    t,
-                    &[
-                        "model", "channels", "0", "servo", "observer", "sections", "0", "a", "0",
-                    ],
-                ) = Value::F64(-2.5)
+                *at(t, &["data", "parameters", "settings", "2", "i_max"]) = Value::F64(-1.0)
             }),
         ),
         (
-            "field 'channels[4]': servo: measurement_path: a history",
+            "field 'state.channels' has 8 channels",
+            Box::new(|t| {
+                if let Value::Seq(v) = at(t, &["data", "state", "channels"]) {
+                    v.pop();
+                }
+            }),
+        ),
+        (
+            "field 'state.channels[0].servo.observer.sections': the states of 2 second-order \
+             sections, the filter has 1",
             Box::new(|t| {
                 if let Value::Seq(v) = at(
                     t,
                     &[
-                        "model",
+                        "data", "state", "channels", "0", "servo", "observer", "sections",
+                    ],
+                ) {
+                    v.push(Value::Seq(vec![Value::F64(0.0), Value::F64(0.0)]));
+                }
+            }),
+        ),
+        (
+            "field 'state.channels[4].servo.measurement_path.history': 4 values for 3 taps",
+            Box::new(|t| {
+                if let Value::Seq(v) = at(
+                    t,
+                    &[
+                        "data",
+                        "state",
                         "channels",
                         "4",
                         "servo",
@@ -83,8 +99,31 @@ fn crafted_channel_states_are_refused_naming_the_field() {
             }),
         ),
         (
-            "field 'reference_lag[3]'",
-            Box::new(|t| *at(t, &["model", "reference_lag", "3"]) = Value::F64(0.5)),
+            "field 'state.channels[6].f_u_advanced.delay_position'",
+            Box::new(|t| {
+                *at(
+                    t,
+                    &[
+                        "data",
+                        "state",
+                        "channels",
+                        "6",
+                        "f_u_advanced",
+                        "delay_position",
+                    ],
+                ) = Value::U64(7)
+            }),
+        ),
+        (
+            "field 'state.channels[3].f_y.sections[1][0]' is NaN",
+            Box::new(|t| {
+                *at(
+                    t,
+                    &[
+                        "data", "state", "channels", "3", "f_y", "sections", "1", "0",
+                    ],
+                ) = Value::F64(f64::NAN)
+            }),
         ),
     ];
     for (expected, edit) in cases {

@@ -76,67 +76,49 @@ pub struct AdaptiveOutput {
     pub robust: JointVector,
 }
 
-/// The adaptive controller's state: the payload estimate θ̂.
+/// The adaptive law's design: its gains and the physical bounds the estimate is kept in.
+/// The payload estimate θ̂ is the law's signal, the caller's to keep (the FMU keeps it in
+/// its state): every call that needs it takes it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AdaptiveController {
     pub gains: AdaptiveGains,
-    pub estimate: DynamicParameters,
     pub bounds: PhysicalBounds,
 }
 
 impl AdaptiveController {
-    pub fn new(
-        gains: AdaptiveGains,
-        estimate: DynamicParameters,
-        bounds: PhysicalBounds,
-    ) -> Result<Self, String> {
+    pub fn new(gains: AdaptiveGains, bounds: PhysicalBounds) -> Result<Self, String> {
         gains.validate()?;
-        let projected = project_dynamic_parameters(&estimate, &bounds)?;
-        Ok(Self {
-            gains,
-            estimate: projected,
-            bounds,
-        })
+        Ok(Self { gains, bounds })
     }
 
-    /// Whether `self`, given from outside (a restored FMU state), is `designed` (the
-    /// controller the parameters make) in some state: the same gains and bounds, and an
-    /// estimate the projection leaves as it is (physically consistent, within the bounds).
-    pub fn check_is(&self, designed: &AdaptiveController) -> Result<(), String> {
-        if self.gains != designed.gains {
-            return Err("gains: not the ones the parameters give".into());
-        }
-        if self.bounds != designed.bounds {
-            return Err("bounds: not the controller's physical bounds".into());
-        }
-        let projected = project_dynamic_parameters(&self.estimate, &self.bounds)
-            .map_err(|e| format!("estimate: {e}"))?;
+    /// The estimate to start from: `estimate` made physically consistent within the
+    /// bounds (the projection of `rigid_arm::payload`).
+    pub fn start_estimate(
+        &self,
+        estimate: &DynamicParameters,
+    ) -> Result<DynamicParameters, String> {
+        project_dynamic_parameters(estimate, &self.bounds)
+    }
+
+    /// Whether `estimate`, given from outside (a restored FMU state), is one this law can
+    /// reach: one the projection leaves as it is (physically consistent, within the bounds).
+    pub fn check_estimate(&self, estimate: &DynamicParameters) -> Result<(), String> {
+        let projected = project_dynamic_parameters(estimate, &self.bounds)?;
         // The projection is the identity on consistent parameters up to the rounding of
         // its eigen-decomposition.
-        let off = (projected - self.estimate).norm();
-        if off > 1e-9 * (1.0 + self.estimate.norm()) {
+        let off = (projected - estimate).norm();
+        if off > 1e-9 * (1.0 + estimate.norm()) {
             return Err(format!(
-                "estimate {:?} is not physically consistent within the bounds (the projection moves it by {off:.3e})",
-                self.estimate.as_slice()
+                "{:?} is not physically consistent within the bounds (the projection moves it by {off:.3e})",
+                estimate.as_slice()
             ));
         }
         Ok(())
     }
 
-    /// The control (36) plus ε (44) at the measured state, and the update direction (38).
+    /// The control (36) plus ε (44) at the measured state with the estimate `estimate`,
+    /// and the update direction (38).
     pub fn evaluate(
-        &self,
-        arm: &RigidArm,
-        ws: &mut Workspace,
-        q: &JointVector,
-        dq: &JointVector,
-        reference: &JointReference,
-    ) -> AdaptiveOutput {
-        self.evaluate_with(arm, ws, q, dq, reference, &self.estimate)
-    }
-
-    /// As [`Self::evaluate`] with a given estimate (for integrating θ̂ with the plant).
-    pub fn evaluate_with(
         &self,
         arm: &RigidArm,
         ws: &mut Workspace,
@@ -175,14 +157,20 @@ impl AdaptiveController {
         }
     }
 
-    /// One explicit update of θ̂ over `dt` along (38), kept physically consistent by the
-    /// projection of `rigid_arm::payload` (mass, centre of mass and inertia of a real body).
-    pub fn adapt(&mut self, rate: &DynamicParameters, dt: f64) -> Result<(), String> {
+    /// One explicit update of `estimate` over `dt` along (38), kept physically consistent
+    /// by the projection of `rigid_arm::payload` (mass, centre of mass and inertia of a real
+    /// body). On an error `estimate` is unchanged.
+    pub fn adapt(
+        &self,
+        estimate: &mut DynamicParameters,
+        rate: &DynamicParameters,
+        dt: f64,
+    ) -> Result<(), String> {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(format!("adaptation step {dt} must be positive"));
         }
-        let next = self.estimate + dt * rate;
-        self.estimate = project_dynamic_parameters(&next, &self.bounds)?;
+        let next = *estimate + dt * rate;
+        *estimate = project_dynamic_parameters(&next, &self.bounds)?;
         Ok(())
     }
 

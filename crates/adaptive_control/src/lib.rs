@@ -11,4 +11,4 @@ pub mod velocity_filter;
 
 pub use adaptive::{AdaptiveController, AdaptiveGains, AdaptiveOutput, JointReference};
 pub use pid::{JointPid, PidGains};
-pub use velocity_filter::{CutoffError, VelocityFilter};
+pub use velocity_filter::{CutoffError, FilterState, VelocityFilter};

@@ -33,26 +33,31 @@ impl PidGains {
     }
 }
 
+/// The PID's design, its validated gains. The integral of the error is the law's signal,
+/// the caller's to keep (the FMU keeps it in its state).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct JointPid {
     pub gains: PidGains,
-    pub integral: JointVector,
 }
 
 impl JointPid {
     pub fn new(gains: PidGains) -> Result<Self, String> {
         gains.validate()?;
-        Ok(Self {
-            gains,
-            integral: JointVector::zeros(),
-        })
+        Ok(Self { gains })
     }
 
-    /// The torque for the error and its rate, integrating the error over `dt`.
-    pub fn step(&mut self, error: &JointVector, error_rate: &JointVector, dt: f64) -> JointVector {
-        self.integral += dt * error;
+    /// The torque for the error and its rate, integrating the error over `dt` into
+    /// `integral` (zero at the start).
+    pub fn step(
+        &self,
+        integral: &mut JointVector,
+        error: &JointVector,
+        error_rate: &JointVector,
+        dt: f64,
+    ) -> JointVector {
+        *integral += dt * error;
         self.gains.proportional.component_mul(error)
-            + self.gains.integral.component_mul(&self.integral)
+            + self.gains.integral.component_mul(integral)
             + self.gains.derivative.component_mul(error_rate)
     }
 }

@@ -47,11 +47,17 @@ pub struct ReferenceParameters {
     pub damping: f64,
 }
 
-/// The generator's state: the joint reference and where the motion started.
+/// The generator's design: the scenario and the shape of its motion, checked.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ReferenceGenerator {
     pub scenario: Scenario,
     pub parameters: ReferenceParameters,
+}
+
+/// The generator's signals: where the motion started and the joint reference now (the FMU
+/// keeps them in its state; the design is made again from its parameters).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReferenceMotion {
     pub start_position: Vector3<f64>,
     pub start_joints: JointVector,
     pub q: JointVector,
@@ -67,13 +73,7 @@ fn null_pattern() -> JointVector {
 }
 
 impl ReferenceGenerator {
-    pub fn new(
-        arm: &RigidArm,
-        ws: &mut Workspace,
-        scenario: Scenario,
-        parameters: ReferenceParameters,
-        q_start: &JointVector,
-    ) -> Result<Self, String> {
+    pub fn new(scenario: Scenario, parameters: ReferenceParameters) -> Result<Self, String> {
         for (name, x) in [
             ("period", parameters.period),
             ("ik_gain", parameters.ik_gain),
@@ -86,29 +86,42 @@ impl ReferenceGenerator {
         }
         Ok(Self {
             scenario,
+            parameters,
+        })
+    }
+
+    /// The motion at rest at the joint angles `q_start`, at time 0, starting where the
+    /// rigid model puts the end effector there.
+    pub fn start(
+        &self,
+        arm: &RigidArm,
+        ws: &mut Workspace,
+        q_start: &JointVector,
+    ) -> ReferenceMotion {
+        ReferenceMotion {
             start_position: arm.end_effector_position(ws, q_start),
             start_joints: *q_start,
             q: *q_start,
             dq: JointVector::zeros(),
             ddq: JointVector::zeros(),
             time: 0.0,
-            parameters,
-        })
+        }
     }
 
     /// The desired end-effector position and velocity at `t`.
     pub fn desired(
         &self,
+        motion: &ReferenceMotion,
         t: f64,
         external: (&Vector3<f64>, &Vector3<f64>),
     ) -> (Vector3<f64>, Vector3<f64>) {
         let w = std::f64::consts::TAU / self.parameters.period;
         match self.scenario {
-            Scenario::Hold => (self.start_position, Vector3::zeros()),
+            Scenario::Hold => (motion.start_position, Vector3::zeros()),
             Scenario::Track => {
                 let a = self.parameters.amplitude;
                 (
-                    self.start_position + Vector3::x() * (a * (w * t).sin()),
+                    motion.start_position + Vector3::x() * (a * (w * t).sin()),
                     Vector3::x() * (a * w * (w * t).cos()),
                 )
             }
@@ -119,37 +132,44 @@ impl ReferenceGenerator {
     /// The joints' target in the null space at `t`: the start pose, reciprocating with
     /// `null_amplitude` in `hold`. The IK pulls the joints towards it within the self-motion
     /// manifold; the trainer of the neural network uses the same target.
-    pub fn null_space_target(&self, t: f64) -> JointVector {
+    pub fn null_space_target(&self, motion: &ReferenceMotion, t: f64) -> JointVector {
         let w = std::f64::consts::TAU / self.parameters.period;
         match self.scenario {
             Scenario::Hold => {
-                self.start_joints
+                motion.start_joints
                     + null_pattern() * (self.parameters.null_amplitude * (w * t).sin())
             }
-            _ => self.start_joints,
+            _ => motion.start_joints,
         }
     }
 
-    /// Advances the joint reference by `h` with closed-loop IK.
+    /// Advances the joint reference of `motion` by `h` with closed-loop IK; on an error
+    /// `motion` is unchanged.
     pub fn advance(
-        &mut self,
+        &self,
+        motion: &mut ReferenceMotion,
         arm: &RigidArm,
         ws: &mut Workspace,
         h: f64,
         external: (&Vector3<f64>, &Vector3<f64>),
     ) -> Result<(), String> {
-        let t = self.time + h;
-        let (x_d, v_d) = self.desired(t, external);
-        let x = arm.end_effector_position(ws, &self.q);
+        let t = motion.time + h;
+        let (x_d, v_d) = self.desired(motion, t, external);
+        let x = arm.end_effector_position(ws, &motion.q);
         let task = v_d + self.parameters.ik_gain * (x_d - x);
-        let null_target = self.null_space_target(t);
-        let null_velocity = self.parameters.null_gain * (null_target - self.q);
-        let dq =
-            arm.dls_joint_velocity(ws, &self.q, &task, &null_velocity, self.parameters.damping)?;
-        self.ddq = (dq - self.dq) / h;
-        self.dq = dq;
-        self.q += h * dq;
-        self.time = t;
+        let null_target = self.null_space_target(motion, t);
+        let null_velocity = self.parameters.null_gain * (null_target - motion.q);
+        let dq = arm.dls_joint_velocity(
+            ws,
+            &motion.q,
+            &task,
+            &null_velocity,
+            self.parameters.damping,
+        )?;
+        motion.ddq = (dq - motion.dq) / h;
+        motion.dq = dq;
+        motion.q += h * dq;
+        motion.time = t;
         Ok(())
     }
 }

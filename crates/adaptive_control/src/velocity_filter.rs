@@ -21,12 +21,12 @@ use serde::{Deserialize, Serialize};
 /// every step, and retuning then would reset the filter's state at every step.
 const SAME_STEP: f64 = 1e-9;
 
-/// A second-order section in transposed direct form II (the default passes its input).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+/// The coefficients of a second-order section in transposed direct form II (the default,
+/// all zero, is the filter of a joint without cutoff or not yet stepped).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct Section {
     b: [f64; 3],
     a: [f64; 2],
-    state: [f64; 2],
 }
 
 impl Section {
@@ -42,20 +42,19 @@ impl Section {
                 2.0 * (k * k - 1.0) * norm,
                 (1.0 - std::f64::consts::SQRT_2 * k + k * k) * norm,
             ],
-            state: [0.0; 2],
         }
     }
 
-    fn step(&mut self, x: f64) -> f64 {
-        let y = self.b[0] * x + self.state[0];
-        self.state[0] = self.b[1] * x - self.a[0] * y + self.state[1];
-        self.state[1] = self.b[2] * x - self.a[1] * y;
+    fn step(&self, memory: &mut [f64; 2], x: f64) -> f64 {
+        let y = self.b[0] * x + memory[0];
+        memory[0] = self.b[1] * x - self.a[0] * y + memory[1];
+        memory[1] = self.b[2] * x - self.a[1] * y;
         y
     }
 
-    /// The state of an input held at `x` for ever (the section's DC gain is one).
-    fn settle(&mut self, x: f64) {
-        self.state = [x * (1.0 - self.b[0]), x * (self.b[2] - self.a[1])];
+    /// The memory of an input held at `x` for ever (the section's DC gain is one).
+    fn settle(&self, x: f64) -> [f64; 2] {
+        [x * (1.0 - self.b[0]), x * (self.b[2] - self.a[1])]
     }
 }
 
@@ -72,21 +71,36 @@ impl std::fmt::Display for CutoffError {
     }
 }
 
-/// Per joint a low-pass on the measured rates, or none (cutoff 0).
+/// The filter's design: per joint a low-pass on the measured rates, or none (cutoff 0).
+/// What it filters with is a [`FilterState`], the caller's to keep.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct VelocityFilter {
     /// Hz; 0: the joint's rate is used as measured.
     cutoff: [f64; JOINTS],
-    /// The step the sections' coefficients are for (0: not yet stepped).
+}
+
+/// The filter's signals: the step it is tuned for and each section's memory. The sections'
+/// coefficients are not kept: they are a function of the cutoffs and `step`, computed
+/// again where they are used, so that no state can hold coefficients of another design.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FilterState {
+    /// The step the sections are tuned for (0: not yet stepped).
     step: f64,
     /// Per joint; unused for a joint with cutoff 0.
-    sections: [Section; JOINTS],
+    memory: [[f64; 2]; JOINTS],
     output: [f64; JOINTS],
 }
 
+impl FilterState {
+    /// The last output.
+    pub fn output(&self) -> JointVector {
+        JointVector::from(self.output)
+    }
+}
+
 impl VelocityFilter {
-    /// The filter with cutoffs `cutoff` (Hz, each finite and >= 0; 0: no filter), at rest.
-    /// An error names the 1-based joint of a cutoff that is not one.
+    /// The filter with cutoffs `cutoff` (Hz, each finite and >= 0; 0: no filter). An error
+    /// names the 1-based joint of a cutoff that is not one.
     pub fn new(cutoff: [f64; JOINTS]) -> Result<Self, CutoffError> {
         if let Some(j) = cutoff.iter().position(|f| !(f.is_finite() && *f >= 0.0)) {
             return Err(CutoffError {
@@ -97,28 +111,46 @@ impl VelocityFilter {
                 ),
             });
         }
-        Ok(Self {
-            cutoff,
-            step: 0.0,
-            sections: [Section::default(); JOINTS],
-            output: [0.0; JOINTS],
-        })
+        Ok(Self { cutoff })
     }
 
-    /// The filter as if `rates` had been measured for ever; returns them.
-    pub fn settle(&mut self, rates: &JointVector) -> JointVector {
-        for (section, x) in self.sections.iter_mut().zip(rates.iter()) {
-            section.settle(*x);
+    /// The filter at rest, not yet stepped.
+    pub fn at_rest(&self) -> FilterState {
+        FilterState {
+            step: 0.0,
+            memory: [[0.0; 2]; JOINTS],
+            output: [0.0; JOINTS],
         }
-        self.output = std::array::from_fn(|i| rates[i]);
+    }
+
+    /// Joint `joint`'s section when tuned for `step`.
+    fn section(&self, joint: usize, step: f64) -> Section {
+        if self.cutoff[joint] > 0.0 && step != 0.0 {
+            Section::butterworth(self.cutoff[joint], step)
+        } else {
+            Section::default()
+        }
+    }
+
+    /// `state` as if `rates` had been measured for ever; returns them.
+    pub fn settle(&self, state: &mut FilterState, rates: &JointVector) -> JointVector {
+        for (i, x) in rates.iter().enumerate() {
+            state.memory[i] = self.section(i, state.step).settle(*x);
+        }
+        state.output = std::array::from_fn(|i| rates[i]);
         *rates
     }
 
     /// Filters one sample `rates` taken `step` s (> 0) after the last. An error if a
-    /// cutoff is not below the sampling's Nyquist frequency 1 / (2 step); the filter is then
+    /// cutoff is not below the sampling's Nyquist frequency 1 / (2 step); `state` is then
     /// unchanged.
-    pub fn step(&mut self, rates: &JointVector, step: f64) -> Result<JointVector, CutoffError> {
-        let same_step = (step - self.step).abs() <= SAME_STEP * self.step;
+    pub fn step(
+        &self,
+        state: &mut FilterState,
+        rates: &JointVector,
+        step: f64,
+    ) -> Result<JointVector, CutoffError> {
+        let same_step = (step - state.step).abs() <= SAME_STEP * state.step;
         if !same_step {
             let nyquist = 0.5 / step;
             if let Some(j) = self.cutoff.iter().position(|f| *f >= nyquist) {
@@ -130,72 +162,50 @@ impl VelocityFilter {
                     ),
                 });
             }
-            self.retune(step);
+            self.retune(state, step);
         }
         for i in 0..JOINTS {
-            self.output[i] = if self.cutoff[i] > 0.0 {
-                self.sections[i].step(rates[i])
+            state.output[i] = if self.cutoff[i] > 0.0 {
+                self.section(i, state.step)
+                    .step(&mut state.memory[i], rates[i])
             } else {
                 rates[i]
             };
         }
-        Ok(JointVector::from(self.output))
+        Ok(JointVector::from(state.output))
     }
 
-    /// New coefficients for `step`, the state carried over as the held output: a change
-    /// of step starts the filter in steady state at its last output, without a jump.
-    fn retune(&mut self, step: f64) {
+    /// Tuned for `step`, the memory set to the held output: a change of step starts the
+    /// filter in steady state at its last output, without a jump.
+    fn retune(&self, state: &mut FilterState, step: f64) {
         for i in 0..JOINTS {
             if self.cutoff[i] > 0.0 {
-                self.sections[i] = Section::butterworth(self.cutoff[i], step);
-                self.sections[i].settle(self.output[i]);
+                state.memory[i] =
+                    Section::butterworth(self.cutoff[i], step).settle(state.output[i]);
             }
         }
-        self.step = step;
+        state.step = step;
     }
 
-    /// Whether `self`, given from outside (a restored FMU state), is the filter with the
-    /// cutoffs `cutoff` in some state: the same cutoffs, a step that is one (0: not yet
-    /// stepped), and each filtered joint's section the design for them. The error names
-    /// the field.
-    pub fn check_is(&self, cutoff: &[f64; JOINTS]) -> Result<(), String> {
-        if self.cutoff != *cutoff {
-            return Err(format!(
-                "cutoff {:?} Hz, the parameters give {cutoff:?}",
-                self.cutoff
-            ));
+    /// Whether `state`, given from outside (a restored FMU state), is one of this filter: a
+    /// step that is one (0: not yet stepped) for which every cutoff is below Nyquist. The
+    /// error names the field.
+    pub fn check_state(&self, state: &FilterState) -> Result<(), String> {
+        if !(state.step.is_finite() && state.step >= 0.0) {
+            return Err(format!("step = {:?} is not a step size", state.step));
         }
-        if !(self.step.is_finite() && self.step >= 0.0) {
-            return Err(format!("step = {:?} is not a step size", self.step));
-        }
-        if self.step == 0.0 {
+        if state.step == 0.0 {
             return Ok(());
         }
-        for (j, (section, &f)) in self.sections.iter().zip(cutoff).enumerate() {
-            if f == 0.0 {
-                continue;
-            }
-            if f >= 0.5 / self.step {
-                return Err(format!(
-                    "step = {} s, for which joint {}'s cutoff {f} Hz is not below Nyquist",
-                    self.step,
-                    j + 1
-                ));
-            }
-            let designed = Section::butterworth(f, self.step);
-            if section.b != designed.b || section.a != designed.a {
-                return Err(format!(
-                    "sections[{j}] is not the Butterworth section of {f} Hz at step {} s",
-                    self.step
-                ));
-            }
+        if let Some(j) = self.cutoff.iter().position(|&f| f >= 0.5 / state.step) {
+            return Err(format!(
+                "step = {} s, for which joint {}'s cutoff {} Hz is not below Nyquist",
+                state.step,
+                j + 1,
+                self.cutoff[j]
+            ));
         }
         Ok(())
-    }
-
-    /// The last output.
-    pub fn output(&self) -> JointVector {
-        JointVector::from(self.output)
     }
 }
 
@@ -219,13 +229,14 @@ mod tests {
     /// The amplitude of the steady-state response to a sine at `f` Hz sampled every `h`:
     /// the least-squares fit of a sine and a cosine to the last of four seconds.
     fn gain(cutoff: f64, f: f64, h: f64) -> f64 {
-        let mut filter = VelocityFilter::new(cutoffs(cutoff, 0.0)).unwrap();
+        let filter = VelocityFilter::new(cutoffs(cutoff, 0.0)).unwrap();
+        let mut state = filter.at_rest();
         let n = (4.0 / h).round() as usize;
         let (mut ss, mut cc, mut sc, mut ys, mut yc) = (0.0, 0.0, 0.0, 0.0, 0.0);
         for k in 0..n {
             let phase = 2.0 * PI * f * k as f64 * h;
             let x = phase.sin();
-            let y = filter.step(&rates(x, x), h).unwrap();
+            let y = filter.step(&mut state, &rates(x, x), h).unwrap();
             assert_eq!(y[1], x, "a joint with cutoff 0 is not filtered");
             if k >= 3 * n / 4 {
                 let (s, c) = (phase.sin(), phase.cos());
@@ -264,16 +275,19 @@ mod tests {
 
     #[test]
     fn a_settled_filter_passes_a_constant_rate_unchanged() {
-        let mut filter = VelocityFilter::new(cutoffs(10.0, 20.0)).unwrap();
+        let filter = VelocityFilter::new(cutoffs(10.0, 20.0)).unwrap();
+        let mut state = filter.at_rest();
         let held = rates(0.3, -1.5);
-        filter.step(&JointVector::zeros(), 1e-3).unwrap();
-        filter.settle(&held);
+        filter
+            .step(&mut state, &JointVector::zeros(), 1e-3)
+            .unwrap();
+        filter.settle(&mut state, &held);
         for _ in 0..100 {
-            let y = filter.step(&held, 1e-3).unwrap();
+            let y = filter.step(&mut state, &held, 1e-3).unwrap();
             assert!((y - held).abs().max() < 1e-12 * held.abs().max(), "{y}");
         }
         // a change of step starts from the output, without a jump
-        let y = filter.step(&held, 2e-3).unwrap();
+        let y = filter.step(&mut state, &held, 2e-3).unwrap();
         assert!((y - held).abs().max() < 1e-12 * held.abs().max(), "{y}");
     }
 
@@ -282,8 +296,9 @@ mod tests {
     /// exact, where a retune would reset its state at every step.
     #[test]
     fn a_step_off_by_rounding_filters_as_the_exact_step() {
-        let mut exact = VelocityFilter::new(cutoffs(10.0, 0.0)).unwrap();
-        let mut rounded = exact.clone();
+        let filter = VelocityFilter::new(cutoffs(10.0, 0.0)).unwrap();
+        let mut exact = filter.at_rest();
+        let mut rounded = exact;
         let h = 1e-3;
         let mut worst: f64 = 0.0;
         for k in 0..500 {
@@ -293,8 +308,8 @@ mod tests {
             } else {
                 1.0 - 3e-13
             };
-            let a = exact.step(&x, h).unwrap();
-            let b = rounded.step(&x, h * jitter).unwrap();
+            let a = filter.step(&mut exact, &x, h).unwrap();
+            let b = filter.step(&mut rounded, &x, h * jitter).unwrap();
             worst = worst.max((a - b).abs().max());
         }
         assert!(worst < 1e-12, "{worst}");
@@ -302,15 +317,35 @@ mod tests {
 
     #[test]
     fn a_cutoff_at_or_beyond_nyquist_is_refused_and_changes_nothing() {
-        let mut filter = VelocityFilter::new(cutoffs(0.0, 300.0)).unwrap();
-        let before = filter.clone();
-        let e = filter.step(&rates(1.0, 1.0), 2e-3).unwrap_err();
+        let filter = VelocityFilter::new(cutoffs(0.0, 300.0)).unwrap();
+        let mut state = filter.at_rest();
+        filter.step(&mut state, &rates(0.5, 0.5), 1e-3).unwrap();
+        let before = state;
+        let e = filter.step(&mut state, &rates(1.0, 1.0), 2e-3).unwrap_err();
         assert_eq!(e.joint, 2);
         assert!(e.reason.contains("250 Hz"), "{e}");
-        assert_eq!(filter, before);
-        assert!(filter.step(&rates(1.0, 1.0), 1e-3).is_ok());
+        assert_eq!(state, before);
+        assert!(filter.step(&mut state, &rates(1.0, 1.0), 1e-3).is_ok());
         let e = VelocityFilter::new(cutoffs(f64::NAN, 1.0)).unwrap_err();
         assert_eq!(e.joint, 1);
         assert!(VelocityFilter::new(cutoffs(-1.0, 1.0)).is_err());
+    }
+
+    #[test]
+    fn a_state_is_one_of_the_filter_for_a_step_it_can_sample() {
+        let filter = VelocityFilter::new(cutoffs(0.0, 300.0)).unwrap();
+        let mut state = filter.at_rest();
+        filter.check_state(&state).unwrap();
+        filter.step(&mut state, &rates(1.0, 1.0), 1e-3).unwrap();
+        filter.check_state(&state).unwrap();
+        // Tuned for 2 ms, the 300 Hz section would be beyond Nyquist (250 Hz).
+        state.step = 2e-3;
+        let e = filter.check_state(&state).unwrap_err();
+        assert!(e.contains("joint 2") && e.contains("300 Hz"), "{e}");
+        state.step = -1e-3;
+        assert!(filter
+            .check_state(&state)
+            .unwrap_err()
+            .starts_with("step = "));
     }
 }

@@ -24,7 +24,7 @@ impl Loop {
         let mut ws = self.model.workspace();
         let out = self
             .controller
-            .evaluate_with(&self.model, &mut ws, q, dq, &reference(t), theta);
+            .evaluate(&self.model, &mut ws, q, dq, &reference(t), theta);
         let mut pws = self.plant.workspace();
         let m = self.plant.crba(&mut pws, q);
         let bias = self.plant.rnea(&mut pws, q, dq, &JointVector::zeros());
@@ -37,7 +37,7 @@ impl Loop {
         let mut ws = self.model.workspace();
         let out = self
             .controller
-            .evaluate_with(&self.model, &mut ws, q, dq, &reference(t), theta);
+            .evaluate(&self.model, &mut ws, q, dq, &reference(t), theta);
         let m = self.plant.crba(&mut self.plant.workspace(), q);
         self.controller.tracking_energy(&m, &out) + self.controller.parameter_energy(theta, truth)
     }
@@ -62,7 +62,7 @@ fn run(robust_gain: f64, adaptation_rate: f64) -> (Vec<f64>, f64, f64) {
         robust_gain,
         boundary_layer: 0.05,
     };
-    let controller = AdaptiveController::new(gains, initial, PhysicalBounds::default()).unwrap();
+    let controller = AdaptiveController::new(gains, PhysicalBounds::default()).unwrap();
     let lp = Loop {
         plant,
         model,
@@ -143,25 +143,42 @@ fn gains_that_make_the_law_unstable_are_refused_by_name() {
         robust_gain: 0.0,
         boundary_layer: 0.05,
     };
-    let theta = PayloadParameters::from_description(&arm(), 0.5)
-        .unwrap()
-        .dynamic_parameters();
     let mut bad = gains.clone();
     bad.lambda[3] = 0.0;
-    let err = AdaptiveController::new(bad, theta, PhysicalBounds::default()).unwrap_err();
+    let err = AdaptiveController::new(bad, PhysicalBounds::default()).unwrap_err();
     assert!(err.contains("Lambda[4]"), "{err}");
     let mut bad = gains.clone();
     bad.damping[0] = -1.0;
-    assert!(
-        AdaptiveController::new(bad, theta, PhysicalBounds::default())
-            .unwrap_err()
-            .contains("E[1]")
-    );
+    assert!(AdaptiveController::new(bad, PhysicalBounds::default())
+        .unwrap_err()
+        .contains("E[1]"));
     let mut bad = gains;
     bad.adaptation[9] = f64::NAN;
-    assert!(
-        AdaptiveController::new(bad, theta, PhysicalBounds::default())
-            .unwrap_err()
-            .contains("Gamma_inv[10]")
-    );
+    assert!(AdaptiveController::new(bad, PhysicalBounds::default())
+        .unwrap_err()
+        .contains("Gamma_inv[10]"));
+}
+
+#[test]
+fn only_an_estimate_the_projection_leaves_as_it_is_is_one_of_the_law() {
+    let gains = AdaptiveGains {
+        lambda: JointVector::repeat(5.0),
+        damping: JointVector::repeat(20.0),
+        adaptation: DynamicParameters::repeat(0.5),
+        robust_gain: 0.0,
+        boundary_layer: 0.05,
+    };
+    let law = AdaptiveController::new(gains, PhysicalBounds::default()).unwrap();
+    let theta = PayloadParameters::from_description(&arm(), 0.5)
+        .unwrap()
+        .dynamic_parameters();
+    let start = law.start_estimate(&theta).unwrap();
+    law.check_estimate(&start).unwrap();
+    let mut negative_mass = start;
+    negative_mass[0] = -3.0;
+    let err = law.check_estimate(&negative_mass).unwrap_err();
+    assert!(err.contains("not physically consistent"), "{err}");
+    // The projection moves such an estimate onto one the law accepts.
+    law.check_estimate(&law.start_estimate(&negative_mass).unwrap())
+        .unwrap();
 }

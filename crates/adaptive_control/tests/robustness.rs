@@ -49,7 +49,7 @@ fn parts(setup: &Setup) -> (RigidArm, RigidArm, AdaptiveController, DynamicParam
         robust_gain: setup.robust_gain,
         boundary_layer: setup.boundary_layer,
     };
-    let controller = AdaptiveController::new(gains, initial, PhysicalBounds::default()).unwrap();
+    let controller = AdaptiveController::new(gains, PhysicalBounds::default()).unwrap();
     (plant, model, controller, initial)
 }
 
@@ -58,7 +58,7 @@ fn run(setup: &Setup) -> Trace {
     let mut ws = model.workspace();
     let mut pws = plant.workspace();
     let mut rate = |t: f64, q: &JointVector, dq: &JointVector, theta: &DynamicParameters| {
-        let out = controller.evaluate_with(&model, &mut ws, q, dq, &reference(t), theta);
+        let out = controller.evaluate(&model, &mut ws, q, dq, &reference(t), theta);
         let m = plant.crba(&mut pws, q);
         let bias = plant.rnea(&mut pws, q, dq, &JointVector::zeros());
         let ddq = m.cholesky().unwrap().solve(&(out.torque - bias));
@@ -112,7 +112,7 @@ fn run_sampled(setup: &Setup) -> Trace {
     let samples = (setup.seconds / SAMPLE).round() as usize;
     for k in 0..samples {
         let t = k as f64 * SAMPLE;
-        let out = controller.evaluate_with(&model, &mut ws, &q, &dq, &reference(t), &theta);
+        let out = controller.evaluate(&model, &mut ws, &q, &dq, &reference(t), &theta);
         trace.time.push(t);
         trace.error.push(out.error.amax());
         trace.sliding.push(out.sliding.amax());

@@ -14,28 +14,35 @@
 //! built in through `system_config`) on lab9, the default arm. The values that depend on the
 //! arm (the gains, which the rule scales with M_ii at the start pose, and the `[arms.<arm>]`
 //! values rho, period, amplitude, null_amplitude) are derived again at initialisation for the
-//! arm in use unless they were set: a user who sets only `arm = orbit9` gets orbit9's tuning,
-//! and every value that was set explicitly wins.
+//! arm in use unless they were set ([`Model::resolve`]): a user who sets only
+//! `arm = orbit9` gets orbit9's tuning, and every value that was set explicitly wins.
 //!
 //! Bounds: the torque is limited to what each joint's drive can give (N K_t i_max of the arm
 //! description), with a warning when the limit starts to act; a measured end effector that
 //! the measured joint angles cannot explain is not used as the task's anchor.
+//!
+//! What the FMI layer keeps: the [`Built`] part is what the parameters make (the rigid
+//! model, the drives' limits, the laws' designs, the network); the [`State`] is only what
+//! evolves or what the inputs fixed at initialisation (the laws' signals, the reference's
+//! motion and its start, which joints are being limited), so a restored state is checked
+//! against the Built part of its own parameters ([`Model::check_restored`]).
 
-use adaptive_control::reference::{ReferenceGenerator, ReferenceParameters, Scenario};
+use adaptive_control::reference::{
+    ReferenceGenerator, ReferenceMotion, ReferenceParameters, Scenario,
+};
 use adaptive_control::{
-    AdaptiveController, AdaptiveGains, JointPid, JointReference, PidGains, VelocityFilter,
+    AdaptiveController, AdaptiveGains, FilterState, JointPid, JointReference, PidGains,
+    VelocityFilter,
 };
 use arm::limits::{MAX_JOINT_ANGLE, MAX_JOINT_RATE, MAX_POSITION, MAX_SPEED};
 use arm::ArmDescription;
 use fmi2::{
-    get, set, Choice, ChoiceSpec, DefaultExperiment, Environment, Log, Model, ModelInfo, Phase,
-    StepError, Variables,
+    get, set, Choice, ChoiceSpec, Data, DefaultExperiment, Environment, Initialize, Model,
+    ModelInfo, Start, Step, StepError, Variables,
 };
 use nalgebra::Vector3;
 use rigid_arm::{DynamicParameters, JointVector, PayloadParameters, PhysicalBounds, RigidArm};
 use serde::{Deserialize, Serialize};
-use std::path::PathBuf;
-use std::sync::Arc;
 use system_config::SystemConfig;
 
 pub mod network;
@@ -200,53 +207,7 @@ fn task_anchor(
     )
 }
 
-/// What a step of the controller changes (the law's state, the velocity filter, the
-/// reference, the outputs), taken before the step to put back if it fails. All of it is
-/// plain data (the network is shared by its `Arc`), so taking it allocates nothing.
-struct StepUndo {
-    law: Option<Law>,
-    velocity_filter: Option<VelocityFilter>,
-    reference: Option<ReferenceGenerator>,
-    limiting: [bool; JOINTS],
-    lyapunov: f64,
-    theta_hat: [f64; 10],
-    q_ref: [f64; JOINTS],
-    dq_ref: [f64; JOINTS],
-    tau_ff: [f64; JOINTS],
-    ee_err: [f64; 3],
-}
-
-impl StepUndo {
-    fn of(c: &NnAdaptiveCtrl) -> Self {
-        Self {
-            law: c.law.clone(),
-            velocity_filter: c.velocity_filter.clone(),
-            reference: c.reference.clone(),
-            limiting: c.limiting,
-            lyapunov: c.lyapunov,
-            theta_hat: c.theta_hat,
-            q_ref: c.q_ref,
-            dq_ref: c.dq_ref,
-            tau_ff: c.tau_ff,
-            ee_err: c.ee_err,
-        }
-    }
-
-    fn restore(self, c: &mut NnAdaptiveCtrl) {
-        c.law = self.law;
-        c.velocity_filter = self.velocity_filter;
-        c.reference = self.reference;
-        c.limiting = self.limiting;
-        c.lyapunov = self.lyapunov;
-        c.theta_hat = self.theta_hat;
-        c.q_ref = self.q_ref;
-        c.dq_ref = self.dq_ref;
-        c.tau_ff = self.tau_ff;
-        c.ee_err = self.ee_err;
-    }
-}
-
-/// Per joint, what the controller takes from the arm's drives at initialisation.
+/// Per joint, what the controller takes from the arm's drives (the arm description).
 struct DriveLimits {
     /// The drive's torsional stiffness, N m/rad.
     joint_stiffness: [f64; JOINTS],
@@ -273,15 +234,14 @@ impl DriveLimits {
     }
 }
 
-#[derive(Clone, Debug, Serialize, Deserialize)]
-enum Law {
-    Pid(JointPid),
-    Adaptive(AdaptiveController),
-    NnAdaptive(network::NnAdaptiveLaw),
-}
+/// A unit: the FMI layer owns the model's data (`fmi2::Data<NnAdaptiveCtrl>`), so that it
+/// can copy, undo and restore it without the model's help.
+pub struct NnAdaptiveCtrl;
 
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct NnAdaptiveCtrl {
+/// What the variable table binds of the parameters. The arm-dependent ones remember
+/// whether they were set, so that [`Model::resolve`] fills in the others for the arm in use.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Parameters {
     arm: Choice,
     mode: Choice,
     scenario: Choice,
@@ -300,36 +260,107 @@ pub struct NnAdaptiveCtrl {
     ki: [ArmDependent; JOINTS],
     kd: [ArmDependent; JOINTS],
     velocity_cutoff: [ArmDependent; JOINTS],
+    joint_compensation: bool,
+    anchor_at_measured: bool,
+}
+
+/// The measurements and the external reference.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Inputs {
     q: [f64; JOINTS],
     dq: [f64; JOINTS],
     ee_pos: [f64; 3],
     ee_ref_pos: [f64; 3],
     ee_ref_vel: [f64; 3],
+}
+
+/// The law's command and what it shows of itself; changed only by initialisation and steps.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Outputs {
     tau_ff: [f64; JOINTS],
     q_ref: [f64; JOINTS],
     dq_ref: [f64; JOINTS],
     theta_hat: [f64; 10],
     lyapunov: f64,
     ee_err: [f64; 3],
-    joint_compensation: bool,
-    anchor_at_measured: bool,
-    /// Per joint: the drive's torsional stiffness and the rotor inertia seen at the joint,
-    /// from the arm description at initialisation.
-    joint_stiffness: [f64; JOINTS],
-    reflected_inertia: [f64; JOINTS],
-    /// Per joint: the largest torque the drive gives, N K_t i_max, from the arm description
-    /// at initialisation, and whether the torque is being limited to it now.
-    torque_limit: [f64; JOINTS],
+}
+
+/// What evolves, and what the inputs fixed at initialisation (the reference's start).
+/// All of it is of fixed size, so the layer's copy before each step allocates nothing.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct State {
+    law: Law,
+    /// The memory of the filter through which the law takes the measured rates.
+    velocity_filter: FilterState,
+    reference: ReferenceMotion,
+    /// Per joint, whether the torque is being limited to the drive's now: the warning is
+    /// given when the limiting starts.
     limiting: [bool; JOINTS],
-    law: Option<Law>,
-    /// The law's rates: the measured ones through the velocity filter (built at
-    /// initialisation from `velocity_cutoff`).
-    velocity_filter: Option<VelocityFilter>,
-    reference: Option<ReferenceGenerator>,
-    #[serde(skip)]
-    resource_dir: Option<PathBuf>,
-    #[serde(skip)]
-    model: Option<Arc<RigidArm>>,
+}
+
+/// The signals of the law of each mode.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+enum Law {
+    Pid { integral: JointVector },
+    Adaptive { estimate: DynamicParameters },
+    NnAdaptive { estimate: DynamicParameters },
+}
+
+/// What the parameters make, with the arm description from the resources.
+pub struct Built {
+    /// The value in effect of `arm` and `mode`, for the log.
+    arm: String,
+    mode: String,
+    rigid: RigidArm,
+    /// How far the measured end effector may be from the rigid model's to be the task's
+    /// anchor, m.
+    anchor_tolerance: f64,
+    drives: DriveLimits,
+    law: LawDesign,
+    velocity_filter: VelocityFilter,
+    reference: ReferenceGenerator,
+}
+
+/// The law of each mode as the parameters design it, with the estimate it starts from.
+enum LawDesign {
+    Pid(JointPid),
+    Adaptive {
+        law: AdaptiveController,
+        start: DynamicParameters,
+    },
+    NnAdaptive {
+        /// Boxed: the network is far larger than the other laws.
+        law: Box<network::NnAdaptiveLaw>,
+        start: DynamicParameters,
+    },
+}
+
+impl LawDesign {
+    /// The adaptive law of modes `adaptive` and `nn_adaptive`.
+    fn adaptive(&self) -> Option<&AdaptiveController> {
+        match self {
+            LawDesign::Pid(_) => None,
+            LawDesign::Adaptive { law, .. } => Some(law),
+            LawDesign::NnAdaptive { law, .. } => Some(&law.adaptive),
+        }
+    }
+
+    /// The law's signals at the start.
+    fn start(&self) -> Law {
+        match self {
+            LawDesign::Pid(_) => Law::Pid {
+                integral: JointVector::zeros(),
+            },
+            LawDesign::Adaptive { start, .. } => Law::Adaptive { estimate: *start },
+            LawDesign::NnAdaptive { start, .. } => Law::NnAdaptive { estimate: *start },
+        }
+    }
+}
+
+/// The step's buffers: the rigid model's, and the network's forward pass in `nn_adaptive`.
+pub struct Workspace {
+    arm: rigid_arm::Workspace,
+    network: Option<rbf_bp::Workspace>,
 }
 
 fn mode_check(s: &str) -> Result<(), String> {
@@ -340,290 +371,357 @@ fn mode_check(s: &str) -> Result<(), String> {
     }
 }
 
-impl NnAdaptiveCtrl {
-    /// The controller's rigid model of the arm `arm` (the value of the parameter in effect)
-    /// and its description, from the resources.
-    fn rigid_model(&self, arm: &str) -> Result<(RigidArm, ArmDescription), String> {
-        let description = ArmDescription::load(arm, self.resource_dir.as_deref())
-            .map_err(|e| format!("parameter 'arm': {e}"))?;
-        let model = system_config::rigid_model(&description)?;
-        Ok((model, description))
-    }
+/// The controller's rigid model of the arm `arm` (the value of the parameter in effect)
+/// and its description, from the resources.
+fn rigid_model(arm: &str, env: &Environment) -> Result<(RigidArm, ArmDescription), String> {
+    let description = ArmDescription::load(arm, env.resource_dir.as_deref())
+        .map_err(|e| format!("parameter 'arm': {e}"))?;
+    let model = system_config::rigid_model(&description)?;
+    Ok((model, description))
+}
 
-    /// The arm-dependent parameters that were not set, for the arm `arm` whose rigid model is
-    /// `model`: the gains by systems/flexarm.toml's rule (exactly the values the packager
-    /// writes into the arm's .ssp file), and the values of its `[arms.<arm>]` section if it
-    /// is a shipped arm (an arm from a file keeps the start values, lab9's).
-    fn follow_arm(&mut self, arm: &str, model: &RigidArm) -> Result<(), String> {
-        let config = SystemConfig::shipped()?;
-        let inertia = system_config::joint_inertias(model, &config.q0());
-        let gains = config.joint_gains(arm, &inertia);
-        for i in 0..JOINTS {
-            self.lambda[i].follow(gains.lambda[i]);
-            self.e_gain[i].follow(gains.damping[i]);
-            self.kp[i].follow(gains.kp[i]);
-            self.ki[i].follow(gains.ki[i]);
-            self.kd[i].follow(gains.kd[i]);
-            self.velocity_cutoff[i].follow(gains.velocity_cutoff[i]);
-        }
-        if let Ok(section) = config.arm(arm) {
-            self.rho.follow(section.rho);
-            self.period.follow(section.period);
-            self.amplitude.follow(section.amplitude);
-            self.null_amplitude.follow(section.null_amplitude);
-        }
-        Ok(())
-    }
+/// The values in effect of `arm`, `mode` and `scenario`, or the error naming the parameters
+/// that contradict each other.
+fn choices(p: &Parameters) -> Result<(String, String, Scenario), String> {
+    let arm = p.arm.value(&ARM)?;
+    let mode = p.mode.value(&MODE)?;
+    let scenario = Scenario::parse(&p.scenario.value(&SCENARIO)?)
+        .map_err(|e| format!("parameter 'scenario': {e}"))?;
+    Ok((arm, mode, scenario))
+}
 
-    /// The law of `mode`, for a task that starts at the joint angles `start_pose`.
-    fn law(
-        &self,
-        mode: &str,
-        scenario: Scenario,
-        description: &ArmDescription,
-        start_pose: &JointVector,
-    ) -> Result<Law, String> {
-        match mode {
-            "pid" => Ok(Law::Pid(JointPid::new(PidGains {
-                proportional: values(&self.kp),
-                integral: values(&self.ki),
-                derivative: values(&self.kd),
-            })?)),
-            "adaptive" | "nn_adaptive" => {
-                let gains = AdaptiveGains {
-                    lambda: values(&self.lambda),
-                    damping: values(&self.e_gain),
-                    adaptation: DynamicParameters::repeat(self.adaptation_rate),
-                    robust_gain: self.rho.value,
-                    boundary_layer: self.eta,
-                };
-                // The estimate starts from the arm description's payload.
-                let initial =
-                    PayloadParameters::from_description(description, description.payload.mass)?
-                        .dynamic_parameters();
-                let adaptive = AdaptiveController::new(gains, initial, PhysicalBounds::default())?;
-                if mode == "nn_adaptive" {
-                    return self
-                        .nn_adaptive_law(adaptive, scenario, description, start_pose)
-                        .map(Law::NnAdaptive);
-                }
-                Ok(Law::Adaptive(adaptive))
+/// The arm-dependent parameters that were not set, for the arm `arm` whose rigid model is
+/// `model`: the gains by systems/flexarm.toml's rule (exactly the values the packager
+/// writes into the arm's .ssp file), and the values of its `[arms.<arm>]` section if it
+/// is a shipped arm (an arm from a file keeps the start values, lab9's).
+fn follow_arm(p: &mut Parameters, arm: &str, model: &RigidArm) -> Result<(), String> {
+    let config = SystemConfig::shipped()?;
+    let inertia = system_config::joint_inertias(model, &config.q0());
+    let gains = config.joint_gains(arm, &inertia);
+    for i in 0..JOINTS {
+        p.lambda[i].follow(gains.lambda[i]);
+        p.e_gain[i].follow(gains.damping[i]);
+        p.kp[i].follow(gains.kp[i]);
+        p.ki[i].follow(gains.ki[i]);
+        p.kd[i].follow(gains.kd[i]);
+        p.velocity_cutoff[i].follow(gains.velocity_cutoff[i]);
+    }
+    if let Ok(section) = config.arm(arm) {
+        p.rho.follow(section.rho);
+        p.period.follow(section.period);
+        p.amplitude.follow(section.amplitude);
+        p.null_amplitude.follow(section.null_amplitude);
+    }
+    Ok(())
+}
+
+/// The law of `mode` for the parameters `p` (resolved).
+fn law_design(
+    p: &Parameters,
+    mode: &str,
+    scenario: Scenario,
+    description: &ArmDescription,
+    env: &Environment,
+) -> Result<LawDesign, String> {
+    match mode {
+        "pid" => Ok(LawDesign::Pid(JointPid::new(PidGains {
+            proportional: values(&p.kp),
+            integral: values(&p.ki),
+            derivative: values(&p.kd),
+        })?)),
+        "adaptive" | "nn_adaptive" => {
+            let gains = AdaptiveGains {
+                lambda: values(&p.lambda),
+                damping: values(&p.e_gain),
+                adaptation: DynamicParameters::repeat(p.adaptation_rate),
+                robust_gain: p.rho.value,
+                boundary_layer: p.eta,
+            };
+            // The estimate starts from the arm description's payload.
+            let initial =
+                PayloadParameters::from_description(description, description.payload.mass)?
+                    .dynamic_parameters();
+            let law = AdaptiveController::new(gains, PhysicalBounds::default())?;
+            let start = law.start_estimate(&initial)?;
+            if mode == "nn_adaptive" {
+                let law = Box::new(nn_adaptive_law(p, law, scenario, description, env)?);
+                return Ok(LawDesign::NnAdaptive { law, start });
             }
-            other => Err(mode_check(other)
-                .err()
-                .unwrap_or_else(|| format!("unknown mode '{other}'"))),
+            Ok(LawDesign::Adaptive { law, start })
         }
-    }
-
-    /// One step of the law and the reference, in place; on an error the caller puts back
-    /// what it changed ([`StepUndo`]).
-    fn step_in_place(&mut self, step: f64) -> Result<Vec<String>, StepError> {
-        let warnings = self.control(Some(step)).map_err(StepError::Error)?;
-        let model = self
-            .model
-            .clone()
-            .ok_or_else(|| StepError::Error("not initialized".into()))?;
-        let external = self.external();
-        let mut ws = model.workspace();
-        self.reference
-            .as_mut()
-            .ok_or_else(|| StepError::Error("not initialized".into()))?
-            .advance(&model, &mut ws, step, (&external.0, &external.1))
-            .map_err(StepError::Discard)?;
-        self.check_outputs().map_err(StepError::Error)?;
-        Ok(warnings)
-    }
-
-    /// The reference generator's parameters (after the arm-dependent ones followed the arm).
-    fn reference_parameters(&self) -> ReferenceParameters {
-        ReferenceParameters {
-            amplitude: self.amplitude.value,
-            period: self.period.value,
-            null_amplitude: self.null_amplitude.value,
-            ik_gain: self.ik_gain,
-            null_gain: self.null_gain,
-            damping: self.ik_damping,
-        }
-    }
-
-    /// The trained network of this arm from the FMU's resources (network::weights_path).
-    fn load_network(&self, description: &ArmDescription) -> Result<network::JointNetwork, String> {
-        let dir = self
-            .resource_dir
-            .as_deref()
-            .ok_or("the FMU was given no resources folder, where the network's weights are")?;
-        network::JointNetwork::load(
-            &network::weights_path(dir, &description.name),
-            &description.content_hash(),
-        )
-    }
-
-    fn nn_adaptive_law(
-        &self,
-        adaptive: AdaptiveController,
-        scenario: Scenario,
-        description: &ArmDescription,
-        start_pose: &JointVector,
-    ) -> Result<network::NnAdaptiveLaw, String> {
-        let network = self.load_network(description)?;
-        let task = network::TaskParameters {
-            scenario,
-            amplitude: self.amplitude.value,
-            null_amplitude: self.null_amplitude.value,
-            period: self.period.value,
-        };
-        network.check_task(&task.task(), start_pose)?;
-        Ok(network::NnAdaptiveLaw {
-            adaptive,
-            network: Some(Arc::new(network)),
-            task,
-        })
-    }
-
-    /// The names of the outputs that are not finite.
-    fn non_finite_outputs(&self) -> Vec<String> {
-        let arrays: [(&str, &[f64]); 5] = [
-            ("tau_ff", &self.tau_ff),
-            ("q_ref", &self.q_ref),
-            ("dq_ref", &self.dq_ref),
-            ("theta_hat", &self.theta_hat),
-            ("ee_err", &self.ee_err),
-        ];
-        let mut names: Vec<String> = arrays
-            .iter()
-            .flat_map(|(name, values)| {
-                values
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, x)| !x.is_finite())
-                    .map(move |(i, _)| format!("{name}[{}]", i + 1))
-            })
-            .collect();
-        if !self.lyapunov.is_finite() {
-            names.push("lyapunov".into());
-        }
-        names
-    }
-
-    /// Refuses outputs that are not finite, naming them.
-    fn check_outputs(&self) -> Result<(), String> {
-        let names = self.non_finite_outputs();
-        if names.is_empty() {
-            Ok(())
-        } else {
-            Err(format!(
-                "outputs not finite: {}; the measurements q, dq, ee_pos or the parameters are \
-                 beyond what the laws compute with",
-                names.join(", ")
-            ))
-        }
-    }
-
-    fn external(&self) -> (Vector3<f64>, Vector3<f64>) {
-        (
-            Vector3::from(self.ee_ref_pos),
-            Vector3::from(self.ee_ref_vel),
-        )
-    }
-
-    /// The torque for the held measurements and the reference at its current time; with
-    /// `dt`, the law's state (PID integral, payload estimate) advances over it. Returns the
-    /// warnings to log (joints whose torque limit starts to act).
-    fn control(&mut self, dt: Option<f64>) -> Result<Vec<String>, String> {
-        let model = self
-            .model
-            .clone()
-            .ok_or("the controller was not initialized")?;
-        let reference = self
-            .reference
-            .as_ref()
-            .ok_or("the controller was not initialized")?;
-        let mut ws = model.workspace();
-        let q = JointVector::from_column_slice(&self.q);
-        let measured_rate = JointVector::from_column_slice(&self.dq);
-        let filter = self
-            .velocity_filter
-            .as_mut()
-            .ok_or("the controller was not initialized")?;
-        let dq = match dt {
-            Some(h) => filter
-                .step(&measured_rate, h)
-                .map_err(|e| format!("velocity_cutoff[{}]: {}", e.joint, e.reason))?,
-            None => filter.settle(&measured_rate),
-        };
-        let r = JointReference {
-            q: reference.q,
-            dq: reference.dq,
-            ddq: reference.ddq,
-        };
-        let (p, v) = self.external();
-        let (x_d, v_d) = reference.desired(reference.time, (&p, &v));
-        // nn_adaptive: the network's joint reference replaces the online IK's, and its
-        // flexible-arm torque corrects the rigid feedforward (network::NnAdaptiveLaw).
-        let (r, network_torque) = match &self.law {
-            Some(Law::NnAdaptive(law)) => {
-                law.joint_reference(&model, &mut ws, reference.time, &x_d, &v_d)?
-            }
-            _ => (r, JointVector::zeros()),
-        };
-        let torque = match self
-            .law
-            .as_mut()
-            .ok_or("the controller was not initialized")?
-        {
-            Law::Pid(pid) => {
-                let error = r.q - q;
-                let error_rate = r.dq - dq;
-                let tau = match dt {
-                    Some(h) => pid.step(&error, &error_rate, h),
-                    None => pid.step(&error, &error_rate, 0.0),
-                };
-                self.lyapunov = 0.0;
-                tau
-            }
-            Law::Adaptive(ctrl)
-            | Law::NnAdaptive(network::NnAdaptiveLaw { adaptive: ctrl, .. }) => {
-                let out = ctrl.evaluate(&model, &mut ws, &q, &dq, &r);
-                let m = model.crba(&mut ws, &q);
-                let reference_theta = model.payload_parameters();
-                self.lyapunov = ctrl.tracking_energy(&m, &out)
-                    + ctrl.parameter_energy(&ctrl.estimate, &reference_theta);
-                if let Some(h) = dt {
-                    ctrl.adapt(&out.parameter_rate, h)?;
-                }
-                for (k, x) in ctrl.estimate.iter().enumerate() {
-                    self.theta_hat[k] = *x;
-                }
-                out.torque + network_torque
-            }
-        };
-        if torque.iter().any(|x| !x.is_finite()) {
-            return Err("the control torque is not finite".into());
-        }
-        // What the law asks beyond the drives' limits cannot be delivered: the command and
-        // the spring wind-up below are those of the torque the drives can give.
-        let (torque, warnings) = limit_torque(&torque, &self.torque_limit, &mut self.limiting);
-        for i in 0..JOINTS {
-            if self.joint_compensation {
-                // The joint servo positions the motor side; the link side lags it by the
-                // spring's deflection, which carries the torque less the rotor's own
-                // inertia torque (the rigid model's armature).
-                let spring_torque = torque[i] - self.reflected_inertia[i] * r.ddq[i];
-                self.q_ref[i] = r.q[i] + spring_torque / self.joint_stiffness[i];
-            } else {
-                self.q_ref[i] = r.q[i];
-            }
-            self.tau_ff[i] = torque[i];
-            self.dq_ref[i] = r.dq[i];
-        }
-        for k in 0..3 {
-            self.ee_err[k] = self.ee_pos[k] - x_d[k];
-        }
-        Ok(warnings)
+        other => Err(mode_check(other)
+            .err()
+            .unwrap_or_else(|| format!("unknown mode '{other}'"))),
     }
 }
 
+/// The reference generator's parameters (after the arm-dependent ones followed the arm).
+fn reference_parameters(p: &Parameters) -> ReferenceParameters {
+    ReferenceParameters {
+        amplitude: p.amplitude.value,
+        period: p.period.value,
+        null_amplitude: p.null_amplitude.value,
+        ik_gain: p.ik_gain,
+        null_gain: p.null_gain,
+        damping: p.ik_damping,
+    }
+}
+
+/// The trained network of this arm from the FMU's resources (network::weights_path).
+fn load_network(
+    env: &Environment,
+    description: &ArmDescription,
+) -> Result<network::JointNetwork, String> {
+    let dir = env
+        .resource_dir
+        .as_deref()
+        .ok_or("the FMU was given no resources folder, where the network's weights are")?;
+    network::JointNetwork::load(
+        &network::weights_path(dir, &description.name),
+        &description.content_hash(),
+    )
+}
+
+/// The `nn_adaptive` law of the task the parameters give, if the network was trained for
+/// it (the start pose, an input, is checked at initialisation).
+fn nn_adaptive_law(
+    p: &Parameters,
+    adaptive: AdaptiveController,
+    scenario: Scenario,
+    description: &ArmDescription,
+    env: &Environment,
+) -> Result<network::NnAdaptiveLaw, String> {
+    let network = load_network(env, description)?;
+    let task = network::Task {
+        scenario,
+        amplitude: p.amplitude.value,
+        null_amplitude: p.null_amplitude.value,
+        period: p.period.value,
+    };
+    network.check_task_parameters(&task)?;
+    Ok(network::NnAdaptiveLaw {
+        adaptive,
+        network,
+        task,
+    })
+}
+
+/// The names of the outputs that are not finite.
+fn non_finite_outputs(o: &Outputs) -> Vec<String> {
+    let arrays: [(&str, &[f64]); 5] = [
+        ("tau_ff", &o.tau_ff),
+        ("q_ref", &o.q_ref),
+        ("dq_ref", &o.dq_ref),
+        ("theta_hat", &o.theta_hat),
+        ("ee_err", &o.ee_err),
+    ];
+    let mut names: Vec<String> = arrays
+        .iter()
+        .flat_map(|(name, values)| {
+            values
+                .iter()
+                .enumerate()
+                .filter(|(_, x)| !x.is_finite())
+                .map(move |(i, _)| format!("{name}[{}]", i + 1))
+        })
+        .collect();
+    if !o.lyapunov.is_finite() {
+        names.push("lyapunov".into());
+    }
+    names
+}
+
+/// Refuses outputs that are not finite, naming them.
+fn check_outputs(o: &Outputs) -> Result<(), String> {
+    let names = non_finite_outputs(o);
+    if names.is_empty() {
+        Ok(())
+    } else {
+        Err(format!(
+            "outputs not finite: {}; the measurements q, dq, ee_pos or the parameters are \
+             beyond what the laws compute with",
+            names.join(", ")
+        ))
+    }
+}
+
+fn external(inputs: &Inputs) -> (Vector3<f64>, Vector3<f64>) {
+    (
+        Vector3::from(inputs.ee_ref_pos),
+        Vector3::from(inputs.ee_ref_vel),
+    )
+}
+
+/// The torque for the held measurements and the reference at its current time; with
+/// `dt`, the law's signals (PID integral, payload estimate, rate filter) advance over it.
+/// Returns the warnings to log (joints whose torque limit starts to act).
+fn control(
+    built: &Built,
+    p: &Parameters,
+    inputs: &Inputs,
+    state: &mut State,
+    outputs: &mut Outputs,
+    ws: &mut Workspace,
+    dt: Option<f64>,
+) -> Result<Vec<String>, String> {
+    let model = &built.rigid;
+    let q = JointVector::from_column_slice(&inputs.q);
+    let measured_rate = JointVector::from_column_slice(&inputs.dq);
+    let filter = &built.velocity_filter;
+    let dq = match dt {
+        Some(h) => filter
+            .step(&mut state.velocity_filter, &measured_rate, h)
+            .map_err(|e| format!("velocity_cutoff[{}]: {}", e.joint, e.reason))?,
+        None => filter.settle(&mut state.velocity_filter, &measured_rate),
+    };
+    let reference = &state.reference;
+    let r = JointReference {
+        q: reference.q,
+        dq: reference.dq,
+        ddq: reference.ddq,
+    };
+    let (ext_p, ext_v) = external(inputs);
+    let (x_d, v_d) = built
+        .reference
+        .desired(reference, reference.time, (&ext_p, &ext_v));
+    // nn_adaptive: the network's joint reference replaces the online IK's, and its
+    // flexible-arm torque corrects the rigid feedforward (network::NnAdaptiveLaw).
+    let (r, network_torque) = match &built.law {
+        LawDesign::NnAdaptive { law, .. } => {
+            let network_ws = ws
+                .network
+                .as_mut()
+                .ok_or("the workspace has no buffers for the network")?;
+            law.joint_reference(model, &mut ws.arm, network_ws, reference.time, &x_d, &v_d)?
+        }
+        _ => (r, JointVector::zeros()),
+    };
+    let torque = match (&built.law, &mut state.law, built.law.adaptive()) {
+        (LawDesign::Pid(pid), Law::Pid { integral }, _) => {
+            let error = r.q - q;
+            let error_rate = r.dq - dq;
+            let tau = pid.step(integral, &error, &error_rate, dt.unwrap_or(0.0));
+            outputs.lyapunov = 0.0;
+            tau
+        }
+        (LawDesign::Adaptive { .. }, Law::Adaptive { estimate }, Some(ctrl))
+        | (LawDesign::NnAdaptive { .. }, Law::NnAdaptive { estimate }, Some(ctrl)) => {
+            let out = ctrl.evaluate(model, &mut ws.arm, &q, &dq, &r, estimate);
+            let m = model.crba(&mut ws.arm, &q);
+            let reference_theta = model.payload_parameters();
+            outputs.lyapunov =
+                ctrl.tracking_energy(&m, &out) + ctrl.parameter_energy(estimate, &reference_theta);
+            if let Some(h) = dt {
+                ctrl.adapt(estimate, &out.parameter_rate, h)?;
+            }
+            for (k, x) in estimate.iter().enumerate() {
+                outputs.theta_hat[k] = *x;
+            }
+            out.torque + network_torque
+        }
+        _ => return Err(format!("the law's state is not the {} law's", built.mode)),
+    };
+    if torque.iter().any(|x| !x.is_finite()) {
+        return Err("the control torque is not finite".into());
+    }
+    // What the law asks beyond the drives' limits cannot be delivered: the command and
+    // the spring wind-up below are those of the torque the drives can give.
+    let drives = &built.drives;
+    let (torque, warnings) = limit_torque(&torque, &drives.torque_limit, &mut state.limiting);
+    for i in 0..JOINTS {
+        if p.joint_compensation {
+            // The joint servo positions the motor side; the link side lags it by the
+            // spring's deflection, which carries the torque less the rotor's own
+            // inertia torque (the rigid model's armature).
+            let spring_torque = torque[i] - drives.reflected_inertia[i] * r.ddq[i];
+            outputs.q_ref[i] = r.q[i] + spring_torque / drives.joint_stiffness[i];
+        } else {
+            outputs.q_ref[i] = r.q[i];
+        }
+        outputs.tau_ff[i] = torque[i];
+        outputs.dq_ref[i] = r.dq[i];
+    }
+    for k in 0..3 {
+        outputs.ee_err[k] = inputs.ee_pos[k] - x_d[k];
+    }
+    Ok(warnings)
+}
+
+/// That the reference's start is one initialisation makes of the parameters: the start
+/// joints a measurement the input `q` accepts, the start position where the rigid model
+/// puts the end effector there, or (with `anchor_at_measured`) a measured position within
+/// the tolerance of it.
+fn check_reference_start(
+    p: &Parameters,
+    built: &Built,
+    motion: &ReferenceMotion,
+) -> Result<(), String> {
+    if let Some(i) = motion
+        .start_joints
+        .iter()
+        .position(|x| x.abs() > MAX_JOINT_ANGLE)
+    {
+        return Err(format!(
+            "field 'state.reference.start_joints[{i}]' = {} rad is beyond the range of input 'q[{}]' (+-{MAX_JOINT_ANGLE} rad)",
+            motion.start_joints[i],
+            i + 1
+        ));
+    }
+    let rigid = built
+        .rigid
+        .end_effector_position(&mut built.rigid.workspace(), &motion.start_joints);
+    let distance = (motion.start_position - rigid).norm();
+    let start = || {
+        format!(
+            "field 'state.reference.start_position' = {:?} m is {distance:.3e} m from where the rigid model puts the end effector for start_joints",
+            motion.start_position.as_slice()
+        )
+    };
+    if p.anchor_at_measured && built.reference.scenario != Scenario::External {
+        if distance > built.anchor_tolerance {
+            return Err(format!(
+                "{}: more than a deflection of the arm explains ({:.4} m), so no anchor at the measured end effector",
+                start(),
+                built.anchor_tolerance
+            ));
+        }
+    } else if distance != 0.0 {
+        return Err(format!(
+            "{}: without anchor_at_measured (or in scenario external) the task starts exactly there",
+            start()
+        ));
+    }
+    Ok(())
+}
+
+/// That the limiting flags and the torque command agree with the drives' limits.
+fn check_limiting(outputs: &Outputs, state: &State, drives: &DriveLimits) -> Result<(), String> {
+    for i in 0..JOINTS {
+        let (tau, limit) = (outputs.tau_ff[i], drives.torque_limit[i]);
+        if tau.abs() > limit {
+            return Err(format!(
+                "field 'outputs.tau_ff[{i}]' = {tau} N m is beyond joint {}'s drive limit, {limit} N m",
+                i + 1
+            ));
+        }
+        if state.limiting[i] && tau.abs() != limit {
+            return Err(format!(
+                "field 'state.limiting[{i}]' is true, but tau_ff[{}] = {tau} N m is not at the drive's limit, {limit} N m",
+                i + 1
+            ));
+        }
+    }
+    Ok(())
+}
+
 impl Model for NnAdaptiveCtrl {
+    type Parameters = Parameters;
+    type Inputs = Inputs;
+    type Outputs = Outputs;
+    type State = State;
+    type Built = Built;
+    type Workspace = Workspace;
+
     fn info() -> ModelInfo {
         ModelInfo {
             model_identifier: "nn_adaptive_ctrl",
@@ -634,52 +732,52 @@ impl Model for NnAdaptiveCtrl {
         }
     }
 
-    fn declare(v: &mut Variables<Self>) {
-        v.choice(&ARM, |m| &m.arm, |m| &mut m.arm).description(
+    fn declare(v: &mut Variables<Data<Self>>) {
+        v.choice(&ARM, |m| &m.parameters.arm, |m| &mut m.parameters.arm).description(
             "Arm description of the controller's rigid model: orbit9 | lab9 | path of a TOML file (or set arm_code); the gains and the reference's pace not set explicitly follow it",
         );
-        v.choice(&MODE, |m| &m.mode, |m| &mut m.mode)
+        v.choice(&MODE, |m| &m.parameters.mode, |m| &mut m.parameters.mode)
             .check(|s: &String| mode_check(s))
             .description("Control law: pid | adaptive | nn_adaptive (the adaptive law on the trained network's joint reference and flexible-arm feedforward; needs resources/weights/<arm>.json and scenario hold or track) (or set mode_code); default: the shipped system's, nn_adaptive");
-        v.choice(&SCENARIO, |m| &m.scenario, |m| &mut m.scenario)
+        v.choice(&SCENARIO, |m| &m.parameters.scenario, |m| &mut m.parameters.scenario)
             .check(|s: &String| Scenario::parse(s).map(|_| ()))
             .description("Reference: hold (end effector still, null-space reciprocation) | track (end effector along x) | external (ee_ref inputs) (or set scenario_code); default: the shipped system's, track");
         // The reference's pace and the switching term's bound: systems/flexarm.toml's
         // [arms.<arm>] values for the arm in use unless set.
-        type Get = fn(&NnAdaptiveCtrl) -> f64;
-        type Put = fn(&mut NnAdaptiveCtrl) -> &mut ArmDependent;
+        type Get = fn(&Data<NnAdaptiveCtrl>) -> f64;
+        type Put = fn(&mut Data<NnAdaptiveCtrl>) -> &mut ArmDependent;
         for (name, unit, doc, get, field) in [
             (
                 "amplitude",
                 "m",
                 "Amplitude of the end effector's reciprocation along x (track)",
-                (|m| m.amplitude.value) as Get,
-                (|m| &mut m.amplitude) as Put,
+                (|m| m.parameters.amplitude.value) as Get,
+                (|m| &mut m.parameters.amplitude) as Put,
             ),
             (
                 "null_amplitude",
                 "rad",
                 "Amplitude of the null-space reciprocation (hold)",
-                |m| m.null_amplitude.value,
-                |m| &mut m.null_amplitude,
+                |m| m.parameters.null_amplitude.value,
+                |m| &mut m.parameters.null_amplitude,
             ),
             (
                 "period",
                 "s",
                 "Period of the reciprocation",
-                |m| m.period.value,
-                |m| &mut m.period,
+                |m| m.parameters.period.value,
+                |m| &mut m.parameters.period,
             ),
             (
                 "rho",
                 "N.m",
                 "Bound of the switching robust term (0: off)",
-                |m| m.rho.value,
-                |m| &mut m.rho,
+                |m| m.parameters.rho.value,
+                |m| &mut m.parameters.rho,
             ),
         ] {
             let mut b = v.real(name, get);
-            b.parameter(move |m: &mut Self, x| *field(m) = ArmDependent::explicit(x))
+            b.parameter(move |m: &mut Data<Self>, x| *field(m) = ArmDependent::explicit(x))
                 .unit(unit)
                 .description(format!("{doc}; unless set, systems/flexarm.toml's [arms.<arm>] value of the arm in use at initialisation (start value: lab9's)"));
             match name {
@@ -694,40 +792,40 @@ impl Model for NnAdaptiveCtrl {
                 "ik_gain",
                 "1/s",
                 "Gain of the closed-loop inverse kinematics on the end-effector error",
-                (|m: &Self| m.ik_gain) as fn(&Self) -> f64,
-                (|m: &mut Self, x| m.ik_gain = x) as fn(&mut Self, f64),
+                (|m: &Data<Self>| m.parameters.ik_gain) as fn(&Data<Self>) -> f64,
+                (|m: &mut Data<Self>, x| m.parameters.ik_gain = x) as fn(&mut Data<Self>, f64),
                 (MIN_RATE_GAIN, MAX_RATE_GAIN),
             ),
             (
                 "null_gain",
                 "1/s",
                 "Gain towards the null-space target",
-                |m: &Self| m.null_gain,
-                |m: &mut Self, x| m.null_gain = x,
+                |m: &Data<Self>| m.parameters.null_gain,
+                |m: &mut Data<Self>, x| m.parameters.null_gain = x,
                 (MIN_RATE_GAIN, MAX_RATE_GAIN),
             ),
             (
                 "ik_damping",
                 "m",
                 "Damping of the least-squares inverse kinematics",
-                |m: &Self| m.ik_damping,
-                |m: &mut Self, x| m.ik_damping = x,
+                |m: &Data<Self>| m.parameters.ik_damping,
+                |m: &mut Data<Self>, x| m.parameters.ik_damping = x,
                 IK_DAMPING_RANGE,
             ),
             (
                 "adaptation_rate",
                 "1",
                 "Gamma^-1: adaptation rate of the ten payload parameters",
-                |m: &Self| m.adaptation_rate,
-                |m: &mut Self, x| m.adaptation_rate = x,
+                |m: &Data<Self>| m.parameters.adaptation_rate,
+                |m: &mut Data<Self>, x| m.parameters.adaptation_rate = x,
                 (MIN_GAIN, MAX_GAIN),
             ),
             (
                 "eta",
                 "rad/s",
                 "Boundary layer of the switching term",
-                |m: &Self| m.eta,
-                |m: &mut Self, x| m.eta = x,
+                |m: &Data<Self>| m.parameters.eta,
+                |m: &mut Data<Self>, x| m.parameters.eta = x,
                 ETA_RANGE,
             ),
         ] {
@@ -737,57 +835,65 @@ impl Model for NnAdaptiveCtrl {
                 b.unit(unit);
             }
         }
-        v.boolean("anchor_at_measured", get!(anchor_at_measured))
-            .parameter(set!(anchor_at_measured))
+        v.boolean("anchor_at_measured", get!(parameters.anchor_at_measured))
+            .parameter(set!(parameters.anchor_at_measured))
             .description("hold and track start at the measured end-effector position ee_pos at initialisation (on: where a flexible arm at rest really is; off: where the rigid model puts it for the measured joint angles). A measured position farther than 10 % of the arm's reach from the rigid model's is not used (warning): no deflection explains it");
-        v.boolean("joint_compensation", get!(joint_compensation))
-            .parameter(set!(joint_compensation))
+        v.boolean("joint_compensation", get!(parameters.joint_compensation))
+            .parameter(set!(parameters.joint_compensation))
             .description("Flexible-joint compensation of the joint interface: q_ref is the motor-side position that deflects the joint spring by the commanded torque (q_d + tau/k), less the rotor's inertia torque; off for a plant with rigid joints");
         // The per-joint gains: systems/flexarm.toml's rule for the arm in use unless set.
         let rule = "unless set, systems/flexarm.toml's rule for the arm in use at initialisation (start value: lab9's)";
         for i in 0..JOINTS {
             let n = i + 1;
-            v.real(format!("Lambda[{n}]"), get!(lambda[i].value))
-                .parameter(move |m: &mut Self, x| m.lambda[i] = ArmDependent::explicit(x))
+            v.real(format!("Lambda[{n}]"), get!(parameters.lambda[i].value))
+                .parameter(move |m: &mut Data<Self>, x| {
+                    m.parameters.lambda[i] = ArmDependent::explicit(x)
+                })
                 .unit("1/s")
                 .min(MIN_RATE_GAIN)
                 .max(MAX_RATE_GAIN)
                 .description(format!(
                     "Sliding-surface bandwidth of joint {n}; {rule}: lambda"
                 ));
-            v.real(format!("E[{n}]"), get!(e_gain[i].value))
-                .parameter(move |m: &mut Self, x| m.e_gain[i] = ArmDependent::explicit(x))
+            v.real(format!("E[{n}]"), get!(parameters.e_gain[i].value))
+                .parameter(move |m: &mut Data<Self>, x| m.parameters.e_gain[i] = ArmDependent::explicit(x))
                 .unit("N.m.s/rad")
                 .min(MIN_GAIN)
                 .max(MAX_GAIN)
                 .description(format!(
                     "Damping gain on the sliding variable of joint {n}; {rule}: damping_rate M_ii(q0)"
                 ));
-            v.real(format!("Kp[{n}]"), get!(kp[i].value))
-                .parameter(move |m: &mut Self, x| m.kp[i] = ArmDependent::explicit(x))
+            v.real(format!("Kp[{n}]"), get!(parameters.kp[i].value))
+                .parameter(move |m: &mut Data<Self>, x| {
+                    m.parameters.kp[i] = ArmDependent::explicit(x)
+                })
                 .unit("N.m/rad")
                 .min(0.0)
                 .max(MAX_GAIN)
                 .description(format!(
                     "PID proportional gain of joint {n}; {rule}: lambda damping_rate M_ii(q0)"
                 ));
-            v.real(format!("Ki[{n}]"), get!(ki[i].value))
-                .parameter(move |m: &mut Self, x| m.ki[i] = ArmDependent::explicit(x))
+            v.real(format!("Ki[{n}]"), get!(parameters.ki[i].value))
+                .parameter(move |m: &mut Data<Self>, x| {
+                    m.parameters.ki[i] = ArmDependent::explicit(x)
+                })
                 .min(0.0)
                 .max(MAX_GAIN)
                 .description(format!(
                     "PID integral gain of joint {n}, N m/(rad s); {rule}: integral_rate Kp"
                 ));
-            v.real(format!("Kd[{n}]"), get!(kd[i].value))
-                .parameter(move |m: &mut Self, x| m.kd[i] = ArmDependent::explicit(x))
+            v.real(format!("Kd[{n}]"), get!(parameters.kd[i].value))
+                .parameter(move |m: &mut Data<Self>, x| {
+                    m.parameters.kd[i] = ArmDependent::explicit(x)
+                })
                 .unit("N.m.s/rad")
                 .min(0.0)
                 .max(MAX_GAIN)
                 .description(format!(
                     "PID derivative gain of joint {n}; {rule}: damping_rate M_ii(q0)"
                 ));
-            v.real(format!("velocity_cutoff[{n}]"), get!(velocity_cutoff[i].value))
-                .parameter(move |m: &mut Self, x| m.velocity_cutoff[i] = ArmDependent::explicit(x))
+            v.real(format!("velocity_cutoff[{n}]"), get!(parameters.velocity_cutoff[i].value))
+                .parameter(move |m: &mut Data<Self>, x| m.parameters.velocity_cutoff[i] = ArmDependent::explicit(x))
                 .unit("Hz")
                 .min(0.0)
                 .max(MAX_VELOCITY_CUTOFF)
@@ -797,14 +903,14 @@ impl Model for NnAdaptiveCtrl {
         }
         for i in 0..JOINTS {
             let n = i + 1;
-            v.real(format!("q[{n}]"), get!(q[i]))
-                .input(set!(q[i]))
+            v.real(format!("q[{n}]"), get!(inputs.q[i]))
+                .input(set!(inputs.q[i]))
                 .unit("rad")
                 .min(-MAX_JOINT_ANGLE)
                 .max(MAX_JOINT_ANGLE)
                 .description(format!("Measured link-side angle of joint {n} (start value: the shipped system's start pose, for which the network was trained)"));
-            v.real(format!("dq[{n}]"), get!(dq[i]))
-                .input(set!(dq[i]))
+            v.real(format!("dq[{n}]"), get!(inputs.dq[i]))
+                .input(set!(inputs.dq[i]))
                 .unit("rad/s")
                 .min(-MAX_JOINT_RATE)
                 .max(MAX_JOINT_RATE)
@@ -812,22 +918,22 @@ impl Model for NnAdaptiveCtrl {
         }
         for i in 0..3 {
             let n = i + 1;
-            v.real(format!("ee_pos[{n}]"), get!(ee_pos[i]))
-                .input(set!(ee_pos[i]))
+            v.real(format!("ee_pos[{n}]"), get!(inputs.ee_pos[i]))
+                .input(set!(inputs.ee_pos[i]))
                 .unit("m")
                 .min(-MAX_POSITION)
                 .max(MAX_POSITION)
                 .description(format!("Measured end-effector position, component {n} (start value: where lab9's rigid model puts it at the start pose)"));
-            v.real(format!("ee_ref_pos[{n}]"), get!(ee_ref_pos[i]))
-                .input(set!(ee_ref_pos[i]))
+            v.real(format!("ee_ref_pos[{n}]"), get!(inputs.ee_ref_pos[i]))
+                .input(set!(inputs.ee_ref_pos[i]))
                 .unit("m")
                 .min(-MAX_POSITION)
                 .max(MAX_POSITION)
                 .description(format!(
                     "External end-effector reference position (scenario external), component {n}"
                 ));
-            v.real(format!("ee_ref_vel[{n}]"), get!(ee_ref_vel[i]))
-                .input(set!(ee_ref_vel[i]))
+            v.real(format!("ee_ref_vel[{n}]"), get!(inputs.ee_ref_vel[i]))
+                .input(set!(inputs.ee_ref_vel[i]))
                 .unit("m/s")
                 .min(-MAX_SPEED)
                 .max(MAX_SPEED)
@@ -840,21 +946,21 @@ impl Model for NnAdaptiveCtrl {
         // and in initialization mode they keep their start values whatever is set.
         for i in 0..JOINTS {
             let n = i + 1;
-            v.real(format!("tau_ff[{n}]"), get!(tau_ff[i]))
+            v.real(format!("tau_ff[{n}]"), get!(outputs.tau_ff[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
                 .initially_depends_on::<&str>(&[])
                 .unit("N.m")
                 .description(format!("Torque command of joint {n}, limited to what its drive gives (N K_t i_max of the arm description; a warning when the limit starts to act)"));
-            v.real(format!("q_ref[{n}]"), get!(q_ref[i]))
+            v.real(format!("q_ref[{n}]"), get!(outputs.q_ref[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
                 .initially_depends_on::<&str>(&[])
                 .unit("rad")
                 .description(format!("Joint reference angle of joint {n}"));
-            v.real(format!("dq_ref[{n}]"), get!(dq_ref[i]))
+            v.real(format!("dq_ref[{n}]"), get!(outputs.dq_ref[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
@@ -863,11 +969,11 @@ impl Model for NnAdaptiveCtrl {
                 .description(format!("Joint reference rate of joint {n}"));
         }
         for k in 0..10 {
-            v.real(format!("theta_hat[{}]", k + 1), get!(theta_hat[k])).output().discrete().depends_on(&[]).initially_depends_on::<&str>(&[]).description(format!("Payload parameter estimate {} (m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz in the end-effector frame, SI units)", k + 1));
+            v.real(format!("theta_hat[{}]", k + 1), get!(outputs.theta_hat[k])).output().discrete().depends_on(&[]).initially_depends_on::<&str>(&[]).description(format!("Payload parameter estimate {} (m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz in the end-effector frame, SI units)", k + 1));
         }
-        v.real("lyapunov", get!(lyapunov)).output().discrete().depends_on(&[]).initially_depends_on::<&str>(&[]).unit("J").description("Lyapunov function (39) of the adaptive law, with the arm description's payload as the reference parameters (0 in pid mode)");
+        v.real("lyapunov", get!(outputs.lyapunov)).output().discrete().depends_on(&[]).initially_depends_on::<&str>(&[]).unit("J").description("Lyapunov function (39) of the adaptive law, with the arm description's payload as the reference parameters (0 in pid mode)");
         for i in 0..3 {
-            v.real(format!("ee_err[{}]", i + 1), get!(ee_err[i]))
+            v.real(format!("ee_err[{}]", i + 1), get!(outputs.ee_err[i]))
                 .output()
                 .discrete()
                 .depends_on(&[])
@@ -880,13 +986,13 @@ impl Model for NnAdaptiveCtrl {
         }
     }
 
-    fn new(env: &Environment) -> Result<Self, String> {
+    fn start(env: &Environment) -> Result<Start<Self>, String> {
         // The start values are the shipped system's configuration on the default arm.
         let config = SystemConfig::shipped()?;
         let default_arm = "lab9";
         let section = config.arm(default_arm)?;
         let q0 = config.q0();
-        let mut model = Self {
+        let mut parameters = Parameters {
             arm: Choice::new(default_arm),
             mode: Choice::new(&config.system_controller()?.mode),
             scenario: Choice::new(&config.system_scenario),
@@ -906,206 +1012,214 @@ impl Model for NnAdaptiveCtrl {
             ki: [ArmDependent::default(0.0); JOINTS],
             kd: [ArmDependent::default(0.0); JOINTS],
             velocity_cutoff: [ArmDependent::default(0.0); JOINTS],
-            q: config.run.q0,
-            dq: [0.0; JOINTS],
-            ee_pos: [0.0; 3],
-            ee_ref_pos: [0.0; 3],
-            ee_ref_vel: [0.0; 3],
-            tau_ff: [0.0; JOINTS],
-            q_ref: [0.0; JOINTS],
-            dq_ref: [0.0; JOINTS],
-            theta_hat: [0.0; 10],
-            lyapunov: 0.0,
-            ee_err: [0.0; 3],
             joint_compensation: true,
             anchor_at_measured: true,
-            joint_stiffness: [f64::INFINITY; JOINTS],
-            reflected_inertia: [0.0; JOINTS],
-            torque_limit: [f64::INFINITY; JOINTS],
-            limiting: [false; JOINTS],
-            law: None,
-            velocity_filter: None,
-            reference: None,
-            resource_dir: env.resource_dir.clone(),
-            model: None,
         };
-        let (rigid, _) = model
-            .rigid_model(default_arm)
-            .map_err(|e| format!("the default arm: {e}"))?;
-        model.follow_arm(default_arm, &rigid)?;
+        let (rigid, _) =
+            rigid_model(default_arm, env).map_err(|e| format!("the default arm: {e}"))?;
+        follow_arm(&mut parameters, default_arm, &rigid)?;
         // Unconnected, the measured end effector is where the controller's own model puts it
         // at the start pose, consistent with the measured joint angles' start values.
         let ee = rigid.end_effector_position(&mut rigid.workspace(), &q0);
-        model.ee_pos = [ee.x, ee.y, ee.z];
-        Ok(model)
+        Ok(Start {
+            parameters,
+            inputs: Inputs {
+                q: config.run.q0,
+                dq: [0.0; JOINTS],
+                ee_pos: [ee.x, ee.y, ee.z],
+                ee_ref_pos: [0.0; 3],
+                ee_ref_vel: [0.0; 3],
+            },
+            outputs: Outputs {
+                tau_ff: [0.0; JOINTS],
+                q_ref: [0.0; JOINTS],
+                dq_ref: [0.0; JOINTS],
+                theta_hat: [0.0; 10],
+                lyapunov: 0.0,
+                ee_err: [0.0; 3],
+            },
+        })
     }
 
-    fn exit_initialization(&mut self, log: &Log) -> Result<(), String> {
-        let arm = self.arm.value(&ARM)?;
-        let mode = self.mode.value(&MODE)?;
-        let scenario_name = self.scenario.value(&SCENARIO)?;
-        let scenario =
-            Scenario::parse(&scenario_name).map_err(|e| format!("parameter 'scenario': {e}"))?;
-        let (model, description) = self.rigid_model(&arm)?;
-        let mut next = self.clone();
-        next.follow_arm(&arm, &model)?;
-        let q0 = JointVector::from_column_slice(&self.q);
-        let law = next
-            .law(&mode, scenario, &description, &q0)
+    /// The arm-dependent parameters that were not set follow the arm in use. All three
+    /// choices are read first, so that a contradiction among them is reported before the
+    /// arm is loaded, as initialisation always reported it.
+    fn resolve(p: &mut Parameters, env: &Environment) -> Result<(), String> {
+        let (arm, _, _) = choices(p)?;
+        let (model, _) = rigid_model(&arm, env)?;
+        follow_arm(p, &arm, &model)
+    }
+
+    /// The outputs are the law's, first evaluated at `fmi2ExitInitializationMode`: in
+    /// initialization mode they keep their start values whatever is set (their initial
+    /// dependencies are none).
+    fn initial_outputs(
+        _parameters: &Parameters,
+        _inputs: &Inputs,
+        _outputs: &mut Outputs,
+        _env: &Environment,
+    ) -> Option<Result<(), String>> {
+        Some(Ok(()))
+    }
+
+    fn build(p: &Parameters, env: &Environment) -> Result<Built, String> {
+        let (arm, mode, scenario) = choices(p)?;
+        let (rigid, description) = rigid_model(&arm, env)?;
+        let law = law_design(p, &mode, scenario, &description, env)
             .map_err(|e| format!("mode {mode}: {e}"))?;
-        let mut ws = model.workspace();
-        let mut reference =
-            ReferenceGenerator::new(&model, &mut ws, scenario, next.reference_parameters(), &q0)?;
+        let reference = ReferenceGenerator::new(scenario, reference_parameters(p))?;
+        let velocity_filter = VelocityFilter::new(values(&p.velocity_cutoff).into())
+            .map_err(|e| format!("velocity_cutoff[{}]: {}", e.joint, e.reason))?;
+        Ok(Built {
+            arm,
+            mode,
+            anchor_tolerance: ANCHOR_TOLERANCE_OF_REACH * rigid.reach(),
+            rigid,
+            drives: DriveLimits::of(&description),
+            law,
+            velocity_filter,
+            reference,
+        })
+    }
+
+    fn workspace(built: &Built) -> Workspace {
+        Workspace {
+            arm: built.rigid.workspace(),
+            network: match &built.law {
+                LawDesign::NnAdaptive { law, .. } => Some(law.network.workspace()),
+                _ => None,
+            },
+        }
+    }
+
+    fn initialize(init: Initialize<'_, Self>) -> Result<State, String> {
+        let Initialize {
+            parameters: p,
+            inputs,
+            outputs,
+            built,
+            workspace: ws,
+            log,
+            ..
+        } = init;
+        let q0 = JointVector::from_column_slice(&inputs.q);
+        if let LawDesign::NnAdaptive { law, .. } = &built.law {
+            law.network
+                .check_start_pose(&q0)
+                .map_err(|e| format!("mode {}: {e}", built.mode))?;
+        }
+        let scenario = built.reference.scenario;
+        let mut reference = built.reference.start(&built.rigid, &mut ws.arm, &q0);
         let mut warnings = Vec::new();
-        if self.anchor_at_measured && scenario != Scenario::External {
+        if p.anchor_at_measured && scenario != Scenario::External {
             // A flexible arm at rest is not where the rigid model puts it (lab9's booms sag
             // by about 40 mm): the task starts where the end effector is, if the measured
             // position is one a deflection of this arm can explain.
             let (anchor, warning) = task_anchor(
-                &Vector3::from(self.ee_pos),
+                &Vector3::from(inputs.ee_pos),
                 &reference.start_position,
-                ANCHOR_TOLERANCE_OF_REACH * model.reach(),
+                built.anchor_tolerance,
             );
             reference.start_position = anchor;
             warnings.extend(warning);
         }
-        let drives = DriveLimits::of(&description);
-        next.joint_stiffness = drives.joint_stiffness;
-        next.reflected_inertia = drives.reflected_inertia;
-        next.torque_limit = drives.torque_limit;
-        next.limiting = [false; JOINTS];
-        next.velocity_filter = Some(
-            VelocityFilter::new(values(&next.velocity_cutoff).into())
-                .map_err(|e| format!("velocity_cutoff[{}]: {}", e.joint, e.reason))?,
-        );
-        next.model = Some(Arc::new(model));
-        next.law = Some(law);
-        next.reference = Some(reference);
-        warnings.extend(next.control(None)?);
-        next.check_outputs()?;
+        let mut state = State {
+            law: built.law.start(),
+            velocity_filter: built.velocity_filter.at_rest(),
+            reference,
+            limiting: [false; JOINTS],
+        };
+        warnings.extend(control(built, p, inputs, &mut state, outputs, ws, None)?);
+        check_outputs(outputs)?;
         log.info(
             "logEvents",
-            &format!("{mode} control, scenario {scenario_name}, arm {arm}"),
+            &format!(
+                "{} control, scenario {}, arm {}",
+                built.mode,
+                Scenario::NAMES[scenario as usize],
+                built.arm
+            ),
         );
         for w in &warnings {
             log.warning(w);
         }
-        *self = next;
+        Ok(state)
+    }
+
+    fn do_step(s: Step<'_, Self>) -> Result<(), StepError> {
+        let Step {
+            step,
+            parameters,
+            inputs,
+            state,
+            outputs,
+            built,
+            workspace,
+            log,
+            ..
+        } = s;
+        let warnings = control(
+            built,
+            parameters,
+            inputs,
+            state,
+            outputs,
+            workspace,
+            Some(step),
+        )
+        .map_err(StepError::Error)?;
+        let (p, v) = external(inputs);
+        built
+            .reference
+            .advance(
+                &mut state.reference,
+                &built.rigid,
+                &mut workspace.arm,
+                step,
+                (&p, &v),
+            )
+            .map_err(StepError::Discard)?;
+        check_outputs(outputs).map_err(StepError::Error)?;
+        for w in &warnings {
+            log.warning(w);
+        }
         Ok(())
     }
 
-    fn do_step(&mut self, _time: f64, step: f64, log: &Log) -> Result<(), StepError> {
-        // All or nothing without a copy of the whole model (its Strings would be allocated
-        // at every step): what a step changes is put back if it fails.
-        let undo = StepUndo::of(self);
-        match self.step_in_place(step) {
-            Ok(warnings) => {
-                for w in &warnings {
-                    log.warning(w);
-                }
-                Ok(())
+    fn check_restored(data: &Data<Self>, state: &State, built: &Built) -> Result<(), String> {
+        // Only the signals come from the bytes: they must be those of the law, the filter
+        // and the reference that the restored parameters make.
+        match (&built.law, &state.law) {
+            (LawDesign::Pid(_), Law::Pid { .. }) => {}
+            (LawDesign::Adaptive { law, .. }, Law::Adaptive { estimate }) => law
+                .check_estimate(estimate)
+                .map_err(|e| format!("field 'state.law.Adaptive.estimate': {e}"))?,
+            (LawDesign::NnAdaptive { law, .. }, Law::NnAdaptive { estimate }) => {
+                law.adaptive
+                    .check_estimate(estimate)
+                    .map_err(|e| format!("field 'state.law.NnAdaptive.estimate': {e}"))?;
+                law.network
+                    .check_start_pose(&state.reference.start_joints)
+                    .map_err(|e| format!("field 'state.reference.start_joints': {e}"))?;
             }
-            Err(e) => {
-                undo.restore(self);
-                Err(e)
-            }
-        }
-    }
-
-    const MAY_BE_INFINITE: &'static [&'static str] = &[
-        "law.Adaptive.bounds.max_com_distance",
-        "law.NnAdaptive.adaptive.bounds.max_com_distance",
-    ];
-
-    fn after_restore(&mut self, current: &Self, phase: Phase) -> Result<(), String> {
-        self.resource_dir = current.resource_dir.clone();
-        let initialised = self.reference.is_some();
-        for (field, present) in [
-            ("law", self.law.is_some()),
-            ("velocity_filter", self.velocity_filter.is_some()),
-            ("reference", initialised),
-        ] {
-            phase.check_initialised(present, field)?;
-            if present != initialised {
+            (_, given) => {
+                let variant = match given {
+                    Law::Pid { .. } => "Pid",
+                    Law::Adaptive { .. } => "Adaptive",
+                    Law::NnAdaptive { .. } => "NnAdaptive",
+                };
                 return Err(format!(
-                    "field '{field}' is {}, field 'reference' is {}: initialisation makes both",
-                    if present { "present" } else { "missing" },
-                    if initialised { "present" } else { "missing" },
+                    "field 'state.law' holds the signals of law {variant}, not those of the {} law of parameter 'mode'",
+                    built.mode
                 ));
             }
         }
-        if !initialised {
-            return Ok(());
-        }
-        // What initialisation derived from the parameters is derived again and compared;
-        // only the signals (estimates, integrals, filter states, the reference's motion)
-        // are taken from the bytes.
-        let arm = self.arm.value(&ARM)?;
-        let mode = self.mode.value(&MODE)?;
-        let scenario = Scenario::parse(&self.scenario.value(&SCENARIO)?)
-            .map_err(|e| format!("parameter 'scenario': {e}"))?;
-        let (model, description) = self.rigid_model(&arm)?;
-        let start_pose = self.reference.as_ref().expect("present").start_joints;
-        let designed = self
-            .law(&mode, scenario, &description, &start_pose)
-            .map_err(|e| format!("mode {mode}: {e}"))?;
-        match (self.law.as_mut(), designed) {
-            (Some(Law::Pid(given)), Law::Pid(designed)) if given.gains == designed.gains => {}
-            (Some(Law::Adaptive(given)), Law::Adaptive(designed)) => given
-                .check_is(&designed)
-                .map_err(|e| format!("field 'law.Adaptive.{e}'"))?,
-            (Some(Law::NnAdaptive(given)), Law::NnAdaptive(designed)) => {
-                given
-                    .adaptive
-                    .check_is(&designed.adaptive)
-                    .map_err(|e| format!("field 'law.NnAdaptive.adaptive.{e}'"))?;
-                if given.task != designed.task {
-                    return Err(
-                        "field 'law.NnAdaptive.task' is not the task the parameters give".into(),
-                    );
-                }
-                given.network = designed.network;
-            }
-            _ => {
-                return Err(format!(
-                    "field 'law' is not the {mode} law with the gains of the parameters"
-                ))
-            }
-        }
-        self.velocity_filter
-            .as_ref()
-            .expect("present")
-            .check_is(&values(&self.velocity_cutoff).into())
-            .map_err(|e| format!("field 'velocity_filter': {e}"))?;
-        let reference = self.reference.as_ref().expect("present");
-        if reference.scenario != scenario || reference.parameters != self.reference_parameters() {
-            return Err(format!(
-                "field 'reference' is not the {} reference with the parameters' amplitude, period and gains",
-                Scenario::NAMES[scenario as usize]
-            ));
-        }
-        let drives = DriveLimits::of(&description);
-        for (name, given, derived) in [
-            (
-                "joint_stiffness",
-                &self.joint_stiffness,
-                &drives.joint_stiffness,
-            ),
-            (
-                "reflected_inertia",
-                &self.reflected_inertia,
-                &drives.reflected_inertia,
-            ),
-            ("torque_limit", &self.torque_limit, &drives.torque_limit),
-        ] {
-            if given != derived {
-                return Err(format!(
-                    "field '{name}' = {given:?}, the arm description gives {derived:?}"
-                ));
-            }
-        }
-        self.model = Some(Arc::new(model));
-        Ok(())
+        built
+            .velocity_filter
+            .check_state(&state.velocity_filter)
+            .map_err(|e| format!("field 'state.velocity_filter': {e}"))?;
+        check_reference_start(&data.parameters, built, &state.reference)?;
+        check_limiting(&data.outputs, state, &built.drives)
     }
 }
 
@@ -1114,24 +1228,23 @@ mod tests {
     use super::*;
     use std::path::Path;
 
-    /// A controller whose resources folder is laid out as the FMU's (arms/, weights/) with
+    /// An environment whose resources folder is laid out as the FMU's (arms/, weights/) with
     /// links into the source tree; one folder per test (`name`), as tests run in parallel.
-    fn controller(name: &str) -> NnAdaptiveCtrl {
+    fn environment(name: &str) -> Environment {
         let crate_dir = Path::new(env!("CARGO_MANIFEST_DIR"));
         let dir = std::env::temp_dir().join(format!("nn_ctrl_{name}_{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         std::os::unix::fs::symlink(arm::shipped_dir(), dir.join("arms")).unwrap();
         std::os::unix::fs::symlink(crate_dir.join("weights"), dir.join("weights")).unwrap();
-        let env = Environment {
+        Environment {
             instance_name: name.into(),
             resource_dir: Some(dir),
-        };
-        NnAdaptiveCtrl::new(&env).unwrap()
+        }
     }
 
-    fn remove(c: NnAdaptiveCtrl) {
-        if let Some(dir) = c.resource_dir {
+    fn remove(env: Environment) {
+        if let Some(dir) = env.resource_dir {
             let _ = std::fs::remove_dir_all(dir);
         }
     }
@@ -1182,13 +1295,15 @@ mod tests {
     #[test]
     fn the_start_values_are_the_shipped_configuration_on_lab9() {
         let config = SystemConfig::shipped().unwrap();
-        let c = controller("start_values");
+        let env = environment("start_values");
+        let start = NnAdaptiveCtrl::start(&env).unwrap();
+        let c = &start.parameters;
         assert_eq!(
             c.mode.value(&MODE).unwrap(),
             config.system_controller().unwrap().mode
         );
         assert_eq!(c.scenario.value(&SCENARIO).unwrap(), config.system_scenario);
-        assert_eq!(c.q, config.run.q0);
+        assert_eq!(start.inputs.q, config.run.q0);
         let lab9 = config.arm("lab9").unwrap();
         assert_eq!(
             [
@@ -1203,7 +1318,7 @@ mod tests {
         assert_eq!(c.eta, config.gains.eta);
         assert_eq!(c.adaptation_rate, config.gains.adaptation_rate);
         // E = damping_rate M_ii with M_ii from the rigid model at the start pose.
-        let (model, _) = c.rigid_model("lab9").unwrap();
+        let (model, _) = rigid_model("lab9", &env).unwrap();
         let m = model.crba(&mut model.workspace(), &config.q0());
         for i in 0..JOINTS {
             assert_eq!(c.e_gain[i].value, config.gains.damping_rate * m[(i, i)]);
@@ -1216,23 +1331,28 @@ mod tests {
         }
         // The start pose is the one the shipped networks were trained for.
         for arm in arm::SHIPPED {
-            let (_, description) = c.rigid_model(arm).unwrap();
-            let network = c.load_network(&description).unwrap();
+            let (_, description) = rigid_model(arm, &env).unwrap();
+            let network = load_network(&env, &description).unwrap();
             assert_eq!(network.task_family().start_pose, config.run.q0, "{arm}");
         }
-        remove(c);
+        remove(env);
     }
 
     #[test]
     fn the_arm_in_use_sets_what_was_not_set_and_a_set_value_wins() {
         let config = SystemConfig::shipped().unwrap();
-        let mut c = controller("follow_arm");
+        let env = environment("follow_arm");
+        let mut c = NnAdaptiveCtrl::start(&env).unwrap().parameters;
         let lab9_kp = c.kp;
         c.arm.set_code(2);
         c.kp[2] = ArmDependent::explicit(123.0);
         c.period = ArmDependent::explicit(30.0);
-        let (model, _) = c.rigid_model("orbit9").unwrap();
-        c.follow_arm("orbit9", &model).unwrap();
+        NnAdaptiveCtrl::resolve(&mut c, &env).unwrap();
+        // Resolving is idempotent: the layer checks a restored state's parameters by it.
+        let mut again = c.clone();
+        NnAdaptiveCtrl::resolve(&mut again, &env).unwrap();
+        assert_eq!(again, c);
+        let (model, _) = rigid_model("orbit9", &env).unwrap();
         let gains = config.joint_gains(
             "orbit9",
             &system_config::joint_inertias(&model, &config.q0()),
@@ -1247,6 +1367,6 @@ mod tests {
             // orbit9's own inertias and rates, not lab9's start values
             assert_ne!(c.kp[i].value, lab9_kp[i].value, "joint {}", i + 1);
         }
-        remove(c);
+        remove(env);
     }
 }

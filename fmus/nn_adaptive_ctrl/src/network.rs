@@ -37,7 +37,6 @@ use rbf_bp::{Network, Weights, Workspace};
 use rigid_arm::JointVector;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 
 use crate::JOINTS;
 
@@ -222,15 +221,14 @@ impl NetworkReference {
     }
 }
 
-/// A trained network loaded for one arm, with its task family and the buffers of its
-/// forward pass (behind a lock, so that the network can be shared by the copies of the
-/// model that the FMI layer makes, and evaluated without allocating).
+/// A trained network loaded for one arm, with its task family. The buffers of its forward
+/// pass are the caller's ([`Self::workspace`], one per FMU instance), so that the network
+/// is shared by the FMU states of the instance and evaluated without allocating or locking.
 #[derive(Debug)]
 pub struct JointNetwork {
     network: Network,
     task_family: TaskFamily,
     metadata: TrainingMetadata,
-    workspace: Mutex<Workspace>,
     path: PathBuf,
 }
 
@@ -272,14 +270,17 @@ impl JointNetwork {
         let network = weights
             .to_network()
             .map_err(|e| format!("weights file {file}: {e}"))?;
-        let workspace = Mutex::new(network.workspace());
         Ok(Self {
             network,
             task_family,
             metadata,
-            workspace,
             path: path.to_path_buf(),
         })
+    }
+
+    /// The buffers [`Self::evaluate`] needs.
+    pub fn workspace(&self) -> Workspace {
+        self.network.workspace()
     }
 
     /// The task family the network was trained on.
@@ -302,10 +303,15 @@ impl JointNetwork {
         &self.path
     }
 
-    /// Refuses a task outside the network's family, naming the parameter.
+    /// Refuses a task outside the network's family, naming the parameter or the input.
     pub fn check_task(&self, task: &Task, start_pose: &JointVector) -> Result<(), String> {
+        self.check_task_parameters(task)?;
+        self.check_start_pose(start_pose)
+    }
+
+    /// Refuses task parameters outside the network's family, naming the parameter.
+    pub fn check_task_parameters(&self, task: &Task) -> Result<(), String> {
         let family = &self.task_family;
-        let file = self.path.display();
         match task.scenario {
             Scenario::Hold => within(
                 "null_amplitude",
@@ -318,7 +324,14 @@ impl JointNetwork {
                 return Err("scenario 'external' has no phase, which the network needs as an input; nn_adaptive runs hold or track".into())
             }
         }
-        within("period", task.period, family.period, "s")?;
+        within("period", task.period, family.period, "s")
+    }
+
+    /// Refuses a start pose (the measured joint angles at initialisation) that the network
+    /// was not trained for, naming the input.
+    pub fn check_start_pose(&self, start_pose: &JointVector) -> Result<(), String> {
+        let family = &self.task_family;
+        let file = self.path.display();
         for (i, (measured, trained)) in start_pose.iter().zip(&family.start_pose).enumerate() {
             if (measured - trained).abs() > family.start_pose_tolerance {
                 return Err(format!(
@@ -331,15 +344,16 @@ impl JointNetwork {
         Ok(())
     }
 
-    /// The forward pass at `input`; allocates nothing.
-    pub fn evaluate(&self, input: &[f64; INPUTS]) -> Result<NetworkReference, String> {
+    /// The forward pass at `input` with the buffers `workspace` (of [`Self::workspace`]);
+    /// allocates nothing.
+    pub fn evaluate(
+        &self,
+        workspace: &mut Workspace,
+        input: &[f64; INPUTS],
+    ) -> Result<NetworkReference, String> {
         let mut outputs = [0.0; OUTPUTS];
-        let mut workspace = self
-            .workspace
-            .lock()
-            .map_err(|_| "the network's workspace was poisoned by an earlier panic")?;
         self.network
-            .forward(&mut workspace, input, &mut outputs)
+            .forward(workspace, input, &mut outputs)
             .map_err(|e| e.to_string())?;
         if outputs.iter().any(|x| !x.is_finite()) {
             return Err(format!(
@@ -368,33 +382,14 @@ impl JointNetwork {
 /// the network minus the controller's rigid-model inverse dynamics (RNEA with the arm
 /// description's payload, the payload the network was trained with) along the same
 /// reference. Adding τ_nn whole would count the rigid-body torque twice.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+///
+/// This is the law's design, made from the parameters: the payload estimate θ̂ it adapts
+/// is the caller's (the FMU's state).
+#[derive(Debug)]
 pub struct NnAdaptiveLaw {
     pub adaptive: adaptive_control::AdaptiveController,
-    /// Not part of the FMU state: reloaded from the resources after a state is restored.
-    #[serde(skip)]
-    pub network: Option<std::sync::Arc<JointNetwork>>,
-    pub task: TaskParameters,
-}
-
-/// [`Task`] in a serializable form (the FMU state carries it).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct TaskParameters {
-    pub scenario: Scenario,
-    pub amplitude: f64,
-    pub null_amplitude: f64,
-    pub period: f64,
-}
-
-impl TaskParameters {
-    pub fn task(&self) -> Task {
-        Task {
-            scenario: self.scenario,
-            amplitude: self.amplitude,
-            null_amplitude: self.null_amplitude,
-            period: self.period,
-        }
-    }
+    pub network: JointNetwork,
+    pub task: Task,
 }
 
 impl NnAdaptiveLaw {
@@ -405,16 +400,13 @@ impl NnAdaptiveLaw {
         &self,
         arm: &rigid_arm::RigidArm,
         ws: &mut rigid_arm::Workspace,
+        network_ws: &mut Workspace,
         t: f64,
         x_d: &Vector3<f64>,
         v_d: &Vector3<f64>,
     ) -> Result<(adaptive_control::JointReference, JointVector), String> {
-        let network = self
-            .network
-            .as_ref()
-            .ok_or("the network of mode nn_adaptive is not loaded")?;
-        let input = network_input(&self.task.task(), t, x_d, v_d);
-        let out = network.evaluate(&input)?;
+        let input = network_input(&self.task, t, x_d, v_d);
+        let out = self.network.evaluate(network_ws, &input)?;
         let rigid = arm.rnea(ws, &out.q, &out.dq, &out.ddq);
         Ok((
             adaptive_control::JointReference {

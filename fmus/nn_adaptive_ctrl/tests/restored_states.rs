@@ -1,7 +1,8 @@
-//! A restored FMU state is validated as data (issue 16): the law, the velocity filter, the
-//! reference and the drive limits must be what the parameters and the arm description make
-//! (only the signals are state); crafted states are refused naming the field, the instance
-//! keeping its state, and whatever passes continues with finite outputs.
+//! A restored FMU state is validated as data (issue 16): the laws, the velocity filter, the
+//! reference and the drive limits are made again from the restored parameters and the arm
+//! description (the Built part), and the state (the signals, the reference's start) must be
+//! one of them; crafted states are refused naming the field, the instance keeping its
+//! state, and whatever passes continues with finite outputs.
 
 use fmi2::driver::crafted::{field_mut as at, strategy, Edit};
 use fmi2::Driver;
@@ -9,6 +10,7 @@ use nn_adaptive_ctrl::NnAdaptiveCtrl;
 use proptest::prelude::*;
 use serde_value::Value;
 use std::cell::RefCell;
+use std::collections::BTreeMap;
 
 mod common;
 
@@ -42,47 +44,124 @@ fn a_genuine_state_restores_bit_for_bit() {
     }
 }
 
+/// The reference's start as every scenario and anchor makes it (the measured end effector,
+/// one too far from the rigid model's, or the rigid model's) restores too.
+#[test]
+fn every_start_of_the_reference_restores() {
+    for scenario in ["hold", "track", "external"] {
+        for (anchor, ee_x) in [(true, None), (true, Some(5.0)), (false, None)] {
+            let what = format!("{scenario}, anchor {anchor}, ee_pos[1] {ee_x:?}");
+            let mut d = Driver::<NnAdaptiveCtrl>::new(common::resources("starts")).unwrap();
+            d.set_string("mode", "adaptive").unwrap();
+            d.set_string("scenario", scenario).unwrap();
+            d.set_boolean("anchor_at_measured", anchor).unwrap();
+            d.set_reals(&[("ee_pos[2]", 0.01)]).unwrap();
+            if let Some(x) = ee_x {
+                d.set_reals(&[("ee_pos[1]", x)]).unwrap();
+            }
+            d.initialize().unwrap();
+            for n in 0..3 {
+                d.step(n as f64 * STEP, STEP).unwrap();
+            }
+            let bytes = d.save().unwrap();
+            d.step(3.0 * STEP, STEP).unwrap();
+            d.load(&bytes).unwrap_or_else(|e| panic!("{what}: {e}"));
+            assert_eq!(d.save().unwrap(), bytes, "{what}");
+        }
+    }
+}
+
+/// The law's signals of another variant than `mode`'s: a PID integral of nine zeros.
+fn pid_signals() -> Value {
+    let integral = Value::Seq(vec![Value::F64(0.0); 9]);
+    let fields = BTreeMap::from([(Value::String("integral".into()), integral)]);
+    Value::Map(BTreeMap::from([(
+        Value::String("Pid".into()),
+        Value::Map(fields),
+    )]))
+}
+
 #[test]
 fn crafted_controller_states_are_refused_naming_the_field() {
+    // What the parameters make (gains, filter design, drive limits, reference parameters)
+    // is not in the state: what is there must be a state of it.
     let (mut d, base) = controlling("adaptive", 10);
-    let cases: [(&str, Edit); 5] = [
+    let state =
+        |path: &[&'static str]| -> Vec<&'static str> { [&["data", "state"], path].concat() };
+    let cases: Vec<(&str, Edit)> = vec![
         (
-            "field 'law.Adaptive.gains",
-            Box::new(|t| {
-                *at(t, &["model", "law", "Adaptive", "gains", "damping", "0"]) = Value::F64(-5.0)
-            }),
-        ),
-        (
-            "field 'law.Adaptive.estimate",
+            "field 'state.law.Adaptive.estimate'",
             // A payload of negative mass.
-            Box::new(|t| *at(t, &["model", "law", "Adaptive", "estimate", "0"]) = Value::F64(-3.0)),
-        ),
-        (
-            "field 'velocity_filter': sections[7]",
-            Box::new(|t| {
-                *at(t, &["model", "velocity_filter", "sections", "7", "a", "1"]) = Value::F64(1.5)
+            Box::new(move |t| {
+                *at(t, &state(&["law", "Adaptive", "estimate", "0"])) = Value::F64(-3.0)
             }),
         ),
         (
-            "field 'torque_limit'",
-            Box::new(|t| *at(t, &["model", "torque_limit", "3"]) = Value::F64(1e6)),
+            "field 'state.law' holds the signals of law Pid, not those of the adaptive law",
+            Box::new(move |t| *at(t, &state(&["law"])) = pid_signals()),
         ),
         (
-            "field 'reference' is not the hold reference",
-            Box::new(|t| {
-                *at(t, &["model", "reference", "parameters", "period"]) = Value::F64(1e-9)
+            "field 'state.velocity_filter': step = 1 s, for which joint 6's cutoff",
+            Box::new(move |t| *at(t, &state(&["velocity_filter", "step"])) = Value::F64(1.0)),
+        ),
+        (
+            "field 'state.velocity_filter.memory[7][1]' is inf",
+            Box::new(move |t| {
+                *at(t, &state(&["velocity_filter", "memory", "7", "1"])) = Value::F64(f64::INFINITY)
             }),
+        ),
+        (
+            "field 'state.reference.start_position[2]' is NaN",
+            Box::new(move |t| {
+                *at(t, &state(&["reference", "start_position", "2"])) = Value::F64(f64::NAN)
+            }),
+        ),
+        (
+            "field 'state.reference.start_position' = ",
+            // Half a metre from where the task can start (lab9's tolerance: 0.16 m).
+            Box::new(move |t| {
+                let x = at(t, &state(&["reference", "start_position", "0"]));
+                if let Value::F64(x) = x {
+                    *x += 0.5;
+                }
+            }),
+        ),
+        (
+            "field 'state.reference.start_joints[3]' = 20000 rad",
+            Box::new(move |t| {
+                *at(t, &state(&["reference", "start_joints", "3"])) = Value::F64(2e4)
+            }),
+        ),
+        (
+            "field 'state.limiting[4]' is true",
+            Box::new(move |t| *at(t, &state(&["limiting", "4"])) = Value::Bool(true)),
+        ),
+        (
+            "field 'outputs.tau_ff[3]' = 1000000 N m is beyond joint 4's drive limit",
+            Box::new(|t| *at(t, &["data", "outputs", "tau_ff", "3"]) = Value::F64(1e6)),
         ),
     ];
     for (expected, edit) in cases {
         let why = d.refusal_of(&base, edit);
         assert!(why.contains(expected), "'{why}' should say '{expected}'");
     }
+    // nn_adaptive: the reference's start is one the network was trained for.
+    let (mut d, base) = controlling("nn_adaptive", 3);
+    let why = d.refusal_of(&base, |t| {
+        let q = at(t, &["data", "state", "reference", "start_joints", "3"]);
+        if let Value::F64(q) = q {
+            *q += 0.1;
+        }
+    });
+    assert!(
+        why.contains("field 'state.reference.start_joints': input 'q[4]'"),
+        "{why}"
+    );
     let (mut d, base) = controlling("pid", 3);
     let why = d.refusal_of(&base, |t| {
-        *at(t, &["model", "law"]) = Value::Option(None);
+        *at(t, &["data", "state"]) = Value::Option(None);
     });
-    assert!(why.contains("field 'law' is missing"), "{why}");
+    assert!(why.contains("field 'state' is missing"), "{why}");
 }
 
 thread_local! {

@@ -215,25 +215,20 @@ impl SampleGenerator {
         };
         let mut ws = self.model.rigid.workspace();
         let q0 = JointVector::from_column_slice(&self.family.start_pose);
-        let mut generator = ReferenceGenerator::new(
-            &self.model.rigid,
-            &mut ws,
-            scenario,
-            generator_parameters(&unit),
-            &q0,
-        )?;
+        let generator = ReferenceGenerator::new(scenario, generator_parameters(&unit))?;
+        let mut motion = generator.start(&self.model.rigid, &mut ws, &q0);
         // The task starts where the plant's end effector is at rest in the start pose (the
         // plant starts in static equilibrium, and the controller anchors the task at the
         // measured end effector): the deflected arm's, not the rigid model's.
         let rest = JointVector::zeros();
-        generator.start_position = self
+        motion.start_position = self
             .model
             .quasi_static(&q0, &rest, &rest, None, &mut None)?
             .end_effector;
         let none = Vector3::zeros();
         let at = |phase: f64| {
-            let (x, v) = generator.desired(phase, (&none, &none));
-            (x, v, generator.null_space_target(phase))
+            let (x, v) = generator.desired(&motion, phase, (&none, &none));
+            (x, v, generator.null_space_target(&motion, phase))
         };
         let mut warm = q0;
         let mut path = Vec::with_capacity(grid.phases);

@@ -14,7 +14,7 @@ import pytest
 
 from support.fmi import Dut, ERROR, OK
 from support.scenario import K, PHASES, run_actions, scenario_actions, step_time, X0
-from support.states import build_state, parse_state, STATE_MAGIC, STATES
+from support.states import build_state, parse_state, STATE_MAGIC, STATE_VERSION, STATES
 
 
 def run_to(dut, fmu, phase):
@@ -121,7 +121,7 @@ def test_serialized_form(dut, fmu):
     data = dut.state_bytes()
     parts = parse_state(data)
     assert parts.magic == STATE_MAGIC
-    assert parts.version == 1
+    assert parts.version == STATE_VERSION
     assert parts.guid == fmu.guid.encode()
     assert build_state(parts.guid, parts.payload) == data, "CRC-32 of the header and payload"
     assert STATES[parts.payload[0]] == "stepComplete"
@@ -281,7 +281,7 @@ def _foreign_guid(b, recompute_crc):
 def _rebuilt(**kw):
     def make(b):
         parts = parse_state(b)
-        return build_state(kw.get("guid", parts.guid), kw.get("payload", parts.payload), kw.get("version", 1), kw.get("magic", STATE_MAGIC))
+        return build_state(kw.get("guid", parts.guid), kw.get("payload", parts.payload), kw.get("version", STATE_VERSION), kw.get("magic", STATE_MAGIC))
 
     return make
 
@@ -298,7 +298,7 @@ BAD_BYTES = {
     "foreign-guid-valid-crc": (lambda b: _foreign_guid(b, True), ["GUID"]),
     "other-guid-length": (_rebuilt(guid=b"{another-fmu}"), ["GUID", "{another-fmu}"]),
     "wrong-magic": (lambda b: b"XXFMUST\0" + b[8:], ["magic"]),
-    "future-version": (_rebuilt(version=2), ["format version 2"]),
+    "future-version": (_rebuilt(version=STATE_VERSION + 1), [f"format version {STATE_VERSION + 1}"]),
     "payload-does-not-decode": (_rebuilt(payload=b"\x02\x00"), ["does not decode"]),
     "bad-state-variant": (lambda b: _rebuilt(payload=b"\x09" + parse_state(b).payload[1:])(b), ["does not decode"]),
     "random-garbage": (lambda b: random.Random(1).randbytes(len(b)), ["magic"]),

@@ -19,6 +19,9 @@ STATES = [
 ]
 
 STATE_MAGIC = b"FXFMUST\0"
+# fmi/fmi2/src/snapshot.rs's FORMAT_VERSION: 2 since the data became parameters, inputs,
+# outputs and state (the model contract).
+STATE_VERSION = 2
 
 
 @dataclass
@@ -46,7 +49,7 @@ def parse_state(data: bytes) -> StateBytes:
     return StateBytes(magic, version, guid, payload, crc, 14, p0)
 
 
-def build_state(guid: bytes, payload: bytes, version: int = 1, magic: bytes = STATE_MAGIC) -> bytes:
+def build_state(guid: bytes, payload: bytes, version: int = STATE_VERSION, magic: bytes = STATE_MAGIC) -> bytes:
     """Serialized state with a correct CRC-32 (crc32fast and zlib compute the same IEEE CRC)."""
     body = magic + struct.pack("<IH", version, len(guid)) + guid + struct.pack("<Q", len(payload)) + payload
     return body + struct.pack("<I", zlib.crc32(body))

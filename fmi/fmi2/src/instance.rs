@@ -311,8 +311,12 @@ impl<M: Model> Instance<M> {
 
     /// The model initialised from the current parameters and inputs, not yet committed:
     /// the resolved parameters, the start State and outputs, the Built part and a workspace.
+    /// A `preview` (the outputs of initialization mode) mutes the model's messages.
     #[allow(clippy::type_complexity)]
-    fn initialized(&mut self) -> Result<(Data<M>, Arc<BuiltFrom<M>>, M::Workspace), String> {
+    fn initialized(
+        &mut self,
+        preview: bool,
+    ) -> Result<(Data<M>, Arc<BuiltFrom<M>>, M::Workspace), String> {
         let mut parameters = self.core.data.parameters.clone();
         M::resolve(&mut parameters, &self.env)?;
         let built = self.built_for(&parameters)?;
@@ -321,6 +325,7 @@ impl<M: Model> Instance<M> {
         let mut outputs = self.core.data.outputs.clone();
         let log = Log {
             logger: &self.logger,
+            muted: preview,
         };
         let state = M::initialize(Initialize {
             start_time: self.core.time,
@@ -351,14 +356,14 @@ impl<M: Model> Instance<M> {
         ) {
             return result;
         }
-        let (data, _, _) = self.initialized()?;
+        let (data, _, _) = self.initialized(true)?;
         self.core.data.outputs = data.outputs;
         Ok(())
     }
 
     pub fn exit_initialization_mode(&mut self) -> Outcome<Status> {
         self.allowed(Function::ExitInitializationMode)?;
-        let (data, built, workspace) = self.initialized().map_err(Refusal::Error)?;
+        let (data, built, workspace) = self.initialized(false).map_err(Refusal::Error)?;
         if let Some(names) = self.non_finite_outputs(&data) {
             return Err(Refusal::Error(format!(
                 "initialization would give non-finite outputs: {names}"
@@ -531,6 +536,7 @@ impl<M: Model> Instance<M> {
         }
         let log = Log {
             logger: &self.logger,
+            muted: false,
         };
         if step <= rounding {
             log.info(

@@ -143,16 +143,24 @@ impl Logger {
 /// The handle a model logs through.
 pub struct Log<'a> {
     pub(crate) logger: &'a Logger,
+    /// Set while the layer computes the outputs of initialization mode: that computation is
+    /// done again, for good, by `fmi2ExitInitializationMode`, whose messages are the ones
+    /// the master sees (once).
+    pub(crate) muted: bool,
 }
 
 impl Log<'_> {
     /// An information message in one of the model's categories (or logEvents).
     pub fn info(&self, category: &str, message: &str) {
-        self.logger.log(Status::Ok, category, message);
+        if !self.muted {
+            self.logger.log(Status::Ok, category, message);
+        }
     }
 
     pub fn warning(&self, message: &str) {
-        self.logger
-            .log(Status::Warning, "logStatusWarning", message);
+        if !self.muted {
+            self.logger
+                .log(Status::Warning, "logStatusWarning", message);
+        }
     }
 }

@@ -3,7 +3,8 @@
 //! no run of the model could reach (a NaN rate, a time before the last successful one, a
 //! vector of the wrong length). The layer checks what it can know of every model here: its
 //! own fields, and that every number anywhere in the model is finite; the model checks the
-//! rest in [`crate::Model::after_restore`].
+//! rest in [`crate::Model::check_restored`], against the Built part the layer makes from the
+//! restored parameters.
 
 use crate::snapshot::Core;
 use crate::state::State;

@@ -44,7 +44,7 @@ pub struct Regression {
 impl RigidArm {
     /// Forward kinematics plus every body's inertia in world coordinates (body 9 with the
     /// payload if `payload`).
-    fn update_world_inertias(&self, ws: &mut Workspace, q: &JointVector, payload: bool) {
+    pub(crate) fn update_world_inertias(&self, ws: &mut Workspace, q: &JointVector, payload: bool) {
         self.forward_kinematics(ws, q);
         for i in 0..JOINTS {
             let mut inertia = self.links[i];

@@ -21,6 +21,11 @@
 //! is not negligible in fast motions; it is the price of a model whose parameters the
 //! adaptive law can estimate from joint measurements alone.
 //!
+//! [`floating::FloatingArm`] is the same arm on a free-flying base (the description's
+//! `base.inertial` on a 6-DoF root): mass matrix, inverse dynamics, momentum, centroidal map
+//! and the generalized Jacobian, for a controller that accounts for the base's reaction.
+//! The controller does not use it yet.
+//!
 //! # Conventions
 //!
 //! * Joint i (1-based in the description, index i-1 here) turns body i about `joint.axis`;
@@ -49,6 +54,7 @@
 #![forbid(unsafe_code)]
 
 pub mod dynamics;
+pub mod floating;
 pub mod ik;
 pub mod inertia_range;
 pub mod kinematics;
@@ -56,6 +62,9 @@ pub mod payload;
 pub mod spatial;
 
 pub use dynamics::Regression;
+pub use floating::{
+    FloatingArm, FloatingConfiguration, FloatingJacobian, FloatingMatrix, FloatingVector,
+};
 pub use ik::{damped_least_squares, DampedLeastSquares, IkError, IkOptions, IkSolution};
 pub use inertia_range::{joint_inertia_range, InertiaRange};
 pub use payload::{project_dynamic_parameters, PayloadParameters, PhysicalBounds};
@@ -161,6 +170,14 @@ fn vector(v: &[f64; 3]) -> Vector3<f64> {
     Vector3::from(*v)
 }
 
+/// A description's inertial (centre of mass and inertia about it, body axes) as the spatial
+/// inertia in the body frame.
+pub(crate) fn inertia_of(b: &arm::Inertial) -> SpatialInertia {
+    let [ixx, iyy, izz, ixy, ixz, iyz] = b.inertia;
+    let ic = nalgebra::Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz);
+    SpatialInertia::from_mass_com_inertia(b.mass, &vector(&b.com), &ic)
+}
+
 fn placement(origin: &[f64; 3], rpy: &[f64; 3]) -> IsometryMatrix3<f64> {
     IsometryMatrix3::from_parts(
         Translation3::from(vector(origin)),
@@ -188,10 +205,7 @@ impl RigidArm {
             let j = &body.joint;
             joint_placements[i] = placement(&j.origin, &j.rpy);
             axes[i] = Unit::new_normalize(vector(&j.axis));
-            let b = &body.inertial;
-            let [ixx, iyy, izz, ixy, ixz, iyz] = b.inertia;
-            let ic = nalgebra::Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz);
-            links[i] = SpatialInertia::from_mass_com_inertia(b.mass, &vector(&b.com), &ic);
+            links[i] = inertia_of(&body.inertial);
             armature[i] = body.drive.reflected_inertia();
         }
         let ee = &description.end_effector;

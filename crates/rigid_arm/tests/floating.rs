@@ -218,8 +218,8 @@ fn the_base_wrench_is_the_rate_of_the_momentum() {
         // joints by q̇, velocity by a.
         let at = |t: f64| {
             let vt = v + a * t;
-            // Second-order in t is enough for the central difference's first derivative of
-            // the momentum: the pose error is O(t³) with the mean twist.
+            // Not the exact motion: the base position misses ½ t² R (ω × v). That error is
+            // even in t and cancels in the central difference, which then stays O(h²).
             let mean = v + a * (t / 2.0);
             let twist = base_part(&mean) * t;
             let rotation = config.base_orientation.to_rotation_matrix();
@@ -247,7 +247,7 @@ fn the_base_wrench_is_the_rate_of_the_momentum() {
         // The centroidal momentum's rate is the external wrench about the moving centre of
         // mass: its angular part has no ċ × p term because p = m ċ is parallel to ċ.
         assert!(
-            relative(rate.as_slice(), external.as_slice()) < 1e-6,
+            relative(rate.as_slice(), external.as_slice()) < 1e-8,
             "rate {rate} vs wrench {external}"
         );
     }

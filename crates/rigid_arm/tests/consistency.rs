@@ -11,22 +11,12 @@ use rigid_arm::{
     Workspace, JOINTS,
 };
 
-/// A small deterministic generator (xorshift64*), so the tests need no dependency.
-struct Rng(u64);
+mod common;
 
+use common::Rng;
+
+/// The draws these tests need beyond the shared ones.
 impl Rng {
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        let bits = self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11;
-        lo + (hi - lo) * (bits as f64 / (1u64 << 53) as f64)
-    }
-
-    fn joints(&mut self, scale: f64) -> JointVector {
-        JointVector::from_fn(|_, _| self.uniform(-scale, scale))
-    }
-
     fn unit(&mut self) -> [f64; 3] {
         let v = Vector3::new(
             self.uniform(-1.0, 1.0),

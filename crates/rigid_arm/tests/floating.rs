@@ -8,26 +8,14 @@ use arm::{shipped_dir, ArmDescription};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use rigid_arm::floating::{base_part, floating_vector, joint_part};
 use rigid_arm::spatial::{act_force, Motion};
-use rigid_arm::{
-    FloatingArm, FloatingConfiguration, FloatingVector, JointVector, PayloadParameters, Workspace,
-};
+use rigid_arm::{FloatingArm, FloatingConfiguration, FloatingVector, PayloadParameters, Workspace};
 
-/// xorshift64*, as in consistency.rs.
-struct Rng(u64);
+mod common;
 
+use common::Rng;
+
+/// The draws these tests need beyond the shared ones.
 impl Rng {
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        let bits = self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11;
-        lo + (hi - lo) * (bits as f64 / (1u64 << 53) as f64)
-    }
-
-    fn joints(&mut self, scale: f64) -> JointVector {
-        JointVector::from_fn(|_, _| self.uniform(-scale, scale))
-    }
-
     fn twist(&mut self, scale: f64) -> Motion {
         Motion::from_fn(|_, _| self.uniform(-scale, scale))
     }

@@ -13,14 +13,11 @@
 //! "generalized_jacobian": 6x9, "zero_momentum_base_twist": [6] (for q̇ = v[6..]),
 //! "ee_position": [3]}]}`. Matrices are lists of rows. Errors go to stderr with exit code 1.
 
-use arm::{shipped_dir, ArmDescription, SHIPPED};
-use nalgebra::{Dim, Matrix, Quaternion, Storage, UnitQuaternion, Vector3};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use probes::rows;
 use rigid_arm::floating::{joint_part, FLOATING_DOF};
-use rigid_arm::{
-    FloatingArm, FloatingConfiguration, FloatingVector, JointVector, PayloadParameters,
-};
+use rigid_arm::{FloatingArm, FloatingConfiguration, FloatingVector, JointVector};
 use serde::{Deserialize, Serialize};
-use std::io::{Read, Write};
 use std::process::ExitCode;
 
 #[derive(Deserialize)]
@@ -53,10 +50,6 @@ struct Answer {
     generalized_jacobian: Vec<Vec<f64>>,
     zero_momentum_base_twist: Vec<f64>,
     ee_position: Vec<f64>,
-}
-
-fn rows<R: Dim, C: Dim, S: Storage<f64, R, C>>(m: &Matrix<f64, R, C, S>) -> Vec<Vec<f64>> {
-    m.row_iter().map(|r| r.iter().copied().collect()).collect()
 }
 
 fn finite(values: &[f64], len: usize, what: &str) -> Result<(), String> {
@@ -103,19 +96,8 @@ fn configuration(s: &State, k: usize) -> Result<FloatingConfiguration, String> {
 }
 
 fn run() -> Result<(), String> {
-    let mut text = String::new();
-    std::io::stdin()
-        .read_to_string(&mut text)
-        .map_err(|e| format!("stdin: {e}"))?;
-    let request: Request = serde_json::from_str(&text).map_err(|e| format!("request: {e}"))?;
-    let description = if SHIPPED.contains(&request.arm.as_str()) {
-        ArmDescription::load(&request.arm, shipped_dir().parent())
-    } else {
-        ArmDescription::load(&request.arm, None)
-    }
-    .map_err(|e| e.to_string())?;
-    let mass = request.payload_mass.unwrap_or(description.payload.mass);
-    let payload = PayloadParameters::from_description(&description, mass)?;
+    let request: Request = probes::read_request()?;
+    let (description, payload) = probes::arm_and_payload(&request.arm, request.payload_mass)?;
     let model = FloatingArm::new(&description, &payload)?;
     let mut ws = model.arm().workspace();
     let mut results = Vec::with_capacity(request.states.len());
@@ -156,16 +138,9 @@ fn run() -> Result<(), String> {
         },
         "results": results,
     });
-    writeln!(std::io::stdout().lock(), "{answer}").map_err(|e| format!("stdout: {e}"))?;
-    Ok(())
+    probes::write_answer(&answer)
 }
 
 fn main() -> ExitCode {
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("floating_probe: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    probes::exit("floating_probe", run())
 }

@@ -12,11 +12,9 @@
 //! "jacobian_dot_dq": [6], "body_positions": 9x3}]}`. Matrices are lists of rows.
 //! Errors go to stderr with exit code 1.
 
-use arm::{shipped_dir, ArmDescription, SHIPPED};
-use nalgebra::{Dim, Matrix, Storage};
-use rigid_arm::{JointVector, PayloadParameters, RigidArm};
+use probes::rows;
+use rigid_arm::{JointVector, RigidArm};
 use serde::{Deserialize, Serialize};
-use std::io::{Read, Write};
 use std::process::ExitCode;
 
 #[derive(Deserialize)]
@@ -53,10 +51,6 @@ struct Answer {
     body_positions: Vec<Vec<f64>>,
 }
 
-fn rows<R: Dim, C: Dim, S: Storage<f64, R, C>>(m: &Matrix<f64, R, C, S>) -> Vec<Vec<f64>> {
-    m.row_iter().map(|r| r.iter().copied().collect()).collect()
-}
-
 fn joint_vector(values: &[f64], what: &str) -> Result<JointVector, String> {
     if values.len() != rigid_arm::JOINTS {
         return Err(format!(
@@ -72,19 +66,8 @@ fn joint_vector(values: &[f64], what: &str) -> Result<JointVector, String> {
 }
 
 fn run() -> Result<(), String> {
-    let mut text = String::new();
-    std::io::stdin()
-        .read_to_string(&mut text)
-        .map_err(|e| format!("stdin: {e}"))?;
-    let request: Request = serde_json::from_str(&text).map_err(|e| format!("request: {e}"))?;
-    let description = if SHIPPED.contains(&request.arm.as_str()) {
-        ArmDescription::load(&request.arm, shipped_dir().parent())
-    } else {
-        ArmDescription::load(&request.arm, None)
-    }
-    .map_err(|e| e.to_string())?;
-    let mass = request.payload_mass.unwrap_or(description.payload.mass);
-    let payload = PayloadParameters::from_description(&description, mass)?;
+    let request: Request = probes::read_request()?;
+    let (description, payload) = probes::arm_and_payload(&request.arm, request.payload_mass)?;
     let model = RigidArm::new(&description, &payload)?;
     let mut ws = model.workspace();
     let mut results = Vec::with_capacity(request.states.len());
@@ -126,16 +109,9 @@ fn run() -> Result<(), String> {
         "armature": model.armature().as_slice(),
         "results": results,
     });
-    writeln!(std::io::stdout().lock(), "{answer}").map_err(|e| format!("stdout: {e}"))?;
-    Ok(())
+    probes::write_answer(&answer)
 }
 
 fn main() -> ExitCode {
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("rigid_probe: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    probes::exit("rigid_probe", run())
 }

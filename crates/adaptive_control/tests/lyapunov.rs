@@ -134,15 +134,20 @@ fn the_switching_term_keeps_the_lyapunov_function_non_increasing() {
     assert!(late < 0.5 * first, "tracking error {first} -> {late}");
 }
 
-#[test]
-fn gains_that_make_the_law_unstable_are_refused_by_name() {
-    let gains = AdaptiveGains {
+/// Gains of a stable law without the switching term.
+fn plain_gains() -> AdaptiveGains {
+    AdaptiveGains {
         lambda: JointVector::repeat(5.0),
         damping: JointVector::repeat(20.0),
         adaptation: DynamicParameters::repeat(0.5),
         robust_gain: 0.0,
         boundary_layer: 0.05,
-    };
+    }
+}
+
+#[test]
+fn gains_that_make_the_law_unstable_are_refused_by_name() {
+    let gains = plain_gains();
     let mut bad = gains.clone();
     bad.lambda[3] = 0.0;
     let err = AdaptiveController::new(bad, PhysicalBounds::default()).unwrap_err();
@@ -161,14 +166,7 @@ fn gains_that_make_the_law_unstable_are_refused_by_name() {
 
 #[test]
 fn only_an_estimate_the_projection_leaves_as_it_is_is_one_of_the_law() {
-    let gains = AdaptiveGains {
-        lambda: JointVector::repeat(5.0),
-        damping: JointVector::repeat(20.0),
-        adaptation: DynamicParameters::repeat(0.5),
-        robust_gain: 0.0,
-        boundary_layer: 0.05,
-    };
-    let law = AdaptiveController::new(gains, PhysicalBounds::default()).unwrap();
+    let law = AdaptiveController::new(plain_gains(), PhysicalBounds::default()).unwrap();
     let theta = PayloadParameters::from_description(&arm(), 0.5)
         .unwrap()
         .dynamic_parameters();

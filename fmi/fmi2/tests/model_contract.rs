@@ -223,30 +223,26 @@ fn a_step_allocates_nothing() {
     assert!(counted < 10, "{counted}");
 }
 
+/// One register more in the state's tree.
+fn one_more_register(tree: &mut Value) {
+    if let Value::Seq(v) = field_mut(tree, &["data", "state", "values"]) {
+        v.push(Value::F64(0.0));
+    }
+}
+
 #[test]
 fn a_restored_state_is_checked_against_what_its_parameters_build() {
     let mut d = running(5);
     let base = d.save().unwrap();
-    let crafted = d
-        .craft(&base, |t| {
-            if let Value::Seq(v) = field_mut(t, &["data", "state", "values"]) {
-                v.push(Value::F64(0.0));
-            }
-        })
-        .unwrap()
-        .unwrap();
-    let why = d.load(&crafted).unwrap_err();
+    let why = d.refusal_of(&base, one_more_register);
     assert!(
         why.contains("field 'state.values' has 5 registers, the parameters make 4"),
         "{why}"
     );
-    assert_eq!(d.save().unwrap(), base, "the refusal changed the instance");
     // With the length too the state fits: the Built part is made for its parameters.
     let crafted = d
         .craft(&base, |t| {
-            if let Value::Seq(v) = field_mut(t, &["data", "state", "values"]) {
-                v.push(Value::F64(0.0));
-            }
+            one_more_register(t);
             *field_mut(t, &["data", "parameters", "length"]) = Value::I32(5);
             *field_mut(t, &["data", "parameters", "scale"]) = Value::F64(0.2);
         })
@@ -261,13 +257,9 @@ fn a_restored_state_is_checked_against_what_its_parameters_build() {
 fn the_parameters_of_a_restored_state_must_be_resolved() {
     let mut d = running(2);
     let base = d.save().unwrap();
-    let crafted = d
-        .craft(&base, |t| {
-            *field_mut(t, &["data", "parameters", "scale"]) = Value::F64(3.0);
-        })
-        .unwrap()
-        .unwrap();
-    let why = d.load(&crafted).unwrap_err();
+    let why = d.refusal_of(&base, |t| {
+        *field_mut(t, &["data", "parameters", "scale"]) = Value::F64(3.0);
+    });
     assert!(
         why.contains(
             "parameter 'scale' = 3.0 is not what initialisation makes of the parameters, 0.25"

@@ -10,6 +10,7 @@
 //! the modes couple into the chain.
 
 use crate::layout::{ANGULAR, LINEAR, MODAL_VELOCITY};
+use crate::linalg::add_product;
 use crate::model::{ArmModel, JointModel};
 use crate::state::{BodyFrame, Coordinates};
 use crate::terms::skew;
@@ -47,8 +48,9 @@ impl ConstraintBlock {
     /// Φ̇ = J v, written into `out`.
     pub fn rate_into(&self, velocity: &DVector<f64>, mut out: DVectorViewMut<f64>) {
         out.fill(0.0);
+        let (out, velocity) = (out.as_mut_slice(), velocity.as_slice());
         for (offset, jac) in &self.parts {
-            out.gemv(1.0, jac, &velocity.rows(*offset, jac.ncols()), 1.0);
+            add_product(out, 1.0, jac, &velocity[*offset..*offset + jac.ncols()]);
         }
     }
 }

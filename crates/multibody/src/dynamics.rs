@@ -7,8 +7,9 @@
 use crate::constraints::{ConstraintBlock, JointTerms};
 use crate::layout::{ANGULAR, LINEAR, MODAL_VELOCITY};
 use crate::linalg::{
-    add_transpose_product, banded_cholesky_solve, cholesky_in_place, clear_lower_band,
-    inverse_from_cholesky, product_skipping_zeros,
+    add_product, add_transpose_product, add_transpose_product_6x5, cholesky_in_place,
+    clear_lower_envelope, envelope_cholesky_solve, inverse_from_cholesky, product_6x6_6x5,
+    product_skipping_zeros, set_product,
 };
 use crate::model::ArmModel;
 use crate::state::Coordinates;
@@ -101,11 +102,14 @@ pub struct Workspace {
     /// Jᵀ of every part (width × rows), so that the blocks of S are dot products of
     /// contiguous columns.
     jt: Vec<Vec<DMatrix<f64>>>,
-    /// S = J M⁻¹ Jᵀ: only entries within `bandwidth` of the diagonal are used.
+    /// S = J M⁻¹ Jᵀ: only its lower envelope, rows j..=`schur_column_end[j]` of column j,
+    /// is used.
     schur: DMatrix<f64>,
     /// A copy of S for the projection's dense fallback.
     schur_saved: DMatrix<f64>,
-    bandwidth: usize,
+    schur_column_end: Vec<usize>,
+    /// 1 / the pivots of S's factor.
+    schur_reciprocal_pivots: Vec<f64>,
     /// Right-hand side of the Schur system, then its solution (λ or μ).
     multipliers: DVector<f64>,
     /// γ of (22), and constraint residuals or rates for the projection.
@@ -220,7 +224,8 @@ impl ArmModel {
             jt: Vec::new(),
             schur: DMatrix::zeros(0, 0),
             schur_saved: DMatrix::zeros(0, 0),
-            bandwidth: 0,
+            schur_column_end: Vec::new(),
+            schur_reciprocal_pivots: Vec::new(),
             multipliers: DVector::zeros(0),
             rows: DVector::zeros(0),
             m_inv_f: DVector::zeros(nv),
@@ -236,8 +241,8 @@ impl ArmModel {
             },
         };
         // The structure of the Schur complement: which parts meet on which mass block. In a
-        // serial chain S is banded (a joint's rows meet only its neighbours'); the
-        // bandwidth follows from the structure alone.
+        // serial chain S is banded (a joint's rows meet only its neighbours'); its envelope
+        // follows from the structure alone.
         let mut row_start = Vec::with_capacity(ws.set.order.len());
         let mut part_block = Vec::with_capacity(ws.set.order.len());
         let mut m_inv_jt = Vec::with_capacity(ws.set.order.len());
@@ -258,19 +263,25 @@ impl ArmModel {
             part_block.push(blocks_of_parts);
             m_inv_jt.push(ys);
         }
-        let mut bandwidth = 0;
+        // The last row of every column of S's lower triangle that a pair of blocks on a
+        // common mass block reaches, made non-decreasing: the envelope the factor fills.
+        let mut column_end: Vec<usize> = (0..rows).collect();
         for parts in &on_block {
             for &(bi, _) in parts {
                 for &(bj, _) in parts {
-                    let (ri, rj) = (
-                        ws.set.block(ws.set.order[bi]).rows(),
-                        ws.set.block(ws.set.order[bj]).rows(),
-                    );
-                    let lower = row_start[bi].min(row_start[bj]);
-                    let upper = (row_start[bi] + ri).max(row_start[bj] + rj);
-                    bandwidth = bandwidth.max(upper - lower - 1);
+                    if row_start[bi] < row_start[bj] {
+                        continue;
+                    }
+                    let last_row = row_start[bi] + ws.set.block(ws.set.order[bi]).rows() - 1;
+                    let columns = ws.set.block(ws.set.order[bj]).rows();
+                    for end in &mut column_end[row_start[bj]..row_start[bj] + columns] {
+                        *end = (*end).max(last_row);
+                    }
                 }
             }
+        }
+        for j in 1..rows {
+            column_end[j] = column_end[j].max(column_end[j - 1]);
         }
         ws.set.row_start = row_start;
         ws.part_block = part_block;
@@ -279,7 +290,8 @@ impl ArmModel {
         ws.m_inv_jt = m_inv_jt;
         ws.schur = DMatrix::zeros(rows, rows);
         ws.schur_saved = DMatrix::zeros(rows, rows);
-        ws.bandwidth = bandwidth;
+        ws.schur_column_end = column_end;
+        ws.schur_reciprocal_pivots = vec![0.0; rows];
         ws.multipliers = DVector::zeros(rows);
         ws.rows = DVector::zeros(rows);
         ws
@@ -577,7 +589,7 @@ fn rigid_body_inverse(m: &DMatrix<f64>) -> Option<Matrix6<f64>> {
     let b: Matrix3<f64> = m.fixed_view::<3, 3>(LINEAR, ANGULAR).into_owned();
     let j: Matrix3<f64> = m.fixed_view::<3, 3>(ANGULAR, ANGULAR).into_owned();
     let centre_inertia = j - b.transpose() * b / mass;
-    let centre_inverse = centre_inertia.cholesky()?.inverse();
+    let centre_inverse = symmetric_positive_inverse(&centre_inertia)?;
     let g = b * centre_inverse / mass;
     let mut inv = Matrix6::zeros();
     inv.fixed_view_mut::<3, 3>(LINEAR, LINEAR)
@@ -588,6 +600,35 @@ fn rigid_body_inverse(m: &DMatrix<f64>) -> Option<Matrix6<f64>> {
     inv.fixed_view_mut::<3, 3>(ANGULAR, ANGULAR)
         .copy_from(&centre_inverse);
     Some(inv)
+}
+
+/// The inverse of a symmetric 3×3 matrix by its adjugate, `None` unless it is positive
+/// definite (its leading minors positive: Sylvester's criterion). A tenth of the time of
+/// nalgebra's generic Cholesky factorisation and inverse, which was a sixth of the cost of
+/// inverting a rigid body's mass block.
+fn symmetric_positive_inverse(m: &Matrix3<f64>) -> Option<Matrix3<f64>> {
+    let (a, b, c) = (m[(0, 0)], m[(0, 1)], m[(0, 2)]);
+    let (d, e, f) = (m[(1, 1)], m[(1, 2)], m[(2, 2)]);
+    // Cofactors of the first row, then the rest of the symmetric adjugate.
+    let (c00, c01, c02) = (d * f - e * e, c * e - b * f, b * e - c * d);
+    let det = a * c00 + b * c01 + c * c02;
+    let minor = a * d - b * b;
+    if !(a > 0.0 && minor > 0.0 && det > 0.0 && det.is_finite()) {
+        return None;
+    }
+    let (c11, c12, c22) = (a * f - c * c, b * c - a * e, minor);
+    let s = 1.0 / det;
+    Some(Matrix3::new(
+        c00 * s,
+        c01 * s,
+        c02 * s,
+        c01 * s,
+        c11 * s,
+        c12 * s,
+        c02 * s,
+        c12 * s,
+        c22 * s,
+    ))
 }
 
 /// Inverts M, forms Jᵀ and Y = M_b⁻¹ Jᵀ for every constraint part and the lower band of
@@ -601,16 +642,19 @@ fn form_schur_complement(ws: &mut Workspace) -> Result<(), String> {
             let jt = &mut ws.jt[k][p];
             jt.tr_copy_from(jac);
             if jt.shape() == (6, 5) {
-                // A joint's rows on a rigid body, the common case: nalgebra's fixed-size
-                // product is unrolled and vectorised.
-                let y = inverse.fixed_view::<6, 6>(0, 0) * jt.fixed_view::<6, 5>(0, 0);
-                ws.m_inv_jt[k][p].copy_from(&y);
+                // A joint's rows on a rigid body, the common case: a kernel of fixed size,
+                // unrolled and vectorised.
+                product_6x6_6x5(
+                    ws.m_inv_jt[k][p].as_mut_slice(),
+                    inverse.as_slice(),
+                    jt.as_slice(),
+                );
             } else {
                 product_skipping_zeros(&mut ws.m_inv_jt[k][p], inverse, jt);
             }
         }
     }
-    clear_lower_band(&mut ws.schur, ws.bandwidth);
+    clear_lower_envelope(&mut ws.schur, &ws.schur_column_end);
     for parts in &ws.on_block {
         for &(bi, pi) in parts {
             for &(bj, pj) in parts {
@@ -621,11 +665,7 @@ fn form_schur_complement(ws: &mut Workspace) -> Result<(), String> {
                 let (jt, y) = (&ws.jt[bi][pi], &ws.m_inv_jt[bj][pj]);
                 let (row, col) = (ws.set.row_start[bi], ws.set.row_start[bj]);
                 if jt.shape() == (6, 5) && y.shape() == (6, 5) {
-                    let block = jt
-                        .fixed_view::<6, 5>(0, 0)
-                        .tr_mul(&y.fixed_view::<6, 5>(0, 0));
-                    let mut target = ws.schur.fixed_view_mut::<5, 5>(row, col);
-                    target += block;
+                    add_transpose_product_6x5(&mut ws.schur, row, col, jt.as_slice(), y.as_slice());
                 } else {
                     add_transpose_product(&mut ws.schur, row, col, jt, y);
                 }
@@ -646,7 +686,8 @@ enum Target {
 fn add_m_inv_jt_times(ws: &mut Workspace, scale: f64, into: Target) {
     for k in 0..ws.set.order.len() {
         let rows = ws.set.block(ws.set.order[k]).rows();
-        let mu = ws.multipliers.rows(ws.set.row_start[k], rows);
+        let start = ws.set.row_start[k];
+        let mu = &ws.multipliers.as_slice()[start..start + rows];
         let parts = &ws.set.block(ws.set.order[k]).parts;
         for (p, (col, _)) in parts.iter().enumerate() {
             let y = &ws.m_inv_jt[k][p];
@@ -654,7 +695,8 @@ fn add_m_inv_jt_times(ws: &mut Workspace, scale: f64, into: Target) {
                 Target::Acceleration => &mut ws.evaluation.acceleration,
                 Target::Correction => &mut ws.correction,
             };
-            target.rows_mut(*col, y.nrows()).gemv(scale, y, &mu, 1.0);
+            let target = &mut target.as_mut_slice()[*col..*col + y.nrows()];
+            add_product(target, scale, y, mu);
         }
     }
 }
@@ -664,10 +706,12 @@ fn add_m_inv_jt_times(ws: &mut Workspace, scale: f64, into: Target) {
 fn schur_solve(ws: &mut Workspace) -> Result<(), String> {
     form_schur_complement(ws)?;
     for ((col, m), inverse) in ws.mass_blocks.iter().zip(&ws.inverses) {
-        let w = m.nrows();
-        ws.m_inv_f
-            .rows_mut(*col, w)
-            .gemv(1.0, inverse, &ws.force.rows(*col, w), 0.0);
+        let range = *col..*col + m.nrows();
+        set_product(
+            &mut ws.m_inv_f.as_mut_slice()[range.clone()],
+            inverse,
+            &ws.force.as_slice()[range],
+        );
     }
     for k in 0..ws.set.order.len() {
         let start = ws.set.row_start[k];
@@ -676,12 +720,23 @@ fn schur_solve(ws: &mut Workspace) -> Result<(), String> {
         let mut rhs = ws.multipliers.rows_mut(start, rows);
         rhs.copy_from(&ws.rows.rows(start, rows));
         rhs.neg_mut();
+        let rhs = rhs.as_mut_slice();
         for (col, jac) in &block.parts {
-            rhs.gemv(1.0, jac, &ws.m_inv_f.rows(*col, jac.ncols()), 1.0);
+            add_product(
+                rhs,
+                1.0,
+                jac,
+                &ws.m_inv_f.as_slice()[*col..*col + jac.ncols()],
+            );
         }
     }
-    let (bandwidth, rows) = (ws.bandwidth, ws.constraint_rows());
-    banded_cholesky_solve(&mut ws.schur, bandwidth, ws.multipliers.rows_mut(0, rows))?;
+    let rows = ws.constraint_rows();
+    envelope_cholesky_solve(
+        &mut ws.schur,
+        &ws.schur_column_end,
+        &mut ws.schur_reciprocal_pivots,
+        ws.multipliers.rows_mut(0, rows),
+    )?;
     ws.evaluation.acceleration.copy_from(&ws.m_inv_f);
     add_m_inv_jt_times(ws, -1.0, Target::Acceleration);
     Ok(())
@@ -774,9 +829,14 @@ fn mass_weighted_correction(ws: &mut Workspace) -> Result<(), String> {
     // The lower band of S, kept for the dense fallback: the factorisation overwrites it.
     ws.multipliers.copy_from(&ws.rows);
     let rows = ws.constraint_rows();
-    let bandwidth = ws.bandwidth;
     ws.schur_saved.copy_from(&ws.schur);
-    if banded_cholesky_solve(&mut ws.schur, bandwidth, ws.multipliers.rows_mut(0, rows)).is_err() {
+    let solved = envelope_cholesky_solve(
+        &mut ws.schur,
+        &ws.schur_column_end,
+        &mut ws.schur_reciprocal_pivots,
+        ws.multipliers.rows_mut(0, rows),
+    );
+    if solved.is_err() {
         let mut full = ws.schur_saved.clone();
         for i in 0..rows {
             for k in 0..i {

@@ -36,6 +36,91 @@ pub fn add_transpose_product(
     }
 }
 
+/// [`add_transpose_product`] for a and b of 6×5 (a joint's rows on a rigid body, the common
+/// case), column-major: with the sizes known the loops unroll and lose their bounds
+/// checks. (nalgebra's fixed-size product on views of dynamic matrices keeps the runtime
+/// strides and is slower.)
+pub fn add_transpose_product_6x5(
+    target: &mut DMatrix<f64>,
+    row0: usize,
+    col0: usize,
+    a: &[f64],
+    b: &[f64],
+) {
+    let (a, b): (&[f64; 30], &[f64; 30]) = (
+        a.try_into().expect("a is 6×5"),
+        b.try_into().expect("b is 6×5"),
+    );
+    let stride = target.nrows();
+    let t = target.as_mut_slice();
+    for c in 0..5 {
+        let bc = &b[c * 6..c * 6 + 6];
+        let out = &mut t[(col0 + c) * stride + row0..][..5];
+        for (r, o) in out.iter_mut().enumerate() {
+            let ar = &a[r * 6..r * 6 + 6];
+            let mut sum = 0.0;
+            for k in 0..6 {
+                sum += ar[k] * bc[k];
+            }
+            *o += sum;
+        }
+    }
+}
+
+/// out = a b for a of 6×6 and b of 6×5, column-major (M_b⁻¹ Jᵀ on a rigid body).
+pub fn product_6x6_6x5(out: &mut [f64], a: &[f64], b: &[f64]) {
+    let out: &mut [f64; 30] = out.try_into().expect("out is 6×5");
+    let a: &[f64; 36] = a.try_into().expect("a is 6×6");
+    let b: &[f64; 30] = b.try_into().expect("b is 6×5");
+    for c in 0..5 {
+        let mut column = [0.0; 6];
+        for k in 0..6 {
+            let factor = b[c * 6 + k];
+            for i in 0..6 {
+                column[i] += a[k * 6 + i] * factor;
+            }
+        }
+        out[c * 6..c * 6 + 6].copy_from_slice(&column);
+    }
+}
+
+/// y += alpha a x over slices, with the operations of nalgebra's `gemv` at beta = 1
+/// (column by column, y_i = (alpha a_ij) x_j + y_i), so the same bits: its per-call
+/// dispatch and checks cost more than the products of the small blocks here.
+pub fn add_product(y: &mut [f64], alpha: f64, a: &DMatrix<f64>, x: &[f64]) {
+    let rows = a.nrows();
+    debug_assert_eq!((y.len(), x.len()), (rows, a.ncols()));
+    if rows == 0 {
+        return;
+    }
+    for (column, &xj) in a.as_slice().chunks_exact(rows).zip(x) {
+        for (yi, &aij) in y.iter_mut().zip(column) {
+            *yi += alpha * aij * xj;
+        }
+    }
+}
+
+/// y = a x, as nalgebra's `gemv` at alpha = 1, beta = 0 (see [`add_product`]).
+pub fn set_product(y: &mut [f64], a: &DMatrix<f64>, x: &[f64]) {
+    let rows = a.nrows();
+    debug_assert_eq!((y.len(), x.len()), (rows, a.ncols()));
+    if a.ncols() == 0 || rows == 0 {
+        y.fill(0.0);
+        return;
+    }
+    let mut columns = a.as_slice().chunks_exact(rows).zip(x);
+    if let Some((column, &x0)) = columns.next() {
+        for (yi, &ai0) in y.iter_mut().zip(column) {
+            *yi = ai0 * x0;
+        }
+    }
+    for (column, &xj) in columns {
+        for (yi, &aij) in y.iter_mut().zip(column) {
+            *yi += aij * xj;
+        }
+    }
+}
+
 /// Overwrites the lower triangle of the symmetric `m` with its Cholesky factor L (m = L Lᵀ).
 /// Returns false if `m` is not positive definite (the upper triangle is left as it was).
 pub fn cholesky_in_place(m: &mut DMatrix<f64>) -> bool {
@@ -126,33 +211,40 @@ pub fn product_skipping_zeros(out: &mut DMatrix<f64>, a: &DMatrix<f64>, b: &DMat
     }
 }
 
-/// Zeroes the lower band of `s` (the entries within `bandwidth` below the diagonal), all
-/// that [`banded_cholesky_solve`] reads.
-pub fn clear_lower_band(s: &mut DMatrix<f64>, bandwidth: usize) {
+/// Zeroes the lower envelope of `s` (in column j the rows j..=`column_end[j]`), all that
+/// [`envelope_cholesky_solve`] reads.
+pub fn clear_lower_envelope(s: &mut DMatrix<f64>, column_end: &[usize]) {
     let n = s.nrows();
+    debug_assert_eq!(column_end.len(), n);
     let s = s.as_mut_slice();
-    for j in 0..n {
-        let last = (j + bandwidth).min(n - 1);
+    for (j, &last) in column_end.iter().enumerate() {
         s[j * n + j..=j * n + last].fill(0.0);
     }
 }
 
-/// Solves S x = b in place for the symmetric positive definite S whose entries vanish
-/// further than `bandwidth` from the diagonal, given by its lower band: a Cholesky
-/// factorisation inside the band (n p² instead of n³/3 operations, S overwritten by its
-/// factor) with the rank test on its pivots. Column-oriented, so that every inner loop runs
-/// over contiguous storage.
-pub fn banded_cholesky_solve(
+/// Solves S x = b in place for the symmetric positive definite S given by its lower
+/// envelope: in column j only the rows j..=`column_end[j]` may be non-zero, with
+/// `column_end` non-decreasing (so that the factor has no fill outside the envelope). A
+/// Cholesky factorisation inside the envelope (S overwritten by its factor) with the rank
+/// test on its pivots. A band would do, but in the block-tridiagonal S of a chain the
+/// band's width is set by a block's first row, and its last rows reach 5 rows less far:
+/// the envelope skips those zeros (adding them was exact, so the result is the band's to
+/// the bit). Column-oriented, so that every inner loop runs over contiguous storage. The
+/// pivots' reciprocals go to `reciprocal_pivots` (n): a division's latency on the
+/// dependency chains of the factorisation and of the triangular solves was a quarter of
+/// their time.
+pub fn envelope_cholesky_solve(
     s: &mut DMatrix<f64>,
-    bandwidth: usize,
+    column_end: &[usize],
+    reciprocal_pivots: &mut [f64],
     mut b: DVectorViewMut<f64>,
 ) -> Result<(), String> {
     let n = s.nrows();
+    debug_assert_eq!((column_end.len(), reciprocal_pivots.len()), (n, n));
     let s = s.as_mut_slice();
     let max_diag = (0..n).fold(0.0f64, |m, i| m.max(s[i * n + i].abs()));
     // Right-looking: column j is final once the columns before it have updated it.
-    for j in 0..n {
-        let last = (j + bandwidth).min(n - 1);
+    for (j, &last) in column_end.iter().enumerate() {
         let d = s[j * n + j];
         if d.is_nan() || d <= RANK_TOLERANCE * max_diag {
             return Err(format!(
@@ -162,39 +254,40 @@ pub fn banded_cholesky_solve(
         }
         let d = d.sqrt();
         s[j * n + j] = d;
+        let r = 1.0 / d;
+        reciprocal_pivots[j] = r;
         for x in &mut s[j * n + j + 1..=j * n + last] {
-            *x /= d;
+            *x *= r;
         }
         let (done, rest) = s.split_at_mut((j + 1) * n);
-        let column = &done[j * n..];
-        for i in j + 1..=last {
-            let factor = column[i];
+        let column = &done[j * n + j..=j * n + last];
+        for (offset, &factor) in column.iter().enumerate().skip(1) {
             if factor != 0.0 {
+                let i = j + offset;
                 let target = &mut rest[(i - j - 1) * n + i..=(i - j - 1) * n + last];
-                for (t, &x) in target.iter_mut().zip(&column[i..=last]) {
+                for (t, &x) in target.iter_mut().zip(&column[offset..]) {
                     *t -= factor * x;
                 }
             }
         }
     }
     // L y = b, then Lᵀ x = y.
-    for j in 0..n {
-        let last = (j + bandwidth).min(n - 1);
-        let column = &s[j * n..(j + 1) * n];
-        let y = b[j] / column[j];
+    let b = b.as_mut_slice();
+    for (j, &last) in column_end.iter().enumerate() {
+        let column = &s[j * n + j..=j * n + last];
+        let y = b[j] * reciprocal_pivots[j];
         b[j] = y;
-        for i in j + 1..=last {
-            b[i] -= column[i] * y;
+        for (bi, &l) in b[j + 1..=last].iter_mut().zip(&column[1..]) {
+            *bi -= l * y;
         }
     }
-    for i in (0..n).rev() {
-        let last = (i + bandwidth).min(n - 1);
-        let column = &s[i * n..(i + 1) * n];
+    for (i, &last) in column_end.iter().enumerate().rev() {
+        let column = &s[i * n + i..=i * n + last];
         let mut v = b[i];
-        for k in i + 1..=last {
-            v -= column[k] * b[k];
+        for (&bk, &l) in b[i + 1..=last].iter().zip(&column[1..]) {
+            v -= l * bk;
         }
-        b[i] = v / column[i];
+        b[i] = v * reciprocal_pivots[i];
     }
     Ok(())
 }

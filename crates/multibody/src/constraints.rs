@@ -129,7 +129,12 @@ fn times(m: &DMatrix<f64>, v: &DVectorView<f64>) -> Vector3<f64> {
 }
 
 impl ArmModel {
-    fn side<'a>(&self, c: &'a Coordinates, body: Option<usize>) -> Side<'a> {
+    fn side<'a>(
+        &self,
+        c: &'a Coordinates,
+        body: Option<usize>,
+        frame: Option<&BodyFrame>,
+    ) -> Side<'a> {
         match body {
             None => Side {
                 frame: BodyFrame {
@@ -145,7 +150,7 @@ impl ArmModel {
             Some(b) => {
                 let (qf, qf_dot) = self.modal(c, b);
                 Side {
-                    frame: self.body_frame(c, b),
+                    frame: frame.cloned().unwrap_or_else(|| self.body_frame(c, b)),
                     body: Some(b),
                     qf,
                     qf_dot,
@@ -246,9 +251,26 @@ impl ArmModel {
 
     /// [`Self::joint_terms`] into storage made by [`Self::new_joint_terms`].
     pub fn fill_joint_terms(&self, c: &Coordinates, j: usize, reference: f64, t: &mut JointTerms) {
+        let child = self.body_frame(c, self.joints[j].child);
+        self.fill_joint_terms_with(c, None, &child, j, reference, t);
+    }
+
+    /// [`Self::fill_joint_terms`] with the frames of the bodies already read from `c` (the
+    /// dynamics reads every body's once per evaluation; reading them again per joint was
+    /// a fifth of the joints' cost): `frames`, indexed by body (`None`: read here), and
+    /// the child's.
+    pub(crate) fn fill_joint_terms_with(
+        &self,
+        c: &Coordinates,
+        frames: Option<&[BodyFrame]>,
+        child: &BodyFrame,
+        j: usize,
+        reference: f64,
+        t: &mut JointTerms,
+    ) {
         let joint = &self.joints[j];
-        let parent = self.side(c, joint.parent);
-        let child = self.body_frame(c, joint.child);
+        let parent_frame = joint.parent.zip(frames).map(|(b, f)| &f[b]);
+        let parent = self.side(c, joint.parent, parent_frame);
         let np = parent.qf.len();
         let shape = joint
             .attachment
@@ -278,12 +300,12 @@ impl ArmModel {
         };
         let x1 = Self::parent_vector(&parent, &theta, &theta_dot, &e1);
         let x2 = Self::parent_vector(&parent, &theta, &theta_dot, &e2);
-        let y_axis = Self::child_vector(&child, &joint.axis);
-        let y_b1 = Self::child_vector(&child, &joint.b1);
-        let att1 = Self::dot_term(&parent, &child, &x1, &y_axis);
-        let att2 = Self::dot_term(&parent, &child, &x2, &y_axis);
-        let cos_term = Self::dot_term(&parent, &child, &x1, &y_b1);
-        let sin_term = Self::dot_term(&parent, &child, &x2, &y_b1);
+        let y_axis = Self::child_vector(child, &joint.axis);
+        let y_b1 = Self::child_vector(child, &joint.b1);
+        let att1 = Self::dot_term(&parent, child, &x1, &y_axis);
+        let att2 = Self::dot_term(&parent, child, &x2, &y_axis);
+        let cos_term = Self::dot_term(&parent, child, &x1, &y_b1);
+        let sin_term = Self::dot_term(&parent, child, &x2, &y_b1);
 
         let block = &mut t.block;
         let child_part = block.parts.len() - 1;

@@ -7,12 +7,13 @@
 use crate::constraints::{ConstraintBlock, JointTerms};
 use crate::layout::{ANGULAR, LINEAR, MODAL_VELOCITY};
 use crate::linalg::{
-    add_product, add_transpose_product, add_transpose_product_6x5, cholesky_in_place,
-    clear_lower_envelope, envelope_cholesky_solve, inverse_from_cholesky, product_6x6_6x5,
-    product_skipping_zeros, set_product,
+    add_product, add_transpose_product, add_transpose_product_6x5,
+    block_tridiagonal_cholesky_solve, cholesky_in_place, clear_lower_envelope,
+    envelope_cholesky_solve, inverse_from_cholesky, product_6x6_6x5, product_skipping_zeros,
+    set_product, BLOCK,
 };
 use crate::model::ArmModel;
-use crate::state::Coordinates;
+use crate::state::{BodyFrame, Coordinates};
 use crate::terms::{add_gravity_force, body_inertia, mass_matrix, quadratic_velocity, BodyInertia};
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Vector3};
 
@@ -85,12 +86,16 @@ enum BlockId {
 /// steps allocate nothing. The results of the last evaluation are in `evaluation`.
 #[derive(Clone, Debug)]
 pub struct Workspace {
+    /// The bodies' frames at the coordinates of the evaluation.
+    frames: Vec<BodyFrame>,
     inertia: Vec<BodyInertia>,
     /// Diagonal blocks of M, bodies then rotors: (first column, block), sorted by column.
     mass_blocks: Vec<(usize, DMatrix<f64>)>,
     /// Cholesky factors of `mass_blocks` (lower triangles), and the blocks' inverses.
     factors: Vec<DMatrix<f64>>,
     inverses: Vec<DMatrix<f64>>,
+    /// The reciprocal pivots of a factor in `factors` (the widest block's width).
+    block_pivots: Vec<f64>,
     force: DVector<f64>,
     set: ConstraintSet,
     /// For every part of every constraint block (in row order), the mass block it lies on.
@@ -110,6 +115,9 @@ pub struct Workspace {
     schur_column_end: Vec<usize>,
     /// 1 / the pivots of S's factor.
     schur_reciprocal_pivots: Vec<f64>,
+    /// Whether S is block-tridiagonal in blocks of [`BLOCK`] rows (compliant joints, no
+    /// anchor), for the factorisation by blocks.
+    schur_in_blocks: bool,
     /// Right-hand side of the Schur system, then its solution (λ or μ).
     multipliers: DVector<f64>,
     /// γ of (22), and constraint residuals or rates for the projection.
@@ -183,6 +191,7 @@ impl ArmModel {
         }
         let factors: Vec<DMatrix<f64>> = mass_blocks.iter().map(|(_, m)| m.clone()).collect();
         let inverses = factors.clone();
+        let widest = mass_blocks.iter().map(|(_, m)| m.nrows()).max();
         let joints: Vec<JointTerms> = (0..nj).map(|j| self.new_joint_terms(j)).collect();
         let mut gears = Vec::new();
         let mut order = Vec::new();
@@ -206,10 +215,20 @@ impl ArmModel {
             ConstraintBlock::new(3, &[(body.velocity, body.velocity_len())])
         });
         let mut ws = Workspace {
+            frames: vec![
+                BodyFrame {
+                    origin: Vector3::zeros(),
+                    rotation: Matrix3::identity(),
+                    linear_velocity: Vector3::zeros(),
+                    angular_velocity: Vector3::zeros(),
+                };
+                self.bodies.len()
+            ],
             inertia,
             mass_blocks,
             factors,
             inverses,
+            block_pivots: vec![0.0; widest.unwrap_or(0)],
             force: DVector::zeros(nv),
             set: ConstraintSet {
                 joints,
@@ -226,6 +245,7 @@ impl ArmModel {
             schur_saved: DMatrix::zeros(0, 0),
             schur_column_end: Vec::new(),
             schur_reciprocal_pivots: Vec::new(),
+            schur_in_blocks: false,
             multipliers: DVector::zeros(0),
             rows: DVector::zeros(0),
             m_inv_f: DVector::zeros(nv),
@@ -290,6 +310,12 @@ impl ArmModel {
         ws.m_inv_jt = m_inv_jt;
         ws.schur = DMatrix::zeros(rows, rows);
         ws.schur_saved = DMatrix::zeros(rows, rows);
+        ws.schur_in_blocks = rows > 0
+            && rows % BLOCK == 0
+            && column_end
+                .iter()
+                .enumerate()
+                .all(|(j, &end)| end == (j / BLOCK * BLOCK + 2 * BLOCK - 1).min(rows - 1));
         ws.schur_column_end = column_end;
         ws.schur_reciprocal_pivots = vec![0.0; rows];
         ws.multipliers = DVector::zeros(rows);
@@ -312,7 +338,8 @@ impl ArmModel {
             "the workspace was made for another model"
         );
         for (b, body) in self.bodies.iter().enumerate() {
-            let frame = self.body_frame(c, b);
+            ws.frames[b] = self.body_frame(c, b);
+            let frame = &ws.frames[b];
             let (qf, qf_dot) = self.modal(c, b);
             let bi = &mut ws.inertia[b];
             body_inertia(body, &qf, bi);
@@ -345,7 +372,7 @@ impl ArmModel {
         if let Some(loads) = loads {
             // External wrenches.
             let last = self.bodies.len() - 1;
-            let ee_frame = self.body_frame(c, last);
+            let ee_frame = &ws.frames[last];
             let w = &loads.end_effector_wrench;
             let f = Vector3::new(w[0], w[1], w[2]);
             let t = Vector3::new(w[3], w[4], w[5]);
@@ -357,7 +384,7 @@ impl ArmModel {
                 ws.force[l.angular() + k] += moment[k];
             }
             if self.base_kind == arm::BaseKind::FreeFloating {
-                let base = self.body_frame(c, 0);
+                let base = &ws.frames[0];
                 let w = &loads.base_wrench;
                 let moment = base.rotation.transpose() * Vector3::new(w[3], w[4], w[5]);
                 let l = self.layout.body(0);
@@ -371,7 +398,9 @@ impl ArmModel {
         let nb = self.bodies.len();
         for (j, joint) in self.joints.iter().enumerate() {
             let terms = &mut ws.set.joints[j];
-            self.fill_joint_terms(c, j, angle_reference[j], terms);
+            let child = &ws.frames[joint.child];
+            let frames = Some(ws.frames.as_slice());
+            self.fill_joint_terms_with(c, frames, child, j, angle_reference[j], terms);
             let d = &joint.drive;
             let rotor = self.rotor_offset(j);
             let rotor_rate = c.velocity[rotor];
@@ -538,6 +567,7 @@ impl ArmModel {
 /// Inverts the diagonal blocks of M into `ws.inverses`: rotors by division, rigid bodies
 /// in closed form, flexible bodies through a Cholesky factorisation.
 fn invert_mass_blocks(ws: &mut Workspace) -> Result<(), String> {
+    let pivots = &mut ws.block_pivots;
     let blocks = ws
         .mass_blocks
         .iter()
@@ -562,9 +592,9 @@ fn invert_mass_blocks(ws: &mut Workspace) -> Result<(), String> {
             },
             _ => {
                 factor.copy_from(m);
-                let ok = cholesky_in_place(factor);
+                let ok = cholesky_in_place(factor, pivots);
                 if ok {
-                    inverse_from_cholesky(factor, inverse);
+                    inverse_from_cholesky(factor, pivots, inverse);
                 }
                 ok
             }
@@ -675,6 +705,22 @@ fn form_schur_complement(ws: &mut Workspace) -> Result<(), String> {
     Ok(())
 }
 
+/// Solves S x = b for b in `ws.multipliers`, in place, S overwritten by its factor.
+fn factor_and_solve_schur(ws: &mut Workspace) -> Result<(), String> {
+    let rows = ws.constraint_rows();
+    let b = ws.multipliers.rows_mut(0, rows);
+    if ws.schur_in_blocks {
+        block_tridiagonal_cholesky_solve(&mut ws.schur, &mut ws.schur_reciprocal_pivots, b)
+    } else {
+        envelope_cholesky_solve(
+            &mut ws.schur,
+            &ws.schur_column_end,
+            &mut ws.schur_reciprocal_pivots,
+            b,
+        )
+    }
+}
+
 /// Which buffer [`add_m_inv_jt_times`] adds to.
 #[derive(Clone, Copy)]
 enum Target {
@@ -730,13 +776,7 @@ fn schur_solve(ws: &mut Workspace) -> Result<(), String> {
             );
         }
     }
-    let rows = ws.constraint_rows();
-    envelope_cholesky_solve(
-        &mut ws.schur,
-        &ws.schur_column_end,
-        &mut ws.schur_reciprocal_pivots,
-        ws.multipliers.rows_mut(0, rows),
-    )?;
+    factor_and_solve_schur(ws)?;
     ws.evaluation.acceleration.copy_from(&ws.m_inv_f);
     add_m_inv_jt_times(ws, -1.0, Target::Acceleration);
     Ok(())
@@ -830,13 +870,7 @@ fn mass_weighted_correction(ws: &mut Workspace) -> Result<(), String> {
     ws.multipliers.copy_from(&ws.rows);
     let rows = ws.constraint_rows();
     ws.schur_saved.copy_from(&ws.schur);
-    let solved = envelope_cholesky_solve(
-        &mut ws.schur,
-        &ws.schur_column_end,
-        &mut ws.schur_reciprocal_pivots,
-        ws.multipliers.rows_mut(0, rows),
-    );
-    if solved.is_err() {
+    if factor_and_solve_schur(ws).is_err() {
         let mut full = ws.schur_saved.clone();
         for i in 0..rows {
             for k in 0..i {

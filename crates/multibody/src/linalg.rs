@@ -121,9 +121,10 @@ pub fn set_product(y: &mut [f64], a: &DMatrix<f64>, x: &[f64]) {
     }
 }
 
-/// Overwrites the lower triangle of the symmetric `m` with its Cholesky factor L (m = L Lᵀ).
-/// Returns false if `m` is not positive definite (the upper triangle is left as it was).
-pub fn cholesky_in_place(m: &mut DMatrix<f64>) -> bool {
+/// Overwrites the lower triangle of the symmetric `m` with its Cholesky factor L (m = L Lᵀ),
+/// and `reciprocal_pivots` (at least n long) with the reciprocals of L's diagonal. Returns
+/// false if `m` is not positive definite (the upper triangle is left as it was).
+pub fn cholesky_in_place(m: &mut DMatrix<f64>, reciprocal_pivots: &mut [f64]) -> bool {
     let n = m.nrows();
     for j in 0..n {
         let mut d = m[(j, j)];
@@ -135,12 +136,14 @@ pub fn cholesky_in_place(m: &mut DMatrix<f64>) -> bool {
         }
         let d = d.sqrt();
         m[(j, j)] = d;
+        let r = 1.0 / d;
+        reciprocal_pivots[j] = r;
         for i in j + 1..n {
             let mut v = m[(i, j)];
             for k in 0..j {
                 v -= m[(i, k)] * m[(j, k)];
             }
-            m[(i, j)] = v / d;
+            m[(i, j)] = v * r;
         }
     }
     true
@@ -150,9 +153,15 @@ pub fn cholesky_in_place(m: &mut DMatrix<f64>) -> bool {
 /// [`cholesky_in_place`] (the lower triangle of `factor`, which serves as scratch and is
 /// left with unspecified values), into `inverse`: m⁻¹ = L⁻ᵀ L⁻¹ in n³/3 operations. The mass
 /// blocks are inverted once per evaluation, so that M_b⁻¹ Jᵀ and M_b⁻¹ F become products
-/// that skip the many zeros of the constraint Jacobian.
-pub fn inverse_from_cholesky(factor: &mut DMatrix<f64>, inverse: &mut DMatrix<f64>) {
+/// that skip the many zeros of the constraint Jacobian. `reciprocal_pivots`: as written by
+/// [`cholesky_in_place`].
+pub fn inverse_from_cholesky(
+    factor: &mut DMatrix<f64>,
+    reciprocal_pivots: &[f64],
+    inverse: &mut DMatrix<f64>,
+) {
     let n = factor.nrows();
+    let reciprocal_pivots = &reciprocal_pivots[..n];
     // W = L⁻¹ (lower triangular) into `inverse`, column c from L w = e_c.
     {
         let l = factor.as_slice();
@@ -163,7 +172,7 @@ pub fn inverse_from_cholesky(factor: &mut DMatrix<f64>, inverse: &mut DMatrix<f6
             x[c] = 1.0;
             for k in c..n {
                 let lk = &l[k * n..(k + 1) * n];
-                let yk = x[k] / lk[k];
+                let yk = x[k] * reciprocal_pivots[k];
                 x[k] = yk;
                 for (xi, &lik) in x[k + 1..].iter_mut().zip(&lk[k + 1..]) {
                     *xi -= lik * yk;
@@ -282,6 +291,111 @@ pub fn envelope_cholesky_solve(
         }
     }
     for (i, &last) in column_end.iter().enumerate().rev() {
+        let column = &s[i * n + i..=i * n + last];
+        let mut v = b[i];
+        for (&bk, &l) in b[i + 1..=last].iter().zip(&column[1..]) {
+            v -= l * bk;
+        }
+        b[i] = v * reciprocal_pivots[i];
+    }
+    Ok(())
+}
+
+/// The size of the blocks of [`block_tridiagonal_cholesky_solve`]: a joint's constraint rows.
+pub const BLOCK: usize = 5;
+
+/// [`envelope_cholesky_solve`] for the S of a chain of compliant joints: block-tridiagonal
+/// with blocks of [`BLOCK`] rows (n a multiple of it), given by its lower band. The same
+/// factorisation, pivot for pivot with the same rank test, by blocks of fixed size whose
+/// loops unroll: the scalar envelope's inner loops, a few entries long, spent most of their
+/// time on loop and bounds overhead.
+pub fn block_tridiagonal_cholesky_solve(
+    s: &mut DMatrix<f64>,
+    reciprocal_pivots: &mut [f64],
+    mut b: DVectorViewMut<f64>,
+) -> Result<(), String> {
+    type Block = [[f64; BLOCK]; BLOCK];
+    let n = s.nrows();
+    debug_assert_eq!(n % BLOCK, 0);
+    debug_assert_eq!(reciprocal_pivots.len(), n);
+    let s = s.as_mut_slice();
+    let max_diag = (0..n).fold(0.0f64, |m, i| m.max(s[i * n + i].abs()));
+    let blocks = n / BLOCK;
+    // The factor's block below the diagonal in the previous block column, row-major.
+    let mut below: Block = [[0.0; BLOCK]; BLOCK];
+    for k in 0..blocks {
+        let first = k * BLOCK;
+        // The diagonal block minus the previous column's contribution, lower triangle.
+        let mut d: Block = [[0.0; BLOCK]; BLOCK];
+        for j in 0..BLOCK {
+            for i in j..BLOCK {
+                let mut v = s[(first + j) * n + first + i];
+                if k > 0 {
+                    for m in 0..BLOCK {
+                        v -= below[i][m] * below[j][m];
+                    }
+                }
+                d[i][j] = v;
+            }
+        }
+        for j in 0..BLOCK {
+            let mut pivot = d[j][j];
+            for m in 0..j {
+                pivot -= d[j][m] * d[j][m];
+            }
+            if pivot.is_nan() || pivot <= RANK_TOLERANCE * max_diag {
+                return Err(format!(
+                    "the constraint Jacobian is numerically rank-deficient (pivot ratio {:.1e})",
+                    pivot / max_diag
+                ));
+            }
+            let pivot = pivot.sqrt();
+            let r = 1.0 / pivot;
+            d[j][j] = pivot;
+            reciprocal_pivots[first + j] = r;
+            for i in j + 1..BLOCK {
+                let mut v = d[i][j];
+                for m in 0..j {
+                    v -= d[i][m] * d[j][m];
+                }
+                d[i][j] = v * r;
+            }
+        }
+        for j in 0..BLOCK {
+            for i in j..BLOCK {
+                s[(first + j) * n + first + i] = d[i][j];
+            }
+        }
+        if k + 1 < blocks {
+            // The block below: S_{k+1,k} L_kk⁻ᵀ, row by row a forward substitution.
+            let next = first + BLOCK;
+            for (i, row) in below.iter_mut().enumerate() {
+                for j in 0..BLOCK {
+                    let mut v = s[(first + j) * n + next + i];
+                    for m in 0..j {
+                        v -= row[m] * d[j][m];
+                    }
+                    row[j] = v * reciprocal_pivots[first + j];
+                }
+                for j in 0..BLOCK {
+                    s[(first + j) * n + next + i] = row[j];
+                }
+            }
+        }
+    }
+    // L y = b, then Lᵀ x = y, on the factor as stored.
+    let b = b.as_mut_slice();
+    for j in 0..n {
+        let last = (j / BLOCK * BLOCK + 2 * BLOCK - 1).min(n - 1);
+        let column = &s[j * n + j..=j * n + last];
+        let y = b[j] * reciprocal_pivots[j];
+        b[j] = y;
+        for (bi, &l) in b[j + 1..=last].iter_mut().zip(&column[1..]) {
+            *bi -= l * y;
+        }
+    }
+    for i in (0..n).rev() {
+        let last = (i / BLOCK * BLOCK + 2 * BLOCK - 1).min(n - 1);
         let column = &s[i * n + i..=i * n + last];
         let mut v = b[i];
         for (&bk, &l) in b[i + 1..=last].iter().zip(&column[1..]) {

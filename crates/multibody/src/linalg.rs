@@ -383,25 +383,52 @@ pub fn block_tridiagonal_cholesky_solve(
             }
         }
     }
-    // L y = b, then Lᵀ x = y, on the factor as stored.
+    // L y = b, then Lᵀ x = y, by blocks: every entry sees the same operations in the same
+    // order as in the scalar substitutions.
     let b = b.as_mut_slice();
-    for j in 0..n {
-        let last = (j / BLOCK * BLOCK + 2 * BLOCK - 1).min(n - 1);
-        let column = &s[j * n + j..=j * n + last];
-        let y = b[j] * reciprocal_pivots[j];
-        b[j] = y;
-        for (bi, &l) in b[j + 1..=last].iter_mut().zip(&column[1..]) {
-            *bi -= l * y;
+    for k in 0..blocks {
+        let first = k * BLOCK;
+        let mut v = [0.0; BLOCK];
+        v.copy_from_slice(&b[first..first + BLOCK]);
+        if k > 0 {
+            let previous = first - BLOCK;
+            for m in 0..BLOCK {
+                let y = b[previous + m];
+                let column = &s[(previous + m) * n + first..][..BLOCK];
+                for i in 0..BLOCK {
+                    v[i] -= column[i] * y;
+                }
+            }
         }
+        for j in 0..BLOCK {
+            let y = v[j] * reciprocal_pivots[first + j];
+            v[j] = y;
+            let column = &s[(first + j) * n + first..][..BLOCK];
+            for i in j + 1..BLOCK {
+                v[i] -= column[i] * y;
+            }
+        }
+        b[first..first + BLOCK].copy_from_slice(&v);
     }
-    for i in (0..n).rev() {
-        let last = (i / BLOCK * BLOCK + 2 * BLOCK - 1).min(n - 1);
-        let column = &s[i * n + i..=i * n + last];
-        let mut v = b[i];
-        for (&bk, &l) in b[i + 1..=last].iter().zip(&column[1..]) {
-            v -= l * bk;
+    for k in (0..blocks).rev() {
+        let first = k * BLOCK;
+        let next = first + BLOCK;
+        for i in (0..BLOCK).rev() {
+            let row = first + i;
+            let column = &s[row * n + first..][..BLOCK];
+            let mut v = b[row];
+            for m in i + 1..BLOCK {
+                v -= column[m] * b[first + m];
+            }
+            if k + 1 < blocks {
+                let below = &s[row * n + next..][..BLOCK];
+                let x = &b[next..next + BLOCK];
+                for m in 0..BLOCK {
+                    v -= below[m] * x[m];
+                }
+            }
+            b[row] = v * reciprocal_pivots[row];
         }
-        b[i] = v * reciprocal_pivots[i];
     }
     Ok(())
 }

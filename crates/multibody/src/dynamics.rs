@@ -7,10 +7,9 @@
 use crate::constraints::{ConstraintBlock, JointTerms};
 use crate::layout::{ANGULAR, LINEAR, MODAL_VELOCITY};
 use crate::linalg::{
-    add_product, add_transpose_product, add_transpose_product_6x5,
-    block_tridiagonal_cholesky_solve, cholesky_in_place, clear_lower_envelope,
-    envelope_cholesky_solve, inverse_from_cholesky, product_6x6_6x5, product_skipping_zeros,
-    set_product, BLOCK,
+    add_block_product, add_block_product_5x6, add_product, block_tridiagonal_cholesky_solve,
+    cholesky_in_place, clear_lower_envelope, envelope_cholesky_solve, inverse_from_cholesky,
+    product_6x6_transpose_5x6, product_transpose_skipping_zeros, set_product, BLOCK,
 };
 use crate::model::ArmModel;
 use crate::state::{BodyFrame, Coordinates};
@@ -104,9 +103,6 @@ pub struct Workspace {
     on_block: Vec<Vec<(usize, usize)>>,
     /// M_b⁻¹ Jᵀ for every part, indexed like `part_block`.
     m_inv_jt: Vec<Vec<DMatrix<f64>>>,
-    /// Jᵀ of every part (width × rows), so that the blocks of S are dot products of
-    /// contiguous columns.
-    jt: Vec<Vec<DMatrix<f64>>>,
     /// S = J M⁻¹ Jᵀ: only its lower envelope, rows j..=`schur_column_end[j]` of column j,
     /// is used.
     schur: DMatrix<f64>,
@@ -240,7 +236,6 @@ impl ArmModel {
             part_block: Vec::new(),
             on_block: Vec::new(),
             m_inv_jt: Vec::new(),
-            jt: Vec::new(),
             schur: DMatrix::zeros(0, 0),
             schur_saved: DMatrix::zeros(0, 0),
             schur_column_end: Vec::new(),
@@ -306,7 +301,6 @@ impl ArmModel {
         ws.set.row_start = row_start;
         ws.part_block = part_block;
         ws.on_block = on_block;
-        ws.jt = m_inv_jt.clone();
         ws.m_inv_jt = m_inv_jt;
         ws.schur = DMatrix::zeros(rows, rows);
         ws.schur_saved = DMatrix::zeros(rows, rows);
@@ -661,7 +655,7 @@ fn symmetric_positive_inverse(m: &Matrix3<f64>) -> Option<Matrix3<f64>> {
     ))
 }
 
-/// Inverts M, forms Jᵀ and Y = M_b⁻¹ Jᵀ for every constraint part and the lower band of
+/// Inverts M, forms Y = M_b⁻¹ Jᵀ for every constraint part and the lower band of
 /// S = J M⁻¹ Jᵀ (only parts on the same mass block interact).
 fn form_schur_complement(ws: &mut Workspace) -> Result<(), String> {
     invert_mass_blocks(ws)?;
@@ -669,18 +663,16 @@ fn form_schur_complement(ws: &mut Workspace) -> Result<(), String> {
         let parts = &ws.set.block(ws.set.order[k]).parts;
         for (p, (_, jac)) in parts.iter().enumerate() {
             let inverse = &ws.inverses[ws.part_block[k][p]];
-            let jt = &mut ws.jt[k][p];
-            jt.tr_copy_from(jac);
-            if jt.shape() == (6, 5) {
+            if jac.shape() == (5, 6) {
                 // A joint's rows on a rigid body, the common case: a kernel of fixed size,
                 // unrolled and vectorised.
-                product_6x6_6x5(
+                product_6x6_transpose_5x6(
                     ws.m_inv_jt[k][p].as_mut_slice(),
                     inverse.as_slice(),
-                    jt.as_slice(),
+                    jac.as_slice(),
                 );
             } else {
-                product_skipping_zeros(&mut ws.m_inv_jt[k][p], inverse, jt);
+                product_transpose_skipping_zeros(&mut ws.m_inv_jt[k][p], inverse, jac);
             }
         }
     }
@@ -692,12 +684,13 @@ fn form_schur_complement(ws: &mut Workspace) -> Result<(), String> {
                 if ws.set.row_start[bi] < ws.set.row_start[bj] {
                     continue;
                 }
-                let (jt, y) = (&ws.jt[bi][pi], &ws.m_inv_jt[bj][pj]);
+                let jac = &ws.set.block(ws.set.order[bi]).parts[pi].1;
+                let y = &ws.m_inv_jt[bj][pj];
                 let (row, col) = (ws.set.row_start[bi], ws.set.row_start[bj]);
-                if jt.shape() == (6, 5) && y.shape() == (6, 5) {
-                    add_transpose_product_6x5(&mut ws.schur, row, col, jt.as_slice(), y.as_slice());
+                if jac.shape() == (5, 6) && y.shape() == (6, 5) {
+                    add_block_product_5x6(&mut ws.schur, row, col, jac.as_slice(), y.as_slice());
                 } else {
-                    add_transpose_product(&mut ws.schur, row, col, jt, y);
+                    add_block_product(&mut ws.schur, row, col, jac, y);
                 }
             }
         }

@@ -9,38 +9,54 @@ use nalgebra::{DMatrix, DVectorViewMut};
 /// Relative size of the smallest pivot below which the Schur complement counts as singular.
 pub const RANK_TOLERANCE: f64 = 1e-12;
 
-/// target[row0.., col0..] += aᵀ b: every entry a dot product of two contiguous columns
-/// (the small blocks of the Schur complement; nalgebra's `gemm` hands dynamic sizes to a
-/// general kernel that allocates packing buffers).
-pub fn add_transpose_product(
+/// The most rows a constraint block has (a joint's).
+const MAX_BLOCK_ROWS: usize = 5;
+
+/// target[row0.., col0..] += a b for a constraint block's Jacobian part a (rows × width) and
+/// b = M_b⁻¹ Jᵀ of another (width × columns): the small blocks of the Schur complement.
+/// Column by column as a sum of a's contiguous columns: the entries of a column accumulate
+/// side by side instead of one dot product's long chain of dependent additions after
+/// another, each entry's terms in the order of the dot product (the same bits). (nalgebra's
+/// `gemm` hands dynamic sizes to a general kernel that allocates packing buffers.)
+pub fn add_block_product(
     target: &mut DMatrix<f64>,
     row0: usize,
     col0: usize,
     a: &DMatrix<f64>,
     b: &DMatrix<f64>,
 ) {
-    let inner = a.nrows();
+    let (rows, inner) = a.shape();
+    assert!(
+        rows <= MAX_BLOCK_ROWS,
+        "a constraint block has at most 5 rows"
+    );
     debug_assert_eq!(inner, b.nrows());
     let stride = target.nrows();
     let t = target.as_mut_slice();
-    let (a, a_cols) = (a.as_slice(), a.ncols());
-    let b_cols = b.ncols();
-    let b = b.as_slice();
-    for c in 0..b_cols {
-        let bc = &b[c * inner..(c + 1) * inner];
-        let out = &mut t[(col0 + c) * stride + row0..][..a_cols];
-        for (r, o) in out.iter_mut().enumerate() {
-            let ar = &a[r * inner..(r + 1) * inner];
-            *o += ar.iter().zip(bc).map(|(x, y)| x * y).sum::<f64>();
+    let a = a.as_slice();
+    if rows == 0 || inner == 0 {
+        return;
+    }
+    for (c, bc) in b.as_slice().chunks_exact(inner).enumerate() {
+        let mut sum = [0.0; MAX_BLOCK_ROWS];
+        let sum = &mut sum[..rows];
+        for (ak, &bkc) in a.chunks_exact(rows).zip(bc) {
+            for (s, &x) in sum.iter_mut().zip(ak) {
+                *s += x * bkc;
+            }
+        }
+        let out = &mut t[(col0 + c) * stride + row0..][..rows];
+        for (o, s) in out.iter_mut().zip(sum.iter()) {
+            *o += s;
         }
     }
 }
 
-/// [`add_transpose_product`] for a and b of 6×5 (a joint's rows on a rigid body, the common
-/// case), column-major: with the sizes known the loops unroll and lose their bounds
-/// checks. (nalgebra's fixed-size product on views of dynamic matrices keeps the runtime
-/// strides and is slower.)
-pub fn add_transpose_product_6x5(
+/// [`add_block_product`] for a of 5×6 and b of 6×5 (a joint's rows on a rigid body, the
+/// common case): with the sizes known the loops unroll and lose their bounds checks.
+/// (nalgebra's fixed-size product on views of dynamic matrices keeps the runtime strides
+/// and is slower.)
+pub fn add_block_product_5x6(
     target: &mut DMatrix<f64>,
     row0: usize,
     col0: usize,
@@ -48,34 +64,36 @@ pub fn add_transpose_product_6x5(
     b: &[f64],
 ) {
     let (a, b): (&[f64; 30], &[f64; 30]) = (
-        a.try_into().expect("a is 6×5"),
+        a.try_into().expect("a is 5×6"),
         b.try_into().expect("b is 6×5"),
     );
     let stride = target.nrows();
     let t = target.as_mut_slice();
     for c in 0..5 {
-        let bc = &b[c * 6..c * 6 + 6];
-        let out = &mut t[(col0 + c) * stride + row0..][..5];
-        for (r, o) in out.iter_mut().enumerate() {
-            let ar = &a[r * 6..r * 6 + 6];
-            let mut sum = 0.0;
-            for k in 0..6 {
-                sum += ar[k] * bc[k];
+        let mut sum = [0.0; 5];
+        for k in 0..6 {
+            let bkc = b[c * 6 + k];
+            for r in 0..5 {
+                sum[r] += a[k * 5 + r] * bkc;
             }
-            *o += sum;
+        }
+        let out = &mut t[(col0 + c) * stride + row0..][..5];
+        for r in 0..5 {
+            out[r] += sum[r];
         }
     }
 }
 
-/// out = a b for a of 6×6 and b of 6×5, column-major (M_b⁻¹ Jᵀ on a rigid body).
-pub fn product_6x6_6x5(out: &mut [f64], a: &[f64], b: &[f64]) {
+/// out = a bᵀ for a of 6×6 and b of 5×6, column-major (M_b⁻¹ Jᵀ on a rigid body, from J as
+/// it is stored: no transposed copy).
+pub fn product_6x6_transpose_5x6(out: &mut [f64], a: &[f64], b: &[f64]) {
     let out: &mut [f64; 30] = out.try_into().expect("out is 6×5");
     let a: &[f64; 36] = a.try_into().expect("a is 6×6");
-    let b: &[f64; 30] = b.try_into().expect("b is 6×5");
+    let b: &[f64; 30] = b.try_into().expect("b is 5×6");
     for c in 0..5 {
         let mut column = [0.0; 6];
         for k in 0..6 {
-            let factor = b[c * 6 + k];
+            let factor = b[k * 5 + c];
             for i in 0..6 {
                 column[i] += a[k * 6 + i] * factor;
             }
@@ -199,18 +217,24 @@ pub fn inverse_from_cholesky(
     std::mem::swap(factor, inverse);
 }
 
-/// out = a b, skipping the zeros of b (a constraint Jacobian's transpose).
-pub fn product_skipping_zeros(out: &mut DMatrix<f64>, a: &DMatrix<f64>, b: &DMatrix<f64>) {
+/// out = a bᵀ, skipping the zeros of b (a constraint Jacobian's part, as it is stored).
+pub fn product_transpose_skipping_zeros(
+    out: &mut DMatrix<f64>,
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+) {
     let (n, inner) = a.shape();
-    debug_assert_eq!((out.nrows(), out.ncols()), (n, b.ncols()));
+    debug_assert_eq!((out.nrows(), out.ncols()), (n, b.nrows()));
+    debug_assert_eq!(b.ncols(), inner);
     let a = a.as_slice();
-    let b_cols = b.ncols();
+    let b_rows = b.nrows();
     let b = b.as_slice();
     let out = out.as_mut_slice();
-    for c in 0..b_cols {
+    for c in 0..b_rows {
         let target = &mut out[c * n..(c + 1) * n];
         target.fill(0.0);
-        for (k, &factor) in b[c * inner..(c + 1) * inner].iter().enumerate() {
+        for k in 0..inner {
+            let factor = b[k * b_rows + c];
             if factor != 0.0 {
                 for (t, &x) in target.iter_mut().zip(&a[k * n..(k + 1) * n]) {
                     *t += x * factor;

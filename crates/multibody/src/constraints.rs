@@ -47,8 +47,8 @@ impl ConstraintBlock {
 
     /// Φ̇ = J v, written into `out`.
     pub fn rate_into(&self, velocity: &DVector<f64>, mut out: DVectorViewMut<f64>) {
-        out.fill(0.0);
         let (out, velocity) = (out.as_mut_slice(), velocity.as_slice());
+        out.fill(0.0);
         for (offset, jac) in &self.parts {
             add_product(out, 1.0, jac, &velocity[*offset..*offset + jac.ncols()]);
         }
@@ -311,7 +311,9 @@ impl ArmModel {
         let child_part = block.parts.len() - 1;
         {
             let child_jac = &mut block.parts[child_part].1;
-            child_jac.fill(0.0);
+            // On the slice: nalgebra's fill walks a strided iterator, and was two fifths of
+            // the joints' time.
+            child_jac.as_mut_slice().fill(0.0);
             for i in 0..3 {
                 child_jac[(i, LINEAR + i)] = 1.0;
             }
@@ -323,7 +325,7 @@ impl ArmModel {
         }
         if parent.body.is_some() {
             let parent_jac = &mut block.parts[0].1;
-            parent_jac.fill(0.0);
+            parent_jac.as_mut_slice().fill(0.0);
             for i in 0..3 {
                 parent_jac[(i, LINEAR + i)] = -1.0;
             }
@@ -368,7 +370,7 @@ impl ArmModel {
         let mut c_rate = 0.0;
         for (part, (col, row)) in t.angle_parts.iter_mut().enumerate() {
             let on_parent = part == 0 && parent.body.is_some();
-            row.fill(0.0);
+            row.as_mut_slice().fill(0.0);
             let v = c.velocity.rows(*col, row.len());
             for k in 0..3 {
                 let (rs, rc) = if on_parent {

@@ -349,7 +349,7 @@ impl ArmModel {
                 &qf_dot,
                 q.rows_mut(0, width),
             );
-            q.neg_mut();
+            q.as_mut_slice().iter_mut().for_each(|x| *x = -*x);
             add_gravity_force(
                 body,
                 bi,
@@ -453,7 +453,7 @@ impl ArmModel {
         let w = f.angular_velocity;
         let value = f.origin + f.rotation * u - anchor;
         let jac = &mut block.parts[0].1;
-        jac.fill(0.0);
+        jac.as_mut_slice().fill(0.0);
         for i in 0..3 {
             jac[(i, LINEAR + i)] = 1.0;
         }
@@ -579,13 +579,13 @@ fn invert_mass_blocks(ws: &mut Workspace) -> Result<(), String> {
             }
             6 => match rigid_body_inverse(m) {
                 Some(inv) => {
-                    inverse.copy_from(&inv);
+                    inverse.as_mut_slice().copy_from_slice(inv.as_slice());
                     true
                 }
                 None => false,
             },
             _ => {
-                factor.copy_from(m);
+                factor.as_mut_slice().copy_from_slice(m.as_slice());
                 let ok = cholesky_in_place(factor, pivots);
                 if ok {
                     inverse_from_cholesky(factor, pivots, inverse);
@@ -655,7 +655,7 @@ fn symmetric_positive_inverse(m: &Matrix3<f64>) -> Option<Matrix3<f64>> {
     ))
 }
 
-/// Inverts M, forms Y = M_b⁻¹ Jᵀ for every constraint part and the lower band of
+/// Inverts M, forms Y = M_b⁻¹ Jᵀ for every constraint part and the lower envelope of
 /// S = J M⁻¹ Jᵀ (only parts on the same mass block interact).
 fn form_schur_complement(ws: &mut Workspace) -> Result<(), String> {
     invert_mass_blocks(ws)?;
@@ -757,8 +757,10 @@ fn schur_solve(ws: &mut Workspace) -> Result<(), String> {
         let block = ws.set.block(ws.set.order[k]);
         let rows = block.rows();
         let mut rhs = ws.multipliers.rows_mut(start, rows);
-        rhs.copy_from(&ws.rows.rows(start, rows));
-        rhs.neg_mut();
+        let gamma = &ws.rows.as_slice()[start..start + rows];
+        for (r, g) in rhs.as_mut_slice().iter_mut().zip(gamma) {
+            *r = -g;
+        }
         let rhs = rhs.as_mut_slice();
         for (col, jac) in &block.parts {
             add_product(
@@ -770,7 +772,11 @@ fn schur_solve(ws: &mut Workspace) -> Result<(), String> {
         }
     }
     factor_and_solve_schur(ws)?;
-    ws.evaluation.acceleration.copy_from(&ws.m_inv_f);
+    // On slices, as the products: nalgebra's copy walks a strided iterator.
+    ws.evaluation
+        .acceleration
+        .as_mut_slice()
+        .copy_from_slice(ws.m_inv_f.as_slice());
     add_m_inv_jt_times(ws, -1.0, Target::Acceleration);
     Ok(())
 }
@@ -855,11 +861,11 @@ fn null_space_solve(ws: &mut Workspace) -> Result<(), String> {
 
 /// Δ = M⁻¹ Jᵀ (J M⁻¹ Jᵀ)⁻¹ r for r in `ws.rows`: the smallest correction, in the
 /// kinetic-energy metric, that changes the constraint rows by r; into `ws.correction`.
-/// Through the banded Schur complement; where the Jacobian is rank-deficient, through a
-/// dense LU of S (which allocates).
+/// Through the envelope of the Schur complement; where the Jacobian is rank-deficient,
+/// through a dense LU of S (which allocates).
 fn mass_weighted_correction(ws: &mut Workspace) -> Result<(), String> {
     form_schur_complement(ws)?;
-    // The lower band of S, kept for the dense fallback: the factorisation overwrites it.
+    // The lower envelope of S, kept for the dense fallback: the factorisation overwrites it.
     ws.multipliers.copy_from(&ws.rows);
     let rows = ws.constraint_rows();
     ws.schur_saved.copy_from(&ws.schur);
@@ -876,7 +882,7 @@ fn mass_weighted_correction(ws: &mut Workspace) -> Result<(), String> {
             .ok_or("the constraint Jacobian is singular; cannot project")?;
         ws.multipliers.copy_from(&mu);
     }
-    ws.correction.fill(0.0);
+    ws.correction.as_mut_slice().fill(0.0);
     add_m_inv_jt_times(ws, 1.0, Target::Correction);
     Ok(())
 }

@@ -1,8 +1,8 @@
 //! The small dense kernels of the acceleration solve, written in place on preallocated
 //! storage: a Cholesky factorisation of the (6+n)² body blocks of the mass matrix with its
-//! solves, and the factorisation of the banded Schur complement. nalgebra's factorisations
-//! take their matrix by value and return new storage, which would allocate on every
-//! evaluation of the dynamics.
+//! solves, the products that form the Schur complement, and its factorisation (by blocks,
+//! or inside its envelope). nalgebra's factorisations take their matrix by value and return
+//! new storage, which would allocate on every evaluation of the dynamics.
 
 use nalgebra::{DMatrix, DVectorViewMut};
 

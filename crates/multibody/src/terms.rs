@@ -74,13 +74,17 @@ pub fn body_inertia(body: &BodyModel, qf: &DVectorView<f64>, bi: &mut BodyInerti
     bi.first_moment = body.first_moment;
     if let Some(m) = &body.modes {
         bi.first_moment += modal_first_moment_times(body, qf);
-        bi.modal_mass.fill(0.0);
+        bi.modal_mass.as_mut_slice().fill(0.0);
         for k in 0..3 {
-            bi.modal_mass += &m.shape_products[k][k];
+            let diagonal = m.shape_products[k][k].as_slice();
+            for (x, &d) in bi.modal_mass.as_mut_slice().iter_mut().zip(diagonal) {
+                *x += d;
+            }
             for l in 0..3 {
                 // ∫ρ u_k S_l = ∫ρ u0_k S_l + q_fᵀ ∫ρ S_kᵀ S_l
                 let g = &mut bi.position_shape[k][l];
-                g.copy_from(&m.position_shape[k][l]);
+                g.as_mut_slice()
+                    .copy_from_slice(m.position_shape[k][l].as_slice());
                 g.gemv_tr(1.0, &m.shape_products[k][l], qf, 1.0);
             }
         }
@@ -118,7 +122,8 @@ pub fn mass_matrix(
     rotation: &Matrix3<f64>,
     m: &mut DMatrix<f64>,
 ) {
-    m.fill(0.0);
+    // On the slice: nalgebra's fill walks a strided iterator, several times slower.
+    m.as_mut_slice().fill(0.0);
     for i in 0..3 {
         m[(i, i)] = body.mass;
     }

@@ -10,6 +10,7 @@
 //! the modes couple into the chain.
 
 use crate::layout::{ANGULAR, LINEAR, MODAL_VELOCITY};
+use crate::linalg::add_product;
 use crate::model::{ArmModel, JointModel};
 use crate::state::{BodyFrame, Coordinates};
 use crate::terms::skew;
@@ -46,9 +47,10 @@ impl ConstraintBlock {
 
     /// Φ̇ = J v, written into `out`.
     pub fn rate_into(&self, velocity: &DVector<f64>, mut out: DVectorViewMut<f64>) {
+        let (out, velocity) = (out.as_mut_slice(), velocity.as_slice());
         out.fill(0.0);
         for (offset, jac) in &self.parts {
-            out.gemv(1.0, jac, &velocity.rows(*offset, jac.ncols()), 1.0);
+            add_product(out, 1.0, jac, &velocity[*offset..*offset + jac.ncols()]);
         }
     }
 }
@@ -127,7 +129,12 @@ fn times(m: &DMatrix<f64>, v: &DVectorView<f64>) -> Vector3<f64> {
 }
 
 impl ArmModel {
-    fn side<'a>(&self, c: &'a Coordinates, body: Option<usize>) -> Side<'a> {
+    fn side<'a>(
+        &self,
+        c: &'a Coordinates,
+        body: Option<usize>,
+        frame: Option<&BodyFrame>,
+    ) -> Side<'a> {
         match body {
             None => Side {
                 frame: BodyFrame {
@@ -143,7 +150,7 @@ impl ArmModel {
             Some(b) => {
                 let (qf, qf_dot) = self.modal(c, b);
                 Side {
-                    frame: self.body_frame(c, b),
+                    frame: frame.cloned().unwrap_or_else(|| self.body_frame(c, b)),
                     body: Some(b),
                     qf,
                     qf_dot,
@@ -244,9 +251,26 @@ impl ArmModel {
 
     /// [`Self::joint_terms`] into storage made by [`Self::new_joint_terms`].
     pub fn fill_joint_terms(&self, c: &Coordinates, j: usize, reference: f64, t: &mut JointTerms) {
+        let child = self.body_frame(c, self.joints[j].child);
+        self.fill_joint_terms_with(c, None, &child, j, reference, t);
+    }
+
+    /// [`Self::fill_joint_terms`] with the frames of the bodies already read from `c` (the
+    /// dynamics reads every body's once per evaluation; reading them again per joint was
+    /// a fifth of the joints' cost): `frames`, indexed by body (`None`: read here), and
+    /// the child's.
+    pub(crate) fn fill_joint_terms_with(
+        &self,
+        c: &Coordinates,
+        frames: Option<&[BodyFrame]>,
+        child: &BodyFrame,
+        j: usize,
+        reference: f64,
+        t: &mut JointTerms,
+    ) {
         let joint = &self.joints[j];
-        let parent = self.side(c, joint.parent);
-        let child = self.body_frame(c, joint.child);
+        let parent_frame = joint.parent.zip(frames).map(|(b, f)| &f[b]);
+        let parent = self.side(c, joint.parent, parent_frame);
         let np = parent.qf.len();
         let shape = joint
             .attachment
@@ -276,18 +300,20 @@ impl ArmModel {
         };
         let x1 = Self::parent_vector(&parent, &theta, &theta_dot, &e1);
         let x2 = Self::parent_vector(&parent, &theta, &theta_dot, &e2);
-        let y_axis = Self::child_vector(&child, &joint.axis);
-        let y_b1 = Self::child_vector(&child, &joint.b1);
-        let att1 = Self::dot_term(&parent, &child, &x1, &y_axis);
-        let att2 = Self::dot_term(&parent, &child, &x2, &y_axis);
-        let cos_term = Self::dot_term(&parent, &child, &x1, &y_b1);
-        let sin_term = Self::dot_term(&parent, &child, &x2, &y_b1);
+        let y_axis = Self::child_vector(child, &joint.axis);
+        let y_b1 = Self::child_vector(child, &joint.b1);
+        let att1 = Self::dot_term(&parent, child, &x1, &y_axis);
+        let att2 = Self::dot_term(&parent, child, &x2, &y_axis);
+        let cos_term = Self::dot_term(&parent, child, &x1, &y_b1);
+        let sin_term = Self::dot_term(&parent, child, &x2, &y_b1);
 
         let block = &mut t.block;
         let child_part = block.parts.len() - 1;
         {
             let child_jac = &mut block.parts[child_part].1;
-            child_jac.fill(0.0);
+            // On the slice: nalgebra's fill walks a strided iterator, and was two fifths of
+            // the joints' time.
+            child_jac.as_mut_slice().fill(0.0);
             for i in 0..3 {
                 child_jac[(i, LINEAR + i)] = 1.0;
             }
@@ -299,7 +325,7 @@ impl ArmModel {
         }
         if parent.body.is_some() {
             let parent_jac = &mut block.parts[0].1;
-            parent_jac.fill(0.0);
+            parent_jac.as_mut_slice().fill(0.0);
             for i in 0..3 {
                 parent_jac[(i, LINEAR + i)] = -1.0;
             }
@@ -344,7 +370,7 @@ impl ArmModel {
         let mut c_rate = 0.0;
         for (part, (col, row)) in t.angle_parts.iter_mut().enumerate() {
             let on_parent = part == 0 && parent.body.is_some();
-            row.fill(0.0);
+            row.as_mut_slice().fill(0.0);
             let v = c.velocity.rows(*col, row.len());
             for k in 0..3 {
                 let (rs, rc) = if on_parent {

@@ -7,11 +7,12 @@
 use crate::constraints::{ConstraintBlock, JointTerms};
 use crate::layout::{ANGULAR, LINEAR, MODAL_VELOCITY};
 use crate::linalg::{
-    add_transpose_product, banded_cholesky_solve, cholesky_in_place, clear_lower_band,
-    inverse_from_cholesky, product_skipping_zeros,
+    add_block_product, add_block_product_5x6, add_product, block_tridiagonal_cholesky_solve,
+    cholesky_in_place, clear_lower_envelope, envelope_cholesky_solve, inverse_from_cholesky,
+    product_6x6_transpose_5x6, product_transpose_skipping_zeros, set_product, BLOCK,
 };
 use crate::model::ArmModel;
-use crate::state::Coordinates;
+use crate::state::{BodyFrame, Coordinates};
 use crate::terms::{add_gravity_force, body_inertia, mass_matrix, quadratic_velocity, BodyInertia};
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Vector3};
 
@@ -84,12 +85,16 @@ enum BlockId {
 /// steps allocate nothing. The results of the last evaluation are in `evaluation`.
 #[derive(Clone, Debug)]
 pub struct Workspace {
+    /// The bodies' frames at the coordinates of the evaluation.
+    frames: Vec<BodyFrame>,
     inertia: Vec<BodyInertia>,
     /// Diagonal blocks of M, bodies then rotors: (first column, block), sorted by column.
     mass_blocks: Vec<(usize, DMatrix<f64>)>,
     /// Cholesky factors of `mass_blocks` (lower triangles), and the blocks' inverses.
     factors: Vec<DMatrix<f64>>,
     inverses: Vec<DMatrix<f64>>,
+    /// The reciprocal pivots of a factor in `factors` (the widest block's width).
+    block_pivots: Vec<f64>,
     force: DVector<f64>,
     set: ConstraintSet,
     /// For every part of every constraint block (in row order), the mass block it lies on.
@@ -98,14 +103,17 @@ pub struct Workspace {
     on_block: Vec<Vec<(usize, usize)>>,
     /// M_b⁻¹ Jᵀ for every part, indexed like `part_block`.
     m_inv_jt: Vec<Vec<DMatrix<f64>>>,
-    /// Jᵀ of every part (width × rows), so that the blocks of S are dot products of
-    /// contiguous columns.
-    jt: Vec<Vec<DMatrix<f64>>>,
-    /// S = J M⁻¹ Jᵀ: only entries within `bandwidth` of the diagonal are used.
+    /// S = J M⁻¹ Jᵀ: only its lower envelope, rows j..=`schur_column_end[j]` of column j,
+    /// is used.
     schur: DMatrix<f64>,
     /// A copy of S for the projection's dense fallback.
     schur_saved: DMatrix<f64>,
-    bandwidth: usize,
+    schur_column_end: Vec<usize>,
+    /// 1 / the pivots of S's factor.
+    schur_reciprocal_pivots: Vec<f64>,
+    /// Whether S is block-tridiagonal in blocks of [`BLOCK`] rows (compliant joints, no
+    /// anchor), for the factorisation by blocks.
+    schur_in_blocks: bool,
     /// Right-hand side of the Schur system, then its solution (λ or μ).
     multipliers: DVector<f64>,
     /// γ of (22), and constraint residuals or rates for the projection.
@@ -179,6 +187,7 @@ impl ArmModel {
         }
         let factors: Vec<DMatrix<f64>> = mass_blocks.iter().map(|(_, m)| m.clone()).collect();
         let inverses = factors.clone();
+        let widest = mass_blocks.iter().map(|(_, m)| m.nrows()).max();
         let joints: Vec<JointTerms> = (0..nj).map(|j| self.new_joint_terms(j)).collect();
         let mut gears = Vec::new();
         let mut order = Vec::new();
@@ -202,10 +211,20 @@ impl ArmModel {
             ConstraintBlock::new(3, &[(body.velocity, body.velocity_len())])
         });
         let mut ws = Workspace {
+            frames: vec![
+                BodyFrame {
+                    origin: Vector3::zeros(),
+                    rotation: Matrix3::identity(),
+                    linear_velocity: Vector3::zeros(),
+                    angular_velocity: Vector3::zeros(),
+                };
+                self.bodies.len()
+            ],
             inertia,
             mass_blocks,
             factors,
             inverses,
+            block_pivots: vec![0.0; widest.unwrap_or(0)],
             force: DVector::zeros(nv),
             set: ConstraintSet {
                 joints,
@@ -217,10 +236,11 @@ impl ArmModel {
             part_block: Vec::new(),
             on_block: Vec::new(),
             m_inv_jt: Vec::new(),
-            jt: Vec::new(),
             schur: DMatrix::zeros(0, 0),
             schur_saved: DMatrix::zeros(0, 0),
-            bandwidth: 0,
+            schur_column_end: Vec::new(),
+            schur_reciprocal_pivots: Vec::new(),
+            schur_in_blocks: false,
             multipliers: DVector::zeros(0),
             rows: DVector::zeros(0),
             m_inv_f: DVector::zeros(nv),
@@ -236,8 +256,8 @@ impl ArmModel {
             },
         };
         // The structure of the Schur complement: which parts meet on which mass block. In a
-        // serial chain S is banded (a joint's rows meet only its neighbours'); the
-        // bandwidth follows from the structure alone.
+        // serial chain S is banded (a joint's rows meet only its neighbours'); its envelope
+        // follows from the structure alone.
         let mut row_start = Vec::with_capacity(ws.set.order.len());
         let mut part_block = Vec::with_capacity(ws.set.order.len());
         let mut m_inv_jt = Vec::with_capacity(ws.set.order.len());
@@ -258,28 +278,40 @@ impl ArmModel {
             part_block.push(blocks_of_parts);
             m_inv_jt.push(ys);
         }
-        let mut bandwidth = 0;
+        // The last row of every column of S's lower triangle that a pair of blocks on a
+        // common mass block reaches, made non-decreasing: the envelope the factor fills.
+        let mut column_end: Vec<usize> = (0..rows).collect();
         for parts in &on_block {
             for &(bi, _) in parts {
                 for &(bj, _) in parts {
-                    let (ri, rj) = (
-                        ws.set.block(ws.set.order[bi]).rows(),
-                        ws.set.block(ws.set.order[bj]).rows(),
-                    );
-                    let lower = row_start[bi].min(row_start[bj]);
-                    let upper = (row_start[bi] + ri).max(row_start[bj] + rj);
-                    bandwidth = bandwidth.max(upper - lower - 1);
+                    if row_start[bi] < row_start[bj] {
+                        continue;
+                    }
+                    let last_row = row_start[bi] + ws.set.block(ws.set.order[bi]).rows() - 1;
+                    let columns = ws.set.block(ws.set.order[bj]).rows();
+                    for end in &mut column_end[row_start[bj]..row_start[bj] + columns] {
+                        *end = (*end).max(last_row);
+                    }
                 }
             }
+        }
+        for j in 1..rows {
+            column_end[j] = column_end[j].max(column_end[j - 1]);
         }
         ws.set.row_start = row_start;
         ws.part_block = part_block;
         ws.on_block = on_block;
-        ws.jt = m_inv_jt.clone();
         ws.m_inv_jt = m_inv_jt;
         ws.schur = DMatrix::zeros(rows, rows);
         ws.schur_saved = DMatrix::zeros(rows, rows);
-        ws.bandwidth = bandwidth;
+        ws.schur_in_blocks = rows > 0
+            && rows % BLOCK == 0
+            && column_end
+                .iter()
+                .enumerate()
+                .all(|(j, &end)| end == (j / BLOCK * BLOCK + 2 * BLOCK - 1).min(rows - 1));
+        ws.schur_column_end = column_end;
+        ws.schur_reciprocal_pivots = vec![0.0; rows];
         ws.multipliers = DVector::zeros(rows);
         ws.rows = DVector::zeros(rows);
         ws
@@ -300,7 +332,8 @@ impl ArmModel {
             "the workspace was made for another model"
         );
         for (b, body) in self.bodies.iter().enumerate() {
-            let frame = self.body_frame(c, b);
+            ws.frames[b] = self.body_frame(c, b);
+            let frame = &ws.frames[b];
             let (qf, qf_dot) = self.modal(c, b);
             let bi = &mut ws.inertia[b];
             body_inertia(body, &qf, bi);
@@ -316,7 +349,7 @@ impl ArmModel {
                 &qf_dot,
                 q.rows_mut(0, width),
             );
-            q.neg_mut();
+            q.as_mut_slice().iter_mut().for_each(|x| *x = -*x);
             add_gravity_force(
                 body,
                 bi,
@@ -333,7 +366,7 @@ impl ArmModel {
         if let Some(loads) = loads {
             // External wrenches.
             let last = self.bodies.len() - 1;
-            let ee_frame = self.body_frame(c, last);
+            let ee_frame = &ws.frames[last];
             let w = &loads.end_effector_wrench;
             let f = Vector3::new(w[0], w[1], w[2]);
             let t = Vector3::new(w[3], w[4], w[5]);
@@ -345,7 +378,7 @@ impl ArmModel {
                 ws.force[l.angular() + k] += moment[k];
             }
             if self.base_kind == arm::BaseKind::FreeFloating {
-                let base = self.body_frame(c, 0);
+                let base = &ws.frames[0];
                 let w = &loads.base_wrench;
                 let moment = base.rotation.transpose() * Vector3::new(w[3], w[4], w[5]);
                 let l = self.layout.body(0);
@@ -359,7 +392,9 @@ impl ArmModel {
         let nb = self.bodies.len();
         for (j, joint) in self.joints.iter().enumerate() {
             let terms = &mut ws.set.joints[j];
-            self.fill_joint_terms(c, j, angle_reference[j], terms);
+            let child = &ws.frames[joint.child];
+            let frames = Some(ws.frames.as_slice());
+            self.fill_joint_terms_with(c, frames, child, j, angle_reference[j], terms);
             let d = &joint.drive;
             let rotor = self.rotor_offset(j);
             let rotor_rate = c.velocity[rotor];
@@ -418,7 +453,7 @@ impl ArmModel {
         let w = f.angular_velocity;
         let value = f.origin + f.rotation * u - anchor;
         let jac = &mut block.parts[0].1;
-        jac.fill(0.0);
+        jac.as_mut_slice().fill(0.0);
         for i in 0..3 {
             jac[(i, LINEAR + i)] = 1.0;
         }
@@ -526,6 +561,7 @@ impl ArmModel {
 /// Inverts the diagonal blocks of M into `ws.inverses`: rotors by division, rigid bodies
 /// in closed form, flexible bodies through a Cholesky factorisation.
 fn invert_mass_blocks(ws: &mut Workspace) -> Result<(), String> {
+    let pivots = &mut ws.block_pivots;
     let blocks = ws
         .mass_blocks
         .iter()
@@ -543,16 +579,16 @@ fn invert_mass_blocks(ws: &mut Workspace) -> Result<(), String> {
             }
             6 => match rigid_body_inverse(m) {
                 Some(inv) => {
-                    inverse.copy_from(&inv);
+                    inverse.as_mut_slice().copy_from_slice(inv.as_slice());
                     true
                 }
                 None => false,
             },
             _ => {
-                factor.copy_from(m);
-                let ok = cholesky_in_place(factor);
+                factor.as_mut_slice().copy_from_slice(m.as_slice());
+                let ok = cholesky_in_place(factor, pivots);
                 if ok {
-                    inverse_from_cholesky(factor, inverse);
+                    inverse_from_cholesky(factor, pivots, inverse);
                 }
                 ok
             }
@@ -577,7 +613,7 @@ fn rigid_body_inverse(m: &DMatrix<f64>) -> Option<Matrix6<f64>> {
     let b: Matrix3<f64> = m.fixed_view::<3, 3>(LINEAR, ANGULAR).into_owned();
     let j: Matrix3<f64> = m.fixed_view::<3, 3>(ANGULAR, ANGULAR).into_owned();
     let centre_inertia = j - b.transpose() * b / mass;
-    let centre_inverse = centre_inertia.cholesky()?.inverse();
+    let centre_inverse = symmetric_positive_inverse(&centre_inertia)?;
     let g = b * centre_inverse / mass;
     let mut inv = Matrix6::zeros();
     inv.fixed_view_mut::<3, 3>(LINEAR, LINEAR)
@@ -590,7 +626,36 @@ fn rigid_body_inverse(m: &DMatrix<f64>) -> Option<Matrix6<f64>> {
     Some(inv)
 }
 
-/// Inverts M, forms Jᵀ and Y = M_b⁻¹ Jᵀ for every constraint part and the lower band of
+/// The inverse of a symmetric 3×3 matrix by its adjugate, `None` unless it is positive
+/// definite (its leading minors positive: Sylvester's criterion). A tenth of the time of
+/// nalgebra's generic Cholesky factorisation and inverse, which was a sixth of the cost of
+/// inverting a rigid body's mass block.
+fn symmetric_positive_inverse(m: &Matrix3<f64>) -> Option<Matrix3<f64>> {
+    let (a, b, c) = (m[(0, 0)], m[(0, 1)], m[(0, 2)]);
+    let (d, e, f) = (m[(1, 1)], m[(1, 2)], m[(2, 2)]);
+    // Cofactors of the first row, then the rest of the symmetric adjugate.
+    let (c00, c01, c02) = (d * f - e * e, c * e - b * f, b * e - c * d);
+    let det = a * c00 + b * c01 + c * c02;
+    let minor = a * d - b * b;
+    if !(a > 0.0 && minor > 0.0 && det > 0.0 && det.is_finite()) {
+        return None;
+    }
+    let (c11, c12, c22) = (a * f - c * c, b * c - a * e, minor);
+    let s = 1.0 / det;
+    Some(Matrix3::new(
+        c00 * s,
+        c01 * s,
+        c02 * s,
+        c01 * s,
+        c11 * s,
+        c12 * s,
+        c02 * s,
+        c12 * s,
+        c22 * s,
+    ))
+}
+
+/// Inverts M, forms Y = M_b⁻¹ Jᵀ for every constraint part and the lower envelope of
 /// S = J M⁻¹ Jᵀ (only parts on the same mass block interact).
 fn form_schur_complement(ws: &mut Workspace) -> Result<(), String> {
     invert_mass_blocks(ws)?;
@@ -598,19 +663,20 @@ fn form_schur_complement(ws: &mut Workspace) -> Result<(), String> {
         let parts = &ws.set.block(ws.set.order[k]).parts;
         for (p, (_, jac)) in parts.iter().enumerate() {
             let inverse = &ws.inverses[ws.part_block[k][p]];
-            let jt = &mut ws.jt[k][p];
-            jt.tr_copy_from(jac);
-            if jt.shape() == (6, 5) {
-                // A joint's rows on a rigid body, the common case: nalgebra's fixed-size
-                // product is unrolled and vectorised.
-                let y = inverse.fixed_view::<6, 6>(0, 0) * jt.fixed_view::<6, 5>(0, 0);
-                ws.m_inv_jt[k][p].copy_from(&y);
+            if jac.shape() == (5, 6) {
+                // A joint's rows on a rigid body, the common case: a kernel of fixed size,
+                // unrolled and vectorised.
+                product_6x6_transpose_5x6(
+                    ws.m_inv_jt[k][p].as_mut_slice(),
+                    inverse.as_slice(),
+                    jac.as_slice(),
+                );
             } else {
-                product_skipping_zeros(&mut ws.m_inv_jt[k][p], inverse, jt);
+                product_transpose_skipping_zeros(&mut ws.m_inv_jt[k][p], inverse, jac);
             }
         }
     }
-    clear_lower_band(&mut ws.schur, ws.bandwidth);
+    clear_lower_envelope(&mut ws.schur, &ws.schur_column_end);
     for parts in &ws.on_block {
         for &(bi, pi) in parts {
             for &(bj, pj) in parts {
@@ -618,21 +684,34 @@ fn form_schur_complement(ws: &mut Workspace) -> Result<(), String> {
                 if ws.set.row_start[bi] < ws.set.row_start[bj] {
                     continue;
                 }
-                let (jt, y) = (&ws.jt[bi][pi], &ws.m_inv_jt[bj][pj]);
+                let jac = &ws.set.block(ws.set.order[bi]).parts[pi].1;
+                let y = &ws.m_inv_jt[bj][pj];
                 let (row, col) = (ws.set.row_start[bi], ws.set.row_start[bj]);
-                if jt.shape() == (6, 5) && y.shape() == (6, 5) {
-                    let block = jt
-                        .fixed_view::<6, 5>(0, 0)
-                        .tr_mul(&y.fixed_view::<6, 5>(0, 0));
-                    let mut target = ws.schur.fixed_view_mut::<5, 5>(row, col);
-                    target += block;
+                if jac.shape() == (5, 6) && y.shape() == (6, 5) {
+                    add_block_product_5x6(&mut ws.schur, row, col, jac.as_slice(), y.as_slice());
                 } else {
-                    add_transpose_product(&mut ws.schur, row, col, jt, y);
+                    add_block_product(&mut ws.schur, row, col, jac, y);
                 }
             }
         }
     }
     Ok(())
+}
+
+/// Solves S x = b for b in `ws.multipliers`, in place, S overwritten by its factor.
+fn factor_and_solve_schur(ws: &mut Workspace) -> Result<(), String> {
+    let rows = ws.constraint_rows();
+    let b = ws.multipliers.rows_mut(0, rows);
+    if ws.schur_in_blocks {
+        block_tridiagonal_cholesky_solve(&mut ws.schur, &mut ws.schur_reciprocal_pivots, b)
+    } else {
+        envelope_cholesky_solve(
+            &mut ws.schur,
+            &ws.schur_column_end,
+            &mut ws.schur_reciprocal_pivots,
+            b,
+        )
+    }
 }
 
 /// Which buffer [`add_m_inv_jt_times`] adds to.
@@ -646,7 +725,8 @@ enum Target {
 fn add_m_inv_jt_times(ws: &mut Workspace, scale: f64, into: Target) {
     for k in 0..ws.set.order.len() {
         let rows = ws.set.block(ws.set.order[k]).rows();
-        let mu = ws.multipliers.rows(ws.set.row_start[k], rows);
+        let start = ws.set.row_start[k];
+        let mu = &ws.multipliers.as_slice()[start..start + rows];
         let parts = &ws.set.block(ws.set.order[k]).parts;
         for (p, (col, _)) in parts.iter().enumerate() {
             let y = &ws.m_inv_jt[k][p];
@@ -654,7 +734,8 @@ fn add_m_inv_jt_times(ws: &mut Workspace, scale: f64, into: Target) {
                 Target::Acceleration => &mut ws.evaluation.acceleration,
                 Target::Correction => &mut ws.correction,
             };
-            target.rows_mut(*col, y.nrows()).gemv(scale, y, &mu, 1.0);
+            let target = &mut target.as_mut_slice()[*col..*col + y.nrows()];
+            add_product(target, scale, y, mu);
         }
     }
 }
@@ -664,25 +745,38 @@ fn add_m_inv_jt_times(ws: &mut Workspace, scale: f64, into: Target) {
 fn schur_solve(ws: &mut Workspace) -> Result<(), String> {
     form_schur_complement(ws)?;
     for ((col, m), inverse) in ws.mass_blocks.iter().zip(&ws.inverses) {
-        let w = m.nrows();
-        ws.m_inv_f
-            .rows_mut(*col, w)
-            .gemv(1.0, inverse, &ws.force.rows(*col, w), 0.0);
+        let range = *col..*col + m.nrows();
+        set_product(
+            &mut ws.m_inv_f.as_mut_slice()[range.clone()],
+            inverse,
+            &ws.force.as_slice()[range],
+        );
     }
     for k in 0..ws.set.order.len() {
         let start = ws.set.row_start[k];
         let block = ws.set.block(ws.set.order[k]);
         let rows = block.rows();
         let mut rhs = ws.multipliers.rows_mut(start, rows);
-        rhs.copy_from(&ws.rows.rows(start, rows));
-        rhs.neg_mut();
+        let gamma = &ws.rows.as_slice()[start..start + rows];
+        for (r, g) in rhs.as_mut_slice().iter_mut().zip(gamma) {
+            *r = -g;
+        }
+        let rhs = rhs.as_mut_slice();
         for (col, jac) in &block.parts {
-            rhs.gemv(1.0, jac, &ws.m_inv_f.rows(*col, jac.ncols()), 1.0);
+            add_product(
+                rhs,
+                1.0,
+                jac,
+                &ws.m_inv_f.as_slice()[*col..*col + jac.ncols()],
+            );
         }
     }
-    let (bandwidth, rows) = (ws.bandwidth, ws.constraint_rows());
-    banded_cholesky_solve(&mut ws.schur, bandwidth, ws.multipliers.rows_mut(0, rows))?;
-    ws.evaluation.acceleration.copy_from(&ws.m_inv_f);
+    factor_and_solve_schur(ws)?;
+    // On slices, as the products: nalgebra's copy walks a strided iterator.
+    ws.evaluation
+        .acceleration
+        .as_mut_slice()
+        .copy_from_slice(ws.m_inv_f.as_slice());
     add_m_inv_jt_times(ws, -1.0, Target::Acceleration);
     Ok(())
 }
@@ -767,16 +861,15 @@ fn null_space_solve(ws: &mut Workspace) -> Result<(), String> {
 
 /// Δ = M⁻¹ Jᵀ (J M⁻¹ Jᵀ)⁻¹ r for r in `ws.rows`: the smallest correction, in the
 /// kinetic-energy metric, that changes the constraint rows by r; into `ws.correction`.
-/// Through the banded Schur complement; where the Jacobian is rank-deficient, through a
-/// dense LU of S (which allocates).
+/// Through the envelope of the Schur complement; where the Jacobian is rank-deficient,
+/// through a dense LU of S (which allocates).
 fn mass_weighted_correction(ws: &mut Workspace) -> Result<(), String> {
     form_schur_complement(ws)?;
-    // The lower band of S, kept for the dense fallback: the factorisation overwrites it.
+    // The lower envelope of S, kept for the dense fallback: the factorisation overwrites it.
     ws.multipliers.copy_from(&ws.rows);
     let rows = ws.constraint_rows();
-    let bandwidth = ws.bandwidth;
     ws.schur_saved.copy_from(&ws.schur);
-    if banded_cholesky_solve(&mut ws.schur, bandwidth, ws.multipliers.rows_mut(0, rows)).is_err() {
+    if factor_and_solve_schur(ws).is_err() {
         let mut full = ws.schur_saved.clone();
         for i in 0..rows {
             for k in 0..i {
@@ -789,7 +882,7 @@ fn mass_weighted_correction(ws: &mut Workspace) -> Result<(), String> {
             .ok_or("the constraint Jacobian is singular; cannot project")?;
         ws.multipliers.copy_from(&mu);
     }
-    ws.correction.fill(0.0);
+    ws.correction.as_mut_slice().fill(0.0);
     add_m_inv_jt_times(ws, 1.0, Target::Correction);
     Ok(())
 }

@@ -128,3 +128,34 @@ def test_the_parameter_sets_follow_the_tuning_rule_with_pinocchios_inertias(arm,
         assert [values["dob"][f"{name}[{j}]"] for j in range(1, 10)] == each, name
     assert not any(k.startswith("J_n[") for k in values["dob"]), "J_n is the drive's rotor inertia, not set"
     print(f"{arm}: E, Kp, Ki, Kd = rule x Pinocchio's M_ii to {worst:.1e} (relative)")
+
+
+@pytest.mark.parametrize("arm", ["lab9", "orbit9"])
+def test_the_parameter_sets_pid_is_stable_on_every_rigid_joint(arm, tmp_path):
+    """The distributed PID of the .ssp file's parameter set, closed around each joint as a
+    rigid inertia (Pinocchio's M_ii at q0): M s^3 + Kd s^2 + Kp s + Ki has its roots in the
+    left half-plane (numpy), and keeps them with 3.9 times the integral gain (the rule's
+    margin of 4, system_config's INTEGRAL_RATE_MARGIN). With orbit9's former integral_rate
+    0.5 its roots were at +0.06 +- 0.21j 1/s."""
+    import subprocess
+
+    import pinocchio as pin
+
+    from support.arms import pinocchio_arm
+
+    values = master.parameters_from_ssp(master.SYSTEMS / f"flexarm_{arm}.ssp")
+    urdf = tmp_path / f"{arm}.urdf"
+    subprocess.run([str(ROOT / "target" / "release" / "arm_urdf"), arm, str(urdf)], check=True, capture_output=True)
+    model = pinocchio_arm(urdf)
+    q0 = np.array([values["plant"][f"q0[{j}]"] for j in range(1, 10)])
+    inertia = np.diag(pin.crba(model, model.createData(), q0))
+    c = values["controller"]
+    worst = -np.inf
+    for j in range(1, 10):
+        kp, ki, kd = c[f"Kp[{j}]"], c[f"Ki[{j}]"], c[f"Kd[{j}]"]
+        for factor in (1.0, 3.9):
+            roots = np.roots([inertia[j - 1], kd, kp, factor * ki])
+            rate = max(roots.real) / max(abs(roots))
+            assert rate < 0, f"{arm} joint {j}: the PID with {factor} x Ki has roots {roots}"
+            worst = max(worst, rate)
+    print(f"{arm}: slowest relative decay of the PID's rigid-joint roots {worst:.2e}")

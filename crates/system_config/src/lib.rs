@@ -19,6 +19,14 @@ use std::path::Path;
 
 pub use arm::JOINTS;
 
+/// How far below `damping_rate` the rule keeps `integral_rate`. The distributed PID on a
+/// rigid joint of inertia M_ii closes M s^3 + Kd s^2 + Kp s + Ki, which with the rule's gains
+/// is M_ii (s^3 + d s^2 + lambda d s + i lambda d) for d = damping_rate, i = integral_rate:
+/// by Routh's criterion it is stable exactly when i < d. A quarter keeps the loop's gain
+/// margin on its integral at 4 (orbit9's 0.5 against d = 0.1 had poles at +0.06 +- 0.21j 1/s,
+/// and its PID's error grew through every run).
+pub const INTEGRAL_RATE_MARGIN: f64 = 4.0;
+
 /// `systems/flexarm.toml` as it was when this crate was built.
 pub const SHIPPED_TOML: &str = include_str!("../../../systems/flexarm.toml");
 
@@ -176,6 +184,28 @@ impl SystemConfig {
         if !config.q0().iter().all(|x| x.is_finite()) {
             return Err(format!("{origin}: run.q0 must be finite"));
         }
+        let arms = config.arms.keys().map(String::as_str);
+        for arm in std::iter::once("").chain(arms) {
+            let g = config.gains_for(arm);
+            let section = if arm.is_empty() {
+                "[gains]".to_string()
+            } else {
+                format!("arm {arm}")
+            };
+            let rates = [g.lambda, g.damping_rate, g.integral_rate];
+            if !rates.iter().all(|x| x.is_finite() && *x > 0.0) {
+                return Err(format!(
+                    "{origin}: the lambda, damping_rate and integral_rate of {section} must be positive and finite, not {rates:?}"
+                ));
+            }
+            if g.integral_rate * INTEGRAL_RATE_MARGIN > g.damping_rate {
+                return Err(format!(
+                    "{origin}: {section}: integral_rate = {} is more than damping_rate / {INTEGRAL_RATE_MARGIN} = {}: the distributed PID the rule tunes is stable only for integral_rate < damping_rate (Routh), and the rule keeps a margin of {INTEGRAL_RATE_MARGIN}",
+                    g.integral_rate,
+                    g.damping_rate / INTEGRAL_RATE_MARGIN
+                ));
+            }
+        }
         for arm in config.arms.keys() {
             let cutoff = config.gains_for(arm).velocity_cutoff.values();
             if !cutoff.iter().all(|f| f.is_finite() && *f >= 0.0) {
@@ -257,6 +287,34 @@ pub fn rigid_model(description: &ArmDescription) -> Result<RigidArm, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_pid_the_rule_would_make_unstable_is_refused_naming_the_arm() {
+        let unstable = SHIPPED_TOML.replace("integral_rate = 0.025", "integral_rate = 0.5");
+        assert_ne!(unstable, SHIPPED_TOML, "the shipped orbit9 integral_rate moved");
+        let e = SystemConfig::parse(&unstable, "test").unwrap_err();
+        assert!(
+            e.contains("arm orbit9: integral_rate = 0.5 is more than damping_rate / 4 = 0.025"),
+            "{e}"
+        );
+        // The rule's PID on a rigid joint: s^3 + d s^2 + lambda d s + i lambda d, Routh's
+        // condition d * (lambda d) > i lambda d, for the shipped rates of every arm.
+        let config = SystemConfig::shipped().unwrap();
+        for arm in ["lab9", "orbit9"] {
+            let g = config.gains_for(arm);
+            let (a2, a1, a0) = (
+                g.damping_rate,
+                g.lambda * g.damping_rate,
+                g.integral_rate * g.lambda * g.damping_rate,
+            );
+            assert!(a2 * a1 > a0, "{arm}: unstable, {g:?}");
+            // (up to the rounding of the products: orbit9 sits exactly at the margin)
+            assert!(
+                a2 * a1 >= INTEGRAL_RATE_MARGIN * a0 * (1.0 - 1e-12),
+                "{arm}: within the margin, {g:?}"
+            );
+        }
+    }
 
     #[test]
     fn only_a_regular_file_is_read() {

@@ -291,7 +291,10 @@ mod tests {
     #[test]
     fn a_pid_the_rule_would_make_unstable_is_refused_naming_the_arm() {
         let unstable = SHIPPED_TOML.replace("integral_rate = 0.025", "integral_rate = 0.5");
-        assert_ne!(unstable, SHIPPED_TOML, "the shipped orbit9 integral_rate moved");
+        assert_ne!(
+            unstable, SHIPPED_TOML,
+            "the shipped orbit9 integral_rate moved"
+        );
         let e = SystemConfig::parse(&unstable, "test").unwrap_err();
         assert!(
             e.contains("arm orbit9: integral_rate = 0.5 is more than damping_rate / 4 = 0.025"),

@@ -12,6 +12,14 @@ pub const RANK_TOLERANCE: f64 = 1e-12;
 /// The most rows a constraint block has (a joint's).
 const MAX_BLOCK_ROWS: usize = 5;
 
+/// The width of a flexible body's block of M with the default two modes per bending
+/// direction (6 + 4). The kernels below are written for any size, but with the loops'
+/// bounds unknown they spend most of their instructions on bounds checks and loop control
+/// (the 10×10 inverse took some 8000 instructions for 400 multiply-adds); they are
+/// compiled once more for this width, with constant bounds, and pick it at run time.
+/// The arithmetic and its order are the same, so are the bits.
+const FLEXIBLE_WIDTH: usize = 10;
+
 /// target[row0.., col0..] += a b for a constraint block's Jacobian part a (rows × width) and
 /// b = M_b⁻¹ Jᵀ of another (width × columns): the small blocks of the Schur complement.
 /// Column by column as a sum of a's contiguous columns: the entries of a column accumulate
@@ -26,6 +34,25 @@ pub fn add_block_product(
     b: &DMatrix<f64>,
 ) {
     let (rows, inner) = a.shape();
+    if (rows, inner) == (MAX_BLOCK_ROWS, FLEXIBLE_WIDTH) {
+        add_block_product_sized(target, row0, col0, a, b, MAX_BLOCK_ROWS, FLEXIBLE_WIDTH);
+    } else {
+        add_block_product_sized(target, row0, col0, a, b, rows, inner);
+    }
+}
+
+/// [`add_block_product`] for a of `rows` × `inner` (see [`cholesky_sized`]).
+#[inline(always)]
+fn add_block_product_sized(
+    target: &mut DMatrix<f64>,
+    row0: usize,
+    col0: usize,
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    rows: usize,
+    inner: usize,
+) {
+    debug_assert_eq!(a.shape(), (rows, inner));
     assert!(
         rows <= MAX_BLOCK_ROWS,
         "a constraint block has at most 5 rows"
@@ -144,6 +171,18 @@ pub fn set_product(y: &mut [f64], a: &DMatrix<f64>, x: &[f64]) {
 /// false if `m` is not positive definite (the upper triangle is left as it was).
 pub fn cholesky_in_place(m: &mut DMatrix<f64>, reciprocal_pivots: &mut [f64]) -> bool {
     let n = m.nrows();
+    if n == FLEXIBLE_WIDTH {
+        cholesky_sized(m, reciprocal_pivots, FLEXIBLE_WIDTH)
+    } else {
+        cholesky_sized(m, reciprocal_pivots, n)
+    }
+}
+
+/// [`cholesky_in_place`] for `n` = m's rows: inlined, so that a constant `n` fixes the loops'
+/// bounds at compile time.
+#[inline(always)]
+fn cholesky_sized(m: &mut DMatrix<f64>, reciprocal_pivots: &mut [f64], n: usize) -> bool {
+    debug_assert_eq!(m.nrows(), n);
     for j in 0..n {
         let mut d = m[(j, j)];
         for k in 0..j {
@@ -179,6 +218,22 @@ pub fn inverse_from_cholesky(
     inverse: &mut DMatrix<f64>,
 ) {
     let n = factor.nrows();
+    if n == FLEXIBLE_WIDTH {
+        inverse_sized(factor, reciprocal_pivots, inverse, FLEXIBLE_WIDTH);
+    } else {
+        inverse_sized(factor, reciprocal_pivots, inverse, n);
+    }
+}
+
+/// [`inverse_from_cholesky`] for `n` = the factor's rows (see [`cholesky_sized`]).
+#[inline(always)]
+fn inverse_sized(
+    factor: &mut DMatrix<f64>,
+    reciprocal_pivots: &[f64],
+    inverse: &mut DMatrix<f64>,
+    n: usize,
+) {
+    debug_assert_eq!(factor.nrows(), n);
     let reciprocal_pivots = &reciprocal_pivots[..n];
     // W = L⁻¹ (lower triangular) into `inverse`, column c from L w = e_c.
     {
@@ -224,6 +279,23 @@ pub fn product_transpose_skipping_zeros(
     b: &DMatrix<f64>,
 ) {
     let (n, inner) = a.shape();
+    if (n, inner, b.nrows()) == (FLEXIBLE_WIDTH, FLEXIBLE_WIDTH, MAX_BLOCK_ROWS) {
+        product_transpose_sized(out, a, b, FLEXIBLE_WIDTH, FLEXIBLE_WIDTH);
+    } else {
+        product_transpose_sized(out, a, b, n, inner);
+    }
+}
+
+/// [`product_transpose_skipping_zeros`] for a of `n` × `inner` (see [`cholesky_sized`]).
+#[inline(always)]
+fn product_transpose_sized(
+    out: &mut DMatrix<f64>,
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    n: usize,
+    inner: usize,
+) {
+    debug_assert_eq!(a.shape(), (n, inner));
     debug_assert_eq!((out.nrows(), out.ncols()), (n, b.nrows()));
     debug_assert_eq!(b.ncols(), inner);
     let a = a.as_slice();

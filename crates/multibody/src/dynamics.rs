@@ -8,7 +8,7 @@ use crate::constraints::{ConstraintBlock, JointTerms};
 use crate::layout::{ANGULAR, LINEAR, MODAL_VELOCITY};
 use crate::linalg::{
     add_block_product, add_block_product_5x6, add_product, block_tridiagonal_cholesky_solve,
-    cholesky_in_place, clear_lower_envelope, envelope_cholesky_solve, inverse_from_cholesky,
+    cholesky_in_place, cholesky_solve, clear_lower_envelope, envelope_cholesky_solve,
     product_6x6_transpose_5x6, product_transpose_skipping_zeros, set_product, BLOCK,
 };
 use crate::model::ArmModel;
@@ -90,11 +90,12 @@ pub struct Workspace {
     inertia: Vec<BodyInertia>,
     /// Diagonal blocks of M, bodies then rotors: (first column, block), sorted by column.
     mass_blocks: Vec<(usize, DMatrix<f64>)>,
-    /// Cholesky factors of `mass_blocks` (lower triangles), and the blocks' inverses.
+    /// Cholesky factors of the flexible bodies' `mass_blocks` (lower triangles), and the
+    /// other blocks' inverses (see [`is_factored`]).
     factors: Vec<DMatrix<f64>>,
     inverses: Vec<DMatrix<f64>>,
-    /// The reciprocal pivots of a factor in `factors` (the widest block's width).
-    block_pivots: Vec<f64>,
+    /// The reciprocal pivots of each factor in `factors`.
+    block_pivots: Vec<Vec<f64>>,
     force: DVector<f64>,
     set: ConstraintSet,
     /// For every part of every constraint block (in row order), the mass block it lies on.
@@ -187,7 +188,10 @@ impl ArmModel {
         }
         let factors: Vec<DMatrix<f64>> = mass_blocks.iter().map(|(_, m)| m.clone()).collect();
         let inverses = factors.clone();
-        let widest = mass_blocks.iter().map(|(_, m)| m.nrows()).max();
+        let block_pivots = mass_blocks
+            .iter()
+            .map(|(_, m)| vec![0.0; m.nrows()])
+            .collect();
         let joints: Vec<JointTerms> = (0..nj).map(|j| self.new_joint_terms(j)).collect();
         let mut gears = Vec::new();
         let mut order = Vec::new();
@@ -224,7 +228,7 @@ impl ArmModel {
             mass_blocks,
             factors,
             inverses,
-            block_pivots: vec![0.0; widest.unwrap_or(0)],
+            block_pivots,
             force: DVector::zeros(nv),
             set: ConstraintSet {
                 joints,
@@ -558,16 +562,23 @@ impl ArmModel {
     }
 }
 
+/// Whether the mass block of this width is used through its Cholesky factor (a flexible
+/// body's) rather than its inverse. Forming the explicit 10×10 inverse cost more than the
+/// solves it saved (M_b⁻¹ Jᵀ has only 10 columns per body, and M_b⁻¹ F one).
+fn is_factored(width: usize) -> bool {
+    width != 1 && width != 6
+}
+
 /// Inverts the diagonal blocks of M into `ws.inverses`: rotors by division, rigid bodies
-/// in closed form, flexible bodies through a Cholesky factorisation.
+/// in closed form; factors flexible bodies' into `ws.factors` (Cholesky).
 fn invert_mass_blocks(ws: &mut Workspace) -> Result<(), String> {
-    let pivots = &mut ws.block_pivots;
     let blocks = ws
         .mass_blocks
         .iter()
         .zip(&mut ws.factors)
-        .zip(&mut ws.inverses);
-    for (((col, m), factor), inverse) in blocks {
+        .zip(&mut ws.inverses)
+        .zip(&mut ws.block_pivots);
+    for ((((col, m), factor), inverse), pivots) in blocks {
         let inverted = match m.nrows() {
             1 => {
                 let x = m[(0, 0)];
@@ -586,11 +597,7 @@ fn invert_mass_blocks(ws: &mut Workspace) -> Result<(), String> {
             },
             _ => {
                 factor.as_mut_slice().copy_from_slice(m.as_slice());
-                let ok = cholesky_in_place(factor, pivots);
-                if ok {
-                    inverse_from_cholesky(factor, pivots, inverse);
-                }
-                ok
+                cholesky_in_place(factor, pivots)
             }
         };
         if !inverted {
@@ -662,8 +669,19 @@ fn form_schur_complement(ws: &mut Workspace) -> Result<(), String> {
     for k in 0..ws.set.order.len() {
         let parts = &ws.set.block(ws.set.order[k]).parts;
         for (p, (_, jac)) in parts.iter().enumerate() {
-            let inverse = &ws.inverses[ws.part_block[k][p]];
-            if jac.shape() == (5, 6) {
+            let mb = ws.part_block[k][p];
+            let inverse = &ws.inverses[mb];
+            if is_factored(inverse.nrows()) {
+                // Column c of M_b⁻¹ Jᵀ solves M_b y = (row c of J).
+                let (rows, width) = jac.shape();
+                let (j, y) = (jac.as_slice(), ws.m_inv_jt[k][p].as_mut_slice());
+                for (c, column) in y.chunks_exact_mut(width).enumerate() {
+                    for (i, x) in column.iter_mut().enumerate() {
+                        *x = j[i * rows + c];
+                    }
+                    cholesky_solve(&ws.factors[mb], &ws.block_pivots[mb], column);
+                }
+            } else if jac.shape() == (5, 6) {
                 // A joint's rows on a rigid body, the common case: a kernel of fixed size,
                 // unrolled and vectorised.
                 product_6x6_transpose_5x6(
@@ -744,13 +762,18 @@ fn add_m_inv_jt_times(ws: &mut Workspace, scale: f64, into: Target) {
 /// S λ = J M⁻¹ F − γ, v̇ = M⁻¹ F − M⁻¹ Jᵀ λ.
 fn schur_solve(ws: &mut Workspace) -> Result<(), String> {
     form_schur_complement(ws)?;
-    for ((col, m), inverse) in ws.mass_blocks.iter().zip(&ws.inverses) {
+    for (b, ((col, m), inverse)) in ws.mass_blocks.iter().zip(&ws.inverses).enumerate() {
         let range = *col..*col + m.nrows();
-        set_product(
+        let (target, force) = (
             &mut ws.m_inv_f.as_mut_slice()[range.clone()],
-            inverse,
             &ws.force.as_slice()[range],
         );
+        if is_factored(m.nrows()) {
+            target.copy_from_slice(force);
+            cholesky_solve(&ws.factors[b], &ws.block_pivots[b], target);
+        } else {
+            set_product(target, inverse, force);
+        }
     }
     for k in 0..ws.set.order.len() {
         let start = ws.set.row_start[k];

@@ -15,7 +15,7 @@ const MAX_BLOCK_ROWS: usize = 5;
 /// The width of a flexible body's block of M with the default two modes per bending
 /// direction (6 + 4). The kernels below are written for any size, but with the loops'
 /// bounds unknown they spend most of their instructions on bounds checks and loop control
-/// (the 10×10 inverse took some 8000 instructions for 400 multiply-adds); they are
+/// (the 10×10 product of the Schur complement took twice the instructions); they are
 /// compiled once more for this width, with constant bounds, and pick it at run time.
 /// The arithmetic and its order are the same, so are the bits.
 const FLEXIBLE_WIDTH: usize = 10;
@@ -206,70 +206,37 @@ fn cholesky_sized(m: &mut DMatrix<f64>, reciprocal_pivots: &mut [f64], n: usize)
     true
 }
 
-/// The inverse of the symmetric positive definite m = L Lᵀ from the factor L written by
-/// [`cholesky_in_place`] (the lower triangle of `factor`, which serves as scratch and is
-/// left with unspecified values), into `inverse`: m⁻¹ = L⁻ᵀ L⁻¹ in n³/3 operations. The mass
-/// blocks are inverted once per evaluation, so that M_b⁻¹ Jᵀ and M_b⁻¹ F become products
-/// that skip the many zeros of the constraint Jacobian. `reciprocal_pivots`: as written by
-/// [`cholesky_in_place`].
-pub fn inverse_from_cholesky(
-    factor: &mut DMatrix<f64>,
-    reciprocal_pivots: &[f64],
-    inverse: &mut DMatrix<f64>,
-) {
+/// Solves m x = b in place (b in `x`) for m = L Lᵀ with the factor written by
+/// [`cholesky_in_place`] and its `reciprocal_pivots`.
+pub fn cholesky_solve(factor: &DMatrix<f64>, reciprocal_pivots: &[f64], x: &mut [f64]) {
     let n = factor.nrows();
     if n == FLEXIBLE_WIDTH {
-        inverse_sized(factor, reciprocal_pivots, inverse, FLEXIBLE_WIDTH);
+        cholesky_solve_sized(factor.as_slice(), reciprocal_pivots, x, FLEXIBLE_WIDTH);
     } else {
-        inverse_sized(factor, reciprocal_pivots, inverse, n);
+        cholesky_solve_sized(factor.as_slice(), reciprocal_pivots, x, n);
     }
 }
 
-/// [`inverse_from_cholesky`] for `n` = the factor's rows (see [`cholesky_sized`]).
+/// [`cholesky_solve`] for `n` = the factor's rows (see [`cholesky_sized`]).
 #[inline(always)]
-fn inverse_sized(
-    factor: &mut DMatrix<f64>,
-    reciprocal_pivots: &[f64],
-    inverse: &mut DMatrix<f64>,
-    n: usize,
-) {
-    debug_assert_eq!(factor.nrows(), n);
-    let reciprocal_pivots = &reciprocal_pivots[..n];
-    // W = L⁻¹ (lower triangular) into `inverse`, column c from L w = e_c.
-    {
-        let l = factor.as_slice();
-        let w = inverse.as_mut_slice();
-        for c in 0..n {
-            let x = &mut w[c * n..(c + 1) * n];
-            x.fill(0.0);
-            x[c] = 1.0;
-            for k in c..n {
-                let lk = &l[k * n..(k + 1) * n];
-                let yk = x[k] * reciprocal_pivots[k];
-                x[k] = yk;
-                for (xi, &lik) in x[k + 1..].iter_mut().zip(&lk[k + 1..]) {
-                    *xi -= lik * yk;
-                }
-            }
+fn cholesky_solve_sized(l: &[f64], reciprocal_pivots: &[f64], x: &mut [f64], n: usize) {
+    let (l, r, x) = (&l[..n * n], &reciprocal_pivots[..n], &mut x[..n]);
+    // L z = b by columns of L, then Lᵀ x = z by rows of Lᵀ (L's columns again): both walk
+    // the lower triangle contiguously.
+    for k in 0..n {
+        let zk = x[k] * r[k];
+        x[k] = zk;
+        for i in k + 1..n {
+            x[i] -= l[k * n + i] * zk;
         }
     }
-    // m⁻¹ = Wᵀ W: entry (i, j), i ≥ j, is the dot product of W's columns i and j from row i.
-    {
-        let w = inverse.as_slice();
-        let out = factor.as_mut_slice();
-        for j in 0..n {
-            for i in j..n {
-                let v: f64 = w[i * n + i..(i + 1) * n]
-                    .iter()
-                    .zip(&w[j * n + i..(j + 1) * n])
-                    .map(|(a, b)| a * b)
-                    .sum();
-                out[j * n + i] = v;
-                out[i * n + j] = v;
-            }
+    for k in (0..n).rev() {
+        let mut v = x[k];
+        for i in k + 1..n {
+            v -= l[k * n + i] * x[i];
         }
+        x[k] = v * r[k];
     }
-    std::mem::swap(factor, inverse);
 }
 
 /// out = a bᵀ, skipping the zeros of b (a constraint Jacobian's part, as it is stored).

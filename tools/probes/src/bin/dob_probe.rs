@@ -17,7 +17,6 @@ use dob::poly::{Poly, TransferFunction};
 use dob::zoh::zoh;
 use serde::Deserialize;
 use serde_json::{json, Value};
-use std::io::Read;
 use std::process::ExitCode;
 
 #[derive(Deserialize)]
@@ -101,11 +100,7 @@ fn answer(params: ChannelParams) -> Value {
 }
 
 fn run() -> Result<(), String> {
-    let mut text = String::new();
-    std::io::stdin()
-        .read_to_string(&mut text)
-        .map_err(|e| e.to_string())?;
-    let request: Request = serde_json::from_str(&text).map_err(|e| format!("request: {e}"))?;
+    let request: Request = probes::read_request()?;
     let channels: Vec<Value> = request
         .channels
         .into_iter()
@@ -116,11 +111,5 @@ fn run() -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("dob_probe: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    probes::exit("dob_probe", run())
 }

@@ -16,7 +16,6 @@ use multibody::kinematics::Placement;
 use multibody::{ArmModel, Loads, ModelOptions, Solver, Stabilization};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
-use std::io::Read;
 use std::process::ExitCode;
 
 #[derive(Deserialize)]
@@ -62,11 +61,7 @@ struct Answer {
 }
 
 fn run() -> Result<(), String> {
-    let mut text = String::new();
-    std::io::stdin()
-        .read_to_string(&mut text)
-        .map_err(|e| e.to_string())?;
-    let request: Request = serde_json::from_str(&text).map_err(|e| format!("request: {e}"))?;
+    let request: Request = probes::read_request()?;
     let description = ArmDescription::load(&request.arm, Some(&arm::shipped_dir().join("..")))
         .map_err(|e| e.to_string())?;
     let options = ModelOptions {
@@ -137,11 +132,5 @@ fn run() -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("dynamics_probe: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    probes::exit("dynamics_probe", run())
 }

@@ -1,15 +1,22 @@
-//! The FMI 2.0 Co-Simulation `modelDescription.xml` as typed data.
+//! The Co-Simulation `modelDescription.xml` of FMI 2.0 (the crate root) and of FMI 3.0
+//! ([`fmi3`]) as typed data, each written to XML.
 //!
 //! This crate knows nothing about any model: the `fmi2` crate fills a [`ModelDescription`]
-//! from a model's variable table, and [`ModelDescription::to_xml`] writes it. The types follow
-//! the schema of the FMI 2.0 standard (section 2.2, "FMI Description Schema") closely enough
-//! that every attribute written here has the name and meaning the standard gives it.
+//! from a model's variable table, and [`ModelDescription::to_xml`] writes it; an FMI 3.0
+//! layer does the same with [`fmi3::ModelDescription`]. The types follow the schema of each
+//! standard (FMI 2.0 section 2.2, FMI 3.0 sections 2.4 and 4.4, "FMI Description Schema")
+//! closely enough that every attribute written here has the name and meaning the standard
+//! gives it. What both versions define alike (`variability`, `initial`, log categories, the
+//! default experiment, base units, number text) is defined once, here and in the shared
+//! writer helpers, so the two outputs cannot drift apart.
 //!
 //! The `fmi-schema` crate was considered and not used: its FMI 2.0 types have no `unit`,
 //! `min`, `max` or `nominal` on a Real variable, no `start` on a String variable, cannot
 //! express an empty `dependencies` list (an output without direct feedthrough), and always
 //! write empty `<Derivatives/>`/`<InitialUnknowns/>` elements that the schema forbids.
 
+mod doc;
+pub mod fmi3;
 mod units;
 mod xml;
 

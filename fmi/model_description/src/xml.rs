@@ -1,65 +1,20 @@
 //! Writing a [`ModelDescription`] with `quick-xml`, which escapes attribute values.
 
+use crate::doc::{base_unit, common_root_attributes, finish_document, flag, list, real, Doc};
 use crate::{ModelDescription, ScalarVariable, Unknown, VariableType};
-use quick_xml::events::{BytesDecl, BytesEnd, BytesStart, Event};
-use quick_xml::Writer;
+use quick_xml::events::BytesStart;
 
-/// Shortest decimal text that parses back to the same `f64` (Rust's `Display` for floats
-/// guarantees the round trip); infinities are written the way the XML Schema `double` type
-/// spells them.
-fn real(x: f64) -> String {
-    if x == f64::INFINITY {
-        "INF".into()
-    } else if x == f64::NEG_INFINITY {
-        "-INF".into()
-    } else {
-        format!("{x:?}")
-    }
-}
-
-fn flag(b: bool) -> &'static str {
-    if b {
-        "true"
-    } else {
-        "false"
-    }
-}
-
-struct Doc {
-    w: Writer<Vec<u8>>,
-}
-
-impl Doc {
-    fn emit(&mut self, event: Event<'_>) {
-        // Writing into a Vec<u8> cannot fail.
-        self.w.write_event(event).expect("write to memory");
-    }
-
-    fn empty(&mut self, tag: BytesStart<'_>) {
-        self.emit(Event::Empty(tag));
-    }
-
-    fn open(&mut self, tag: BytesStart<'_>) {
-        self.emit(Event::Start(tag));
-    }
-
-    fn close(&mut self, name: &str) {
-        self.emit(Event::End(BytesEnd::new(name)));
-    }
-}
-
-fn unknowns(doc: &mut Doc, element: &str, list: &[Unknown]) {
+fn unknowns(doc: &mut Doc, element: &str, items: &[Unknown]) {
     // The schema requires at least one <Unknown> in each list that is present.
-    if list.is_empty() {
+    if items.is_empty() {
         return;
     }
     doc.open(BytesStart::new(element));
-    for u in list {
+    for u in items {
         let mut tag = BytesStart::new("Unknown");
         tag.push_attribute(("index", u.index.to_string().as_str()));
         if let Some(deps) = &u.dependencies {
-            let text: Vec<String> = deps.iter().map(|d| d.to_string()).collect();
-            tag.push_attribute(("dependencies", text.join(" ").as_str()));
+            tag.push_attribute(("dependencies", list(deps).as_str()));
         }
         doc.empty(tag);
     }
@@ -121,21 +76,22 @@ fn variable(doc: &mut Doc, v: &ScalarVariable) {
 }
 
 pub fn write(md: &ModelDescription) -> String {
-    let mut doc = Doc {
-        w: Writer::new_with_indent(Vec::new(), b' ', 2),
-    };
-    doc.emit(Event::Decl(BytesDecl::new("1.0", Some("UTF-8"), None)));
+    let mut doc = Doc::new();
 
     let mut root = BytesStart::new("fmiModelDescription");
     root.push_attribute(("fmiVersion", "2.0"));
     root.push_attribute(("modelName", md.model_name.as_str()));
     root.push_attribute(("guid", md.guid.as_str()));
-    root.push_attribute(("description", md.description.as_str()));
-    root.push_attribute(("author", md.author.as_str()));
-    root.push_attribute(("version", md.version.as_str()));
-    root.push_attribute(("license", md.license.as_str()));
-    root.push_attribute(("generationTool", md.generation_tool.as_str()));
-    root.push_attribute(("variableNamingConvention", "structured"));
+    common_root_attributes(
+        &mut root,
+        [
+            &md.description,
+            &md.author,
+            &md.version,
+            &md.license,
+            &md.generation_tool,
+        ],
+    );
     root.push_attribute(("numberOfEventIndicators", "0"));
     doc.open(root);
 
@@ -175,67 +131,22 @@ pub fn write(md: &ModelDescription) -> String {
             let mut tag = BytesStart::new("Unit");
             tag.push_attribute(("name", unit.name.as_str()));
             doc.open(tag);
-            let b = unit.base_unit;
-            let mut base = BytesStart::new("BaseUnit");
-            for (name, exponent) in [
-                ("kg", b.kg),
-                ("m", b.m),
-                ("s", b.s),
-                ("A", b.a),
-                ("K", b.k),
-                ("mol", b.mol),
-                ("cd", b.cd),
-                ("rad", b.rad),
-            ] {
-                if exponent != 0 {
-                    base.push_attribute((name, exponent.to_string().as_str()));
-                }
-            }
-            doc.empty(base);
+            base_unit(&mut doc, unit.base_unit);
             doc.close("Unit");
         }
         doc.close("UnitDefinitions");
     }
 
-    if !md.log_categories.is_empty() {
-        doc.open(BytesStart::new("LogCategories"));
-        for c in &md.log_categories {
-            let mut tag = BytesStart::new("Category");
-            tag.push_attribute(("name", c.name.as_str()));
-            tag.push_attribute(("description", c.description.as_str()));
-            doc.empty(tag);
-        }
-        doc.close("LogCategories");
-    }
-
-    if let Some(e) = &md.default_experiment {
-        let mut tag = BytesStart::new("DefaultExperiment");
-        tag.push_attribute(("startTime", real(e.start_time).as_str()));
-        tag.push_attribute(("stopTime", real(e.stop_time).as_str()));
-        if let Some(tol) = e.tolerance {
-            tag.push_attribute(("tolerance", real(tol).as_str()));
-        }
-        tag.push_attribute(("stepSize", real(e.step_size).as_str()));
-        doc.empty(tag);
-    }
-
-    doc.open(BytesStart::new("ModelVariables"));
-    for v in &md.model_variables {
-        variable(&mut doc, v);
-    }
-    doc.close("ModelVariables");
-
-    doc.open(BytesStart::new("ModelStructure"));
-    unknowns(&mut doc, "Outputs", &md.model_structure.outputs);
-    unknowns(
-        &mut doc,
-        "InitialUnknowns",
-        &md.model_structure.initial_unknowns,
-    );
-    doc.close("ModelStructure");
-
-    doc.close("fmiModelDescription");
-    let mut bytes = doc.w.into_inner();
-    bytes.push(b'\n');
-    String::from_utf8(bytes).expect("quick-xml writes UTF-8")
+    let ms = &md.model_structure;
+    finish_document(
+        doc,
+        &md.log_categories,
+        md.default_experiment.as_ref(),
+        &md.model_variables,
+        variable,
+        |doc| {
+            unknowns(doc, "Outputs", &ms.outputs);
+            unknowns(doc, "InitialUnknowns", &ms.initial_unknowns);
+        },
+    )
 }

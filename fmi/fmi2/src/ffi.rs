@@ -16,7 +16,7 @@ use std::ffi::{c_char, c_int, CStr};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::ptr;
 
-fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
+pub fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
     if let Some(s) = payload.downcast_ref::<&str>() {
         (*s).to_string()
     } else if let Some(s) = payload.downcast_ref::<String>() {
@@ -26,21 +26,56 @@ fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
     }
 }
 
-/// Runs `body` on the instance behind `c`, with the standard's bookkeeping around it.
+/// What the C boundary needs of an instance of either standard's API.
+pub trait Entered {
+    /// The status of `outcome`, logged and with the state machine moved as the standard says.
+    fn finish(&mut self, function: Function, outcome: Outcome<Status>) -> Status;
+    /// After a panic inside `function`: the instance is unusable from now on.
+    fn enter_fatal(&mut self, function: Function, what: &str);
+}
+
+impl<M: Model, S: crate::Standard> Entered for Instance<M, S> {
+    fn finish(&mut self, function: Function, outcome: Outcome<Status>) -> Status {
+        Instance::finish(self, function, outcome)
+    }
+
+    fn enter_fatal(&mut self, function: Function, what: &str) {
+        Instance::enter_fatal(self, function, what)
+    }
+}
+
+/// An instance type of either standard's API: the engine instance inside it.
+pub trait Engine: Entered {
+    type Model: Model;
+    type Standard: crate::Standard;
+    fn engine(&mut self) -> &mut Instance<Self::Model, Self::Standard>;
+}
+
+impl<M: Model, S: crate::Standard> Engine for Instance<M, S> {
+    type Model = M;
+    type Standard = S;
+    fn engine(&mut self) -> &mut Instance<M, S> {
+        self
+    }
+}
+
+/// Runs `body` on the instance of type `I` behind `c`, with the standard's bookkeeping
+/// around it: the outcome logged and turned into a status, a panic contained and turned
+/// into `Fatal`.
 ///
 /// # Safety
-/// `c` is NULL or a component returned by this library's `fmi2Instantiate` and not yet
-/// freed, and the host does not call into the same instance from two threads at once (the
-/// FMI contract).
-unsafe fn call<M: Model>(
-    c: Component,
+/// `c` is NULL or an instance of type `I` returned by this library's instantiate function
+/// and not yet freed, and the host does not call into the same instance from two threads at
+/// once (the FMI contract).
+pub unsafe fn call_on<I: Entered>(
+    c: *mut std::ffi::c_void,
     function: Function,
-    body: impl FnOnce(&mut Instance<M>) -> Outcome<Status>,
+    body: impl FnOnce(&mut I) -> Outcome<Status>,
 ) -> Status {
     if c.is_null() {
         return Status::Error;
     }
-    let instance = c as *mut Instance<M>;
+    let instance = c as *mut I;
     let result = catch_unwind(AssertUnwindSafe(|| {
         // SAFETY: see the function's contract; the reference lives only inside this closure.
         let inst = unsafe { &mut *instance };
@@ -58,6 +93,19 @@ unsafe fn call<M: Model>(
             Status::Fatal
         }
     }
+}
+
+/// [`call_on`] for an FMI 2.0 instance of `M`.
+///
+/// # Safety
+/// As for [`call_on`].
+unsafe fn call<M: Model>(
+    c: Component,
+    function: Function,
+    body: impl FnOnce(&mut Instance<M>) -> Outcome<Status>,
+) -> Status {
+    // SAFETY: forwarded contract.
+    unsafe { call_on::<Instance<M>>(c, function, body) }
 }
 
 /// [`call`] for the `fmi2Get*` and `fmi2Set*` functions: `nvr` is checked before `body` reads
@@ -82,7 +130,7 @@ unsafe fn call_values<M: Model>(
 
 /// # Safety
 /// `p` is NULL or points to `n` readable values.
-unsafe fn slice<'a, T>(p: *const T, n: usize, name: &str) -> Outcome<&'a [T]> {
+pub unsafe fn slice<'a, T>(p: *const T, n: usize, name: &str) -> Outcome<&'a [T]> {
     if n == 0 {
         Ok(&[])
     } else if p.is_null() {
@@ -95,7 +143,7 @@ unsafe fn slice<'a, T>(p: *const T, n: usize, name: &str) -> Outcome<&'a [T]> {
 
 /// # Safety
 /// `p` is NULL or points to `n` writable values.
-unsafe fn slice_mut<'a, T>(p: *mut T, n: usize, name: &str) -> Outcome<&'a mut [T]> {
+pub unsafe fn slice_mut<'a, T>(p: *mut T, n: usize, name: &str) -> Outcome<&'a mut [T]> {
     if n == 0 {
         Ok(&mut [])
     } else if p.is_null() {
@@ -108,7 +156,7 @@ unsafe fn slice_mut<'a, T>(p: *mut T, n: usize, name: &str) -> Outcome<&'a mut [
 
 /// # Safety
 /// `p` is NULL or a NUL-terminated string.
-unsafe fn text<'a>(p: *const c_char, name: &str) -> Result<&'a str, String> {
+pub unsafe fn text<'a>(p: *const c_char, name: &str) -> Result<&'a str, String> {
     if p.is_null() {
         return Err(format!("{name} is NULL"));
     }
@@ -118,7 +166,7 @@ unsafe fn text<'a>(p: *const c_char, name: &str) -> Result<&'a str, String> {
         .map_err(|_| format!("{name} is not valid UTF-8"))
 }
 
-fn out<T>(p: *mut T, name: &str) -> Outcome<*mut T> {
+pub fn out<T>(p: *mut T, name: &str) -> Outcome<*mut T> {
     if p.is_null() {
         Err(Refusal::Error(format!("{name} is NULL")))
     } else {
@@ -223,15 +271,15 @@ pub unsafe fn free_instance<M: Model>(c: Component) {
 
 /// # Safety
 /// FMI 2.0 contract of `fmi2SetDebugLogging`.
-pub unsafe fn set_debug_logging<M: Model>(
-    c: Component,
-    logging_on: Boolean,
+pub unsafe fn set_debug_logging<I: Engine>(
+    c: *mut std::ffi::c_void,
+    logging_on: bool,
     n_categories: usize,
     categories: *const *const c_char,
 ) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::SetDebugLogging, |inst| {
+        call_on::<I>(c, Function::SetDebugLogging, |inst| {
             let pointers = slice(categories, n_categories, "categories[]")?;
             // Grown as the names are read, not reserved for nCategories: a count no array
             // holds must not make the layer allocate for it (a failed allocation aborts the
@@ -240,7 +288,7 @@ pub unsafe fn set_debug_logging<M: Model>(
             for (i, &p) in pointers.iter().enumerate() {
                 names.push(text(p, &format!("categories[{i}]")).map_err(Refusal::Error)?);
             }
-            inst.set_debug_logging(logging_on != FALSE, &names)
+            inst.engine().set_debug_logging(logging_on, &names)
         })
     }
 }
@@ -461,13 +509,13 @@ pub unsafe fn set_string<M: Model>(
 
 /// # Safety
 /// FMI 2.0 contract of `fmi2GetFMUstate`.
-pub unsafe fn get_fmu_state<M: Model>(c: Component, state: *mut FmuState) -> Status {
+pub unsafe fn get_fmu_state<I: Engine>(c: *mut std::ffi::c_void, state: *mut FmuState) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::GetFmuState, |inst| {
+        call_on::<I>(c, Function::GetFmuState, |inst| {
             let state = out(state, "FMUstate")?;
-            let slot = *state as *mut Snapshot<M>;
-            *state = inst.get_fmu_state(slot)? as FmuState;
+            let slot = *state as *mut Snapshot<I::Model>;
+            *state = inst.engine().get_fmu_state(slot)? as FmuState;
             Ok(Status::Ok)
         })
     }
@@ -475,23 +523,26 @@ pub unsafe fn get_fmu_state<M: Model>(c: Component, state: *mut FmuState) -> Sta
 
 /// # Safety
 /// FMI 2.0 contract of `fmi2SetFMUstate`.
-pub unsafe fn set_fmu_state<M: Model>(c: Component, state: FmuState) -> Status {
+pub unsafe fn set_fmu_state<I: Engine>(c: *mut std::ffi::c_void, state: FmuState) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::SetFmuState, |inst| {
-            inst.set_fmu_state(state as *mut Snapshot<M>)
+        call_on::<I>(c, Function::SetFmuState, |inst| {
+            inst.engine()
+                .set_fmu_state(state as *mut Snapshot<I::Model>)
         })
     }
 }
 
 /// # Safety
 /// FMI 2.0 contract of `fmi2FreeFMUstate`.
-pub unsafe fn free_fmu_state<M: Model>(c: Component, state: *mut FmuState) -> Status {
+pub unsafe fn free_fmu_state<I: Engine>(c: *mut std::ffi::c_void, state: *mut FmuState) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::FreeFmuState, |inst| {
+        call_on::<I>(c, Function::FreeFmuState, |inst| {
             let state = out(state, "FMUstate")?;
-            let status = inst.free_fmu_state(*state as *mut Snapshot<M>)?;
+            let status = inst
+                .engine()
+                .free_fmu_state(*state as *mut Snapshot<I::Model>)?;
             *state = ptr::null_mut();
             Ok(status)
         })
@@ -500,16 +551,18 @@ pub unsafe fn free_fmu_state<M: Model>(c: Component, state: *mut FmuState) -> St
 
 /// # Safety
 /// FMI 2.0 contract of `fmi2SerializedFMUstateSize`.
-pub unsafe fn serialized_fmu_state_size<M: Model>(
-    c: Component,
+pub unsafe fn serialized_fmu_state_size<I: Engine>(
+    c: *mut std::ffi::c_void,
     state: FmuState,
     size: *mut usize,
 ) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::SerializedFmuStateSize, |inst| {
+        call_on::<I>(c, Function::SerializedFmuStateSize, |inst| {
             let size = out(size, "size")?;
-            *size = inst.serialized_size(state as *mut Snapshot<M>)?;
+            *size = inst
+                .engine()
+                .serialized_size(state as *mut Snapshot<I::Model>)?;
             Ok(Status::Ok)
         })
     }
@@ -517,35 +570,39 @@ pub unsafe fn serialized_fmu_state_size<M: Model>(
 
 /// # Safety
 /// FMI 2.0 contract of `fmi2SerializeFMUstate`.
-pub unsafe fn serialize_fmu_state<M: Model>(
-    c: Component,
+pub unsafe fn serialize_fmu_state<I: Engine>(
+    c: *mut std::ffi::c_void,
     state: FmuState,
     bytes: *mut c_char,
     size: usize,
 ) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::SerializeFmuState, |inst| {
+        call_on::<I>(c, Function::SerializeFmuState, |inst| {
             let buffer = slice_mut(bytes as *mut u8, size, "serializedState")?;
-            inst.serialize(state as *mut Snapshot<M>, buffer)
+            inst.engine()
+                .serialize(state as *mut Snapshot<I::Model>, buffer)
         })
     }
 }
 
 /// # Safety
 /// FMI 2.0 contract of `fmi2DeSerializeFMUstate`.
-pub unsafe fn deserialize_fmu_state<M: Model>(
-    c: Component,
+pub unsafe fn deserialize_fmu_state<I: Engine>(
+    c: *mut std::ffi::c_void,
     bytes: *const c_char,
     size: usize,
     state: *mut FmuState,
 ) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::DeSerializeFmuState, |inst| {
+        call_on::<I>(c, Function::DeSerializeFmuState, |inst| {
             let state = out(state, "FMUstate")?;
             let data = slice(bytes as *const u8, size, "serializedState")?;
-            *state = inst.deserialize(data, *state as *mut Snapshot<M>)? as FmuState;
+            *state = inst
+                .engine()
+                .deserialize(data, *state as *mut Snapshot<I::Model>)?
+                as FmuState;
             Ok(Status::Ok)
         })
     }
@@ -553,11 +610,11 @@ pub unsafe fn deserialize_fmu_state<M: Model>(
 
 /// # Safety
 /// `c` is NULL or a live component of this library.
-pub unsafe fn get_directional_derivative<M: Model>(c: Component) -> Status {
+pub unsafe fn get_directional_derivative<I: Engine>(c: *mut std::ffi::c_void) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::GetDirectionalDerivative, |inst| {
-            inst.unsupported(
+        call_on::<I>(c, Function::GetDirectionalDerivative, |inst| {
+            inst.engine().unsupported(
                 Function::GetDirectionalDerivative,
                 "providesDirectionalDerivative=\"false\"",
             )
@@ -691,7 +748,7 @@ macro_rules! export_fmu {
                 n: usize,
                 cats: *const *const c_char,
             ) -> Status {
-                unsafe { ffi::set_debug_logging::<M>(c, on, n, cats) }
+                unsafe { ffi::set_debug_logging::<$crate::Instance<M>>(c, on != FALSE, n, cats) }
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2Instantiate(
@@ -816,15 +873,15 @@ macro_rules! export_fmu {
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2GetFMUstate(c: Component, s: *mut FmuState) -> Status {
-                unsafe { ffi::get_fmu_state::<M>(c, s) }
+                unsafe { ffi::get_fmu_state::<$crate::Instance<M>>(c, s) }
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2SetFMUstate(c: Component, s: FmuState) -> Status {
-                unsafe { ffi::set_fmu_state::<M>(c, s) }
+                unsafe { ffi::set_fmu_state::<$crate::Instance<M>>(c, s) }
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2FreeFMUstate(c: Component, s: *mut FmuState) -> Status {
-                unsafe { ffi::free_fmu_state::<M>(c, s) }
+                unsafe { ffi::free_fmu_state::<$crate::Instance<M>>(c, s) }
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
@@ -832,7 +889,7 @@ macro_rules! export_fmu {
                 s: FmuState,
                 size: *mut usize,
             ) -> Status {
-                unsafe { ffi::serialized_fmu_state_size::<M>(c, s, size) }
+                unsafe { ffi::serialized_fmu_state_size::<$crate::Instance<M>>(c, s, size) }
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2SerializeFMUstate(
@@ -841,7 +898,7 @@ macro_rules! export_fmu {
                 bytes: *mut c_char,
                 size: usize,
             ) -> Status {
-                unsafe { ffi::serialize_fmu_state::<M>(c, s, bytes, size) }
+                unsafe { ffi::serialize_fmu_state::<$crate::Instance<M>>(c, s, bytes, size) }
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
@@ -850,7 +907,7 @@ macro_rules! export_fmu {
                 size: usize,
                 s: *mut FmuState,
             ) -> Status {
-                unsafe { ffi::deserialize_fmu_state::<M>(c, bytes, size, s) }
+                unsafe { ffi::deserialize_fmu_state::<$crate::Instance<M>>(c, bytes, size, s) }
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
@@ -862,7 +919,7 @@ macro_rules! export_fmu {
                 _dv_known: *const f64,
                 _dv_unknown: *mut f64,
             ) -> Status {
-                unsafe { ffi::get_directional_derivative::<M>(c) }
+                unsafe { ffi::get_directional_derivative::<$crate::Instance<M>>(c) }
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2SetRealInputDerivatives(

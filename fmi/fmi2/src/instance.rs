@@ -6,10 +6,11 @@ use crate::logger::{Log, Logger};
 use crate::model::{Data, Environment, Initialize, Model, Step, StepError};
 use crate::restore::{self, Phase};
 use crate::snapshot::{self, BuiltFrom, Core, Snapshot};
-use crate::state::{Function, State};
+use crate::state::{Fmi2, Function, Standard, State};
 use crate::types::{self, Status};
 use crate::variables::{accepts, ScalarValue, Variable, Variables};
 use std::ffi::{c_int, CString};
+use std::marker::PhantomData;
 use std::sync::Arc;
 
 /// Why a call was refused.
@@ -74,7 +75,8 @@ struct Running<M: Model> {
     undo: Option<(M::State, M::Outputs)>,
 }
 
-pub struct Instance<M: Model> {
+/// An instance of model `M` behind the C API of standard `S`.
+pub struct Instance<M: Model, S: Standard = Fmi2> {
     table: Variables<Data<M>>,
     /// The value references of the Real outputs, which every step checks for finiteness:
     /// found once, so that the check does not walk the whole table at every step.
@@ -96,9 +98,10 @@ pub struct Instance<M: Model> {
     snapshots: Vec<*mut Snapshot<M>>,
     /// Keeps the strings returned by `fmi2GetString` alive until the next call.
     strings: Vec<CString>,
+    standard: PhantomData<fn() -> S>,
 }
 
-impl<M: Model> Drop for Instance<M> {
+impl<M: Model, S: Standard> Drop for Instance<M, S> {
     fn drop(&mut self) {
         for p in self.snapshots.drain(..) {
             // SAFETY: every pointer in `snapshots` came from Box::into_raw in this instance
@@ -121,7 +124,7 @@ fn rounding_step<M: Model>() -> f64 {
     ROUNDING_STEP_FRACTION * M::info().default_experiment.step_size
 }
 
-impl<M: Model> Instance<M> {
+impl<M: Model, S: Standard> Instance<M, S> {
     /// `fmi2Instantiate` after the C strings were decoded. `expected_guid` is checked before
     /// the model is built.
     pub fn new(
@@ -172,6 +175,7 @@ impl<M: Model> Instance<M> {
             outputs_stale: false,
             snapshots: Vec::new(),
             strings: Vec::new(),
+            standard: PhantomData,
         })
     }
 
@@ -187,6 +191,16 @@ impl<M: Model> Instance<M> {
         self.core.time
     }
 
+    /// FMI's last successful time: the end of the last completed step.
+    pub fn last_successful_time(&self) -> f64 {
+        self.core.last_successful_time
+    }
+
+    /// The variable table the instance serves, value reference = index.
+    pub fn table(&self) -> &Variables<Data<M>> {
+        &self.table
+    }
+
     /// Turns an outcome into the status returned to the master, logging the reason and
     /// moving to the error state where the standard says so.
     pub fn finish(&mut self, function: Function, outcome: Outcome<Status>) -> Status {
@@ -196,15 +210,18 @@ impl<M: Model> Instance<M> {
                 self.logger.log(
                     Status::Error,
                     "logStatusError",
-                    &format!("{}: {message}", function.c_name()),
+                    &format!("{}: {message}", S::c_name(function)),
                 );
+                if S::REFUSAL_ENTERS_ERROR && self.core.state != State::Fatal {
+                    self.core.state = State::Error;
+                }
                 Status::Error
             }
             Err(Refusal::Error(message)) => {
                 self.logger.log(
                     Status::Error,
                     "logStatusError",
-                    &format!("{}: {message}", function.c_name()),
+                    &format!("{}: {message}", S::c_name(function)),
                 );
                 if self.core.state != State::Fatal {
                     self.core.state = State::Error;
@@ -215,7 +232,7 @@ impl<M: Model> Instance<M> {
                 self.logger.log(
                     Status::Discard,
                     "logStatusDiscard",
-                    &format!("{}: {message}", function.c_name()),
+                    &format!("{}: {message}", S::c_name(function)),
                 );
                 Status::Discard
             }
@@ -228,18 +245,18 @@ impl<M: Model> Instance<M> {
         self.logger.log(
             Status::Fatal,
             "logStatusFatal",
-            &format!("{}: internal error: {what}", function.c_name()),
+            &format!("{}: internal error: {what}", S::c_name(function)),
         );
     }
 
     /// The first check of every entry point: the standard's state table.
     pub fn allowed(&self, function: Function) -> Outcome {
-        if function.allowed_states().contains(self.core.state) {
+        if S::allowed_states(function).contains(self.core.state) {
             Ok(())
         } else {
             Err(Refusal::Refused(format!(
                 "illegal call sequence: not allowed in state {}",
-                self.core.state.name()
+                S::state_name(self.core.state)
             )))
         }
     }
@@ -259,6 +276,19 @@ impl<M: Model> Instance<M> {
         stop_time: Option<f64>,
     ) -> Outcome<Status> {
         self.allowed(Function::SetupExperiment)?;
+        self.check_experiment(tolerance, start_time, stop_time)?;
+        self.core.time = start_time;
+        self.core.last_successful_time = start_time;
+        self.core.stop_time = stop_time;
+        Ok(Status::Ok)
+    }
+
+    fn check_experiment(
+        &self,
+        tolerance: Option<f64>,
+        start_time: f64,
+        stop_time: Option<f64>,
+    ) -> Outcome {
         if !start_time.is_finite() {
             return Err(Refusal::Error(format!(
                 "startTime = {start_time} is not finite"
@@ -278,10 +308,7 @@ impl<M: Model> Instance<M> {
                 )));
             }
         }
-        self.core.time = start_time;
-        self.core.last_successful_time = start_time;
-        self.core.stop_time = stop_time;
-        Ok(Status::Ok)
+        Ok(())
     }
 
     pub fn enter_initialization_mode(&mut self) -> Outcome<Status> {
@@ -290,6 +317,35 @@ impl<M: Model> Instance<M> {
         self.core.state = State::InitializationMode;
         self.outputs_stale = false;
         Ok(Status::Ok)
+    }
+
+    /// FMI 3.0's `fmi3EnterInitializationMode`, which also sets up the experiment: both
+    /// done, or, refused, neither.
+    pub fn enter_initialization_mode_at(
+        &mut self,
+        tolerance: Option<f64>,
+        start_time: f64,
+        stop_time: Option<f64>,
+    ) -> Outcome<Status> {
+        self.allowed(Function::EnterInitializationMode)?;
+        let before = (
+            self.core.time,
+            self.core.last_successful_time,
+            self.core.stop_time,
+        );
+        self.check_experiment(tolerance, start_time, stop_time)?;
+        self.core.time = start_time;
+        self.core.last_successful_time = start_time;
+        self.core.stop_time = stop_time;
+        let entered = self.enter_initialization_mode();
+        if entered.is_err() {
+            (
+                self.core.time,
+                self.core.last_successful_time,
+                self.core.stop_time,
+            ) = before;
+        }
+        entered
     }
 
     /// The Built part of `parameters`: the one running or made last if their parameters
@@ -471,7 +527,7 @@ impl<M: Model> Instance<M> {
                     var.name,
                     var.variability.as_str(),
                     var.causality.as_str(),
-                    state.name()
+                    S::state_name(state)
                 )));
             }
             let access = T::access(&var.binding).expect("checked");
@@ -596,7 +652,7 @@ impl<M: Model> Instance<M> {
                 Ok(Status::Ok)
             }
             Err(StepError::Discard(why)) => {
-                self.core.state = State::StepFailed;
+                self.core.state = S::DISCARDED_STEP;
                 self.core.last_successful_time = current;
                 Err(Refusal::Discard(format!(
                     "step from {current} to {end} discarded: {why}"
@@ -748,6 +804,12 @@ impl<M: Model> Instance<M> {
         let refused = |e: String| Refusal::Error(format!("refused {} bytes: {e}", bytes.len()));
         let core: Core<Data<M>> = snapshot::decode(&self.guid, bytes).map_err(refused)?;
         restore::check_core(&core).map_err(refused)?;
+        if !S::reachable(core.state) {
+            return Err(refused(format!(
+                "an instance of this standard is never in state {}",
+                S::state_name(core.state)
+            )));
+        }
         restore::check_finite(&core.data, M::MAY_BE_INFINITE).map_err(refused)?;
         M::check_shape(&core.data).map_err(refused)?;
         self.check_settable_values(&core.data).map_err(refused)?;

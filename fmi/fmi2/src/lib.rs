@@ -24,17 +24,20 @@ mod variables;
 pub use choice::{Choice, ChoiceSpec};
 pub use describe::{describe, guid, model_description_xml, table};
 pub use driver::Driver;
-pub use instance::{Instance, Outcome, Refusal, MAX_VALUES_PER_CALL, ROUNDING_STEP_FRACTION};
-pub use logger::{Log, Logger, LAYER_CATEGORIES};
+pub use instance::{
+    check_value_count, Instance, Outcome, Refusal, MAX_VALUES_PER_CALL, ROUNDING_STEP_FRACTION,
+};
+pub use logger::{Log, LogMessageCallback, Logger, Sink, LAYER_CATEGORIES};
 pub use model::{
     Data, DefaultExperiment, Environment, Initialize, Model, ModelInfo, Start, Step, StepError,
 };
 pub use restore::Phase;
-pub use state::{Function, State};
+pub use state::{set as states, Fmi2, Function, Standard, State, States};
 pub use types::Status;
 pub use uri::resource_dir;
 pub use variables::{
-    Binding, Causality, Initial, Variability, Variable, VariableBuilder, Variables,
+    Access, Binding, Causality, Initial, ScalarValue, Variability, Variable, VariableBuilder,
+    Variables,
 };
 
 /// Binds a field (or element of an array field) of the model's [`Data`] to a variable:

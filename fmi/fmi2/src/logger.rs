@@ -1,8 +1,21 @@
-//! Messages to the host's `fmi2CallbackLogger`, filtered by the log categories that
-//! `fmi2SetDebugLogging` switched on.
+//! Messages to the host's logger callback (`fmi2CallbackLogger` or FMI 3.0's
+//! `fmi3LogMessageCallback`), filtered by the log categories that `fmi2SetDebugLogging` /
+//! `fmi3SetDebugLogging` switched on.
 
 use crate::types::{CallbackLogger, ComponentEnvironment, Status};
-use std::ffi::{c_int, CString};
+use std::ffi::{c_char, c_int, c_void, CString};
+
+/// `fmi3LogMessageCallback` (FMI 3.0, section 2.3.1): not variadic, no instance name.
+pub type LogMessageCallback =
+    unsafe extern "C" fn(*mut c_void, c_int, *const c_char, *const c_char);
+
+/// Where the messages go: the host's callback of either standard and the environment
+/// pointer it was given with it.
+#[derive(Clone, Copy)]
+pub enum Sink {
+    Fmi2(Option<CallbackLogger>, ComponentEnvironment),
+    Fmi3(Option<LogMessageCallback>, *mut c_void),
+}
 
 /// Categories every FMU declares, in this order, before its own.
 pub const LAYER_CATEGORIES: [(&str, &str); 6] = [
@@ -22,8 +35,7 @@ const ALL: usize = 5;
 
 #[derive(Clone)]
 pub struct Logger {
-    callback: Option<CallbackLogger>,
-    environment: ComponentEnvironment,
+    sink: Sink,
     instance_name: CString,
     categories: Vec<&'static str>,
     enabled: Vec<bool>,
@@ -39,14 +51,27 @@ impl Logger {
         model_categories: &[(&'static str, &'static str)],
         logging_on: bool,
     ) -> Self {
+        Self::to_sink(
+            Sink::Fmi2(callback, environment),
+            instance_name,
+            model_categories,
+            logging_on,
+        )
+    }
+
+    pub fn to_sink(
+        sink: Sink,
+        instance_name: &str,
+        model_categories: &[(&'static str, &'static str)],
+        logging_on: bool,
+    ) -> Self {
         let categories: Vec<&'static str> = LAYER_CATEGORIES
             .iter()
             .chain(model_categories)
             .map(|(n, _)| *n)
             .collect();
         let mut logger = Self {
-            callback,
-            environment,
+            sink,
             instance_name: CString::new(instance_name.replace('\0', "?"))
                 .expect("no interior NUL after replace"),
             enabled: vec![false; categories.len()],
@@ -119,23 +144,41 @@ impl Logger {
         if !(self.enabled[index] || self.enabled[ALL]) {
             return;
         }
-        let Some(callback) = self.callback else {
+        if matches!(self.sink, Sink::Fmi2(None, _) | Sink::Fmi3(None, _)) {
             return;
-        };
+        }
         let category = CString::new(self.categories[index]).expect("category names have no NUL");
         let text = CString::new(message.replace('\0', "?")).expect("no interior NUL after replace");
-        // SAFETY: the callback was handed to fmi2Instantiate for exactly this use; every
-        // pointer is a valid NUL-terminated string that outlives the call, and the format
-        // "%s" consumes exactly the one string argument passed.
-        unsafe {
-            callback(
-                self.environment,
-                self.instance_name.as_ptr(),
-                status as c_int,
-                category.as_ptr(),
-                c"%s".as_ptr(),
-                text.as_ptr(),
-            );
+        match self.sink {
+            Sink::Fmi2(Some(callback), environment) => {
+                // SAFETY: the callback was handed to fmi2Instantiate for exactly this use;
+                // every pointer is a valid NUL-terminated string that outlives the call, and
+                // the format "%s" consumes exactly the one string argument passed.
+                unsafe {
+                    callback(
+                        environment,
+                        self.instance_name.as_ptr(),
+                        status as c_int,
+                        category.as_ptr(),
+                        c"%s".as_ptr(),
+                        text.as_ptr(),
+                    );
+                }
+            }
+            Sink::Fmi3(Some(callback), environment) => {
+                // SAFETY: the callback was handed to fmi3InstantiateCoSimulation for exactly
+                // this use; both strings are valid and NUL-terminated for the call. (FMI 3.0
+                // has no fmi3Pending: the layer never logs with it.)
+                unsafe {
+                    callback(
+                        environment,
+                        status as c_int,
+                        category.as_ptr(),
+                        text.as_ptr(),
+                    );
+                }
+            }
+            Sink::Fmi2(None, _) | Sink::Fmi3(None, _) => {}
         }
     }
 }

@@ -1,10 +1,16 @@
-//! The Co-Simulation state machine of FMI 2.0 (section 4.2.4): which function may be called
-//! in which state, as one table.
+//! The Co-Simulation state machines: which function may be called in which state, as one
+//! table per standard. The instance engine is written once over the states both standards
+//! share; a [`Standard`] says which calls each allows, what they are called in C and what
+//! the states are called in its text. This module holds FMI 2.0's (section 4.2.4); the
+//! `fmi3` crate holds FMI 3.0's.
 
 use serde::{Deserialize, Serialize};
 
 /// The states an instance can be in. `stepInProgress` and `stepCanceled` are never entered:
-/// the FMUs do not run asynchronously (`canRunAsynchronuously = false`).
+/// the FMUs do not run asynchronously (`canRunAsynchronuously = false`). FMI 3.0 names
+/// `StepComplete` Step Mode, has no `StepFailed` (a discarded step leaves Step Mode as it
+/// was) and no separate error state (an `fmi3Error` leads to Terminated, where the same
+/// calls as in FMI 2.0's error state are allowed).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum State {
     Instantiated,
@@ -21,6 +27,7 @@ impl State {
         1 << self as u8
     }
 
+    /// The state's name in the FMI 2.0 text.
     pub fn name(self) -> &'static str {
         match self {
             State::Instantiated => "instantiated",
@@ -38,13 +45,58 @@ impl State {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct States(u8);
 
+/// What differs between the standards around the same engine.
+pub trait Standard: 'static {
+    /// The states in which `function` may be called.
+    fn allowed_states(function: Function) -> States;
+    /// The function's name in this standard's C API.
+    fn c_name(function: Function) -> &'static str;
+    /// The state's name in this standard's text.
+    fn state_name(state: State) -> &'static str;
+    /// The state a discarded step leaves: FMI 2.0's stepFailed, FMI 3.0's Step Mode as
+    /// before the call.
+    const DISCARDED_STEP: State;
+    /// Whether an instance of this standard can be in `state` (a restored state is refused
+    /// otherwise).
+    fn reachable(state: State) -> bool;
+    /// Whether a call refused for the state it came in (or a missing capability) still
+    /// moves the instance to the error state: FMI 3.0 says every `fmi3Error` does
+    /// (section 2.3.1); FMI 2.0's error state is for errors of the model and its arguments.
+    const REFUSAL_ENTERS_ERROR: bool;
+}
+
+/// FMI 2.0.
+pub struct Fmi2;
+
+impl Standard for Fmi2 {
+    fn allowed_states(function: Function) -> States {
+        function.allowed_states()
+    }
+
+    fn c_name(function: Function) -> &'static str {
+        function.c_name()
+    }
+
+    fn state_name(state: State) -> &'static str {
+        state.name()
+    }
+
+    const DISCARDED_STEP: State = State::StepFailed;
+    const REFUSAL_ENTERS_ERROR: bool = false;
+
+    fn reachable(_: State) -> bool {
+        true
+    }
+}
+
 impl States {
     pub const fn contains(self, s: State) -> bool {
         self.0 & s.bit() != 0
     }
 }
 
-const fn set(states: &[State]) -> States {
+/// The set of `states`, for tables.
+pub const fn set(states: &[State]) -> States {
     let mut bits = 0;
     let mut i = 0;
     while i < states.len() {
@@ -59,7 +111,9 @@ use State::{
     StepComplete as Cmp, StepFailed as Fld, Terminated as Ter,
 };
 
-/// Every function that takes an instance, named as in the C API.
+/// Every function that takes an instance, named as in the FMI 2.0 C API; those FMI 3.0 adds
+/// follow. The typed get and set functions of FMI 3.0 map to the FMI 2.0 ones of the same
+/// type (`fmi3GetFloat64` is `GetReal`, `fmi3GetInt32` is `GetInteger`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Function {
     SetDebugLogging,
@@ -93,6 +147,21 @@ pub enum Function {
     GetIntegerStatus,
     GetBooleanStatus,
     GetStringStatus,
+    /// FMI 3.0 only.
+    EnterConfigurationMode,
+    ExitConfigurationMode,
+    EnterEventMode,
+    EnterStepMode,
+    GetAdjointDerivative,
+    GetNumberOfVariableDependencies,
+    GetVariableDependencies,
+    /// An FMI 3.0 get or set of a type no variable of these FMUs has (Float32, the integer
+    /// types other than Int32, Binary, Clock), by its C name; allowed where gets or sets are.
+    GetOther(&'static str),
+    SetOther(&'static str),
+    /// An FMI 3.0 function of an interface these FMUs do not implement (Model Exchange,
+    /// Scheduled Execution, clocks, event mode), by its C name: allowed in no state.
+    Unsupported(&'static str),
 }
 
 impl Function {
@@ -127,6 +196,17 @@ impl Function {
             GetStatus | GetRealStatus | GetIntegerStatus | GetBooleanStatus | GetStringStatus => {
                 set(&[Cmp, Fld, Ter])
             }
+            // Not part of FMI 2.0.
+            EnterConfigurationMode
+            | ExitConfigurationMode
+            | EnterEventMode
+            | EnterStepMode
+            | GetAdjointDerivative
+            | GetNumberOfVariableDependencies
+            | GetVariableDependencies
+            | GetOther(_)
+            | SetOther(_)
+            | Unsupported(_) => set(&[]),
         }
     }
 
@@ -164,6 +244,14 @@ impl Function {
             GetIntegerStatus => "fmi2GetIntegerStatus",
             GetBooleanStatus => "fmi2GetBooleanStatus",
             GetStringStatus => "fmi2GetStringStatus",
+            EnterConfigurationMode => "fmi3EnterConfigurationMode",
+            ExitConfigurationMode => "fmi3ExitConfigurationMode",
+            EnterEventMode => "fmi3EnterEventMode",
+            EnterStepMode => "fmi3EnterStepMode",
+            GetAdjointDerivative => "fmi3GetAdjointDerivative",
+            GetNumberOfVariableDependencies => "fmi3GetNumberOfVariableDependencies",
+            GetVariableDependencies => "fmi3GetVariableDependencies",
+            GetOther(name) | SetOther(name) | Unsupported(name) => name,
         }
     }
 }

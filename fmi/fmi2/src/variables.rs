@@ -20,6 +20,25 @@ pub struct Access<M, T> {
     pub(crate) max: Option<T>,
 }
 
+impl<M, T: Clone> Access<M, T> {
+    /// The value in `data`.
+    pub fn value(&self, data: &M) -> T {
+        (self.get)(data)
+    }
+
+    pub fn min(&self) -> Option<T> {
+        self.min.clone()
+    }
+
+    pub fn max(&self) -> Option<T> {
+        self.max.clone()
+    }
+
+    pub fn settable(&self) -> bool {
+        self.set.is_some()
+    }
+}
+
 pub enum Binding<M> {
     Real {
         access: Access<M, f64>,

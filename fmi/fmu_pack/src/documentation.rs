@@ -40,32 +40,145 @@ pub(crate) fn range_text(kind: &VariableType) -> String {
     }
 }
 
+/// Both standards' pages: what is said of the interface, the variables' rows.
+struct Page<'a> {
+    id: &'a str,
+    description: &'a str,
+    version: &'a str,
+    interface: String,
+    experiment: String,
+    header: &'a str,
+    rows: String,
+}
+
+fn experiment_text(e: Option<&model_description::DefaultExperiment>) -> String {
+    e.map(|e| {
+        format!(
+            "stop_time={:?}, output_interval={:?}",
+            e.stop_time, e.step_size
+        )
+    })
+    .unwrap_or_default()
+}
+
+fn row(cells: &[String]) -> String {
+    let cells: String = cells.iter().map(|c| format!("<td>{c}</td>")).collect();
+    format!("<tr>{cells}</tr>\n")
+}
+
 pub fn index_html(md: &ModelDescription) -> String {
-    let id = &md.co_simulation.model_identifier;
     let mut rows = String::new();
     for v in &md.model_variables {
-        rows.push_str(&format!(
-            "<tr><td><code>{}</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>\n",
-            escape(&v.name),
-            v.value_reference,
-            v.kind.type_name(),
-            v.causality.as_str(),
-            v.variability.as_str(),
+        rows.push_str(&row(&[
+            format!("<code>{}</code>", escape(&v.name)),
+            v.value_reference.to_string(),
+            v.kind.type_name().into(),
+            v.causality.as_str().into(),
+            v.variability.as_str().into(),
             escape(v.kind.unit().unwrap_or("")),
             escape(&format!("{} {}", start_text(&v.kind), range_text(&v.kind))),
             escape(&v.description),
-        ));
+        ]));
     }
-    let experiment = md
-        .default_experiment
-        .as_ref()
-        .map(|e| {
+    page(Page {
+        id: &md.co_simulation.model_identifier,
+        description: &md.description,
+        version: &md.version,
+        interface: format!(
+            "FMI 2.0 Co-Simulation, GUID <code>{}</code>. The same model as an FMI 3.0 FMU, \
+             with arrays for the <code>name[k]</code> variables, is in <code>fmi3/</code> beside \
+             this file.",
+            escape(&md.guid)
+        ),
+        experiment: experiment_text(md.default_experiment.as_ref()),
+        header: "<th>name</th><th>vr</th><th>type</th><th>causality</th><th>variability</th><th>unit</th><th>start [range]</th><th>description</th>",
+        rows,
+    })
+}
+
+/// The page of the FMI 3.0 twin, from its own description (its value references and arrays).
+pub fn index_html3(md: &model_description::fmi3::ModelDescription) -> String {
+    use model_description::fmi3::{Dimension, VariableType as T};
+    fn list<X: std::fmt::Display>(xs: &Option<Vec<X>>) -> String {
+        xs.as_ref()
+            .map(|xs| {
+                xs.iter()
+                    .map(|x| x.to_string())
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            })
+            .unwrap_or_default()
+    }
+    let mut rows = String::new();
+    for v in &md.model_variables {
+        let size = v
+            .dimensions
+            .iter()
+            .map(|d| match d {
+                Dimension::Fixed(n) => n.to_string(),
+                Dimension::Variable(vr) => format!("vr {vr}"),
+            })
+            .collect::<Vec<_>>()
+            .join(" x ");
+        let start = match &v.kind {
+            T::Float64 { start, .. } => list(start),
+            T::Int32 { start, .. } => list(start),
+            T::UInt64 { start, .. } => list(start),
+            T::Boolean { start } => list(start),
+            T::String { start } => list(start),
+        };
+        rows.push_str(&row(&[
+            format!("<code>{}</code>", escape(&v.name)),
+            v.value_reference.to_string(),
             format!(
-                "stop_time={:?}, output_interval={:?}",
-                e.stop_time, e.step_size
-            )
-        })
-        .unwrap_or_default();
+                "{}{}",
+                v.kind.type_name(),
+                if size.is_empty() {
+                    String::new()
+                } else {
+                    format!("[{size}]")
+                }
+            ),
+            v.causality.as_str().into(),
+            v.variability.as_str().into(),
+            escape(&format!(
+                "{} {}",
+                v.kind.unit().unwrap_or(""),
+                v.kind
+                    .display_unit()
+                    .map(|d| format!("(shown in {d})"))
+                    .unwrap_or_default()
+            )),
+            escape(&start),
+            escape(&v.description),
+        ]));
+    }
+    page(Page {
+        id: &md.co_simulation.model_identifier,
+        description: &md.description,
+        version: &md.version,
+        interface: format!(
+            "FMI 3.0 Co-Simulation, instantiationToken <code>{}</code> (that of its FMI 2.0 twin, \
+             whose serialized FMU states it reads). Not supported: Model Exchange, Scheduled \
+             Execution, Event Mode, intermediate update and early return, derivatives, \
+             structural parameters.",
+            escape(&md.instantiation_token)
+        ),
+        experiment: experiment_text(md.default_experiment.as_ref()),
+        header: "<th>name</th><th>vr</th><th>type</th><th>causality</th><th>variability</th><th>unit</th><th>start</th><th>description</th>",
+        rows,
+    })
+}
+
+fn page(p: Page) -> String {
+    let Page {
+        id,
+        interface,
+        experiment,
+        header,
+        rows,
+        ..
+    } = &p;
     format!(
         r#"<!DOCTYPE html>
 <html lang="en">
@@ -75,21 +188,20 @@ pub fn index_html(md: &ModelDescription) -> String {
 <body>
 <h1>{id}</h1>
 <p>{description}</p>
-<p>FMI 2.0 Co-Simulation, version {version}, GUID <code>{guid}</code>. Variable communication
-step sizes are supported; FMU states can be saved, restored and serialized.</p>
+<p>{interface} Version {version}. Variable communication step sizes are supported; FMU
+states can be saved, restored and serialized.</p>
 <h2>Using it with fmpy</h2>
 <pre>from fmpy import simulate_fmu
 result = simulate_fmu("{id}.fmu", fmi_type="CoSimulation", {experiment})
 print(result.dtype.names)</pre>
 <h2>Variables</h2>
 <table>
-<tr><th>name</th><th>vr</th><th>type</th><th>causality</th><th>variability</th><th>unit</th><th>start [range]</th><th>description</th></tr>
+<tr>{header}</tr>
 {rows}</table>
 </body>
 </html>
 "#,
-        description = escape(&md.description),
-        version = escape(&md.version),
-        guid = escape(&md.guid),
+        description = escape(p.description),
+        version = escape(p.version),
     )
 }

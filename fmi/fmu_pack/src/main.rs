@@ -1,6 +1,7 @@
 //! `fmu_pack`: builds the release shared libraries of the FMUs and writes each as a `.fmu`
 //! (a deflate zip of `modelDescription.xml`, `binaries/linux64/<id>.so`, `resources/` and
-//! `documentation/index.html`). The modelDescription is generated from the model's variable
+//! `documentation/index.html`), once for FMI 2.0 and once for FMI 3.0 (`<out>/fmi3/`): the
+//! same shared library exports both APIs. The modelDescription is generated from the model's variable
 //! table, with start values read from a freshly instantiated model, so nothing is written
 //! twice.
 //!
@@ -42,6 +43,24 @@ struct Package {
     model_identifier: fn() -> &'static str,
     /// The modelDescription.xml and its typed form, for the FMU with this resources folder.
     description: fn(&Path) -> Result<(String, ModelDescription), String>,
+    /// The FMI 3.0 modelDescription.xml of the same model and its typed form.
+    description3: fn(&Path) -> Result<(String, model_description::fmi3::ModelDescription), String>,
+}
+
+/// Which standard's FMU to write: the shared library exports both APIs, the archives
+/// differ in their modelDescription.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Standard {
+    Fmi2,
+    Fmi3,
+}
+
+/// What the models see when their start values are read for a description.
+fn environment(resources: &Path) -> Environment {
+    Environment {
+        instance_name: "fmu_pack".into(),
+        resource_dir: Some(resources.to_path_buf()),
+    }
 }
 
 fn package<M: Model>(
@@ -59,14 +78,15 @@ fn package<M: Model>(
         generated_resources: None,
         model_identifier: || M::info().model_identifier,
         description: |resources| {
-            let env = Environment {
-                instance_name: "fmu_pack".into(),
-                resource_dir: Some(resources.to_path_buf()),
-            };
-            let model = fmi2::Data::<M>::at_start(&env)?;
+            let model = fmi2::Data::<M>::at_start(&environment(resources))?;
             let xml = fmi2::model_description_xml::<M>(&model)?;
             let table = fmi2::table::<M>()?;
             Ok((xml, fmi2::describe(&table, Some(&model))))
+        },
+        description3: |resources| {
+            let model = fmi2::Data::<M>::at_start(&environment(resources))?;
+            let description = fmi3::describe(&fmi2::table::<M>()?, Some(&model))?;
+            Ok((description.to_xml(), description))
         },
     }
 }
@@ -177,14 +197,25 @@ fn stage(root: &Path, target: &Path, p: &Package) -> Result<(PathBuf, String), S
     Ok((staging, generated))
 }
 
-fn write_fmu(root: &Path, target: &Path, p: &Package, out_dir: &Path) -> Result<PathBuf, String> {
+fn write_fmu(
+    root: &Path,
+    target: &Path,
+    p: &Package,
+    out_dir: &Path,
+    standard: Standard,
+) -> Result<PathBuf, String> {
     let id = (p.model_identifier)();
     let crate_dir = root.join(p.crate_dir);
     let (staging, generated) = stage(root, target, p)?;
     let (xml, description) = (p.description)(&staging)?;
-    let index =
-        documentation::index_html(&description).replace("</body>", &format!("{generated}</body>"));
-    let mut index = index;
+    let (xml, index) = match standard {
+        Standard::Fmi2 => (xml, documentation::index_html(&description)),
+        Standard::Fmi3 => {
+            let (xml, description) = (p.description3)(&staging)?;
+            (xml, documentation::index_html3(&description))
+        }
+    };
+    let mut index = index.replace("</body>", &format!("{generated}</body>"));
     let mut doc_files = Vec::new();
     if let Some(extra) = p.extra_documentation {
         let section = extra(&staging)?;
@@ -207,7 +238,12 @@ fn write_fmu(root: &Path, target: &Path, p: &Package, out_dir: &Path) -> Result<
         zip.write_all(bytes).map_err(|e| e.to_string())
     };
     put("modelDescription.xml", xml.as_bytes())?;
-    put(&format!("binaries/linux64/{id}.so"), &binary)?;
+    // The platform folder: FMI 2.0's name, or FMI 3.0's platform tuple (2.5.1.4).
+    let platform = match standard {
+        Standard::Fmi2 => "linux64",
+        Standard::Fmi3 => "x86_64-linux",
+    };
+    put(&format!("binaries/{platform}/{id}.so"), &binary)?;
     put("documentation/index.html", index.as_bytes())?;
     for (name, bytes) in &doc_files {
         put(&format!("documentation/{name}"), bytes)?;
@@ -287,9 +323,16 @@ fn run() -> Result<(), String> {
         } else {
             out_dir.as_path()
         };
-        let path =
-            write_fmu(&root, &target, p, dir).map_err(|e| format!("{}: {e}", p.crate_name))?;
-        println!("wrote {}", path.display());
+        // The FMI 3.0 twins beside, in a folder of their own, so that the FMI 2.0 paths
+        // the SSP files and the users' scripts name stay as they were.
+        for (standard, dir) in [
+            (Standard::Fmi2, dir.to_path_buf()),
+            (Standard::Fmi3, dir.join("fmi3")),
+        ] {
+            let path = write_fmu(&root, &target, p, &dir, standard)
+                .map_err(|e| format!("{}: {e}", p.crate_name))?;
+            println!("wrote {}", path.display());
+        }
     }
     // The system of the three FMUs, one SSP file per arm.
     if selected.iter().filter(|p| !p.test_only).count() == 3 {

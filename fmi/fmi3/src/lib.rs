@@ -146,12 +146,20 @@ macro_rules! export_fmu {
             pub unsafe extern "C" fn fmi3ExitInitializationMode(c: Handle) -> Status {
                 unsafe { ffi::exit_initialization_mode::<M>(c) }
             }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi3EnterEventMode(c: Handle) -> Status {
-                unsafe {
-                    ffi::unsupported::<M>(c, Function::EnterEventMode, "hasEventMode=\"false\"")
-                }
-            }
+            // Functions whose capability flag is false (or whose state is never
+            // entered): the state checked, then refused naming the capability. The
+            // instance comes first in each, so the other arguments are not declared.
+            $crate::refused!(
+                fmi3EnterEventMode, EnterEventMode, "hasEventMode=\"false\"";
+                fmi3GetNumberOfVariableDependencies, GetNumberOfVariableDependencies, "providesPerElementDependencies=\"false\"";
+                fmi3GetVariableDependencies, GetVariableDependencies, "providesPerElementDependencies=\"false\"";
+                fmi3GetDirectionalDerivative, GetDirectionalDerivative, "providesDirectionalDerivatives=\"false\"";
+                fmi3GetAdjointDerivative, GetAdjointDerivative, "providesAdjointDerivatives=\"false\"";
+                fmi3EnterConfigurationMode, EnterConfigurationMode, "no structuralParameter (section 2.3.3: it must not be called then)";
+                fmi3ExitConfigurationMode, ExitConfigurationMode, "no structuralParameter";
+                fmi3EnterStepMode, EnterStepMode, "hasEventMode=\"false\"";
+                fmi3GetOutputDerivatives, GetRealOutputDerivatives, "maxOutputDerivativeOrder=\"0\"";
+            );
             #[no_mangle]
             pub unsafe extern "C" fn fmi3Terminate(c: Handle) -> Status {
                 unsafe { ffi::terminate::<M>(c) }
@@ -257,38 +265,6 @@ macro_rules! export_fmu {
                 SetOther
             );
             #[no_mangle]
-            pub unsafe extern "C" fn fmi3GetNumberOfVariableDependencies(
-                c: Handle,
-                _vr: u32,
-                _n: *mut usize,
-            ) -> Status {
-                unsafe {
-                    ffi::unsupported::<M>(
-                        c,
-                        Function::GetNumberOfVariableDependencies,
-                        "providesPerElementDependencies=\"false\"",
-                    )
-                }
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi3GetVariableDependencies(
-                c: Handle,
-                _dependent: u32,
-                _element_indices_of_dependent: *mut usize,
-                _independents: *mut u32,
-                _element_indices_of_independents: *mut usize,
-                _kinds: *mut i32,
-                _n: usize,
-            ) -> Status {
-                unsafe {
-                    ffi::unsupported::<M>(
-                        c,
-                        Function::GetVariableDependencies,
-                        "providesPerElementDependencies=\"false\"",
-                    )
-                }
-            }
-            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetFMUState(c: Handle, s: *mut *mut c_void) -> Status {
                 unsafe { $crate::fmi2::ffi::get_fmu_state::<I>(c, s) }
             }
@@ -336,62 +312,6 @@ macro_rules! export_fmu {
                 }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi3GetDirectionalDerivative(c: Handle) -> Status {
-                unsafe {
-                    ffi::unsupported::<M>(
-                        c,
-                        Function::GetDirectionalDerivative,
-                        "providesDirectionalDerivatives=\"false\"",
-                    )
-                }
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi3GetAdjointDerivative(c: Handle) -> Status {
-                unsafe {
-                    ffi::unsupported::<M>(
-                        c,
-                        Function::GetAdjointDerivative,
-                        "providesAdjointDerivatives=\"false\"",
-                    )
-                }
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi3EnterConfigurationMode(c: Handle) -> Status {
-                unsafe {
-                    ffi::unsupported::<M>(
-                        c,
-                        Function::EnterConfigurationMode,
-                        "no structuralParameter (section 2.3.3: it must not be called then)",
-                    )
-                }
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi3ExitConfigurationMode(c: Handle) -> Status {
-                unsafe {
-                    ffi::unsupported::<M>(
-                        c,
-                        Function::ExitConfigurationMode,
-                        "no structuralParameter",
-                    )
-                }
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi3EnterStepMode(c: Handle) -> Status {
-                unsafe {
-                    ffi::unsupported::<M>(c, Function::EnterStepMode, "hasEventMode=\"false\"")
-                }
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi3GetOutputDerivatives(c: Handle) -> Status {
-                unsafe {
-                    ffi::unsupported::<M>(
-                        c,
-                        Function::GetRealOutputDerivatives,
-                        "maxOutputDerivativeOrder=\"0\"",
-                    )
-                }
-            }
-            #[no_mangle]
             pub unsafe extern "C" fn fmi3DoStep(
                 c: Handle,
                 current: f64,
@@ -429,6 +349,20 @@ macro_rules! export_fmu {
                 fmi3ActivateModelPartition
             );
         }
+    };
+}
+
+/// The entry points refused for a capability, for [`export_fmu!`].
+#[doc(hidden)]
+#[macro_export]
+macro_rules! refused {
+    ($($name:ident, $function:ident, $capability:expr;)+) => {
+        $(
+            #[no_mangle]
+            pub unsafe extern "C" fn $name(c: Handle) -> Status {
+                unsafe { ffi::unsupported::<M>(c, Function::$function, $capability) }
+            }
+        )+
     };
 }
 

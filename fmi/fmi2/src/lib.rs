@@ -5,6 +5,9 @@
 //! standard asks of an FMU around the model: the state machine, argument checks, logging
 //! through the host's callback, FMU states and their serialized form, panic containment.
 //! There is no process-global mutable state: all of it lives in the instance.
+//!
+//! The engine ([`Instance`]) is generic over the [`Standard`] it is driven by: the `fmi3`
+//! crate runs the same models through it behind the FMI 3.0 API, with its own state table.
 
 pub mod checks;
 pub mod choice;

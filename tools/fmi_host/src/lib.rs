@@ -1,6 +1,9 @@
 //! A minimal FMI 2.0 Co-Simulation importer: loads an FMU's shared library with `dlopen`
 //! and calls its C API directly. It exists so that the layer can be exercised without
-//! Python: under valgrind, and as the baseline of the step-cost benchmark.
+//! Python: under valgrind, and as the baseline of the step-cost benchmark. The module
+//! [`fmi3`] is the same for FMI 3.0 Co-Simulation.
+
+pub mod fmi3;
 
 use libloading::{Library, Symbol};
 use std::ffi::{c_char, c_int, c_void, CStr, CString};

@@ -18,9 +18,16 @@ import traceback
 
 import numpy as np
 import pytest
+from fmpy.fmi3 import fmi3IntermediateUpdateCallback, fmi3LogMessageCallback
 
 from support.fmi import ERROR, LAST_SUCCESSFUL_TIME, OK
-from support.scenario import assert_refused_without_change, H, step_time, STOP
+from support.fmi3 import fragment3
+from support.scenario import (assert_refused_without_change, H, PHASES, run_actions, scenario_actions, step_time,
+                              STOP)
+
+# Both the FMI 2.0 FMU and its FMI 3.0 twin (conftest.pytest_generate_tests); the tests of
+# FMI 2.0 functions and arguments FMI 3.0 does not have are marked fmi2_only.
+STANDARDS = ("fmi2", "fmi3")
 
 # The time of the instance at each injection point of the scenario.
 TIME_AT = {"instantiated": 0.0, "initializationMode": 0.0, "stepComplete": step_time(4)}
@@ -165,6 +172,8 @@ def test_huge_nvr_is_refused_before_any_allocation(refused, function):
     in_child(lambda: refused("stepComplete", bad, function, f"nvr = {HUGE_NVR}", f"limit of {MAX_VALUES_PER_CALL}"))
 
 
+@pytest.mark.fmi2_only("x[1] and u[1] are elements of 10-element FMI 3.0 arrays: 2^20 references to them"
+                      " are 10 x 2^20 values, over the limit; FMI 3.0's limit is test_huge_nvr's")
 def test_nvr_at_the_limit_is_an_ordinary_call(dut, fmu):
     """The limit refuses only counts no master sends: a call for exactly
     MAX_VALUES_PER_CALL values (a value reference may repeat) works. (numpy arrays: ctypes
@@ -225,9 +234,18 @@ def test_unknown_value_reference(refused, fmu, function, ctype):
     )
 
 
-def test_unknown_value_reference_after_valid_one_applies_nothing(refused, fmu):
+def test_unknown_value_reference_after_valid_one_applies_nothing(refused, fmu, standard):
     """[u[1] (valid), unknown]: u[1] must not be set (checked via the unchanged FMU state)."""
     unknown = 4_000_000_000
+    if standard == "fmi3":
+        u, n = fmu.element[fmu.U[0]][0], fmu.size3[fmu.element[fmu.U[0]][0]]  # the array u, all of it
+        refused(
+            "stepComplete",
+            lambda d: d.f["fmi3SetFloat64"](d.c, u32(u, unknown), 2, (C.c_double * (n + 1))(*[123.0] * (n + 1)), n + 1),
+            "fmi3SetFloat64",
+            f"unknown value reference {unknown}",
+        )
+        return
     refused(
         "stepComplete",
         lambda d: d.call("fmi2SetReal", u32(fmu.U[0], unknown), 2, (C.c_double * 2)(123.0, 1.0)),
@@ -249,8 +267,23 @@ def test_unknown_value_reference_after_valid_one_applies_nothing(refused, fmu):
         ("fmi2SetString", C.c_char_p, "x_max", "Real"),
     ],
 )
-def test_wrong_type(refused, fmu, function, ctype, name, actual_type):
+def test_wrong_type(refused, fmu, standard, function, ctype, name, actual_type):
     vr = fmu.vr[name]
+    if standard == "fmi3":
+        # The FMI 3.0 variable that holds the element, named by its FMI 3.0 value reference
+        # and name, with all its values (nValues, section 2.2.6.2), typed as FMI 3.0 does.
+        vr, _ = fmu.element[vr]
+        n = fmu.size3[vr]
+        name = name.partition("[")[0]
+        actual_type = {"Real": "Float64", "Integer": "Int32"}.get(actual_type, actual_type)
+        refused(
+            "stepComplete",
+            lambda d: d.f[fragment3(function)](d.c, u32(vr), 1, C.cast(_values(function, ctype, n),
+                                                                      d.f[fragment3(function)].argtypes[3]), n),
+            function,
+            f"value reference {vr} is '{name}', a {actual_type} variable",
+        )
+        return
     refused(
         "stepComplete",
         lambda d: d.call(function, u32(vr), 1, _values(function, ctype, 1)),
@@ -416,7 +449,10 @@ def test_step_that_cannot_move_the_time_at_2_to_the_53(make_dut, fmu, recovery):
     # A step the doubles can hold at that time is an ordinary one.
     d.must(d.step(t0, 2.0))
     assert d.get_integer([fmu.STEPS]) == (OK, [1])
-    assert d.get_real_status(LAST_SUCCESSFUL_TIME) == (OK, t0 + 2.0)
+    if d.standard == "fmi3":
+        assert d.last_step.last_successful_time == t0 + 2.0  # fmi3DoStep's out-argument
+    else:
+        assert d.get_real_status(LAST_SUCCESSFUL_TIME) == (OK, t0 + 2.0)
 
 
 @pytest.mark.parametrize(
@@ -468,6 +504,8 @@ def test_communication_point_one_step_off_at_large_time(make_dut, fmu, recovery,
     assert steps(d, 3) == want
 
 
+@pytest.mark.fmi3_xfail("FMI 3.0 bug: fmi3DoStep's refusal says 'the stop time 1 given to fmi2SetupExperiment'; "
+                        "FMI 3.0 has no fmi2SetupExperiment, the stop time comes from fmi3EnterInitializationMode")
 def test_step_past_stop_time(refused):
     t = TIME_AT["stepComplete"]
     refused("stepComplete", lambda d: d.step(t, STOP), "fmi2DoStep", "passes the stop time", "fmi2SetupExperiment")
@@ -500,7 +538,16 @@ def test_step_exactly_to_stop_time_is_accepted(dut, fmu):
         (dict(start=0.0, stop=None, tolerance=0.0), "tolerance"),
     ],
 )
-def test_bad_setup_experiment_arguments(refused, kwargs, fragment):
+def test_bad_setup_experiment_arguments(refused, standard, kwargs, fragment):
+    if standard == "fmi3":
+        # FMI 3.0 has the experiment's arguments in fmi3EnterInitializationMode (section
+        # 4.2.1): Dut3.setup records them, and fmi3EnterInitializationMode refuses them.
+        def bad(d):
+            d.must(d.setup(**kwargs))
+            return d.enter_init()
+
+        refused("instantiated", bad, "fmi3EnterInitializationMode", fragment)
+        return
     refused("instantiated", lambda d: d.setup(**kwargs), "fmi2SetupExperiment", fragment)
 
 
@@ -629,9 +676,37 @@ def _illegal_id(case):
     return f"{function}-in-{phase}-{fragments[0]}"
 
 
+# Functions of FMI 2.0 only: FMI 3.0 has no fmi3SetupExperiment (its arguments are
+# fmi3EnterInitializationMode's), no fmi3CancelStep and no fmi3Get*Status (section 4.2.1:
+# fmi3DoStep returns the status through its out-arguments).
+FMI2_ONLY = {"fmi2SetupExperiment", "fmi2CancelStep", "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus",
+             "fmi2GetBooleanStatus", "fmi2GetStringStatus"}
+# FMI 3.0, section 2.3.2 (state Instantiated): "Get variable start values as defined in
+# modelDescription.xml", fmi3Get{VariableType} is allowed there.
+FMI3_GET_IN_INSTANTIATED = {"fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2GetString"}
+# Dut3 sets an element by setting its whole FMI 3.0 array: the refusal names the array's
+# first element, which is refused first.
+FMI3_FRAGMENT = {"'x[2]'": "'x[1]'", "'x[10]'": "'x[1]'"}
+
+
 @pytest.mark.parametrize("case", ILLEGAL, ids=[_illegal_id(c) for c in ILLEGAL])
-def test_illegal_call_sequence(illegal, fmu, case):
+def test_illegal_call_sequence(illegal, make_dut, fmu, reference, standard, case):
     phase, factory, function, fragments = case
+    if standard == "fmi3":
+        if function in FMI2_ONLY:
+            pytest.skip(f"FMI 2.0 only: FMI 3.0 has no counterpart of {function}")
+        if phase == "instantiated" and function in FMI3_GET_IN_INSTANTIATED:
+            # Not an illegal call in FMI 3.0: fmi3OK, nothing changes, the run goes on.
+            acts = scenario_actions(fmu)
+            d = make_dut()
+            before = run_actions(d, acts[: PHASES[phase]])
+            core = d.core()
+            mark = d.mark()
+            assert factory(fmu)(d) == OK, d.messages(mark)
+            assert d.core() == core
+            assert before + run_actions(d, acts[PHASES[phase]:]) == reference.records
+            return
+        fragments = [FMI3_FRAGMENT.get(f, f) for f in fragments]
     illegal(phase, factory(fmu), function, "illegal call sequence", *fragments)
 
 
@@ -672,8 +747,31 @@ UNSUPPORTED = {
 }
 
 
+# Their FMI 3.0 counterparts (FMI 3.0 has no input derivatives for Co-Simulation), with the
+# FMI 3.0 value references of x and u: FMI 2.0 name -> (FMI 3.0 name, call factory).
+UNSUPPORTED3 = {
+    "fmi2GetDirectionalDerivative": ("fmi3GetDirectionalDerivative", lambda fmu: (
+        lambda d: d.f["fmi3GetDirectionalDerivative"](
+            d.c, u32(fmu.element[fmu.X[0]][0]), 1, u32(fmu.element[fmu.U[0]][0]), 1, (C.c_double * 10)(*[1.0] * 10),
+            10, (C.c_double * 10)(), 10,
+        )
+    )),
+    "fmi2GetRealOutputDerivatives": ("fmi3GetOutputDerivatives", lambda fmu: (
+        lambda d: d.f["fmi3GetOutputDerivatives"](
+            d.c, u32(fmu.element[fmu.X[0]][0]), 1, (C.c_int * 10)(*[1] * 10), (C.c_double * 10)(), 10
+        )
+    )),
+}
+
+
 @pytest.mark.parametrize("function", sorted(UNSUPPORTED))
-def test_unsupported_function_is_refused_without_change(illegal, fmu, function):
+def test_unsupported_function_is_refused_without_change(illegal, fmu, standard, function):
+    if standard == "fmi3":
+        if function not in UNSUPPORTED3:
+            pytest.skip(f"FMI 2.0 only: FMI 3.0 has no counterpart of {function}")
+        name, factory = UNSUPPORTED3[function]
+        illegal("stepComplete", factory(fmu), name, "not supported")
+        return
     illegal("stepComplete", UNSUPPORTED[function](fmu), function, "not supported")
 
 
@@ -692,8 +790,8 @@ def test_unsupported_function_declared_false_in_model_description(model_descript
 def _instantiate_refused(make_dut, fragments, **kwargs):
     d = make_dut(**kwargs)
     assert not d.instantiated, "fmi2Instantiate should have returned NULL"
-    hits = [r for r in d.log if r.status == ERROR and all(f in r.message for f in ["fmi2Instantiate", *fragments])]
-    assert hits, "no fmi2Error message with " + repr(fragments) + "; logged:\n" + (d.messages() or "  (nothing)")
+    hits = d.find(0, ERROR, "fmi2Instantiate", *fragments)
+    assert hits, "no error message with " + repr(fragments) + "; logged:\n" + (d.messages() or "  (nothing)")
     # Nothing was broken: a correct instantiation right after works.
     ok = make_dut()
     assert ok.instantiated, ok.messages()
@@ -714,6 +812,8 @@ def test_instantiate_null_guid(make_dut):
     _instantiate_refused(make_dut, ["fmuGUID is NULL"], guid=None)
 
 
+@pytest.mark.fmi2_only("fmuType is an argument of fmi2Instantiate; FMI 3.0 has one instantiate function per"
+                      " interface (section 2.3.1)")
 @pytest.mark.parametrize("fmu_type", [0, 2, -1])
 def test_instantiate_not_co_simulation(make_dut, fmu_type):
     _instantiate_refused(make_dut, [f"fmuType = {fmu_type}", "Co-Simulation"], fmu_type=fmu_type)
@@ -730,6 +830,7 @@ def test_instantiate_not_co_simulation(make_dut, fmu_type):
         ("file:///tmp/%C3%28", ["UTF-8", "/tmp/%C3%28"]),
     ],
 )
+@pytest.mark.fmi2_only("FMI 3.0's resourcePath is a path, not a URI (section 2.3.1)")
 def test_instantiate_bad_resource_uri(make_dut, uri, fragments):
     _instantiate_refused(make_dut, fragments, resource_uri=uri)
 
@@ -755,15 +856,38 @@ def test_instantiate_null_instance_name(make_dut):
     _instantiate_refused(make_dut, ["instanceName is NULL"], name=None)
 
 
-def test_instantiate_null_callbacks_returns_null(fmu, shared_slave):
+def test_instantiate_null_callbacks_returns_null(fmu, shared_slave, standard):
+    if standard == "fmi3":
+        # FMI 3.0 has no callback struct, and section 2.3.1 lets every callback be NULL ("Each
+        # of these pointers can be NULL to indicate missing support"): the instance is made,
+        # and works without a logger, also where it refuses a call.
+        f = shared_slave._functions
+        c = f["fmi3InstantiateCoSimulation"](b"x", fmu.guid.encode(), str(fmu.resources).encode() + b"/", False,
+                                             False, False, False, None, 0, None, fmi3LogMessageCallback(),
+                                             fmi3IntermediateUpdateCallback())
+        assert c is not None
+        try:
+            assert f["fmi3EnterInitializationMode"](c, False, 0.0, 0.0, False, 0.0) == OK
+            assert f["fmi3ExitInitializationMode"](c) == OK
+            assert f["fmi3SetFloat64"](c, u32(fmu.element[fmu.K][0]), 1, (C.c_double * 1)(2.0), 1) == ERROR
+        finally:
+            f["fmi3FreeInstance"](c)
+        return
     c = shared_slave._functions["fmi2Instantiate"](
         b"x", 1, fmu.guid.encode(), fmu.resources.as_uri().encode(), None, 0, 0
     )
     assert c is None
 
 
-def test_null_instance_is_refused(shared_slave):
+def test_null_instance_is_refused(shared_slave, standard):
     f = shared_slave._functions
+    if standard == "fmi3":
+        flags = [C.byref(C.c_bool()), C.byref(C.c_bool()), C.byref(C.c_bool()), C.byref(C.c_double())]
+        assert f["fmi3DoStep"](None, 0.0, 0.1, True, *flags) == ERROR
+        assert f["fmi3Reset"](None) == ERROR
+        assert f["fmi3GetFloat64"](None, None, 0, None, 0) == ERROR
+        f["fmi3FreeInstance"](None)  # must not crash
+        return
     assert f["fmi2DoStep"](None, 0.0, 0.1, 1) == ERROR
     assert f["fmi2Reset"](None) == ERROR
     assert f["fmi2GetReal"](None, None, 0, None) == ERROR

@@ -7,8 +7,13 @@ import subprocess
 import zipfile
 from pathlib import Path
 
+import fmpy
 import pytest
 from support.paths import FMUS, HOST_BIN, TEST_FMUS
+
+# The valgrind run goes through FMI 2.0 (fmi_run) and FMI 3.0 (support/fmi3_run.c), the
+# only test here that takes ``standard`` (conftest.pytest_generate_tests).
+STANDARDS = ("fmi2", "fmi3")
 
 
 # The 34 functions of FMI 2.0 for Co-Simulation (common API + Co-Simulation API).
@@ -70,16 +75,38 @@ def test_runtime_dependencies_are_only_the_c_runtime(extracted):
     assert not extra, f"unexpected runtime dependencies: {extra}\n{out}"
 
 
-def test_valgrind_finds_no_leaks_or_invalid_accesses(tmp_path):
+def fmi3_runner(folder: Path) -> list[str]:
+    """The command of support/fmi3_run.c, compiled into ``folder``, for the test model's FMI 3.0
+    twin (its arguments after the FMU folder: identifier, steps, token, vr of u, vr of x, size)."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    assert cc, "no C compiler for tests/support/fmi3_run.c"
+    exe = folder / "fmi3_run"
+    subprocess.run([cc, "-std=c11", "-Wall", "-Werror", "-g", "-O1", "-o", str(exe),
+                    str(Path(__file__).parent / "support" / "fmi3_run.c"), "-ldl"], check=True)
+    md = fmpy.read_model_description(str(TEST_FMUS / "fmi3" / "dahlquist.fmu"))
+    vr = {v.name: v for v in md.modelVariables}
+    size = int(vr["x"].dimensions[0].start)
+    assert size == int(vr["u"].dimensions[0].start)
+    return [str(exe), "dahlquist", "300", md.instantiationToken, str(vr["u"].valueReference),
+            str(vr["x"].valueReference), str(size)]
+
+
+def test_valgrind_finds_no_leaks_or_invalid_accesses(tmp_path, standard):
     valgrind = shutil.which("valgrind")
     assert valgrind, "valgrind is not installed (scripts/setup installs it)"
-    runner = HOST_BIN / "fmi_run"
-    assert runner.is_file(), f"{runner} missing: cargo build --release -p fmi_host"
-    with zipfile.ZipFile(TEST_FMUS / "dahlquist.fmu") as z:
-        z.extractall(tmp_path)
+    fmu = tmp_path / "fmu"
+    if standard == "fmi3":
+        exe, *rest = fmi3_runner(tmp_path)
+        command, fmu_file = [exe, str(fmu), *rest], TEST_FMUS / "fmi3" / "dahlquist.fmu"
+    else:
+        runner = HOST_BIN / "fmi_run"
+        assert runner.is_file(), f"{runner} missing: cargo build --release -p fmi_host"
+        command, fmu_file = [str(runner), str(fmu), "dahlquist", "300"], TEST_FMUS / "dahlquist.fmu"
+    with zipfile.ZipFile(fmu_file) as z:
+        z.extractall(fmu)
     result = subprocess.run(
         [valgrind, "--leak-check=full", "--errors-for-leak-kinds=definite,indirect,possible",
-         "--error-exitcode=99", str(runner), str(tmp_path), "dahlquist", "300"],
+         "--error-exitcode=99", *command],
         capture_output=True, text=True, timeout=600,
     )
     assert result.returncode == 0, result.stderr[-4000:]

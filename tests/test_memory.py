@@ -23,7 +23,14 @@ import ctypes as C
 
 import pytest
 
+from fmpy.fmi3 import fmi3IntermediateUpdateCallback
+
 from support.fmi import make_callbacks, OK
+from support.fmi3 import LOGGER3, resource_path
+
+# Every cycle runs against the FMI 2.0 FMU and its FMI 3.0 twin (conftest.pytest_generate_tests):
+# the whole file takes seconds, so nothing is left out for FMI 3.0.
+STANDARDS = ("fmi2", "fmi3")
 
 BOUND_KB = 256
 WARMUP = 200
@@ -62,7 +69,8 @@ def growth_kb(cycle, total=CYCLES, warmup=WARMUP) -> int:
 
 
 class Raw:
-    """Argument buffers made once; the FMI calls of one library."""
+    """Argument buffers made once; the FMI 2.0 calls of one library, each a method so that
+    Raw3 makes the same cycles through FMI 3.0."""
 
     def __init__(self, fmu, slave, logging_on=False):
         self.f = slave._functions
@@ -78,6 +86,7 @@ class Raw:
         self.xs = (C.c_uint * 10)(*fmu.X)
         self.out = (C.c_double * 10)()
         self.svr = (C.c_uint * 1)(fmu.INTEGRATOR)
+        self.uvr = (C.c_uint * 1)(fmu.U[0])
         self.sout = (C.c_char_p * 1)()
         self.state = C.c_void_p()
         self.size = C.c_size_t()
@@ -87,18 +96,126 @@ class Raw:
             self.name, 1, guid or self.guid, self.res, C.byref(self.callbacks), 0, self.logging_on
         )
 
-    def started(self):
-        c = self.instantiate()
-        assert c
+    def initialise(self, c):
         assert self.f["fmi2SetupExperiment"](c, 0, 0.0, 0.0, 0, 0.0) == OK
         assert self.f["fmi2EnterInitializationMode"](c) == OK
         assert self.f["fmi2ExitInitializationMode"](c) == OK
+
+    def started(self):
+        c = self.instantiate()
+        assert c
+        self.initialise(c)
         return c
+
+    def free(self, c):
+        self.f["fmi2FreeInstance"](c)
+
+    def step(self, c, t, h):
+        return self.f["fmi2DoStep"](c, t, h, 1)
+
+    def get_x(self, c):
+        return self.f["fmi2GetReal"](c, self.xs, 10, self.out)
+
+    def get_integrator(self, c):
+        return self.f["fmi2GetString"](c, self.svr, 1, self.sout)
+
+    def set_u1(self, c, value):
+        return self.f["fmi2SetReal"](c, self.uvr, 1, value)
+
+    def reset(self, c):
+        return self.f["fmi2Reset"](c)
+
+    def get_state(self, c, s):
+        return self.f["fmi2GetFMUstate"](c, C.byref(s))
+
+    def set_state(self, c, s):
+        return self.f["fmi2SetFMUstate"](c, s)
+
+    def free_state(self, c, s):
+        return self.f["fmi2FreeFMUstate"](c, C.byref(s))
+
+    def state_size(self, c, s):
+        return self.f["fmi2SerializedFMUstateSize"](c, s, C.byref(self.size))
+
+    def serialize(self, c, s, buf, n):
+        return self.f["fmi2SerializeFMUstate"](c, s, buf, n)
+
+    def deserialize(self, c, buf, n, s):
+        return self.f["fmi2DeSerializeFMUstate"](c, buf, n, C.byref(s))
+
+
+class Raw3(Raw):
+    """The same calls through FMI 3.0 (x and u are arrays: x is read whole, u[1] is set with
+    the whole array)."""
+
+    def __init__(self, fmu, slave, logging_on=False):
+        super().__init__(fmu, slave, logging_on)
+        self.res = resource_path(fmu.resources.as_uri()).encode()
+        self.xs = (C.c_uint * 1)(fmu.element[fmu.X[0]][0])
+        self.svr = (C.c_uint * 1)(fmu.element[fmu.INTEGRATOR][0])
+        self.uvr = (C.c_uint * 1)(fmu.element[fmu.U[0]][0])
+        self.u = (C.c_double * 10)()
+        self.flags = [C.c_bool(), C.c_bool(), C.c_bool(), C.c_double()]
+        self.flag_refs = [C.byref(v) for v in self.flags]
+        self.no_update = fmi3IntermediateUpdateCallback()
+        self.bytes = C.POINTER(C.c_ubyte)
+
+    def instantiate(self, guid=None):
+        # instanceEnvironment NULL (0): no sink, the messages are dropped in the callback
+        return self.f["fmi3InstantiateCoSimulation"](
+            self.name, guid or self.guid, self.res, False, bool(self.logging_on), False, False, None, 0, None,
+            LOGGER3, self.no_update,
+        )
+
+    def initialise(self, c):
+        assert self.f["fmi3EnterInitializationMode"](c, False, 0.0, 0.0, False, 0.0) == OK
+        assert self.f["fmi3ExitInitializationMode"](c) == OK
+
+    def free(self, c):
+        self.f["fmi3FreeInstance"](c)
+
+    def step(self, c, t, h):
+        return self.f["fmi3DoStep"](c, t, h, True, *self.flag_refs)
+
+    def get_x(self, c):
+        return self.f["fmi3GetFloat64"](c, self.xs, 1, self.out, 10)
+
+    def get_integrator(self, c):
+        return self.f["fmi3GetString"](c, self.svr, 1, self.sout, 1)
+
+    def set_u1(self, c, value):
+        self.u[0] = value[0]
+        return self.f["fmi3SetFloat64"](c, self.uvr, 1, self.u, 10)
+
+    def reset(self, c):
+        return self.f["fmi3Reset"](c)
+
+    def get_state(self, c, s):
+        return self.f["fmi3GetFMUState"](c, C.byref(s))
+
+    def set_state(self, c, s):
+        return self.f["fmi3SetFMUState"](c, s)
+
+    def free_state(self, c, s):
+        return self.f["fmi3FreeFMUState"](c, C.byref(s))
+
+    def state_size(self, c, s):
+        return self.f["fmi3SerializedFMUStateSize"](c, s, C.byref(self.size))
+
+    def serialize(self, c, s, buf, n):
+        return self.f["fmi3SerializeFMUState"](c, s, C.cast(buf, self.bytes), n)
+
+    def deserialize(self, c, buf, n, s):
+        return self.f["fmi3DeserializeFMUState"](c, C.cast(buf, self.bytes), n, C.byref(s))
+
+
+def raw_calls(fmu, slave) -> Raw:
+    return (Raw3 if fmu.standard == "fmi3" else Raw)(fmu, slave)
 
 
 @pytest.fixture
 def raw(fmu, shared_slave):
-    return Raw(fmu, shared_slave)
+    return raw_calls(fmu, shared_slave)
 
 
 def assert_no_growth(kb, what):
@@ -110,7 +227,7 @@ def test_instantiate_free_cycles(raw):
     def cycle():
         c = raw.instantiate()
         assert c
-        raw.f["fmi2FreeInstance"](c)
+        raw.free(c)
 
     assert_no_growth(growth_kb(cycle), "instantiate/free")
 
@@ -122,20 +239,20 @@ def test_full_run_cycles(raw, fmu):
     def cycle():
         c = raw.started()
         for i in range(5):
-            assert raw.f["fmi2DoStep"](c, i * 0.1, 0.1, 1) == OK
-            assert raw.f["fmi2GetReal"](c, raw.xs, 10, raw.out) == OK
-            assert raw.f["fmi2GetString"](c, raw.svr, 1, raw.sout) == OK
+            assert raw.step(c, i * 0.1, 0.1) == OK
+            assert raw.get_x(c) == OK
+            assert raw.get_integrator(c) == OK
         for _ in range(3):
             s = C.c_void_p()
-            assert raw.f["fmi2GetFMUstate"](c, C.byref(s)) == OK
-        raw.f["fmi2FreeInstance"](c)
+            assert raw.get_state(c, s) == OK
+        raw.free(c)
 
     assert_no_growth(growth_kb(cycle), "instantiate/run/free")
 
 
 def test_refused_instantiation_cycles(fmu, shared_slave):
     """The failure path (wrong GUID, error message through the logger) leaks nothing."""
-    r = Raw(fmu, shared_slave)
+    r = raw_calls(fmu, shared_slave)
 
     def cycle():
         assert r.instantiate(r.bad_guid) is None
@@ -146,19 +263,16 @@ def test_refused_instantiation_cycles(fmu, shared_slave):
 def test_error_and_reset_cycles(raw, fmu):
     c = raw.started()
     nan = (C.c_double * 1)(float("nan"))
-    vr = (C.c_uint * 1)(fmu.U[0])
 
     def cycle():
-        assert raw.f["fmi2SetReal"](c, vr, 1, nan) == 3
-        assert raw.f["fmi2Reset"](c) == OK
-        assert raw.f["fmi2SetupExperiment"](c, 0, 0.0, 0.0, 0, 0.0) == OK
-        assert raw.f["fmi2EnterInitializationMode"](c) == OK
-        assert raw.f["fmi2ExitInitializationMode"](c) == OK
+        assert raw.set_u1(c, nan) == 3
+        assert raw.reset(c) == OK
+        raw.initialise(c)
 
     try:
         assert_no_growth(growth_kb(cycle, total=5000), "error/reset")
     finally:
-        raw.f["fmi2FreeInstance"](c)
+        raw.free(c)
 
 
 def test_get_free_state_cycles(raw):
@@ -166,38 +280,38 @@ def test_get_free_state_cycles(raw):
 
     def cycle():
         s = C.c_void_p()
-        assert raw.f["fmi2GetFMUstate"](c, C.byref(s)) == OK
-        assert raw.f["fmi2FreeFMUstate"](c, C.byref(s)) == OK
+        assert raw.get_state(c, s) == OK
+        assert raw.free_state(c, s) == OK
         assert s.value is None
 
     try:
         assert_no_growth(growth_kb(cycle, total=STATE_CYCLES), "get/free FMU state")
     finally:
-        raw.f["fmi2FreeInstance"](c)
+        raw.free(c)
 
 
 def test_reused_state_slot_cycles(raw):
     c = raw.started()
     s = C.c_void_p()
-    assert raw.f["fmi2GetFMUstate"](c, C.byref(s)) == OK
+    assert raw.get_state(c, s) == OK
     first = s.value
 
     def cycle():
-        assert raw.f["fmi2GetFMUstate"](c, C.byref(s)) == OK
+        assert raw.get_state(c, s) == OK
         assert s.value == first
-        assert raw.f["fmi2SetFMUstate"](c, s) == OK
+        assert raw.set_state(c, s) == OK
 
     try:
         assert_no_growth(growth_kb(cycle, total=STATE_CYCLES), "get (reused slot)/set FMU state")
     finally:
-        raw.f["fmi2FreeInstance"](c)
+        raw.free(c)
 
 
 def test_serialize_deserialize_cycles(raw):
     c = raw.started()
     s = C.c_void_p()
-    assert raw.f["fmi2GetFMUstate"](c, C.byref(s)) == OK
-    assert raw.f["fmi2SerializedFMUstateSize"](c, s, C.byref(raw.size)) == OK
+    assert raw.get_state(c, s) == OK
+    assert raw.state_size(c, s) == OK
     n = raw.size.value
     buf = C.create_string_buffer(n)
     garbage = C.create_string_buffer(b"FXFMUST\0" + b"\x01" * (n - 8), n)
@@ -205,22 +319,22 @@ def test_serialize_deserialize_cycles(raw):
     def cycle():
         # a fresh state each time, so the serialized bytes are made anew
         t = C.c_void_p()
-        assert raw.f["fmi2GetFMUstate"](c, C.byref(t)) == OK
-        assert raw.f["fmi2SerializedFMUstateSize"](c, t, C.byref(raw.size)) == OK
-        assert raw.f["fmi2SerializeFMUstate"](c, t, buf, n) == OK
+        assert raw.get_state(c, t) == OK
+        assert raw.state_size(c, t) == OK
+        assert raw.serialize(c, t, buf, n) == OK
         u = C.c_void_p()
-        assert raw.f["fmi2DeSerializeFMUstate"](c, buf, n, C.byref(u)) == OK
-        assert raw.f["fmi2SetFMUstate"](c, u) == OK
+        assert raw.deserialize(c, buf, n, u) == OK
+        assert raw.set_state(c, u) == OK
         v = C.c_void_p()
-        assert raw.f["fmi2DeSerializeFMUstate"](c, garbage, n, C.byref(v)) == 3  # refused
-        assert raw.f["fmi2FreeFMUstate"](c, C.byref(t)) == OK
-        assert raw.f["fmi2FreeFMUstate"](c, C.byref(u)) == OK
-        assert raw.f["fmi2SetFMUstate"](c, s) == OK  # leave the error state
+        assert raw.deserialize(c, garbage, n, v) == 3  # refused
+        assert raw.free_state(c, t) == OK
+        assert raw.free_state(c, u) == OK
+        assert raw.set_state(c, s) == OK  # leave the error state
 
     try:
         assert_no_growth(growth_kb(cycle, total=5000), "serialize/deserialize")
     finally:
-        raw.f["fmi2FreeInstance"](c)
+        raw.free(c)
 
 
 def test_measurement_detects_a_1kB_leak(raw):
@@ -229,7 +343,7 @@ def test_measurement_detects_a_1kB_leak(raw):
 
     def cycle():
         c = raw.instantiate()
-        raw.f["fmi2FreeInstance"](c)
+        raw.free(c)
         p = _libc.malloc(1024)
         C.memset(p, 1, 1024)  # touch it, as real use would
         leaked.append(p)

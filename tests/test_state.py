@@ -12,9 +12,13 @@ import struct
 
 import pytest
 
-from support.fmi import Dut, ERROR, OK
+from support.fmi import ERROR, OK
+from support.fmi3 import open_dut
 from support.scenario import K, PHASES, run_actions, scenario_actions, step_time, X0
 from support.states import build_state, parse_state, STATE_MAGIC, STATE_VERSION, STATES
+
+# Every test runs against the FMI 2.0 FMU and its FMI 3.0 twin (conftest.pytest_generate_tests).
+STANDARDS = ("fmi2", "fmi3")
 
 
 def run_to(dut, fmu, phase):
@@ -25,7 +29,7 @@ def run_to(dut, fmu, phase):
 @pytest.fixture(scope="module")
 def good_bytes(fmu, shared_slave):
     """Serialized state of an instance in stepComplete (made on its own instance)."""
-    d = Dut(fmu, slave=shared_slave, name="state-source")
+    d = open_dut(fmu, slave=shared_slave, name="state-source")
     run_to(d, fmu, "stepComplete")
     data = d.state_bytes()
     d.free()
@@ -307,8 +311,16 @@ BAD_BYTES = {
 
 
 @pytest.mark.parametrize("kind", list(BAD_BYTES))
-def test_deserialize_bad_bytes(refused, good_bytes, kind):
+def test_deserialize_bad_bytes(refused, make_dut, good_bytes, request, standard, kind):
     mutate, fragments = BAD_BYTES[kind]
+    if standard == "fmi3" and "GUID" in fragments:
+        # The refusal itself holds (checked here, outside the xfail); its wording is what fails.
+        d = make_dut(name="guid-check")
+        assert d.deserialize(mutate(good_bytes)) == (ERROR, None)
+        assert d.core()[0] == "error"
+        request.node.add_marker(pytest.mark.xfail(strict=True, reason=(
+            "FMI 3.0 bug: fmi3DeserializeFMUState's refusal says 'the FMU with GUID ...'; FMI 3.0 calls it the "
+            "instantiationToken (fmi3InstantiateCoSimulation's refusals do)")))
     bad = mutate(good_bytes)
     assert bad != good_bytes
 

@@ -6,8 +6,12 @@ The layer has no process-global mutable state; this is what would catch one."""
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
-from support.fmi import Dut, OK
+from support.fmi import OK
+from support.fmi3 import open_dut
 from support.scenario import scenario_actions
+
+# Both the FMI 2.0 FMU and its FMI 3.0 twin (conftest.pytest_generate_tests).
+STANDARDS = ("fmi2", "fmi3")
 
 N_INSTANCES = 16
 N_THREADS = 8
@@ -29,7 +33,7 @@ def config(i):
 
 def run_one(fmu, slave, i, barrier=None):
     c = config(i)
-    d = Dut(fmu, slave=slave, name=f"inst{i}", logging_on=True)
+    d = open_dut(fmu, slave=slave, name=f"inst{i}", logging_on=True)
     try:
         assert d.instantiated, d.messages()
         if barrier is not None:
@@ -70,7 +74,8 @@ def test_concurrent_instances_match_sequential_runs(fmu, shared_slave):
         assert seq[0] == conc[0], f"instance {i}: results differ between sequential and threaded runs"
         assert seq[1] == conc[1], f"instance {i}: logged messages differ"
     # The runs really differ from one another (different parameters), and the logs went to
-    # the right instance.
+    # the right instance (FMI 3.0's callback has no instance name: Dut3 names a message by
+    # the instance whose environment it came with, so there the k of each log is the check).
     assert len({tuple(s[0]) for s in sequential}) == N_INSTANCES
     for i, (_, log) in enumerate(sequential):
         assert log, f"instance {i} logged nothing"
@@ -82,7 +87,7 @@ def test_concurrent_instances_match_sequential_runs(fmu, shared_slave):
 
 def test_one_instance_called_from_different_threads(fmu, shared_slave, reference):
     """FMI allows calls from any thread as long as they do not overlap."""
-    d = Dut(fmu, slave=shared_slave, name="wanderer")
+    d = open_dut(fmu, slave=shared_slave, name="wanderer")
     try:
         with ThreadPoolExecutor(max_workers=4) as pool:
             records = []

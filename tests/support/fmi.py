@@ -104,6 +104,8 @@ class ExtractedFmu:
 class Fmu(ExtractedFmu):
     """An extracted dahlquist.fmu: where it is and what its modelDescription says."""
 
+    standard = "fmi2"  # support.fmi3.Fmu3: "fmi3"
+
     unzipdir: pathlib.Path
     md: object  # fmpy.model_description.ModelDescription
 
@@ -134,6 +136,8 @@ def _cstr(s):
 
 class Dut:
     """One FMU instance ("device under test") driven through the raw C functions."""
+
+    standard = "fmi2"  # support.fmi3.Dut3: "fmi3"
 
     def __init__(
         self,

@@ -139,7 +139,7 @@ def assert_refused_with_error_state(
 
     mark = dut.mark()
     assert dut.step(step_time(0), H) == ERROR
-    dut.assert_logged(mark, ERROR, "fmi2DoStep", "illegal call sequence", "error")
+    dut.assert_logged(mark, ERROR, "fmi2DoStep", "illegal call sequence", "state error")
     assert dut.core() == ("error", core_before)
 
     if recovery == "fmu_state":
@@ -167,7 +167,8 @@ def assert_refused_without_change(
 ) -> Dut:
     """Like ``assert_refused_with_error_state`` for calls the standard's state table does not
     allow now: fmi2Error and a message, but NOTHING changes, not even the state machine's
-    state, and the run continues with the next legal call as if the call had not been made."""
+    state, and the run continues with the next legal call as if the call had not been made.
+    (FMI 3.0: the error state, see below.)"""
     acts = scenario_actions(fmu)
     at = PHASES[phase]
     dut = make_dut()
@@ -175,10 +176,18 @@ def assert_refused_without_change(
     before_records = run_actions(dut, acts[:at])
     before = dut.core()
     assert before[0] == phase
+    saved = dut.saved()
     mark = dut.mark()
     status = bad_call(dut)
     assert status == ERROR, f"{function} returned {status}, expected fmi2Error; log:\n{dut.messages(mark)}"
     dut.assert_logged(mark, ERROR, function, *fragments)
+    if dut.standard == "fmi3":
+        # FMI 3.0, section 2.3.1: "If any function called in super state FMU State Settable
+        # returns fmi3Error, the FMU enters state Terminated", an illegal call sequence too:
+        # the data stay, the state is the error state, and a state saved before the call
+        # continues the run as if the call had not been made.
+        assert dut.core() == ("error", before[1]), "a call refused for the call sequence changed the data"
+        dut.must(dut.set_state(saved), "fmi3SetFMUState")
     assert dut.core() == before, "a call refused for the call sequence changed the instance"
     after = run_actions(dut, acts[at:])
     assert before_records + after == reference.records

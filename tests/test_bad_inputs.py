@@ -504,8 +504,6 @@ def test_communication_point_one_step_off_at_large_time(make_dut, fmu, recovery,
     assert steps(d, 3) == want
 
 
-@pytest.mark.fmi3_xfail("FMI 3.0 bug: fmi3DoStep's refusal says 'the stop time 1 given to fmi2SetupExperiment'; "
-                        "FMI 3.0 has no fmi2SetupExperiment, the stop time comes from fmi3EnterInitializationMode")
 def test_step_past_stop_time(refused):
     t = TIME_AT["stepComplete"]
     refused("stepComplete", lambda d: d.step(t, STOP), "fmi2DoStep", "passes the stop time", "fmi2SetupExperiment")

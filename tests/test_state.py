@@ -311,16 +311,8 @@ BAD_BYTES = {
 
 
 @pytest.mark.parametrize("kind", list(BAD_BYTES))
-def test_deserialize_bad_bytes(refused, make_dut, good_bytes, request, standard, kind):
+def test_deserialize_bad_bytes(refused, good_bytes, kind):
     mutate, fragments = BAD_BYTES[kind]
-    if standard == "fmi3" and "GUID" in fragments:
-        # The refusal itself holds (checked here, outside the xfail); its wording is what fails.
-        d = make_dut(name="guid-check")
-        assert d.deserialize(mutate(good_bytes)) == (ERROR, None)
-        assert d.core()[0] == "error"
-        request.node.add_marker(pytest.mark.xfail(strict=True, reason=(
-            "FMI 3.0 bug: fmi3DeserializeFMUState's refusal says 'the FMU with GUID ...'; FMI 3.0 calls it the "
-            "instantiationToken (fmi3InstantiateCoSimulation's refusals do)")))
     bad = mutate(good_bytes)
     assert bad != good_bytes
 

@@ -142,7 +142,8 @@ impl<M: Model, S: Standard> Instance<M, S> {
         let guid = describe::describe(&table, None).guid;
         if expected_guid != guid {
             return Err(format!(
-                "GUID {expected_guid} does not match this binary's {guid}: the modelDescription.xml belongs to another build"
+                "{} {expected_guid} does not match this binary's {guid}: the modelDescription.xml belongs to another build",
+                S::TOKEN
             ));
         }
         let real_outputs = table
@@ -586,7 +587,8 @@ impl<M: Model, S: Standard> Instance<M, S> {
         if let Some(stop) = self.core.stop_time {
             if end > stop && !time_matches(end, stop, step, rounding) {
                 return Err(Refusal::Error(format!(
-                    "a step to {end} passes the stop time {stop} given to fmi2SetupExperiment"
+                    "a step to {end} passes the stop time {stop} given to {}",
+                    S::c_name(S::EXPERIMENT)
                 )));
             }
         }
@@ -801,7 +803,13 @@ impl<M: Model, S: Standard> Instance<M, S> {
         slot: *mut Snapshot<M>,
     ) -> Outcome<*mut Snapshot<M>> {
         self.allowed(Function::DeSerializeFmuState)?;
-        let refused = |e: String| Refusal::Error(format!("refused {} bytes: {e}", bytes.len()));
+        let refused = |e: String| {
+            Refusal::Error(format!(
+                "refused {} bytes: {}",
+                bytes.len(),
+                e.replace("GUID", S::TOKEN)
+            ))
+        };
         let core: Core<Data<M>> = snapshot::decode(&self.guid, bytes).map_err(refused)?;
         restore::check_core(&core).map_err(refused)?;
         if !S::reachable(core.state) {

@@ -63,6 +63,10 @@ pub trait Standard: 'static {
     /// moves the instance to the error state: FMI 3.0 says every `fmi3Error` does
     /// (section 2.3.1); FMI 2.0's error state is for errors of the model and its arguments.
     const REFUSAL_ENTERS_ERROR: bool;
+    /// The function that sets the experiment's start and stop time.
+    const EXPERIMENT: Function;
+    /// What the standard calls the string that identifies an FMU's interface.
+    const TOKEN: &'static str;
 }
 
 /// FMI 2.0.
@@ -83,6 +87,8 @@ impl Standard for Fmi2 {
 
     const DISCARDED_STEP: State = State::StepFailed;
     const REFUSAL_ENTERS_ERROR: bool = false;
+    const EXPERIMENT: Function = Function::SetupExperiment;
+    const TOKEN: &'static str = "GUID";
 
     fn reachable(_: State) -> bool {
         true

@@ -59,7 +59,7 @@ fn shared_description(texts: &[&str]) -> String {
         );
     }
     first[..len]
-        .trim_end_matches(|c: char| c.is_ascii_digit() || c == ' ' || c == '(')
+        .trim_end_matches(|c: char| c.is_ascii_digit() || " ([".contains(c))
         .trim_end_matches(',')
         .to_string()
 }
@@ -358,6 +358,10 @@ mod tests {
         let ten: Vec<&str> = ten.iter().map(String::as_str).collect();
         assert_eq!(shared_description(&ten), "Weight");
         assert_eq!(shared_description(&["Alone 1"]), "Alone 1");
+        assert_eq!(
+            shared_description(&["Initial value of x[1]", "Initial value of x[2]"]),
+            "Initial value of x"
+        );
     }
 
     #[test]

@@ -117,7 +117,7 @@ pub unsafe fn instantiate_co_simulation<M: Model>(
             match Instance::<M, Fmi3>::new(logger.clone(), fmi2::types::CO_SIMULATION, token, &env)
             {
                 Ok(inner) => inner,
-                Err(e) => return fail(e.replace("GUID", "instantiationToken")),
+                Err(e) => return fail(e),
             };
         match Fmi3Instance::new(inner) {
             Ok(instance) => Box::into_raw(Box::new(instance)) as Handle,

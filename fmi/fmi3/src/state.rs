@@ -123,6 +123,8 @@ impl Standard for Fmi3 {
 
     const DISCARDED_STEP: State = State::StepComplete;
     const REFUSAL_ENTERS_ERROR: bool = true;
+    const EXPERIMENT: Function = Function::EnterInitializationMode;
+    const TOKEN: &'static str = "instantiationToken";
 
     fn reachable(state: State) -> bool {
         state != State::StepFailed

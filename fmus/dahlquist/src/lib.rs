@@ -154,7 +154,7 @@ impl Model for Dahlquist {
             .description("While true, the states do not change");
         v.boolean("panic_on_step", get!(inputs.panic_on_step))
             .input(set!(inputs.panic_on_step))
-            .description("Test hook: while true, fmi2DoStep panics inside the model");
+            .description("Test hook: while true, a step panics inside the model");
         for i in 0..CHANNELS {
             v.real(format!("x[{}]", i + 1), get!(outputs.x[i]))
                 .output()

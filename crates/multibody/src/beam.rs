@@ -1,7 +1,7 @@
 //! The assumed modes of the arm's flexible links: clamped-free Euler-Bernoulli beams from
 //! `arm::modes`, turned into the modal data the dynamics uses.
 
-use crate::model::{Attachment, ModalBody, ModeProvider};
+use crate::model::{coriolis_products, Attachment, ModalBody, ModeProvider};
 use arm::modes::LinkModes;
 use nalgebra::DMatrix;
 
@@ -22,6 +22,7 @@ impl ModeProvider for BeamModes {
             count: n,
             first_moment: DMatrix::from_fn(3, n, |r, c| first[(r, c)]),
             shape_products: modes.shape_products().clone(),
+            coriolis_products: coriolis_products(modes.shape_products()),
             position_shape: std::array::from_fn(|k| {
                 std::array::from_fn(|l| modes.reference_shape_products()[k][l].transpose())
             }),

@@ -75,15 +75,21 @@ struct DotTerm {
 }
 
 /// A unit vector of a joint frame: `base` in its own frame, `local` after the
-/// cross-section's small rotation (a parent-side vector on a flexible link), `inertial` =
-/// A local, its rate and its velocity-product term (the part of its second derivative
-/// without accelerations), inertial frame.
+/// cross-section's small rotation (a parent-side vector on a flexible link), `value` the
+/// vector, its rate and its velocity-product term (the part of its second derivative
+/// without accelerations), all in the parent body's axes: the dot products of the joint
+/// do not depend on the axes they are taken in, and in the parent's the parent-side vectors
+/// need no rotation and the child-side ones one (by A_pᵀ A_c), where the inertial axes took
+/// twenty 3×3 products per joint.
 struct FrameVector {
     base: Vector3<f64>,
     local: Vector3<f64>,
-    inertial: Vector3<f64>,
+    value: Vector3<f64>,
     rate: Vector3<f64>,
     velocity_product: Vector3<f64>,
+    /// The vector in the other body's axes: a parent-side vector in the child's, a
+    /// child-side one in the parent's (= `value`).
+    in_other: Vector3<f64>,
 }
 
 impl DotTerm {
@@ -168,53 +174,59 @@ impl ArmModel {
             .map(|a| &a.slope)
     }
 
-    /// The parent-side vector x = A_p x_p (x_p = x0 + (Θ q_f) × x0) of a joint's dot
-    /// products, with its rates.
+    /// The parent-side vector x_p = x0 + (Θ q_f) × x0 of a joint's dot products, with its
+    /// rates, in the parent's axes; `child_from_parent` = A_cᵀ A_p.
     fn parent_vector(
         parent: &Side,
+        child_from_parent: &Matrix3<f64>,
         theta: &Vector3<f64>,
         theta_dot: &Vector3<f64>,
         x0: &Vector3<f64>,
     ) -> FrameVector {
-        let ap = &parent.frame.rotation;
         let wp = &parent.frame.angular_velocity;
         let local = x0 + theta.cross(x0);
         let local_dot = theta_dot.cross(x0);
         FrameVector {
             base: *x0,
             local,
-            inertial: ap * local,
-            rate: ap * (wp.cross(&local) + local_dot),
-            velocity_product: ap * (wp.cross(&wp.cross(&local)) + 2.0 * wp.cross(&local_dot)),
+            value: local,
+            rate: wp.cross(&local) + local_dot,
+            velocity_product: wp.cross(&wp.cross(&local)) + 2.0 * wp.cross(&local_dot),
+            in_other: child_from_parent * local,
         }
     }
 
-    /// The child-side vector y = A_c y_c of a joint's dot products, with its rates.
-    fn child_vector(child: &BodyFrame, y_child: &Vector3<f64>) -> FrameVector {
-        let ac = &child.rotation;
+    /// The child-side vector y_c of a joint's dot products, with its rates, in the
+    /// parent's axes; `parent_from_child` = A_pᵀ A_c.
+    fn child_vector(
+        child: &BodyFrame,
+        parent_from_child: &Matrix3<f64>,
+        y_child: &Vector3<f64>,
+    ) -> FrameVector {
         let wc = &child.angular_velocity;
+        let rate = wc.cross(y_child);
+        let value = parent_from_child * y_child;
         FrameVector {
             base: *y_child,
             local: *y_child,
-            inertial: ac * y_child,
-            rate: ac * wc.cross(y_child),
-            velocity_product: ac * wc.cross(&wc.cross(y_child)),
+            value,
+            rate: parent_from_child * rate,
+            velocity_product: parent_from_child * wc.cross(&rate),
+            in_other: value,
         }
     }
 
     /// The scalar x·y between a parent-side and a child-side vector.
-    fn dot_term(parent: &Side, child: &BodyFrame, x: &FrameVector, y: &FrameVector) -> DotTerm {
-        let y_in_parent = parent.frame.rotation.transpose() * y.inertial;
-        let x_in_child = child.rotation.transpose() * x.inertial;
+    fn dot_term(x: &FrameVector, y: &FrameVector) -> DotTerm {
         DotTerm {
-            value: x.inertial.dot(&y.inertial),
-            parent_omega: x.local.cross(&y_in_parent),
+            value: x.value.dot(&y.value),
+            parent_omega: x.local.cross(&y.in_other),
             // d/dt x_p = (Θ q̇_f) × x0, so the row is (x0 × Y_p)ᵀ Θ.
-            parent_slope_weight: x.base.cross(&y_in_parent),
-            child_omega: y.local.cross(&x_in_child),
-            velocity_product: x.velocity_product.dot(&y.inertial)
+            parent_slope_weight: x.base.cross(&y.in_other),
+            child_omega: y.local.cross(&x.in_other),
+            velocity_product: x.velocity_product.dot(&y.value)
                 + 2.0 * x.rate.dot(&y.rate)
-                + x.inertial.dot(&y.velocity_product),
+                + x.value.dot(&y.velocity_product),
         }
     }
 
@@ -291,21 +303,22 @@ impl ArmModel {
         let pos_vp = -(ap * (wp.cross(&wp.cross(&u_joint)) + 2.0 * wp.cross(&shape_qdot)));
 
         // Attitude constraint (15) and the angle, from the same dot products.
-        let e1 = joint.rotation * joint.b1;
-        let e2 = joint.rotation * joint.b2;
+        let (e1, e2) = (joint.parent_b1, joint.parent_b2);
         // The small rotation of the parent's cross-section at the joint.
         let (theta, theta_dot) = match slope {
             Some(s) => (times(s, &parent.qf), times(s, &parent.qf_dot)),
             None => (Vector3::zeros(), Vector3::zeros()),
         };
-        let x1 = Self::parent_vector(&parent, &theta, &theta_dot, &e1);
-        let x2 = Self::parent_vector(&parent, &theta, &theta_dot, &e2);
-        let y_axis = Self::child_vector(child, &joint.axis);
-        let y_b1 = Self::child_vector(child, &joint.b1);
-        let att1 = Self::dot_term(&parent, child, &x1, &y_axis);
-        let att2 = Self::dot_term(&parent, child, &x2, &y_axis);
-        let cos_term = Self::dot_term(&parent, child, &x1, &y_b1);
-        let sin_term = Self::dot_term(&parent, child, &x2, &y_b1);
+        let parent_from_child = ap.transpose() * child.rotation;
+        let child_from_parent = parent_from_child.transpose();
+        let x1 = Self::parent_vector(&parent, &child_from_parent, &theta, &theta_dot, &e1);
+        let x2 = Self::parent_vector(&parent, &child_from_parent, &theta, &theta_dot, &e2);
+        let y_axis = Self::child_vector(child, &parent_from_child, &joint.axis);
+        let y_b1 = Self::child_vector(child, &parent_from_child, &joint.b1);
+        let att1 = Self::dot_term(&x1, &y_axis);
+        let att2 = Self::dot_term(&x2, &y_axis);
+        let cos_term = Self::dot_term(&x1, &y_b1);
+        let sin_term = Self::dot_term(&x2, &y_b1);
 
         let block = &mut t.block;
         let child_part = block.parts.len() - 1;

@@ -7,9 +7,10 @@
 use crate::constraints::{ConstraintBlock, JointTerms};
 use crate::layout::{ANGULAR, LINEAR, MODAL_VELOCITY};
 use crate::linalg::{
-    add_block_product, add_block_product_5x6, add_product, block_tridiagonal_cholesky_solve,
-    cholesky_in_place, cholesky_solve, clear_lower_envelope, envelope_cholesky_solve,
-    product_6x6_transpose_5x6, product_transpose_skipping_zeros, set_product, BLOCK,
+    add_block_product, add_block_product_5x6, add_block_product_joint_rows, add_product,
+    block_tridiagonal_cholesky_solve, cholesky_in_place, cholesky_solve, clear_lower_envelope,
+    envelope_cholesky_solve, joint_rows_sign, product_6x6_transpose_5x6,
+    product_6x6_transpose_joint_rows, product_transpose_skipping_zeros, set_product, BLOCK,
 };
 use crate::model::ArmModel;
 use crate::state::{BodyFrame, Coordinates};
@@ -683,12 +684,16 @@ fn form_schur_complement(ws: &mut Workspace) -> Result<(), String> {
                 }
             } else if jac.shape() == (5, 6) {
                 // A joint's rows on a rigid body, the common case: a kernel of fixed size,
-                // unrolled and vectorised.
-                product_6x6_transpose_5x6(
+                // unrolled and vectorised, and one that skips the identity's columns.
+                let (out, inverse, jac) = (
                     ws.m_inv_jt[k][p].as_mut_slice(),
                     inverse.as_slice(),
                     jac.as_slice(),
                 );
+                match joint_rows_sign(jac, 5) {
+                    Some(sign) => product_6x6_transpose_joint_rows(out, inverse, jac, sign),
+                    None => product_6x6_transpose_5x6(out, inverse, jac),
+                }
             } else {
                 product_transpose_skipping_zeros(&mut ws.m_inv_jt[k][p], inverse, jac);
             }
@@ -706,7 +711,13 @@ fn form_schur_complement(ws: &mut Workspace) -> Result<(), String> {
                 let y = &ws.m_inv_jt[bj][pj];
                 let (row, col) = (ws.set.row_start[bi], ws.set.row_start[bj]);
                 if jac.shape() == (5, 6) && y.shape() == (6, 5) {
-                    add_block_product_5x6(&mut ws.schur, row, col, jac.as_slice(), y.as_slice());
+                    let (jac, y) = (jac.as_slice(), y.as_slice());
+                    match joint_rows_sign(jac, 5) {
+                        Some(sign) => {
+                            add_block_product_joint_rows(&mut ws.schur, row, col, jac, y, sign)
+                        }
+                        None => add_block_product_5x6(&mut ws.schur, row, col, jac, y),
+                    }
                 } else {
                     add_block_product(&mut ws.schur, row, col, jac, y);
                 }

@@ -111,6 +111,83 @@ pub fn add_block_product_5x6(
     }
 }
 
+/// The sign s if the block `a` (column-major, `rows` rows) has the shape of a joint's rows
+/// on a body: five rows, the three position rows s·I on the linear velocity (s = -1 on the
+/// parent, 1 on the child), the two attitude rows zero there. The products skip the linear
+/// columns' multiplications for such a block (on a rigid body 15 of 30 entries).
+pub fn joint_rows_sign(a: &[f64], rows: usize) -> Option<f64> {
+    if rows != 5 || a.len() < 15 {
+        return None;
+    }
+    let s = a[0];
+    if s != 1.0 && s != -1.0 {
+        return None;
+    }
+    for c in 0..3 {
+        for r in 0..5 {
+            if a[c * 5 + r] != if r == c { s } else { 0.0 } {
+                return None;
+            }
+        }
+    }
+    Some(s)
+}
+
+/// [`product_6x6_transpose_5x6`] for b of the joint shape with sign `s` ([`joint_rows_sign`]).
+pub fn product_6x6_transpose_joint_rows(out: &mut [f64], a: &[f64], b: &[f64], s: f64) {
+    let out: &mut [f64; 30] = out.try_into().expect("out is 6×5");
+    let a: &[f64; 36] = a.try_into().expect("a is 6×6");
+    let b: &[f64; 30] = b.try_into().expect("b is 5×6");
+    for c in 0..5 {
+        let mut column = [0.0; 6];
+        if c < 3 {
+            for i in 0..6 {
+                column[i] = s * a[c * 6 + i];
+            }
+        }
+        for k in 3..6 {
+            let factor = b[k * 5 + c];
+            for i in 0..6 {
+                column[i] += a[k * 6 + i] * factor;
+            }
+        }
+        out[c * 6..c * 6 + 6].copy_from_slice(&column);
+    }
+}
+
+/// [`add_block_product_5x6`] for a of the joint shape with sign `s` ([`joint_rows_sign`]).
+pub fn add_block_product_joint_rows(
+    target: &mut DMatrix<f64>,
+    row0: usize,
+    col0: usize,
+    a: &[f64],
+    b: &[f64],
+    s: f64,
+) {
+    let (a, b): (&[f64; 30], &[f64; 30]) = (
+        a.try_into().expect("a is 5×6"),
+        b.try_into().expect("b is 6×5"),
+    );
+    let stride = target.nrows();
+    let t = target.as_mut_slice();
+    for c in 0..5 {
+        let mut sum = [0.0; 5];
+        for r in 0..3 {
+            sum[r] = s * b[c * 6 + r];
+        }
+        for k in 3..6 {
+            let bkc = b[c * 6 + k];
+            for r in 0..5 {
+                sum[r] += a[k * 5 + r] * bkc;
+            }
+        }
+        let out = &mut t[(col0 + c) * stride + row0..][..5];
+        for r in 0..5 {
+            out[r] += sum[r];
+        }
+    }
+}
+
 /// out = a bᵀ for a of 6×6 and b of 5×6, column-major (M_b⁻¹ Jᵀ on a rigid body, from J as
 /// it is stored: no transposed copy).
 pub fn product_6x6_transpose_5x6(out: &mut [f64], a: &[f64], b: &[f64]) {

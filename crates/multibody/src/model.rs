@@ -18,8 +18,23 @@ pub struct ModalBody {
     pub shape_products: [[DMatrix<f64>; 3]; 3],
     /// ∫ρ u0_k S_l dx (n) for the undeformed position u0 = (x, 0, 0).
     pub position_shape: [[DVector<f64>; 3]; 3],
+    /// The antisymmetric parts of `shape_products` the modal Coriolis force is made of:
+    /// 2 ∫ρ Sᵀ (ω × S q̇_f) = 2 Σ_m ω_m D_m q̇_f ([`coriolis_products`]).
+    pub coriolis_products: [DMatrix<f64>; 3],
     pub stiffness: DMatrix<f64>,
     pub damping: DMatrix<f64>,
+}
+
+/// D_m = Σ_lk ε_lmk ∫ρ S_lᵀ S_k for m = 0, 1, 2 (D_0 = S_21 − S_12, D_1 = S_02 − S_20,
+/// D_2 = S_10 − S_01): with them the Coriolis term of the modal equations is three n×n
+/// products instead of six (the skew matrix of ω has six nonzero entries, pairwise opposite).
+pub fn coriolis_products(shape_products: &[[DMatrix<f64>; 3]; 3]) -> [DMatrix<f64>; 3] {
+    let s = shape_products;
+    [
+        &s[2][1] - &s[1][2],
+        &s[0][2] - &s[2][0],
+        &s[1][0] - &s[0][1],
+    ]
 }
 
 /// A body's inertia about its frame origin in the undeformed state, and its modes.
@@ -80,6 +95,10 @@ pub struct JointModel {
     pub axis: Vector3<f64>,
     pub b1: Vector3<f64>,
     pub b2: Vector3<f64>,
+    /// `rotation` b1 and `rotation` b2: the reference vectors in the parent frame, which the
+    /// attitude constraint and the angle measure against at every evaluation.
+    pub parent_b1: Vector3<f64>,
+    pub parent_b2: Vector3<f64>,
     pub attachment: Option<Attachment>,
     pub drive: Drive,
 }
@@ -248,14 +267,17 @@ impl ArmModel {
                     None => None,
                 },
             };
+            let rotation = rpy_matrix(&link.joint.rpy);
             joints.push(JointModel {
                 parent,
                 child,
                 origin: Vector3::from(link.joint.origin),
-                rotation: rpy_matrix(&link.joint.rpy),
+                rotation,
                 axis,
                 b1,
                 b2,
+                parent_b1: rotation * b1,
+                parent_b2: rotation * b2,
                 attachment,
                 drive: link.drive.clone(),
             });

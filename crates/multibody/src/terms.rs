@@ -89,19 +89,16 @@ pub fn body_inertia(body: &BodyModel, qf: &DVectorView<f64>, bi: &mut BodyInerti
             }
         }
         for k in 0..3 {
-            for l in 0..3 {
-                // ∫ρ u_k u_l = E0 + u0_k·S_l q + u0_l·S_k q + qᵀ S_kᵀS_l q
-                let sp = &m.shape_products[k][l];
-                let mut quadratic = 0.0;
-                for a in 0..m.count {
-                    let mut row = 0.0;
-                    for b in 0..m.count {
-                        row += sp[(a, b)] * qf[b];
-                    }
-                    quadratic += qf[a] * row;
+            for l in k..3 {
+                // ∫ρ u_k u_l = E0 + u0_k·S_l q + u0_l·S_k q + qᵀ S_kᵀS_l q, and the loop
+                // above made ∫ρ u_k S_l = u0_k·S_l + qᵀ S_kᵀS_l, so the last two terms are
+                // q · (∫ρ u_k S_l): read back rather than formed again (a count² sum for
+                // each of the nine pairs was a third of this function). Symmetric in k, l.
+                let x = bi.position_shape[k][l].dot(qf) + m.position_shape[l][k].dot(qf);
+                second[(k, l)] += x;
+                if l != k {
+                    second[(l, k)] += x;
                 }
-                second[(k, l)] +=
-                    m.position_shape[k][l].dot(qf) + m.position_shape[l][k].dot(qf) + quadratic;
             }
         }
         // (∫ρ ũ S)_a = ε_abc ∫ρ u_b S_c
@@ -186,8 +183,21 @@ pub fn quadratic_velocity(
     out.fixed_rows_mut::<3>(ANGULAR).copy_from(&theta_part);
     if let Some(m) = &body.modes {
         let w2 = w.norm_squared();
-        // Σ_m ε_lmk ω_m = (ω̃)_lk, so 2 ∫ρ S_jᵀ (ω × S q̇_f) = 2 Σ_lk (ω̃)_lk (S_lᵀS_k q̇_f)_j.
-        let w_skew = skew(w);
+        // Σ_m ε_lmk ω_m = (ω̃)_lk, so 2 ∫ρ S_jᵀ (ω × S q̇_f) = 2 Σ_lk (ω̃)_lk (S_lᵀS_k q̇_f)_j
+        // = 2 Σ_m ω_m (D_m q̇_f)_j.
+        let n = m.count;
+        let mut out_modal = out.rows_mut(MODAL_VELOCITY, n);
+        let out_modal = out_modal.as_mut_slice();
+        out_modal.fill(0.0);
+        for (d, &wm) in m.coriolis_products.iter().zip(w.iter()) {
+            // Column by column: the matrix is column-major.
+            for (column, &rate) in d.as_slice().chunks_exact(n).zip(qf_dot.iter()) {
+                let factor = 2.0 * wm * rate;
+                for (o, &x) in out_modal.iter_mut().zip(column) {
+                    *o += x * factor;
+                }
+            }
+        }
         for j in 0..m.count {
             // ∫ρ S_jᵀ (ω(ω·u) − |ω|² u)
             let mut centrifugal = 0.0;
@@ -197,21 +207,7 @@ pub fn quadratic_velocity(
                 }
                 centrifugal -= w2 * bi.position_shape[l][l][j];
             }
-            let mut coriolis = 0.0;
-            for l in 0..3 {
-                for k in 0..3 {
-                    let e = w_skew[(l, k)];
-                    if e != 0.0 {
-                        let sp = &m.shape_products[l][k];
-                        let mut row = 0.0;
-                        for b in 0..m.count {
-                            row += sp[(j, b)] * qf_dot[b];
-                        }
-                        coriolis += e * row;
-                    }
-                }
-            }
-            out[MODAL_VELOCITY + j] = centrifugal + 2.0 * coriolis;
+            out[MODAL_VELOCITY + j] += centrifugal;
         }
     }
 }

@@ -90,15 +90,36 @@ pub fn add_block_product_5x6(
     a: &[f64],
     b: &[f64],
 ) {
+    add_block_product_5x6_from(target, row0, col0, a, b, None);
+}
+
+/// The 5×6 product, its sum started at column 3 of `a` with s times b's first three rows
+/// where `joint_sign` is s ([`joint_rows_sign`]), else at column 0. Inlined into both
+/// callers, so that each is a kernel of fixed loops.
+#[inline(always)]
+fn add_block_product_5x6_from(
+    target: &mut DMatrix<f64>,
+    row0: usize,
+    col0: usize,
+    a: &[f64],
+    b: &[f64],
+    joint_sign: Option<f64>,
+) {
     let (a, b): (&[f64; 30], &[f64; 30]) = (
         a.try_into().expect("a is 5×6"),
         b.try_into().expect("b is 6×5"),
     );
     let stride = target.nrows();
     let t = target.as_mut_slice();
+    let first = if joint_sign.is_some() { 3 } else { 0 };
     for c in 0..5 {
         let mut sum = [0.0; 5];
-        for k in 0..6 {
+        if let Some(s) = joint_sign {
+            for r in 0..3 {
+                sum[r] = s * b[c * 6 + r];
+            }
+        }
+        for k in first..6 {
             let bkc = b[c * 6 + k];
             for r in 0..5 {
                 sum[r] += a[k * 5 + r] * bkc;
@@ -164,28 +185,7 @@ pub fn add_block_product_joint_rows(
     b: &[f64],
     s: f64,
 ) {
-    let (a, b): (&[f64; 30], &[f64; 30]) = (
-        a.try_into().expect("a is 5×6"),
-        b.try_into().expect("b is 6×5"),
-    );
-    let stride = target.nrows();
-    let t = target.as_mut_slice();
-    for c in 0..5 {
-        let mut sum = [0.0; 5];
-        for r in 0..3 {
-            sum[r] = s * b[c * 6 + r];
-        }
-        for k in 3..6 {
-            let bkc = b[c * 6 + k];
-            for r in 0..5 {
-                sum[r] += a[k * 5 + r] * bkc;
-            }
-        }
-        let out = &mut t[(col0 + c) * stride + row0..][..5];
-        for r in 0..5 {
-            out[r] += sum[r];
-        }
-    }
+    add_block_product_5x6_from(target, row0, col0, a, b, Some(s));
 }
 
 /// out = a bᵀ for a of 6×6 and b of 5×6, column-major (M_b⁻¹ Jᵀ on a rigid body, from J as

@@ -88,7 +88,7 @@ def main():
 
     p, r = evaluation_costs(args.rounds)
     rows = [("one evaluation of the dynamics, orbit9 (Rust)", f"{p:.1f} us",
-             f"Pinocchio ABA, rigid, free flyer (Python): {r:.1f} us", f"{p / r:.1f}", "<= 5")]
+             f"Pinocchio ABA, rigid, free flyer (Python): {r:.1f} us", f"{p / r:.2f}", "<= 3 (issue 11)")]
     accuracy = []
     folder = Path(tempfile.mkdtemp())
     for arm in ["orbit9", "lab9"]:

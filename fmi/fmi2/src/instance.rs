@@ -488,6 +488,13 @@ impl<M: Model, S: Standard> Instance<M, S> {
         for &vr in vrs {
             self.variable::<T>(vr)?;
         }
+        self.get_checked(vrs, out)
+    }
+
+    /// [`Self::get`] after its checks: the state allows the get, and every value reference
+    /// is a `T` variable of the table (the FMI 3.0 array view checks its own references and
+    /// collects their elements, which need no second check).
+    pub fn get_checked<T: ScalarValue>(&mut self, vrs: &[u32], out: &mut [T]) -> Outcome<Status> {
         if self.core.state == State::InitializationMode && self.outputs_stale {
             self.calculate_initial_outputs().map_err(Refusal::Error)?;
             self.outputs_stale = false;

@@ -115,9 +115,9 @@ impl<M: Model> Fmi3Instance<M> {
         let has_time = self.resolve(T::KIND, vrs, out.len())?;
         let elements = std::mem::take(&mut self.elements);
         let result = if has_time {
-            self.get_with_time(function, vrs, &elements, out)
+            self.get_with_time(vrs, &elements, out)
         } else {
-            self.inner.get(function, &elements, out)
+            self.inner.get_checked(&elements, out)
         };
         self.elements = elements;
         result
@@ -125,13 +125,12 @@ impl<M: Model> Fmi3Instance<M> {
 
     fn get_with_time<T: Value>(
         &mut self,
-        function: Function,
         vrs: &[u32],
         elements: &[u32],
         out: &mut [T],
     ) -> Outcome<Status> {
         let mut values = vec![T::default(); elements.len()];
-        let status = self.inner.get(function, elements, &mut values)?;
+        let status = self.inner.get_checked(elements, &mut values)?;
         let time = T::time(self.inner.time()).expect("time is Float64");
         let mut from = values.into_iter();
         let mut at = 0;

@@ -7,6 +7,7 @@
 2. The plant FMU alone simulating arm motion at a 1 ms communication step at the default
    tolerances, against real time: through the layer's instance from Rust (`plant_timing`,
    the FMU's own cost) and through fmpy's `simulate_fmu` (what a Python user sees).
+   With the commands changing at every step (`plant_timing --changing`), as in the closed loop.
 3. The accuracy those tolerances give: the largest joint-angle and end-effector-position
    differences over the run against a reference run at rtol 1e-10, atol 1e-12."""
 
@@ -64,10 +65,13 @@ def evaluation_costs(rounds):
     return statistics.median(plant), statistics.median(rigid)
 
 
-def plant_timing(arm, seconds, tolerances, trajectory=None):
+def plant_timing(arm, seconds, tolerances, trajectory=None, changing=False):
     args = [str(BIN / "examples" / "plant_timing"), arm, repr(seconds), *map(repr, tolerances)]
     if trajectory is not None:
         args.append(str(trajectory))
+    if changing:
+        # every joint's current command new at every step, as a controller's in the closed loop
+        args.append("--changing")
     out = subprocess.run(args, capture_output=True, text=True, check=True)
     return float(out.stdout.split()[0])
 
@@ -100,12 +104,21 @@ def main():
         fmpy_wall, violation = fmpy_timing(arm, args.seconds)
         rows.append((f"same through fmpy simulate_fmu", f"{fmpy_wall:.2f} s wall", "real time",
                      f"{args.seconds / fmpy_wall:.1f} x faster", ">= 100"))
-        plant_timing(arm, args.seconds, REFERENCE_TOLERANCES, folder / f"{arm}-reference.csv")
-        run = np.loadtxt(folder / f"{arm}.csv", delimiter=",", skiprows=1)
-        reference = np.loadtxt(folder / f"{arm}-reference.csv", delimiter=",", skiprows=1)
-        dq = np.abs(run[:, 1:10] - reference[:, 1:10]).max()
-        dee = np.linalg.norm(run[:, 10:13] - reference[:, 10:13], axis=1).max()
-        accuracy.append((arm, dq, dee, np.ptp(reference[:, 1:10], axis=0).max(), violation))
+        walls = [plant_timing(arm, args.seconds, DEFAULT_TOLERANCES,
+                              folder / f"{arm}-changing.csv" if k == 0 else None, changing=True)
+                 for k in range(3)]
+        wall = statistics.median(walls)
+        rows.append((f"same (Rust), the commands changing every step", f"{wall:.2f} s wall",
+                     "real time", f"{args.seconds / wall:.1f} x faster", ">= 100"))
+        for name, changing in [("", False), ("-changing", True)]:
+            plant_timing(arm, args.seconds, REFERENCE_TOLERANCES, folder / f"{arm}{name}-reference.csv",
+                         changing=changing)
+            run = np.loadtxt(folder / f"{arm}{name}.csv", delimiter=",", skiprows=1)
+            reference = np.loadtxt(folder / f"{arm}{name}-reference.csv", delimiter=",", skiprows=1)
+            dq = np.abs(run[:, 1:10] - reference[:, 1:10]).max()
+            dee = np.linalg.norm(run[:, 10:13] - reference[:, 10:13], axis=1).max()
+            accuracy.append((arm + (", commands changing" if changing else ""), dq, dee,
+                             np.ptp(reference[:, 1:10], axis=0).max(), violation))
 
     widths = [max(len(row[i]) for row in rows) for i in range(5)]
     header = ("plant (2 modes per direction, compliant joints)", "measured", "baseline", "ratio", "target")

@@ -1,6 +1,7 @@
 //! Time integration inside one communication step: an embedded Runge-Kutta pair of
 //! Dormand and Prince (5th order with a 4th-order error estimate) with step-size control,
-//! ending exactly at the requested time. When an accepted step leaves a constraint residual
+//! ending exactly at the requested time, for the mechanics; the amplifier lags' currents,
+//! a linear ODE of their own with the command held, are taken exactly at each stage. When an accepted step leaves a constraint residual
 //! or a quaternion norm error above a trigger, the quaternions are normalised and
 //! positions and velocities projected onto the constraint manifold, so the position-level
 //! violation stays below 1e-9.
@@ -218,8 +219,11 @@ const SAFETY: f64 = 0.9;
 const SMALLEST_FACTOR: f64 = 0.2;
 const LARGEST_FACTOR: f64 = 5.0;
 
-/// The Dormand-Prince tableau. The dynamics do not depend on time explicitly, so the
-/// nodes c_i are not needed.
+/// The nodes c_i of the Dormand-Prince tableau: where in the step each stage is.
+const NODES: [f64; 7] = [0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0, 1.0];
+
+/// The Dormand-Prince tableau. The mechanics do not depend on time explicitly; the
+/// currents, which do through the amplifier lags, are taken at the nodes ([`NODES`]).
 const A: [[f64; 6]; 7] = [
     [0.0; 6],
     [1.0 / 5.0, 0.0, 0.0, 0.0, 0.0, 0.0],
@@ -452,6 +456,26 @@ impl ArmModel {
         Ok(())
     }
 
+    /// The currents `t` after the state `y`, exactly: each amplifier lag is the linear
+    /// ODE i' = (c − i)/τ with its command c held over the call, whose solution is
+    /// i(t) = c + (i(0) − c) e^(−t/τ), whatever the mechanics do. Integrated like the rest,
+    /// its fast transient after every new command (τ = 0.2 ms on lab9) set the error
+    /// control's steps in the closed loop; taken exactly, it is no error at all.
+    fn exact_currents(
+        &self,
+        y: &DVector<f64>,
+        inputs: &StepInputs,
+        t: f64,
+        out: &mut DVector<f64>,
+    ) {
+        let first = self.packed().currents();
+        for (j, joint) in self.joints.iter().enumerate() {
+            let drive = &joint.drive;
+            let command = inputs.current_command[j].clamp(-drive.max_current, drive.max_current);
+            out[first + j] = command + (y[first + j] - command) * (-t / drive.current_lag).exp();
+        }
+    }
+
     /// The amplifier lags' part of ẏ = f(y): the only part the current commands enter (the
     /// dynamics see the currents, which are state).
     fn current_rates(&self, y: &DVector<f64>, inputs: &StepInputs, dy: &mut DVector<f64>) {
@@ -583,6 +607,7 @@ impl ArmModel {
                         it.y_stage.axpy(h * A[stage][i], &it.stages[i], 1.0);
                     }
                 }
+                self.exact_currents(&it.y, inputs, NODES[stage] * h, &mut it.y_stage);
                 self.rate(
                     &mut it.dynamics,
                     &mut it.coordinates,
@@ -603,6 +628,9 @@ impl ArmModel {
                     it.error.axpy(h * E[i], ki, 1.0);
                 }
             }
+            // The currents are exact (the last stage's state has them at t + h).
+            let l = self.packed();
+            it.error.rows_mut(l.currents(), l.joints).fill(0.0);
             if it.y_new.iter().any(|x| !x.is_finite()) {
                 return Err(format!(
                     "the state became non-finite at t + {elapsed:.3e} s"

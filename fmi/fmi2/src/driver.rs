@@ -55,6 +55,11 @@ impl<M: Model> Driver<M> {
         Ok(())
     }
 
+    /// `fmi2SetReal` of `values` on the value references `vrs`, in one call.
+    pub fn set_real_values(&mut self, vrs: &[u32], values: &[f64]) -> Result<(), String> {
+        message(self.instance.set(Function::SetReal, vrs, values)).map(|_| ())
+    }
+
     pub fn set_string(&mut self, name: &str, value: &str) -> Result<(), String> {
         let vr = self.vr(name)?;
         message(

@@ -6,6 +6,8 @@
 //! the joint angles q[1..9] and the end-effector position ee_pos[1..3] of every
 //! communication point, for comparing tolerances against a tight reference run.
 //! The motion is the benchmark's: joints 1 and 4 start at +-0.05 rad/s, joint 2 gets 0.2 A.
+//! With `--changing` every joint's current command changes at every step, as a controller's
+//! does in the closed loop: 0.2 A sin(2π 2 Hz t + j) on joint j, plus joint 2's 0.2 A.
 
 use flex_arm_plant::driver;
 use std::io::Write;
@@ -14,9 +16,14 @@ use std::process::ExitCode;
 const STEP: f64 = 1e-3;
 
 fn run() -> Result<(), String> {
-    let args: Vec<String> = std::env::args().collect();
+    let mut args: Vec<String> = std::env::args().collect();
+    let changing = args.iter().any(|a| a == "--changing");
+    args.retain(|a| a != "--changing");
     if !(5..=6).contains(&args.len()) {
-        return Err("usage: plant_timing <arm> <seconds> <rtol> <atol> [trajectory.csv]".into());
+        return Err(
+            "usage: plant_timing <arm> <seconds> <rtol> <atol> [trajectory.csv] [--changing]"
+                .into(),
+        );
     }
     let number = |i: usize| -> Result<f64, String> {
         args[i]
@@ -50,8 +57,20 @@ fn run() -> Result<(), String> {
     let mut values = vec![0.0; vrs.len()];
     let mut trajectory = Vec::with_capacity(if args.len() == 6 { steps } else { 0 });
     let start = std::time::Instant::now();
+    let commands = (1..=9)
+        .map(|i| d.vr(&format!("i_cmd[{i}]")))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut command = vec![0.0; 9];
     for k in 0..steps {
-        d.step(k as f64 * STEP, STEP)?;
+        let t = k as f64 * STEP;
+        if changing {
+            for (j, c) in command.iter_mut().enumerate() {
+                let hold = if j == 1 { 0.2 } else { 0.0 };
+                *c = hold + 0.2 * (std::f64::consts::TAU * 2.0 * t + j as f64).sin();
+            }
+            d.set_real_values(&commands, &command)?;
+        }
+        d.step(t, STEP)?;
         d.get_reals(&vrs, &mut values)?;
         if args.len() == 6 {
             trajectory.push(values.clone());

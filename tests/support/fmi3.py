@@ -107,6 +107,14 @@ def fragment3(fragment: str) -> str:
     return FRAGMENTS.get(fragment, fmi_name(fragment))
 
 
+def fragments3(fragments) -> list[str]:
+    """``fragment3`` of each, with FMI 2.0's count ``nvr = N`` as the FMI 3.0 argument that
+    counts the array the message is about: nValueReferences for the value references,
+    nValues for the values (FMI 3.0, section 2.2.6.2)."""
+    count = "nValueReferences" if "vr[] is NULL" in fragments else "nValues"
+    return [count + f[3:] if f.startswith("nvr = ") else fragment3(f) for f in fragments]
+
+
 def fmi_name(fname: str) -> str:
     """The FMI 3.0 name of the FMI 2.0 function ``fname`` (other text unchanged)."""
     if fname in FMI3_NAMES:
@@ -283,12 +291,12 @@ class Dut3(Dut):
         )
 
     def find(self, mark: int, status: int, *fragments: str) -> list:
-        return super().find(mark, status, *[fragment3(f) for f in fragments])
+        return super().find(mark, status, *fragments3(fragments))
 
     def assert_logged(self, mark: int, status: int, *fragments: str) -> LogRecord:
         hits = self.find(mark, status, *fragments)
         assert hits, (
-            f"no {STATUS_NAMES[status]} message containing {[fragment3(f) for f in fragments]!r}; logged since "
+            f"no {STATUS_NAMES[status]} message containing {fragments3(fragments)!r}; logged since "
             "the call:\n" + (self.messages(mark) or "  (nothing)")
         )
         return hits[0]

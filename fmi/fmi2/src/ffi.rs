@@ -128,26 +128,63 @@ unsafe fn call_values<M: Model>(
     }
 }
 
+/// `n` values at `p` (a get or set's array: its count is `nvr`).
+///
 /// # Safety
 /// `p` is NULL or points to `n` readable values.
 pub unsafe fn slice<'a, T>(p: *const T, n: usize, name: &str) -> Outcome<&'a [T]> {
+    // SAFETY: forwarded contract.
+    unsafe { slice_counted(p, n, name, "nvr") }
+}
+
+/// `n` values at `p`, whose count the caller passed as the argument `count`; a NULL
+/// array with values to read is refused naming both.
+///
+/// # Safety
+/// `p` is NULL or points to `n` readable values.
+pub unsafe fn slice_counted<'a, T>(
+    p: *const T,
+    n: usize,
+    name: &str,
+    count: &str,
+) -> Outcome<&'a [T]> {
     if n == 0 {
         Ok(&[])
     } else if p.is_null() {
-        Err(Refusal::Error(format!("{name} is NULL while nvr = {n}")))
+        Err(Refusal::Error(format!(
+            "{name} is NULL while {count} = {n}"
+        )))
     } else {
         // SAFETY: non-null and, by the caller's contract, valid for n reads.
         Ok(unsafe { std::slice::from_raw_parts(p, n) })
     }
 }
 
+/// [`slice`] for writing.
+///
 /// # Safety
 /// `p` is NULL or points to `n` writable values.
 pub unsafe fn slice_mut<'a, T>(p: *mut T, n: usize, name: &str) -> Outcome<&'a mut [T]> {
+    // SAFETY: forwarded contract.
+    unsafe { slice_mut_counted(p, n, name, "nvr") }
+}
+
+/// [`slice_counted`] for writing.
+///
+/// # Safety
+/// `p` is NULL or points to `n` writable values.
+pub unsafe fn slice_mut_counted<'a, T>(
+    p: *mut T,
+    n: usize,
+    name: &str,
+    count: &str,
+) -> Outcome<&'a mut [T]> {
     if n == 0 {
         Ok(&mut [])
     } else if p.is_null() {
-        Err(Refusal::Error(format!("{name} is NULL while nvr = {n}")))
+        Err(Refusal::Error(format!(
+            "{name} is NULL while {count} = {n}"
+        )))
     } else {
         // SAFETY: non-null and, by the caller's contract, valid for n writes.
         Ok(unsafe { std::slice::from_raw_parts_mut(p, n) })
@@ -280,7 +317,7 @@ pub unsafe fn set_debug_logging<I: Engine>(
     // SAFETY: forwarded contract.
     unsafe {
         call_on::<I>(c, Function::SetDebugLogging, |inst| {
-            let pointers = slice(categories, n_categories, "categories[]")?;
+            let pointers = slice_counted(categories, n_categories, "categories[]", "nCategories")?;
             // Grown as the names are read, not reserved for nCategories: a count no array
             // holds must not make the layer allocate for it (a failed allocation aborts the
             // process); the first name that is not one refuses the call.

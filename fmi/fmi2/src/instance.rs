@@ -58,9 +58,15 @@ pub const MAX_VALUES_PER_CALL: usize = 1 << 20;
 /// The first check of every `fmi2Get*` and `fmi2Set*` call, made before its arrays are read
 /// or anything is allocated for its values.
 pub fn check_value_count(nvr: usize) -> Outcome {
-    if nvr > MAX_VALUES_PER_CALL {
+    check_count(nvr, "nvr")
+}
+
+/// [`check_value_count`] of the count passed as the argument `name` (FMI 3.0 has two,
+/// nValueReferences and nValues).
+pub fn check_count(n: usize, name: &str) -> Outcome {
+    if n > MAX_VALUES_PER_CALL {
         return Err(Refusal::Error(format!(
-            "nvr = {nvr} is above the limit of {MAX_VALUES_PER_CALL} values per call"
+            "{name} = {n} is above the limit of {MAX_VALUES_PER_CALL} values per call"
         )));
     }
     Ok(())

@@ -28,7 +28,8 @@ pub use choice::{Choice, ChoiceSpec};
 pub use describe::{describe, guid, model_description_xml, table};
 pub use driver::Driver;
 pub use instance::{
-    check_value_count, Instance, Outcome, Refusal, MAX_VALUES_PER_CALL, ROUNDING_STEP_FRACTION,
+    check_count, check_value_count, Instance, Outcome, Refusal, MAX_VALUES_PER_CALL,
+    ROUNDING_STEP_FRACTION,
 };
 pub use logger::{Log, LogMessageCallback, Logger, Sink, LAYER_CATEGORIES};
 pub use model::{

@@ -10,9 +10,9 @@
 
 use crate::instance::{Fmi3Instance, Value};
 use crate::state::Fmi3;
-use fmi2::ffi::{call_on, out, slice, slice_mut, text};
+use fmi2::ffi::{call_on, out, slice_counted, slice_mut_counted, text};
 use fmi2::{
-    check_value_count, Environment, Function, Instance, LogMessageCallback, Logger, Model, Outcome,
+    check_count, Environment, Function, Instance, LogMessageCallback, Logger, Model, Outcome,
     Refusal, Sink, Status,
 };
 use std::ffi::{c_char, c_void};
@@ -232,11 +232,12 @@ pub unsafe fn get<M: Model, T: Value + Copy>(
     // SAFETY: forwarded contract.
     unsafe {
         call::<M>(c, function, |inst| {
-            check_value_count(n_vrs.max(n_values))?;
+            check_count(n_values, "nValues")?;
+            check_count(n_vrs, "nValueReferences")?;
             inst.get(
                 function,
-                slice(vrs, n_vrs, "valueReferences[]")?,
-                slice_mut(values, n_values, "values[]")?,
+                slice_counted(vrs, n_vrs, "valueReferences[]", "nValueReferences")?,
+                slice_mut_counted(values, n_values, "values[]", "nValues")?,
             )
         })
     }
@@ -257,11 +258,12 @@ pub unsafe fn set<M: Model, T: Value + Copy>(
     // SAFETY: forwarded contract.
     unsafe {
         call::<M>(c, function, |inst| {
-            check_value_count(n_vrs.max(n_values))?;
+            check_count(n_values, "nValues")?;
+            check_count(n_vrs, "nValueReferences")?;
             inst.set(
                 function,
-                slice(vrs, n_vrs, "valueReferences[]")?,
-                slice(values, n_values, "values[]")?,
+                slice_counted(vrs, n_vrs, "valueReferences[]", "nValueReferences")?,
+                slice_counted(values, n_values, "values[]", "nValues")?,
             )
         })
     }
@@ -281,9 +283,10 @@ pub unsafe fn get_boolean<M: Model>(
     // SAFETY: forwarded contract.
     unsafe {
         call::<M>(c, Function::GetBoolean, |inst| {
-            check_value_count(n_vrs.max(n_values))?;
-            let vrs = slice(vrs, n_vrs, "valueReferences[]")?;
-            let out = slice_mut(values, n_values, "values[]")?;
+            check_count(n_values, "nValues")?;
+            check_count(n_vrs, "nValueReferences")?;
+            let vrs = slice_counted(vrs, n_vrs, "valueReferences[]", "nValueReferences")?;
+            let out = slice_mut_counted(values, n_values, "values[]", "nValues")?;
             let mut got = vec![false; n_values];
             let status = inst.get(Function::GetBoolean, vrs, &mut got)?;
             for (o, v) in out.iter_mut().zip(got) {
@@ -309,14 +312,15 @@ pub unsafe fn set_boolean<M: Model>(
     // SAFETY: forwarded contract.
     unsafe {
         call::<M>(c, Function::SetBoolean, |inst| {
-            check_value_count(n_vrs.max(n_values))?;
-            let values: Vec<bool> = slice(values, n_values, "values[]")?
+            check_count(n_values, "nValues")?;
+            check_count(n_vrs, "nValueReferences")?;
+            let values: Vec<bool> = slice_counted(values, n_values, "values[]", "nValues")?
                 .iter()
                 .map(|&b| b != 0)
                 .collect();
             inst.set(
                 Function::SetBoolean,
-                slice(vrs, n_vrs, "valueReferences[]")?,
+                slice_counted(vrs, n_vrs, "valueReferences[]", "nValueReferences")?,
                 &values,
             )
         })
@@ -335,9 +339,10 @@ pub unsafe fn get_string<M: Model>(
     // SAFETY: forwarded contract.
     unsafe {
         call::<M>(c, Function::GetString, |inst| {
-            check_value_count(n_vrs.max(n_values))?;
-            let vrs = slice(vrs, n_vrs, "valueReferences[]")?;
-            let out = slice_mut(values, n_values, "values[]")?;
+            check_count(n_values, "nValues")?;
+            check_count(n_vrs, "nValueReferences")?;
+            let vrs = slice_counted(vrs, n_vrs, "valueReferences[]", "nValueReferences")?;
+            let out = slice_mut_counted(values, n_values, "values[]", "nValues")?;
             let pointers = inst.get_strings(vrs, n_values)?;
             out.copy_from_slice(&pointers);
             Ok(Status::Ok)
@@ -357,8 +362,9 @@ pub unsafe fn set_string<M: Model>(
     // SAFETY: forwarded contract.
     unsafe {
         call::<M>(c, Function::SetString, |inst| {
-            check_value_count(n_vrs.max(n_values))?;
-            let pointers = slice(values, n_values, "values[]")?;
+            check_count(n_values, "nValues")?;
+            check_count(n_vrs, "nValueReferences")?;
+            let pointers = slice_counted(values, n_values, "values[]", "nValues")?;
             let mut strings = Vec::with_capacity(n_values);
             for (i, &p) in pointers.iter().enumerate() {
                 strings.push(
@@ -369,7 +375,7 @@ pub unsafe fn set_string<M: Model>(
             }
             inst.set(
                 Function::SetString,
-                slice(vrs, n_vrs, "valueReferences[]")?,
+                slice_counted(vrs, n_vrs, "valueReferences[]", "nValueReferences")?,
                 &strings,
             )
         })
@@ -389,8 +395,8 @@ pub unsafe fn other_type<M: Model>(
     // SAFETY: forwarded contract.
     unsafe {
         call::<M>(c, function, |inst| {
-            check_value_count(n_vrs)?;
-            let vrs = slice(vrs, n_vrs, "valueReferences[]")?;
+            check_count(n_vrs, "nValueReferences")?;
+            let vrs = slice_counted(vrs, n_vrs, "valueReferences[]", "nValueReferences")?;
             inst.other_type(function, vrs)
         })
     }

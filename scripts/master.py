@@ -151,13 +151,18 @@ class System:
         for u in self.units.values():
             u.call("fmi2ExitInitializationMode", 0.0, u.slave.exitInitializationMode)
 
-    def _ref(self, text: str):
+    def _unit_of(self, text: str, names) -> tuple:
+        """The FMU and the variable of a connection end `unit.variable`, the variable one of
+        `names`; refused naming what is missing."""
         unit, _, variable = text.partition(".")
         if unit not in self.units:
             raise MasterError(f"connection '{text}': no FMU named '{unit}' (have {', '.join(self.units)})")
-        u = self.units[unit]
-        if variable not in u.vr:
+        if variable not in names(self.units[unit]):
             raise MasterError(f"connection '{text}': FMU '{unit}' has no variable '{variable}'")
+        return unit, variable, self.units[unit]
+
+    def _ref(self, text: str):
+        unit, variable, u = self._unit_of(text, lambda u: u.vr)
         if u.types[variable] != "Real":
             raise MasterError(f"connection '{text}': only Real variables are wired")
         return unit, variable, u.vr[variable]
@@ -329,12 +334,7 @@ class System3(System):
     _load = staticmethod(load3)
 
     def _ref(self, text: str):
-        unit, _, variable = text.partition(".")
-        if unit not in self.units:
-            raise MasterError(f"connection '{text}': no FMU named '{unit}' (have {', '.join(self.units)})")
-        u = self.units[unit]
-        if variable not in u.elements:
-            raise MasterError(f"connection '{text}': FMU '{unit}' has no variable '{variable}'")
+        unit, variable, u = self._unit_of(text, lambda u: u.elements)
         var, k = u.elements[variable]
         if u.variables[var].type != "Float64":
             raise MasterError(f"connection '{text}': only Float64 variables are wired")

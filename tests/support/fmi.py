@@ -178,10 +178,13 @@ class Dut:
     def call(self, fname: str, *args) -> int:
         return self.f[fname](self.c, *args)
 
+    # The function ``free`` calls (Dut3: fmi3FreeInstance).
+    FREE_INSTANCE = "fmi2FreeInstance"
+
     def free(self):
         """fmi2FreeInstance; the messages logged until then stay in ``log``."""
         if self.c is not None:
-            self.f["fmi2FreeInstance"](self.c)
+            self.f[self.FREE_INSTANCE](self.c)
             self.c = None
         self._log.close()
 

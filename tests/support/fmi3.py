@@ -221,6 +221,7 @@ class Dut3(Dut):
     """One instance of the FMI 3.0 twin, with ``Dut``'s interface (see the module docstring)."""
 
     standard = "fmi3"
+    FREE_INSTANCE = "fmi3FreeInstance"
 
     def __init__(self, fmu: Fmu3, name="dut", logging_on=False, guid=_DEFAULT, resource_uri=_DEFAULT,
                  logger="proxy", slave: FMU3Slave | None = None, **unused):
@@ -278,10 +279,7 @@ class Dut3(Dut):
         return self.f[fname](self.c, *args)
 
     def free(self):
-        if self.c is not None:
-            self.f["fmi3FreeInstance"](self.c)
-            self.c = None
-        self._log.close()
+        super().free()
         _NAMES.pop(self.env, None)
 
     def messages(self, mark: int = 0) -> str:

@@ -284,10 +284,12 @@ pub struct Integrator {
     stages: [DVector<f64>; 7],
     work: PlantState,
     /// Whether `stages[0]` and `dynamics.evaluation` belong to the state
-    /// `first_stage_state` with the inputs `first_stage_inputs` and `first_stage_solver`.
+    /// `first_stage_state` with the end-effector and base wrenches `first_stage_wrenches`
+    /// and `first_stage_solver` (the current commands do not enter them: the currents are
+    /// taken exactly, not integrated).
     first_stage_valid: bool,
     first_stage_state: DVector<f64>,
-    first_stage_inputs: StepInputs,
+    first_stage_wrenches: [[f64; 6]; 2],
     first_stage_solver: Solver,
     /// The most steps one call attempts: [`MAX_ATTEMPTED_STEPS`] unless set.
     step_limit: usize,
@@ -338,10 +340,7 @@ impl ArmModel {
             stages: std::array::from_fn(|_| zeros()),
             first_stage_valid: false,
             first_stage_state: zeros(),
-            first_stage_inputs: StepInputs {
-                current_command: vec![0.0; l.joints],
-                ..StepInputs::default()
-            },
+            first_stage_wrenches: [[0.0; 6]; 2],
             first_stage_solver: Solver::Auto,
             step_limit: MAX_ATTEMPTED_STEPS,
         }
@@ -452,7 +451,8 @@ impl ArmModel {
         }
         dy.rows_mut(l.velocity(), l.velocities)
             .copy_from(&e.acceleration);
-        self.current_rates(y, inputs, dy);
+        // The currents are not integrated: every stage takes them from `exact_currents`.
+        dy.rows_mut(l.currents(), l.joints).fill(0.0);
         Ok(())
     }
 
@@ -473,17 +473,6 @@ impl ArmModel {
             let drive = &joint.drive;
             let command = inputs.current_command[j].clamp(-drive.max_current, drive.max_current);
             out[first + j] = command + (y[first + j] - command) * (-t / drive.current_lag).exp();
-        }
-    }
-
-    /// The amplifier lags' part of ẏ = f(y): the only part the current commands enter (the
-    /// dynamics see the currents, which are state).
-    fn current_rates(&self, y: &DVector<f64>, inputs: &StepInputs, dy: &mut DVector<f64>) {
-        let first = self.packed().currents();
-        for (j, joint) in self.joints.iter().enumerate() {
-            let drive = &joint.drive;
-            let command = inputs.current_command[j].clamp(-drive.max_current, drive.max_current);
-            dy[first + j] = (command - y[first + j]) / drive.current_lag;
         }
     }
 
@@ -563,20 +552,15 @@ impl ArmModel {
         self.pack(&it.work, &mut it.y);
         // Dormand-Prince is "first same as last": the last stage of an accepted step is the
         // first of the next one, unless a projection moved the state in between; across
-        // calls it still is when the state and the inputs are those it was computed for.
-        // New current commands (a controller's output every step) change only the
-        // amplifier lags' rates, so k_1 is reused with those recomputed.
-        let held = &it.first_stage_inputs;
+        // calls it still is when the state and the wrenches are those it was computed for
+        // (new current commands, a controller's output every step, change nothing in it).
         let reusable = it.first_stage_valid
             && it.first_stage_solver == solver
-            && held.end_effector_wrench == inputs.end_effector_wrench
-            && held.base_wrench == inputs.base_wrench
+            && it.first_stage_wrenches == [inputs.end_effector_wrench, inputs.base_wrench]
             && it.first_stage_state == it.y;
         // Until this call succeeds, the buffers hold nothing reusable.
         it.first_stage_valid = false;
-        if reusable {
-            self.current_rates(&it.y, inputs, &mut it.stages[0]);
-        } else {
+        if !reusable {
             self.first_stage(it, inputs, solver, &mut report)?;
         }
         let mut elapsed = 0.0;
@@ -706,11 +690,7 @@ impl ArmModel {
         self.unpack(&it.y, &mut it.work);
         state.copy_from(&it.work);
         it.first_stage_state.copy_from(&it.y);
-        let held = &mut it.first_stage_inputs;
-        held.current_command
-            .copy_from_slice(&inputs.current_command);
-        held.end_effector_wrench = inputs.end_effector_wrench;
-        held.base_wrench = inputs.base_wrench;
+        it.first_stage_wrenches = [inputs.end_effector_wrench, inputs.base_wrench];
         it.first_stage_solver = solver;
         it.first_stage_valid = true;
         Ok(report)

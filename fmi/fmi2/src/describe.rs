@@ -1,6 +1,6 @@
 //! The modelDescription of a model, derived from its variable table.
 
-use crate::logger::LAYER_CATEGORIES;
+use crate::logger::{layer_category_description, LAYER_CATEGORIES};
 use crate::model::{Data, Model};
 use crate::variables::{Binding, Causality, Dependencies, Initial, Variables};
 use model_description as md;
@@ -23,16 +23,26 @@ fn capabilities(model_identifier: &str) -> md::CoSimulation {
     }
 }
 
-fn dependency_indices<M: 'static>(table: &Variables<M>, deps: &Dependencies) -> Option<Vec<usize>> {
+/// The variables named in `deps` as `reference` makes of their value references, sorted
+/// and each once (FMI 2.0: 1-based indices; FMI 3.0: the value references of their arrays).
+pub fn dependency_references<M: 'static, T: Ord>(
+    table: &Variables<M>,
+    deps: &Dependencies,
+    reference: impl Fn(u32) -> T,
+) -> Option<Vec<T>> {
     deps.as_ref().map(|names| {
-        let mut indices: Vec<usize> = names
+        let mut references: Vec<T> = names
             .iter()
-            .map(|n| table.by_name(n).expect("validated table").0 as usize + 1)
+            .map(|n| reference(table.by_name(n).expect("validated table").0))
             .collect();
-        indices.sort_unstable();
-        indices.dedup();
-        indices
+        references.sort_unstable();
+        references.dedup();
+        references
     })
+}
+
+fn dependency_indices<M: 'static>(table: &Variables<M>, deps: &Dependencies) -> Option<Vec<usize>> {
+    dependency_references(table, deps, |vr| vr as usize + 1)
 }
 
 /// Builds the description. `start_model` supplies the start values (a freshly instantiated
@@ -107,20 +117,8 @@ pub fn describe<M: Model>(
         generation_tool: format!("flexarm-fmu fmi2 layer {}", env!("CARGO_PKG_VERSION")),
         co_simulation: capabilities(info.model_identifier),
         unit_definitions: Vec::new(),
-        log_categories: LAYER_CATEGORIES
-            .iter()
-            .chain(info.log_categories)
-            .map(|(name, description)| md::LogCategory {
-                name: name.to_string(),
-                description: description.to_string(),
-            })
-            .collect(),
-        default_experiment: Some(md::DefaultExperiment {
-            start_time: info.default_experiment.start_time,
-            stop_time: info.default_experiment.stop_time,
-            tolerance: info.default_experiment.tolerance,
-            step_size: info.default_experiment.step_size,
-        }),
+        log_categories: log_categories::<M>("fmi2"),
+        default_experiment: Some(default_experiment::<M>()),
         model_variables: variables,
         model_structure: md::ModelStructure {
             outputs,
@@ -129,6 +127,37 @@ pub fn describe<M: Model>(
     };
     description.guid = description.interface_guid();
     description
+}
+
+/// The log categories of `M`'s modelDescription: the layer's, their statuses named with
+/// `status_prefix` ("fmi2", "fmi3"), then the model's.
+pub fn log_categories<M: Model>(status_prefix: &str) -> Vec<md::LogCategory> {
+    let layer = LAYER_CATEGORIES
+        .iter()
+        .map(|&(name, category)| (name, layer_category_description(category, status_prefix)));
+    let model = M::info()
+        .log_categories
+        .iter()
+        .map(|&(name, description)| (name, description.to_string()));
+    layer
+        .chain(model)
+        .map(|(name, description)| md::LogCategory {
+            name: name.to_string(),
+            description,
+        })
+        .collect()
+}
+
+/// `M`'s default experiment as the modelDescription writes it (both standards' is the
+/// same element).
+pub fn default_experiment<M: Model>() -> md::DefaultExperiment {
+    let e = M::info().default_experiment;
+    md::DefaultExperiment {
+        start_time: e.start_time,
+        stop_time: e.stop_time,
+        tolerance: e.tolerance,
+        step_size: e.step_size,
+    }
 }
 
 /// The table of `M`, validated.

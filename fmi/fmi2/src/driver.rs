@@ -139,7 +139,7 @@ impl<M: Model> Driver<M> {
         edit: impl FnOnce(&mut serde_value::Value),
     ) -> Result<Option<Vec<u8>>, String> {
         let guid = self.instance.guid();
-        let core: snapshot::Core<crate::Data<M>> = snapshot::decode(guid, bytes)?;
+        let core: snapshot::Core<crate::Data<M>> = snapshot::decode(guid, "GUID", bytes)?;
         let mut tree = serde_value::to_value(&core).map_err(|e| e.to_string())?;
         edit(&mut tree);
         let Ok(core) = tree.deserialize_into::<snapshot::Core<crate::Data<M>>>() else {

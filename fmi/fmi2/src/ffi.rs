@@ -191,6 +191,21 @@ pub unsafe fn slice_mut_counted<'a, T>(
     }
 }
 
+/// The strings behind `pointers`, the array the host passed as `name`; the first that is
+/// NULL or not UTF-8 refuses the call naming its index.
+///
+/// # Safety
+/// Each pointer is NULL or a NUL-terminated string.
+pub unsafe fn strings(pointers: &[*const c_char], name: &str) -> Outcome<Vec<String>> {
+    let mut values = Vec::with_capacity(pointers.len());
+    for (i, &p) in pointers.iter().enumerate() {
+        // SAFETY: forwarded contract.
+        let value = unsafe { text(p, &format!("{name}[{i}]")) }.map_err(Refusal::Error)?;
+        values.push(value.to_string());
+    }
+    Ok(values)
+}
+
 /// # Safety
 /// `p` is NULL or a NUL-terminated string.
 pub unsafe fn text<'a>(p: *const c_char, name: &str) -> Result<&'a str, String> {
@@ -530,15 +545,7 @@ pub unsafe fn set_string<M: Model>(
     // SAFETY: forwarded contract.
     unsafe {
         call_values::<M>(c, Function::SetString, nvr, |inst| {
-            let pointers = slice(value, nvr, "value[]")?;
-            let mut values = Vec::with_capacity(nvr);
-            for (i, &p) in pointers.iter().enumerate() {
-                values.push(
-                    text(p, &format!("value[{i}]"))
-                        .map_err(Refusal::Error)?
-                        .to_string(),
-                );
-            }
+            let values = strings(slice(value, nvr, "value[]")?, "value")?;
             inst.set(Function::SetString, slice(vr, nvr, "vr[]")?, &values)
         })
     }

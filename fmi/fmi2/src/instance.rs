@@ -816,14 +816,8 @@ impl<M: Model, S: Standard> Instance<M, S> {
         slot: *mut Snapshot<M>,
     ) -> Outcome<*mut Snapshot<M>> {
         self.allowed(Function::DeSerializeFmuState)?;
-        let refused = |e: String| {
-            Refusal::Error(format!(
-                "refused {} bytes: {}",
-                bytes.len(),
-                e.replace("GUID", S::TOKEN)
-            ))
-        };
-        let core: Core<Data<M>> = snapshot::decode(&self.guid, bytes).map_err(refused)?;
+        let refused = |e: String| Refusal::Error(format!("refused {} bytes: {e}", bytes.len()));
+        let core: Core<Data<M>> = snapshot::decode(&self.guid, S::TOKEN, bytes).map_err(refused)?;
         restore::check_core(&core).map_err(refused)?;
         if !S::reachable(core.state) {
             return Err(refused(format!(

@@ -25,13 +25,18 @@ mod uri;
 mod variables;
 
 pub use choice::{Choice, ChoiceSpec};
-pub use describe::{describe, guid, model_description_xml, table};
+pub use describe::{
+    default_experiment, dependency_references, describe, guid, log_categories,
+    model_description_xml, table,
+};
 pub use driver::Driver;
 pub use instance::{
     check_count, check_value_count, Instance, Outcome, Refusal, MAX_VALUES_PER_CALL,
     ROUNDING_STEP_FRACTION,
 };
-pub use logger::{Log, LogMessageCallback, Logger, Sink, LAYER_CATEGORIES};
+pub use logger::{
+    layer_category_description, Category, Log, LogMessageCallback, Logger, Sink, LAYER_CATEGORIES,
+};
 pub use model::{
     Data, DefaultExperiment, Environment, Initialize, Model, ModelInfo, Start, Step, StepError,
 };

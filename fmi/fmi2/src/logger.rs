@@ -17,15 +17,38 @@ pub enum Sink {
     Fmi3(Option<LogMessageCallback>, *mut c_void),
 }
 
-/// Categories every FMU declares, in this order, before its own.
-pub const LAYER_CATEGORIES: [(&str, &str); 6] = [
-    ("logEvents", "Model events and information messages"),
-    ("logStatusWarning", "Messages with status fmi2Warning"),
-    ("logStatusDiscard", "Messages with status fmi2Discard"),
-    ("logStatusError", "Messages with status fmi2Error"),
-    ("logStatusFatal", "Messages with status fmi2Fatal"),
-    ("logAll", "All messages"),
+/// Categories every FMU declares, in this order, before its own: the name, and the status
+/// whose messages it holds or, for the others, the description. The descriptions of the
+/// status categories name the status in the standard's words ([`layer_category_description`]).
+pub const LAYER_CATEGORIES: [(&str, Category); 6] = [
+    (
+        "logEvents",
+        Category::Other("Model events and information messages"),
+    ),
+    ("logStatusWarning", Category::Status("Warning")),
+    ("logStatusDiscard", Category::Status("Discard")),
+    ("logStatusError", Category::Status("Error")),
+    ("logStatusFatal", Category::Status("Fatal")),
+    ("logAll", Category::Other("All messages")),
 ];
+
+/// What a layer category holds.
+#[derive(Clone, Copy, Debug)]
+pub enum Category {
+    /// The messages of this status.
+    Status(&'static str),
+    /// Described as given.
+    Other(&'static str),
+}
+
+/// The description of a layer category for a standard whose status names begin with
+/// `status_prefix` ("fmi2", "fmi3").
+pub fn layer_category_description(category: Category, status_prefix: &str) -> String {
+    match category {
+        Category::Status(status) => format!("Messages with status {status_prefix}{status}"),
+        Category::Other(text) => text.to_string(),
+    }
+}
 const EVENTS: usize = 0;
 const WARNING: usize = 1;
 const DISCARD: usize = 2;
@@ -67,8 +90,8 @@ impl Logger {
     ) -> Self {
         let categories: Vec<&'static str> = LAYER_CATEGORIES
             .iter()
-            .chain(model_categories)
             .map(|(n, _)| *n)
+            .chain(model_categories.iter().map(|(n, _)| *n))
             .collect();
         let mut logger = Self {
             sink,

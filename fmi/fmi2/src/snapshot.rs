@@ -83,8 +83,12 @@ impl<'a> Reader<'a> {
     }
 }
 
+/// The state in `bytes`, refused unless it was written by the FMU whose interface `guid`
+/// identifies; `term` is what the standard calls that string (FMI 2.0's GUID, FMI 3.0's
+/// instantiationToken), for the messages.
 pub fn decode<D: Serialize + DeserializeOwned>(
     guid: &str,
+    term: &str,
     bytes: &[u8],
 ) -> Result<Core<D>, String> {
     let mut r = Reader { bytes, at: 0 };
@@ -98,10 +102,10 @@ pub fn decode<D: Serialize + DeserializeOwned>(
         ));
     }
     let guid_len = u16::from_le_bytes(r.take(2, "header")?.try_into().expect("2 bytes"));
-    let their_guid = r.take(guid_len as usize, "GUID")?;
+    let their_guid = r.take(guid_len as usize, term)?;
     if their_guid != guid.as_bytes() {
         return Err(format!(
-            "the state belongs to the FMU with GUID {}, not to this one ({guid})",
+            "the state belongs to the FMU with {term} {}, not to this one ({guid})",
             String::from_utf8_lossy(their_guid)
         ));
     }
@@ -139,7 +143,7 @@ mod tests {
     #[test]
     fn round_trip_is_bit_exact() {
         let bytes = encode("{g}", &core()).unwrap();
-        let back: Core<Vec<f64>> = decode("{g}", &bytes).unwrap();
+        let back: Core<Vec<f64>> = decode("{g}", "GUID", &bytes).unwrap();
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&back.data), bits(&core().data));
         assert_eq!(back.time.to_bits(), 0.25f64.to_bits());
@@ -151,7 +155,7 @@ mod tests {
         let bytes = encode("{g}", &core()).unwrap();
         for n in 0..bytes.len() {
             assert!(
-                decode::<Vec<f64>>("{g}", &bytes[..n]).is_err(),
+                decode::<Vec<f64>>("{g}", "GUID", &bytes[..n]).is_err(),
                 "truncated to {n}"
             );
         }
@@ -159,11 +163,11 @@ mod tests {
             let mut corrupt = bytes.clone();
             corrupt[i] ^= 0x40;
             assert!(
-                decode::<Vec<f64>>("{g}", &corrupt).is_err(),
+                decode::<Vec<f64>>("{g}", "GUID", &corrupt).is_err(),
                 "flipped byte {i}"
             );
         }
-        let err = decode::<Vec<f64>>("{other}", &bytes).err().unwrap();
+        let err = decode::<Vec<f64>>("{other}", "GUID", &bytes).err().unwrap();
         assert!(err.contains("GUID"), "{err}");
     }
 }

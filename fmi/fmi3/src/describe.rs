@@ -2,7 +2,7 @@
 //! FMI 2.0 one (through [`Arrays`]), so that the two FMUs of a model cannot disagree.
 
 use crate::arrays::{ArrayVariable, Arrays, Kind};
-use fmi2::{Binding, Causality, Data, Initial, Model, Variables, LAYER_CATEGORIES};
+use fmi2::{Binding, Causality, Data, Initial, Model, Variables};
 use model_description::fmi3 as md;
 
 /// Capabilities of every FMI 3.0 FMU made with this layer; the C API implements exactly
@@ -240,26 +240,6 @@ fn variable<M: Model>(
     }
 }
 
-/// The FMI 3.0 value references of the variables whose elements are named in `names`.
-fn dependencies<M: 'static>(
-    table: &Variables<M>,
-    arrays: &Arrays,
-    names: &Option<Vec<String>>,
-) -> Option<Vec<u32>> {
-    names.as_ref().map(|names| {
-        let mut vrs: Vec<u32> = names
-            .iter()
-            .map(|n| {
-                let (vr, _) = table.by_name(n).expect("validated table");
-                arrays.of_element[vr as usize]
-            })
-            .collect();
-        vrs.sort_unstable();
-        vrs.dedup();
-        vrs
-    })
-}
-
 /// Builds the description; `start_model` supplies the start values (a freshly instantiated
 /// model).
 pub fn describe<M: Model>(
@@ -288,7 +268,7 @@ pub fn describe<M: Model>(
                     _ => all = None,
                 }
             }
-            dependencies(table, &arrays, &all)
+            fmi2::dependency_references(table, &all, |vr| arrays.of_element[vr as usize])
         };
         if element.causality == Causality::Output {
             outputs.push(md::Unknown {
@@ -313,20 +293,8 @@ pub fn describe<M: Model>(
         generation_tool: format!("flexarm-fmu fmi3 layer {}", env!("CARGO_PKG_VERSION")),
         co_simulation: capabilities(info.model_identifier),
         unit_definitions: Vec::new(),
-        log_categories: LAYER_CATEGORIES
-            .iter()
-            .chain(info.log_categories)
-            .map(|(name, description)| model_description::LogCategory {
-                name: name.to_string(),
-                description: description.replace("fmi2", "fmi3"),
-            })
-            .collect(),
-        default_experiment: Some(model_description::DefaultExperiment {
-            start_time: info.default_experiment.start_time,
-            stop_time: info.default_experiment.stop_time,
-            tolerance: info.default_experiment.tolerance,
-            step_size: info.default_experiment.step_size,
-        }),
+        log_categories: fmi2::log_categories::<M>("fmi3"),
+        default_experiment: Some(fmi2::default_experiment::<M>()),
         model_variables: variables,
         model_structure: md::ModelStructure {
             outputs,

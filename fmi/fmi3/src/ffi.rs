@@ -10,10 +10,10 @@
 
 use crate::instance::{Fmi3Instance, Value};
 use crate::state::Fmi3;
-use fmi2::ffi::{call_on, out, slice_counted, slice_mut_counted, text};
+use fmi2::ffi::{call_on, out, slice_counted, slice_mut_counted, strings, text};
 use fmi2::{
-    check_count, Environment, Function, Instance, LogMessageCallback, Logger, Model, Outcome,
-    Refusal, Sink, Status,
+    check_count, Environment, Function, Instance, LogMessageCallback, Logger, Model, Outcome, Sink,
+    Status,
 };
 use std::ffi::{c_char, c_void};
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -216,29 +216,68 @@ pub unsafe fn reset<M: Model>(c: Handle) -> Status {
     unsafe { call::<M>(c, Function::Reset, |inst| inst.inner.reset()) }
 }
 
-/// `fmi3Get{Float64, Int32}`.
+/// [`call`] for the getters and setters: both counts checked against the limit before any
+/// array is read or anything allocated for the values, then `body` with the value
+/// references.
 ///
 /// # Safety
-/// FMI 3.0 contract of the getters: `vrs` holds `n_vrs` references, `values` room for
-/// `n_values` values.
-pub unsafe fn get<M: Model, T: Value + Copy>(
+/// As for [`call`]; `vrs` holds `n_vrs` references.
+unsafe fn call_values<M: Model>(
     c: Handle,
     function: Function,
     vrs: *const u32,
     n_vrs: usize,
-    values: *mut T,
     n_values: usize,
+    body: impl FnOnce(&mut Fmi3Instance<M>, &[u32]) -> Outcome<Status>,
 ) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
         call::<M>(c, function, |inst| {
             check_count(n_values, "nValues")?;
             check_count(n_vrs, "nValueReferences")?;
-            inst.get(
-                function,
+            body(
+                inst,
                 slice_counted(vrs, n_vrs, "valueReferences[]", "nValueReferences")?,
-                slice_mut_counted(values, n_values, "values[]", "nValues")?,
             )
+        })
+    }
+}
+
+/// The values array of a setter.
+///
+/// # Safety
+/// `p` is NULL or points to `n` readable values.
+unsafe fn values<'a, T>(p: *const T, n: usize) -> Outcome<&'a [T]> {
+    // SAFETY: forwarded contract.
+    unsafe { slice_counted(p, n, "values[]", "nValues") }
+}
+
+/// The values array of a getter.
+///
+/// # Safety
+/// `p` is NULL or points to `n` writable values.
+unsafe fn values_mut<'a, T>(p: *mut T, n: usize) -> Outcome<&'a mut [T]> {
+    // SAFETY: forwarded contract.
+    unsafe { slice_mut_counted(p, n, "values[]", "nValues") }
+}
+
+/// `fmi3Get{Float64, Int32}`.
+///
+/// # Safety
+/// FMI 3.0 contract of the getters: `vrs` holds `n_vrs` references, `out` room for
+/// `n_values` values.
+pub unsafe fn get<M: Model, T: Value + Copy>(
+    c: Handle,
+    function: Function,
+    vrs: *const u32,
+    n_vrs: usize,
+    out: *mut T,
+    n_values: usize,
+) -> Status {
+    // SAFETY: forwarded contract.
+    unsafe {
+        call_values::<M>(c, function, vrs, n_vrs, n_values, |inst, vrs| {
+            inst.get(function, vrs, values_mut(out, n_values)?)
         })
     }
 }
@@ -252,19 +291,13 @@ pub unsafe fn set<M: Model, T: Value + Copy>(
     function: Function,
     vrs: *const u32,
     n_vrs: usize,
-    values: *const T,
+    given: *const T,
     n_values: usize,
 ) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, function, |inst| {
-            check_count(n_values, "nValues")?;
-            check_count(n_vrs, "nValueReferences")?;
-            inst.set(
-                function,
-                slice_counted(vrs, n_vrs, "valueReferences[]", "nValueReferences")?,
-                slice_counted(values, n_values, "values[]", "nValues")?,
-            )
+        call_values::<M>(c, function, vrs, n_vrs, n_values, |inst, vrs| {
+            inst.set(function, vrs, values(given, n_values)?)
         })
     }
 }
@@ -277,23 +310,27 @@ pub unsafe fn get_boolean<M: Model>(
     c: Handle,
     vrs: *const u32,
     n_vrs: usize,
-    values: *mut u8,
+    out: *mut u8,
     n_values: usize,
 ) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::GetBoolean, |inst| {
-            check_count(n_values, "nValues")?;
-            check_count(n_vrs, "nValueReferences")?;
-            let vrs = slice_counted(vrs, n_vrs, "valueReferences[]", "nValueReferences")?;
-            let out = slice_mut_counted(values, n_values, "values[]", "nValues")?;
-            let mut got = vec![false; n_values];
-            let status = inst.get(Function::GetBoolean, vrs, &mut got)?;
-            for (o, v) in out.iter_mut().zip(got) {
-                *o = u8::from(v);
-            }
-            Ok(status)
-        })
+        call_values::<M>(
+            c,
+            Function::GetBoolean,
+            vrs,
+            n_vrs,
+            n_values,
+            |inst, vrs| {
+                let out = values_mut(out, n_values)?;
+                let mut got = vec![false; n_values];
+                let status = inst.get(Function::GetBoolean, vrs, &mut got)?;
+                for (o, v) in out.iter_mut().zip(got) {
+                    *o = u8::from(v);
+                }
+                Ok(status)
+            },
+        )
     }
 }
 
@@ -306,24 +343,22 @@ pub unsafe fn set_boolean<M: Model>(
     c: Handle,
     vrs: *const u32,
     n_vrs: usize,
-    values: *const u8,
+    given: *const u8,
     n_values: usize,
 ) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::SetBoolean, |inst| {
-            check_count(n_values, "nValues")?;
-            check_count(n_vrs, "nValueReferences")?;
-            let values: Vec<bool> = slice_counted(values, n_values, "values[]", "nValues")?
-                .iter()
-                .map(|&b| b != 0)
-                .collect();
-            inst.set(
-                Function::SetBoolean,
-                slice_counted(vrs, n_vrs, "valueReferences[]", "nValueReferences")?,
-                &values,
-            )
-        })
+        call_values::<M>(
+            c,
+            Function::SetBoolean,
+            vrs,
+            n_vrs,
+            n_values,
+            |inst, vrs| {
+                let flags: Vec<bool> = values(given, n_values)?.iter().map(|&b| b != 0).collect();
+                inst.set(Function::SetBoolean, vrs, &flags)
+            },
+        )
     }
 }
 
@@ -333,16 +368,13 @@ pub unsafe fn get_string<M: Model>(
     c: Handle,
     vrs: *const u32,
     n_vrs: usize,
-    values: *mut *const c_char,
+    out: *mut *const c_char,
     n_values: usize,
 ) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::GetString, |inst| {
-            check_count(n_values, "nValues")?;
-            check_count(n_vrs, "nValueReferences")?;
-            let vrs = slice_counted(vrs, n_vrs, "valueReferences[]", "nValueReferences")?;
-            let out = slice_mut_counted(values, n_values, "values[]", "nValues")?;
+        call_values::<M>(c, Function::GetString, vrs, n_vrs, n_values, |inst, vrs| {
+            let out = values_mut(out, n_values)?;
             let pointers = inst.get_strings(vrs, n_values)?;
             out.copy_from_slice(&pointers);
             Ok(Status::Ok)
@@ -356,33 +388,20 @@ pub unsafe fn set_string<M: Model>(
     c: Handle,
     vrs: *const u32,
     n_vrs: usize,
-    values: *const *const c_char,
+    given: *const *const c_char,
     n_values: usize,
 ) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, Function::SetString, |inst| {
-            check_count(n_values, "nValues")?;
-            check_count(n_vrs, "nValueReferences")?;
-            let pointers = slice_counted(values, n_values, "values[]", "nValues")?;
-            let mut strings = Vec::with_capacity(n_values);
-            for (i, &p) in pointers.iter().enumerate() {
-                strings.push(
-                    text(p, &format!("values[{i}]"))
-                        .map_err(Refusal::Error)?
-                        .to_string(),
-                );
-            }
-            inst.set(
-                Function::SetString,
-                slice_counted(vrs, n_vrs, "valueReferences[]", "nValueReferences")?,
-                &strings,
-            )
+        call_values::<M>(c, Function::SetString, vrs, n_vrs, n_values, |inst, vrs| {
+            let texts = strings(values(given, n_values)?, "values")?;
+            inst.set(Function::SetString, vrs, &texts)
         })
     }
 }
 
-/// A get or set of a type no variable has (Float32, Int8..UInt64 but Int32, Binary, Clock).
+/// A get or set of a type no variable has (Float32, Int8..UInt64 but Int32, Binary, Clock):
+/// its values are never read.
 ///
 /// # Safety
 /// `c` is NULL or a live instance; `vrs` holds `n_vrs` references.
@@ -394,9 +413,7 @@ pub unsafe fn other_type<M: Model>(
 ) -> Status {
     // SAFETY: forwarded contract.
     unsafe {
-        call::<M>(c, function, |inst| {
-            check_count(n_vrs, "nValueReferences")?;
-            let vrs = slice_counted(vrs, n_vrs, "valueReferences[]", "nValueReferences")?;
+        call_values::<M>(c, function, vrs, n_vrs, 0, |inst, vrs| {
             inst.other_type(function, vrs)
         })
     }

@@ -80,11 +80,19 @@ impl Doc {
     }
 }
 
-/// The `<fmiModelDescription>` attributes both versions share, pushed after the
-/// version-specific ones: `[description, author, version, license, generationTool]`. Both
-/// declare `structured` names, as the FMI 2.0 writer always has, so that a model's dotted
-/// and indexed variable names are read the same way from either file.
-pub(crate) fn common_root_attributes(root: &mut BytesStart<'_>, values: [&str; 5]) {
+/// The root element `<fmiModelDescription>` of either version: `fmiVersion`, `modelName`,
+/// the identity attribute (FMI 2.0's `guid`, FMI 3.0's `instantiationToken`), then the
+/// attributes both versions share, in the schemas' order.
+pub(crate) fn root<'a>(
+    fmi_version: &'a str,
+    model_name: &'a str,
+    identity: (&'a str, &'a str),
+    shared: [&'a str; 5],
+) -> BytesStart<'a> {
+    let mut root = BytesStart::new("fmiModelDescription");
+    root.push_attribute(("fmiVersion", fmi_version));
+    root.push_attribute(("modelName", model_name));
+    root.push_attribute(identity);
     let names = [
         "description",
         "author",
@@ -92,10 +100,11 @@ pub(crate) fn common_root_attributes(root: &mut BytesStart<'_>, values: [&str; 5
         "license",
         "generationTool",
     ];
-    for (name, value) in names.into_iter().zip(values) {
+    for (name, value) in names.into_iter().zip(shared) {
         root.push_attribute((name, value));
     }
     root.push_attribute(("variableNamingConvention", "structured"));
+    root
 }
 
 /// `<BaseUnit>` with only the non-zero exponents: both versions default every exponent to 0

@@ -1,6 +1,6 @@
 //! Writing a [`ModelDescription`] with `quick-xml`, which escapes attribute values.
 
-use crate::doc::{base_unit, common_root_attributes, finish_document, flag, list, real, Doc};
+use crate::doc::{base_unit, finish_document, flag, list, real, root, Doc};
 use crate::{ModelDescription, ScalarVariable, Unknown, VariableType};
 use quick_xml::events::BytesStart;
 
@@ -78,12 +78,10 @@ fn variable(doc: &mut Doc, v: &ScalarVariable) {
 pub fn write(md: &ModelDescription) -> String {
     let mut doc = Doc::new();
 
-    let mut root = BytesStart::new("fmiModelDescription");
-    root.push_attribute(("fmiVersion", "2.0"));
-    root.push_attribute(("modelName", md.model_name.as_str()));
-    root.push_attribute(("guid", md.guid.as_str()));
-    common_root_attributes(
-        &mut root,
+    let mut root = root(
+        "2.0",
+        &md.model_name,
+        ("guid", &md.guid),
         [
             &md.description,
             &md.author,

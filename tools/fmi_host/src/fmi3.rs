@@ -99,10 +99,7 @@ fn check(slave: &Slave<'_>, function: &str, status: c_int) -> Result<(), String>
 impl Fmu {
     /// Loads the shared library of an extracted FMU (`binaries/x86_64-linux/<id>.so`).
     pub fn load(library: &Path) -> Result<Self, String> {
-        // SAFETY: loading runs the library's initialisers; an FMU binary has no others
-        // than the Rust runtime's.
-        let lib =
-            unsafe { Library::new(library) }.map_err(|e| format!("{}: {e}", library.display()))?;
+        let lib = crate::open(library)?;
         // SAFETY: an FMI 3.0 library exports these symbols with the standard's signatures.
         let api = unsafe { Api::load(&lib) }?;
         Ok(Self { api, _lib: lib })

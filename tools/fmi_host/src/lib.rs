@@ -142,13 +142,17 @@ fn check(function: &str, status: c_int) -> Result<(), String> {
     }
 }
 
+/// The FMU's shared library, opened (for either standard's API).
+pub(crate) fn open(library: &Path) -> Result<Library, String> {
+    // SAFETY: loading runs the library's initialisers; an FMU binary has no others than the
+    // Rust runtime's.
+    unsafe { Library::new(library) }.map_err(|e| format!("{}: {e}", library.display()))
+}
+
 impl Fmu {
     /// Loads `binaries/linux64/<id>.so` of an extracted FMU.
     pub fn load(library: &Path) -> Result<Self, String> {
-        // SAFETY: loading runs the library's initialisers; an FMU binary has no others
-        // than the Rust runtime's.
-        let lib =
-            unsafe { Library::new(library) }.map_err(|e| format!("{}: {e}", library.display()))?;
+        let lib = open(library)?;
         // SAFETY: an FMI 2.0 library exports these symbols with the standard's signatures.
         let api = unsafe { Api::load(&lib) }?;
         Ok(Self { api, _lib: lib })

@@ -14,6 +14,25 @@ pub fn rows<R: Dim, C: Dim, S: Storage<f64, R, C>>(m: &Matrix<f64, R, C, S>) -> 
     m.row_iter().map(|r| r.iter().copied().collect()).collect()
 }
 
+/// The request of the probes that evaluate a model of one arm at given states: the arm (a
+/// shipped arm's name or a TOML file), its payload mass (the description's if absent), and
+/// the states, of the probe's own shape.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields, bound = "S: DeserializeOwned")]
+pub struct ArmRequest<S> {
+    pub arm: String,
+    #[serde(default)]
+    pub payload_mass: Option<f64>,
+    pub states: Vec<S>,
+}
+
+impl<S> ArmRequest<S> {
+    /// The arm's description and payload ([`arm_and_payload`]).
+    pub fn arm(&self) -> Result<(ArmDescription, PayloadParameters), String> {
+        arm_and_payload(&self.arm, self.payload_mass)
+    }
+}
+
 /// The request on stdin.
 pub fn read_request<T: DeserializeOwned>() -> Result<T, String> {
     let mut text = String::new();

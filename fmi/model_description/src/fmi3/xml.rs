@@ -2,7 +2,7 @@
 //! (a sequence there, so an importer validating against it refuses any other order).
 
 use super::{Causality, Dimension, ModelDescription, Unit, Unknown, Variable, VariableType};
-use crate::doc::{base_unit, common_root_attributes, finish_document, flag, list, real, Doc};
+use crate::doc::{base_unit, finish_document, flag, list, real, root, Doc};
 use quick_xml::events::BytesStart;
 
 fn unknowns(doc: &mut Doc, element: &str, items: &[Unknown]) {
@@ -134,12 +134,10 @@ fn variable(doc: &mut Doc, v: &Variable) {
 pub fn write(md: &ModelDescription) -> String {
     let mut doc = Doc::new();
 
-    let mut root = BytesStart::new("fmiModelDescription");
-    root.push_attribute(("fmiVersion", "3.0"));
-    root.push_attribute(("modelName", md.model_name.as_str()));
-    root.push_attribute(("instantiationToken", md.instantiation_token.as_str()));
-    common_root_attributes(
-        &mut root,
+    let root = root(
+        "3.0",
+        &md.model_name,
+        ("instantiationToken", &md.instantiation_token),
         [
             &md.description,
             &md.author,

@@ -22,15 +22,6 @@ use std::process::ExitCode;
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
-struct Request {
-    arm: String,
-    #[serde(default)]
-    payload_mass: Option<f64>,
-    states: Vec<State>,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
 struct State {
     base_position: Vec<f64>,
     base_orientation: Vec<f64>,
@@ -96,8 +87,8 @@ fn configuration(s: &State, k: usize) -> Result<FloatingConfiguration, String> {
 }
 
 fn run() -> Result<(), String> {
-    let request: Request = probes::read_request()?;
-    let (description, payload) = probes::arm_and_payload(&request.arm, request.payload_mass)?;
+    let request: probes::ArmRequest<State> = probes::read_request()?;
+    let (description, payload) = request.arm()?;
     let model = FloatingArm::new(&description, &payload)?;
     let mut ws = model.arm().workspace();
     let mut results = Vec::with_capacity(request.states.len());

@@ -19,15 +19,6 @@ use std::process::ExitCode;
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
-struct Request {
-    arm: String,
-    #[serde(default)]
-    payload_mass: Option<f64>,
-    states: Vec<State>,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
 struct State {
     q: Vec<f64>,
     dq: Vec<f64>,
@@ -66,8 +57,8 @@ fn joint_vector(values: &[f64], what: &str) -> Result<JointVector, String> {
 }
 
 fn run() -> Result<(), String> {
-    let request: Request = probes::read_request()?;
-    let (description, payload) = probes::arm_and_payload(&request.arm, request.payload_mass)?;
+    let request: probes::ArmRequest<State> = probes::read_request()?;
+    let (description, payload) = request.arm()?;
     let model = RigidArm::new(&description, &payload)?;
     let mut ws = model.workspace();
     let mut results = Vec::with_capacity(request.states.len());

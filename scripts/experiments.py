@@ -29,7 +29,13 @@ What is measured per run (`metrics`):
   |dob.i_cmd| >= i_max (1 - 1e-6), i_max the joint's limit in effect (the arm's drive
   max_current unless the parameter set overrides i_max[k]); the worst joint;
 - bounded: the run finished (no FMU error) with finite signals and every component of the
-  end-effector error below ERROR_BOUND. A run whose error passes LOST is stopped there.
+  end-effector error below ERROR_BOUND. A run whose error passes LOST is stopped there;
+- period peaks, given the reference's period: the peak end-effector error (largest
+  component) in each whole period after start-up. Under a periodic reference the error of a
+  settled loop repeats with the motion, so only whole periods compare: a window shorter than
+  the period measures the motion's phase as much as the loop (lab9's last second of `track`
+  and its first after start-up see different parts of the 4 s stroke). A loop whose peaks
+  grow from period to period is oscillating away.
 """
 
 from __future__ import annotations
@@ -254,10 +260,25 @@ def fraction_at_limit(i: np.ndarray, limit: float, tolerance: float = AT_LIMIT_T
     return float(np.mean(np.abs(i) >= limit * (1.0 - tolerance))) if len(i) else float("nan")
 
 
+def period_peaks(t: np.ndarray, errors_mm: np.ndarray, startup: float, period: float, step: float) -> list[float]:
+    """The largest of `errors_mm` (one value per sample) in each whole period after start-up:
+    the windows (startup + k period, startup + (k + 1) period] that end by the last sample
+    (to half a step: the master's time is a sum of steps)."""
+    peaks = []
+    k = 0
+    while startup + (k + 1) * period <= t[-1] + 0.5 * step:
+        start, end = startup + k * period, startup + (k + 1) * period
+        inside = (t > start + 0.5 * step) & (t <= end + 0.5 * step)
+        peaks.append(float(errors_mm[inside].max()))
+        k += 1
+    return peaks
+
+
 def metrics(result: dict[str, np.ndarray] | None, startup: float, step: float, drive: Drives,
-            failure: str | None = None) -> dict:
+            failure: str | None = None, period: float | None = None) -> dict:
     """Everything measured of one run (see the module's docstring); `failure` is the message
-    of a run that did not finish. End-effector errors in mm."""
+    of a run that did not finish, `period` the reference's (for the period peaks). End-effector
+    errors in mm."""
     out: dict = {"bounded": False, "failure": failure, "steps": 0}
     if result is None or len(result["time"]) == 0:
         out["failure"] = failure or "no step completed"
@@ -285,6 +306,8 @@ def metrics(result: dict[str, np.ndarray] | None, startup: float, step: float, d
         out["failure"] = (f"end-effector error {'xyz'[axis]} passed {ERROR_BOUND * 1e3:.0f} mm at t = {t[k]:.3f} s"
                           f" (peak {largest_error * 1e3:.0f} mm)")
     out["bounded"] = out["failure"] is None
+    if period is not None:
+        out["period_peaks"] = period_peaks(t, errors.max(axis=1) * 1e3, startup, period, step)
     # chatter and saturation after start-up
     if after.sum() >= 2:
         shares: list[tuple[float, float, float] | None] = [None] * len(JOINTS)  # None: the joint is at rest
@@ -323,7 +346,8 @@ def measure(config: dict, run: Run, overrides: dict[str, dict] | None = None,
         result = simulate(config, run, stop_if_lost=True, overrides=overrides, timeout=timeout)
     except master.MasterError as e:
         result, failure = e.partial, str(e)
-    return result, metrics(result, run.startup, run.coupling.step, drive, failure)
+    return result, metrics(result, run.startup, run.coupling.step, drive, failure,
+                           period=config["arms"][run.arm]["period"])
 
 
 def execute(config: dict, run: Run, out: Path, interval: float = SIGNAL_INTERVAL,

@@ -288,6 +288,24 @@ def test_the_metrics_of_a_synthetic_run():
     assert m["y"]["peak"] == pytest.approx(2.0, rel=1e-6)
 
 
+def test_the_peaks_of_whole_periods_after_start_up():
+    """Each whole period after start-up gives the largest error component in it: a sample on
+    a window's end belongs to the window it ends, start-up's errors and a period the run does
+    not finish count nowhere."""
+    step, duration, startup, period = 1e-3, 7.5, 1.0, 2.0
+    result = synthetic_run(step, duration, startup)
+    t = result["time"]
+    for k in (1, 2, 3):
+        result[f"controller.ee_err[{k}]"] = np.zeros(len(t))
+    spikes = {0.5: (1, 9e-3), 2.0: (1, 2e-3), 3.0: (2, -2.5e-3), 4.5: (3, -3e-3), 6.2: (2, 1e-3), 7.2: (1, 8e-3)}
+    for at, (k, value) in spikes.items():
+        result[f"controller.ee_err[{k}]"][int(round(at / step)) - 1] = value
+    m = experiments.metrics(result, startup, step, LAB9_DRIVES, period=period)
+    assert m["period_peaks"] == pytest.approx([2.5, 3.0, 1.0], rel=1e-12)
+    assert "period_peaks" not in experiments.metrics(result, startup, step, LAB9_DRIVES)
+    assert experiments.metrics(result, startup, step, LAB9_DRIVES, period=10.0)["period_peaks"] == []
+
+
 def test_an_error_beyond_the_bound_makes_a_run_unbounded():
     step, duration, startup = 1e-3, 3.0, 1.0
     result = synthetic_run(step, duration, startup)

@@ -66,6 +66,9 @@ PAPER = {"adaptive": (6.4, 5.7), "nn_adaptive": (3.0, 2.6)}  # peak error x, y i
 PAPER_RATIO = 0.47
 QUICK_DURATION = 2.0
 
+# A peak error below this (1 um, far below the smallest error the report shows, 0.03 mm) is
+# no error but a planar task's out-of-plane rounding, and no ratio is taken over it.
+NO_ERROR_MM = 1e-3
 # A stable loop on lab9 keeps a z error of up to 121 mm (pid: the booms' sag, which its rigid
 # model does not know), so the bound that tells a lost loop from a poor one sits above that:
 # 0.3 m, a fifth of lab9's reach.
@@ -99,6 +102,10 @@ class Coupling:
     scheme: str  # "gauss-seidel" | "jacobi"
     step: float  # s
     dob_sample_time: float  # s
+    # the [joint_layers.<name>] tuning that replaces the arms' joint layer at this T_s
+    joint_layer: str | None = None
+    # the coupling whose runs this one's are compared with (same step and joint layer)
+    reference: str | None = None
 
     @property
     def label(self) -> str:
@@ -106,9 +113,32 @@ class Coupling:
 
 
 def couplings(config: dict) -> dict[str, Coupling]:
-    """The coupling schemes of systems/flexarm.toml, the reference first."""
-    return {name: Coupling(name, c["scheme"], float(c["step"]), float(c["dob_sample_time"]))
-            for name, c in config["couplings"].items()}
+    """The coupling schemes of systems/flexarm.toml, the reference first: each with the
+    coupling it is compared with (its own `reference`, else the first) and the joint-layer
+    tuning it names (refused if systems/flexarm.toml has no such [joint_layers] table)."""
+    first = next(iter(config["couplings"]))
+    out = {}
+    for name, c in config["couplings"].items():
+        layer = c.get("joint_layer")
+        if layer is not None and layer not in config.get("joint_layers", {}):
+            raise ValueError(f"coupling {name!r}: no [joint_layers.{layer}] in the configuration")
+        reference = c.get("reference", first)
+        if reference not in config["couplings"]:
+            raise ValueError(f"coupling {name!r}: its reference {reference!r} is not a coupling")
+        out[name] = Coupling(name, c["scheme"], float(c["step"]), float(c["dob_sample_time"]), layer, reference)
+    return out
+
+
+def joint_layer_overrides(config: dict, coupling: Coupling, arm: str) -> dict:
+    """joint_dob's start values, element by element, of the coupling's joint-layer tuning for
+    `arm` (empty where it names none, or none for that arm)."""
+    if coupling.joint_layer is None:
+        return {}
+    values = {}
+    for name, value in config["joint_layers"][coupling.joint_layer].get(arm, {}).items():
+        each = value if isinstance(value, list) else [value] * len(JOINTS)
+        values.update({f"{name}[{j}]": v for j, v in zip(JOINTS, each, strict=True)})
+    return values
 
 
 @dataclass(frozen=True)
@@ -135,7 +165,8 @@ def parameters(config: dict, run: Run, overrides: dict[str, dict] | None = None)
     and scenario, the DOB sampling at the coupling's T_s, then `overrides` (by element, by
     name: a parameter study's case)."""
     law = config["controllers"][run.controller]
-    dob = {"enable_dob": bool(law["enable_dob"]), "T_s": run.coupling.dob_sample_time}
+    dob = {"enable_dob": bool(law["enable_dob"]), "T_s": run.coupling.dob_sample_time,
+           **joint_layer_overrides(config, run.coupling, run.arm)}
     return master.system_parameters(run.arm, law["mode"], run.scenario,
                                     overrides=master.merged({"dob": dob}, overrides))
 
@@ -508,13 +539,14 @@ def _save(fig, path: Path) -> str:
 def ratios(summary: dict) -> dict:
     """Peak error of nn_adaptive + DOB over adaptive alone, per arm, scenario and axis (of
     one coupling scheme's runs); None where either run is unbounded or the baseline has no
-    error at all (track is planar in x-z: y stays 0)."""
+    error to compare (track is planar in x-z: adaptive's y error is rounding, up to 1.1e-6
+    mm, below NO_ERROR_MM)."""
     out = {}
     for key, runs in summary.items():
         if "nn_adaptive" in runs and "adaptive" in runs:
             a, b = runs["nn_adaptive"], runs["adaptive"]
             usable = a["bounded"] and b["bounded"]
-            out[key] = {axis: (a[axis]["peak"] / b[axis]["peak"] if usable and b[axis]["peak"] > 1e-6 else None)
+            out[key] = {axis: (a[axis]["peak"] / b[axis]["peak"] if usable and b[axis]["peak"] > NO_ERROR_MM else None)
                         for axis in "xy"}
             out[key]["bounded"] = usable
     return out

@@ -1,11 +1,13 @@
 """The closed loop under the coupling schemes of issue 10 (systems/flexarm.toml [couplings]):
-Gauss-Seidel at 1 ms, Jacobi at 1, 2 and 0.5 ms, every FMU stepped at the communication step
-(the DOB sampling at it). A co-simulation master may couple the FMUs either way, so the
-loop must not depend on it: under each scheme, nn_adaptive + DOB and adaptive (DOB off)
-holding the end effector (`hold`) on lab9 for 2 s and on orbit9 for 7 s (1 s and 2 s after
-their start-up phases) stay bounded, its joint torques carry at most 5 % of their RMS above 20 Hz, no joint's
-current sits at its limit for more than 1 % of the time after start-up, and under Jacobi the
-peak end-effector errors stay within 20 % (or 0.5 mm) of Gauss-Seidel's.
+Gauss-Seidel and Jacobi at 1 and 2 ms, Jacobi at 0.5 ms, every FMU stepped at the
+communication step and the DOB sampling at it (at 2 ms with the joint layer tuned for it,
+[joint_layers."2ms"]). A co-simulation master may couple the FMUs either way, so the loop
+must not depend on it: under each scheme, nn_adaptive + DOB and adaptive (DOB off) holding
+the end effector (`hold`) on lab9 for 2 s and on orbit9 for 7 s (1 s and 2 s after their
+start-up phases) stay bounded, its joint torques carry at most 5 % of their RMS above 20 Hz,
+no joint's current sits at its limit for more than 1 % of the time after start-up, and
+under Jacobi the peak end-effector errors stay within 20 % (or 0.5 mm) of those of the
+coupling's Gauss-Seidel reference (the same step and joint layer).
 
 The metrics are scripts/experiments.py's (checked on synthetic signals in
 test_experiments.py); each loop runs once per module and is shared by the tests."""
@@ -23,7 +25,6 @@ import experiments  # noqa: E402
 
 CONFIG = experiments.load_config()
 COUPLINGS = experiments.couplings(CONFIG)
-REFERENCE = "gs-1ms"
 # nn_adaptive + DOB, the shipped system; adaptive alone, whose link-side rate feedback rang
 # lab9's wrist gears at 75-81 Hz until the law took its rates through the velocity filter
 CONTROLLERS = ("nn_adaptive", "adaptive")
@@ -47,18 +48,8 @@ def closed_loop(coupling: str, arm: str, controller: str) -> dict:
     return _loops[key]
 
 
-# Open (issue 10): under a Jacobi master at 2 ms (the DOB sampling at 1 ms on the held
-# measurement) lab9's adaptive law alone (no DOB) rings the wrist at about 50 Hz (99.9 % of
-# joint 9's torque above 20 Hz in this 2 s run, joint 8's current at its limit 78 % of the
-# time) and loses the arm after 4 s in the report's full-length run. nn_adaptive + DOB holds
-# there. Strict, so that the mark goes when it is fixed.
-JACOBI_2MS_OPEN = pytest.mark.xfail(strict=True, reason="issue 10: lab9 adaptive under Jacobi at 2 ms rings at 50 Hz")
-JACOBI_2MS_OPEN_RUNS = {("jacobi-2ms", "lab9", "adaptive")}
-
-
 @pytest.mark.parametrize("coupling, arm, controller", [
-    pytest.param(c, a, law, marks=JACOBI_2MS_OPEN) if (c, a, law) in JACOBI_2MS_OPEN_RUNS else (c, a, law)
-    for law in CONTROLLERS for c in COUPLINGS for a in DURATION])
+    (c, a, law) for law in CONTROLLERS for c in COUPLINGS for a in DURATION])
 def test_the_closed_loop_does_not_depend_on_the_coupling(coupling, arm, controller):
     m = closed_loop(coupling, arm, controller)
     print(f"{COUPLINGS[coupling].label}, {arm} {SCENARIO} {controller}: {experiments.describe(m)}")
@@ -75,8 +66,9 @@ def test_the_closed_loop_does_not_depend_on_the_coupling(coupling, arm, controll
         if not cur["worst_fraction"] <= MAX_TIME_AT_LIMIT:
             problems.append(f"joint {cur['worst_joint']}'s current is at its limit {100 * cur['worst_fraction']:.1f} %"
                             f" of the time after start-up (at most {100 * MAX_TIME_AT_LIMIT:g} %)")
-    if coupling != REFERENCE:
-        gs = closed_loop(REFERENCE, arm, controller)
+    reference = COUPLINGS[coupling].reference
+    if coupling != reference:
+        gs = closed_loop(reference, arm, controller)
         for axis in "xyz":
             if axis not in m or axis not in gs:
                 problems.append(f"peak {axis}: no run to compare")
@@ -84,5 +76,5 @@ def test_the_closed_loop_does_not_depend_on_the_coupling(coupling, arm, controll
             ours, theirs = m[axis]["peak"], gs[axis]["peak"]
             if not abs(ours - theirs) <= max(PEAK_RELATIVE * theirs, PEAK_ABSOLUTE_MM):
                 problems.append(f"peak {axis} error {ours:.2f} mm against {theirs:.2f} mm under"
-                                f" {COUPLINGS[REFERENCE].label} (allowed: 20 % or 0.5 mm)")
+                                f" {COUPLINGS[reference].label} (allowed: 20 % or 0.5 mm)")
     assert not problems, f"{COUPLINGS[coupling].label}, {arm} {controller}: " + "; ".join(problems)

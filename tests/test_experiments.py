@@ -50,9 +50,43 @@ def read_signals(path: Path) -> dict[str, np.ndarray]:
 
 
 def test_the_couplings_of_the_issue_are_configured():
-    """Issue 10: Gauss-Seidel at 1 ms (the reference, first) and Jacobi at 1, 2 and 0.5 ms."""
+    """Issue 10: Gauss-Seidel at 1 ms (the reference, first) and Jacobi at 1, 2 and 0.5 ms,
+    with Gauss-Seidel at 2 ms as the 2 ms runs' reference. The DOB samples at the step, and
+    each coupling's reference is a Gauss-Seidel one at the same step with the same joint layer."""
     assert [(c.scheme, c.step) for c in COUPLINGS.values()] == [
-        ("gauss-seidel", 1e-3), ("jacobi", 1e-3), ("jacobi", 2e-3), ("jacobi", 5e-4)]
+        ("gauss-seidel", 1e-3), ("jacobi", 1e-3), ("gauss-seidel", 2e-3), ("jacobi", 2e-3), ("jacobi", 5e-4)]
+    for c in COUPLINGS.values():
+        reference = COUPLINGS[c.reference]
+        assert c.dob_sample_time == c.step
+        assert reference.scheme == "gauss-seidel"
+        assert (reference.joint_layer, reference.dob_sample_time) == (c.joint_layer, c.dob_sample_time) \
+            or c.reference == "gs-1ms" and c.joint_layer is None
+
+
+def test_a_coupling_joint_layer_replaces_the_arms_tuning_element_by_element():
+    coupling = COUPLINGS["jacobi-2ms"]
+    run = experiments.Run("lab9", "hold", "nn_adaptive", 1.0, 1.0, coupling)
+    dob = experiments.parameters(CONFIG, run)["dob"]
+    layer = CONFIG["joint_layers"][coupling.joint_layer]["lab9"]
+    assert layer
+    for name, value in layer.items():
+        expected = value if isinstance(value, list) else [value] * 9
+        assert [dob[f"{name}[{j}]"] for j in range(1, 10)] == expected, name
+    assert dob["T_s"] == 2e-3
+    # orbit9 has no 2 ms tuning of its own: its joint layer is the .ssp's
+    orbit9 = experiments.parameters(CONFIG, experiments.Run("orbit9", "hold", "nn_adaptive", 1.0, 1.0, coupling))
+    plain = experiments.parameters(CONFIG, experiments.Run("orbit9", "hold", "nn_adaptive", 1.0, 1.0,
+                                                            COUPLINGS["jacobi-0.5ms"]))
+    assert {k: v for k, v in orbit9["dob"].items() if k != "T_s"} == {k: v for k, v in plain["dob"].items() if k != "T_s"}
+
+
+def test_a_coupling_naming_an_unknown_joint_layer_or_reference_is_refused():
+    for change, message in (({"joint_layer": "3ms"}, "no [joint_layers.3ms]"),
+                            ({"reference": "gs-3ms"}, "its reference 'gs-3ms' is not a coupling")):
+        config = {**CONFIG, "couplings": {**CONFIG["couplings"], "jacobi-2ms": {**CONFIG["couplings"]["jacobi-2ms"],
+                                                                              **change}}}
+        with pytest.raises(ValueError, match=message.replace("[", r"\[").replace("]", r"\]")):
+            experiments.couplings(config)
 
 
 @pytest.mark.parametrize("arm", list(CONFIG["arms"]))
@@ -128,9 +162,8 @@ def test_a_run_repeated_from_scratch_is_bit_identical(quick_report):
 
 
 def test_couplings_side_by_side_with_the_dob_sampling_at_the_step(tmp_path):
-    """Two Jacobi couplings at 2 ms and 0.5 ms (the DOB's default T_s of 1 ms is no divisor
-    of 0.5 ms: each coupling names the DOB's sample time) in one report; whether the loop stays bounded
-    is the business of test_coupling.py."""
+    """Two Jacobi couplings at 2 ms and 0.5 ms (each names the DOB's sample time, the step)
+    in one report; whether the loop stays bounded is the business of test_coupling.py."""
     names = ["jacobi-2ms", "jacobi-0.5ms"]
     assert experiments.main(["--couplings", ",".join(names), "--arms", "lab9", "--scenarios", "hold",
                              "--controllers", "adaptive,nn_adaptive", "--duration", "1.5", "--jobs", "1",

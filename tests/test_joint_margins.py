@@ -30,6 +30,7 @@ from support.arms import pinocchio_arm
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
+import experiments  # noqa: E402
 import master  # noqa: E402
 from support.paths import HOST_BIN as BIN
 
@@ -38,7 +39,8 @@ ARMS = ROOT / "crates" / "arm" / "arms"
 CHANNELS = 9
 LINK_INERTIAS = 5  # joint_dob checks five link inertias, log-spaced over the range
 REQUIRED_MODULUS_MARGIN, REQUIRED_DELAY_MARGIN = 0.5, 3
-Q0 = tomllib.loads((ROOT / "systems" / "flexarm.toml").read_text())["run"]["q0"]
+CONFIG = experiments.load_config()
+Q0 = CONFIG["run"]["q0"]
 
 
 def drives(arm: str) -> list[dict]:
@@ -80,6 +82,11 @@ def fmu_margins(arm: str, extra: dict | None = None) -> dict:
         u.slave.freeInstance()
 
 
+def sample_time(values: dict) -> float:
+    """The DOB's T_s of a set of start values (the FMU's default where they have none)."""
+    return float(values.get("T_s", TS))
+
+
 def design(arm: str, channel: int, values: dict) -> dict:
     """The channel's polynomials from dob_probe, for the drive's nominal rotor model and the
     parameter set's design values (the FMU's defaults where the set has none)."""
@@ -91,7 +98,7 @@ def design(arm: str, channel: int, values: dict) -> dict:
         "plant": {"joint": {"inertia": d["gear_ratio"] ** 2 * d["rotor_inertia"],
                             "viscous": d["gear_ratio"] ** 2 * d["viscous_friction"],
                             "torque_constant": d["torque_constant"], "gear_ratio": d["gear_ratio"]}},
-        "sample_time": TS, "q_filter_order": int(float(start[f"qf_order[{n}]"])),
+        "sample_time": sample_time(values), "q_filter_order": int(float(start[f"qf_order[{n}]"])),
         "cancelation_radius": pick("cancelation_radius"), "q_filter_cutoff_hz": pick("qf_cutoff"),
         "servo_bandwidth_hz": pick("servo_bandwidth"), "servo_damping": pick("servo_damping"),
         "observer_pole_hz": pick("observer_pole"), "i_max": d["max_current"]}]}
@@ -102,7 +109,7 @@ def design(arm: str, channel: int, values: dict) -> dict:
     return answer
 
 
-def joint(drive: dict, link_inertia: float) -> control.StateSpace:
+def joint(drive: dict, link_inertia: float, ts: float = TS) -> control.StateSpace:
     """Current command to motor angle (link-side units) of the drive carrying `link_inertia`,
     states [i, theta, theta', q, q'], exact ZOH."""
     n = drive["gear_ratio"]
@@ -116,15 +123,15 @@ def joint(drive: dict, link_inertia: float) -> control.StateSpace:
                   [0, k / jl, c / jl, -k / jl, -c / jl]])
     b = np.array([[1 / lag], [0], [0], [0], [0]])
     cc = np.array([[0, 1, 0, 0, 0]])
-    ad, bd, cd, dd, _ = scipy.signal.cont2discrete((a, b, cc, np.zeros((1, 1))), TS, method="zoh")
-    return control.ss(ad, bd, cd, dd, TS)
+    ad, bd, cd, dd, _ = scipy.signal.cont2discrete((a, b, cc, np.zeros((1, 1))), ts, method="zoh")
+    return control.ss(ad, bd, cd, dd, ts)
 
 
-def backward(coeffs) -> control.TransferFunction:
+def backward(coeffs, ts: float) -> control.TransferFunction:
     """A filter given by its z^-1 coefficients (num, den) as python-control's z-domain tf."""
     num, den = (np.asarray(c, dtype=float) for c in coeffs)
     size = max(len(num), len(den))
-    return control.tf(np.pad(num, (0, size - len(num))), np.pad(den, (0, size - len(den))), TS)
+    return control.tf(np.pad(num, (0, size - len(num))), np.pad(den, (0, size - len(den))), ts)
 
 
 def sections(tf: control.TransferFunction) -> control.StateSpace:
@@ -132,37 +139,37 @@ def sections(tf: control.TransferFunction) -> control.StateSpace:
     in state space: the expanded polynomials' companion form loses the clustered poles."""
     num, den = tf.num[0][0], tf.den[0][0]
     sos = scipy.signal.tf2sos(num, den)
-    system = control.ss([], [], [], [[1.0]], TS)
+    system = control.ss([], [], [], [[1.0]], tf.dt)
     for row in sos:
-        system = control.series(system, control.ss(control.tf(row[:3], row[3:], TS)))
+        system = control.series(system, control.ss(control.tf(row[:3], row[3:], tf.dt)))
     return system
 
 
-def feedback_laws(d: dict, servo: bool, observer: bool):
+def feedback_laws(d: dict, servo: bool, observer: bool, ts: float):
     """u = -K y as (frequency-response function of K, state-space of K)."""
-    s_over_r = backward((d["s"], d["r"]))
-    f_y, f_u = backward((d["f_y_num"], d["f_y_den"])), backward((d["f_u_num"], d["f_u_den"]))
+    s_over_r = backward((d["s"], d["r"]), ts)
+    f_y, f_u = backward((d["f_y_num"], d["f_y_den"]), ts), backward((d["f_u_num"], d["f_u_den"]), ts)
     def k_of(z):
         k = s_over_r(z) if servo else np.zeros_like(z)
         if observer:
             k = (k + f_y(z)) / (1.0 - f_u(z))
         return k
-    servo_ss = sections(s_over_r) if servo else control.ss([], [], [], [[0.0]], TS)
+    servo_ss = sections(s_over_r) if servo else control.ss([], [], [], [[0.0]], ts)
     if not observer:
         return k_of, servo_ss
     # u = -(servo + F_y) y + F_u u: the positive feedback of F_u around (servo + F_y)
-    k_ss = control.feedback(control.ss([], [], [], [[1.0]], TS), sections(f_u), sign=1)
+    k_ss = control.feedback(control.ss([], [], [], [[1.0]], ts), sections(f_u), sign=1)
     return k_of, control.series(control.parallel(servo_ss, sections(f_y)), k_ss)
 
 
-def delay(samples: int) -> control.StateSpace:
+def delay(samples: int, ts: float) -> control.StateSpace:
     if samples == 0:
-        return control.ss([], [], [], [[1.0]], TS)
-    return control.ss(control.tf([1.0], [1.0] + [0.0] * samples, TS))
+        return control.ss([], [], [], [[1.0]], ts)
+    return control.ss(control.tf([1.0], [1.0] + [0.0] * samples, ts))
 
 
 def margins(plant: control.StateSpace, d: dict, servo: bool, observer: bool, max_delay: int = 20):
-    k_of, k_ss = feedback_laws(d, servo, observer)
+    k_of, k_ss = feedback_laws(d, servo, observer, plant.dt)
     a, b, c = plant.A, plant.B, plant.C
     identity = np.eye(a.shape[0])
 
@@ -182,21 +189,30 @@ def margins(plant: control.StateSpace, d: dict, servo: bool, observer: bool, max
         modulus = min(modulus, res.fun)
     delay_margin = max_delay + 1
     for extra in range(max_delay + 1):
-        loop = control.feedback(control.series(delay(extra), plant), k_ss, sign=-1)
+        loop = control.feedback(control.series(delay(extra, plant.dt), plant), k_ss, sign=-1)
         if np.max(np.abs(control.poles(loop))) > 1 + 1e-6:  # the FMU's bound: an e-fold in 1e6 samples
             delay_margin = extra
             break
     return (modulus if delay_margin > 0 else 0.0), delay_margin
 
 
-@pytest.fixture(scope="module", params=["lab9", "orbit9"])
+# The arm's joint layer at each sample time of systems/flexarm.toml's couplings: the .ssp's
+# at 1 ms, with [joint_layers."2ms"] where the arm has one at 2 ms.
+TUNINGS = [(arm, coupling) for coupling in ("gs-1ms", "gs-2ms") for arm in ("lab9", "orbit9")]
+
+
+@pytest.fixture(scope="module", params=TUNINGS, ids=[f"{a}-{c}" for a, c in TUNINGS])
 def reported(request):
-    return request.param, fmu_margins(request.param)
+    arm, name = request.param
+    coupling = experiments.couplings(CONFIG)[name]
+    extra = {"T_s": coupling.dob_sample_time, **experiments.joint_layer_overrides(CONFIG, coupling, arm)}
+    return arm, fmu_margins(arm, extra)
 
 
 def test_the_shipped_tuning_keeps_the_margins_on_every_joint(reported):
     arm, out = reported
-    lines = [f"{arm}: channel, modulus margin, delay margin (samples), link inertia range kg m2"]
+    lines = [f"{arm} at T_s = {sample_time(out['values']) * 1e3:g} ms: channel, modulus margin, delay margin"
+             " (samples), link inertia range kg m2"]
     for i in range(CHANNELS):
         lines.append(f"  {i + 1}: {out['modulus_margin'][i]:.3f} {out['delay_margin'][i]:3d} "
                      f"{out['link_inertia_min'][i]:.4g}-{out['link_inertia_max'][i]:.4g}")
@@ -222,22 +238,24 @@ def test_the_margins_equal_an_independent_computation(reported):
         low, high = out["link_inertia_min"][i], out["link_inertia_max"][i]
         worst_mm, worst_dm = np.inf, np.inf
         for jl in np.geomspace(low, high, LINK_INERTIAS):
-            plant = joint(drive, jl)
+            plant = joint(drive, jl, sample_time(values))
             for s, o in loops:
                 mm, dm = margins(plant, d, s, o)
                 worst_mm, worst_dm = min(worst_mm, mm), min(worst_dm, dm)
-        lines.append(f"{arm} channel {n}: FMU {out['modulus_margin'][i]:.6f} / {out['delay_margin'][i]}, "
+        lines.append(f"{arm} at T_s = {sample_time(values) * 1e3:g} ms, channel {n}: FMU {out['modulus_margin'][i]:.6f} / {out['delay_margin'][i]}, "
                      f"python-control {worst_mm:.6f} / {worst_dm}")
         assert worst_dm == out["delay_margin"][i], "\n".join(lines)
         assert abs(worst_mm - out["modulus_margin"][i]) <= 1e-6 * max(worst_mm, 1e-3), "\n".join(lines)
     print("\n".join(lines))
 
 
-def test_the_link_inertia_range_brackets_pinocchios(reported, tmp_path):
+@pytest.mark.parametrize("arm", ["lab9", "orbit9"])
+def test_the_link_inertia_range_brackets_pinocchios(arm, tmp_path):
     """M_ii (Pinocchio's CRBA with the rotors' armature) at 2000 random poses within 0.6 rad
     of the start pose, with the payload and without: the FMU's range of M_ii - N^2 J_rotor
-    contains them all to within 1 % (it takes the box's corners and Halton points)."""
-    arm, out = reported
+    contains them all to within 1 % (it takes the box's corners and Halton points). The range
+    is the pose box's, whatever the sample time."""
+    out = fmu_margins(arm)
     description = tomllib.loads((ARMS / f"{arm}.toml").read_text())
     rotor = np.array([d["gear_ratio"] ** 2 * d["rotor_inertia"] for d in drives(arm)])
     rng = np.random.default_rng(7)

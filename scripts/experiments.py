@@ -45,6 +45,7 @@ import concurrent.futures
 import csv
 import html
 import json
+import math
 import multiprocessing
 import os
 import sys
@@ -96,16 +97,19 @@ def load_config(path: Path = CONFIG) -> dict:
 @dataclass(frozen=True)
 class Coupling:
     """How the master couples the FMUs: its scheme and communication step, at which every
-    FMU is stepped, and the DOB's sample time (a whole fraction of the step)."""
+    FMU is stepped, and the coupling whose runs this one's are compared with (a Gauss-Seidel
+    run at the same step: the coupling must not matter, a slower joint layer is another
+    controller)."""
 
     name: str
     scheme: str  # "gauss-seidel" | "jacobi"
     step: float  # s
-    dob_sample_time: float  # s
-    # the [joint_layers.<name>] tuning that replaces the arms' joint layer at this T_s
-    joint_layer: str | None = None
-    # the coupling whose runs this one's are compared with (same step and joint layer)
-    reference: str | None = None
+    reference: str
+    # The step of the system file the runs take their start values from: None for the
+    # shipped flexarm_<arm>.ssp at [run] step, else flexarm_<arm>_<step>ms.ssp, in which the
+    # packager set the DOB's T_s and the joint layer of that step (systems/flexarm.toml's
+    # dob_sample_time and joint_layer, read there only).
+    system_step: float | None = None
 
     @property
     def label(self) -> str:
@@ -114,31 +118,18 @@ class Coupling:
 
 def couplings(config: dict) -> dict[str, Coupling]:
     """The coupling schemes of systems/flexarm.toml, the reference first: each with the
-    coupling it is compared with (its own `reference`, else the first) and the joint-layer
-    tuning it names (refused if systems/flexarm.toml has no such [joint_layers] table)."""
+    coupling it is compared with (its own `reference`, else the first)."""
     first = next(iter(config["couplings"]))
+    run_step = float(config["run"]["step"])
     out = {}
     for name, c in config["couplings"].items():
-        layer = c.get("joint_layer")
-        if layer is not None and layer not in config.get("joint_layers", {}):
-            raise ValueError(f"coupling {name!r}: no [joint_layers.{layer}] in the configuration")
         reference = c.get("reference", first)
         if reference not in config["couplings"]:
             raise ValueError(f"coupling {name!r}: its reference {reference!r} is not a coupling")
-        out[name] = Coupling(name, c["scheme"], float(c["step"]), float(c["dob_sample_time"]), layer, reference)
+        step = float(c["step"])
+        out[name] = Coupling(name, c["scheme"], step, reference,
+                             None if math.isclose(step, run_step, rel_tol=1e-9) else step)
     return out
-
-
-def joint_layer_overrides(config: dict, coupling: Coupling, arm: str) -> dict:
-    """joint_dob's start values, element by element, of the coupling's joint-layer tuning for
-    `arm` (empty where it names none, or none for that arm)."""
-    if coupling.joint_layer is None:
-        return {}
-    values = {}
-    for name, value in config["joint_layers"][coupling.joint_layer].get(arm, {}).items():
-        each = value if isinstance(value, list) else [value] * len(JOINTS)
-        values.update({f"{name}[{j}]": v for j, v in zip(JOINTS, each, strict=True)})
-    return values
 
 
 @dataclass(frozen=True)
@@ -162,12 +153,11 @@ class Run:
 def parameters(config: dict, run: Run, overrides: dict[str, dict] | None = None) -> dict[str, dict]:
     """The start values of the three FMUs for one run: the arm's tuned configuration from its
     SSP file (written by the packager from systems/flexarm.toml), with this run's controller
-    and scenario, the DOB sampling at the coupling's T_s, then `overrides` (by element, by
-    name: a parameter study's case)."""
+    and scenario (the system file of the coupling's step: the DOB sampling at it, with its
+    joint layer), then `overrides` (by element, by name: a parameter study's case)."""
     law = config["controllers"][run.controller]
-    dob = {"enable_dob": bool(law["enable_dob"]), "T_s": run.coupling.dob_sample_time,
-           **joint_layer_overrides(config, run.coupling, run.arm)}
-    return master.system_parameters(run.arm, law["mode"], run.scenario,
+    dob = {"enable_dob": bool(law["enable_dob"])}
+    return master.system_parameters(run.arm, law["mode"], run.scenario, step=run.coupling.system_step,
                                     overrides=master.merged({"dob": dob}, overrides))
 
 
@@ -807,7 +797,8 @@ def main(argv=None) -> int:
                     runs.append(Run(arm, scenario, controller, duration, min(a["startup"], duration), schemes[name]))
     # what cannot be run at all stops the matrix; what fails in a run is recorded with the run
     missing = [p for p in [master.FMUS / f for f in master.FMU_FILES.values()]
-               + [master.SYSTEMS / f"flexarm_{arm}.ssp" for arm in {r.arm for r in runs}] if not p.is_file()]
+               + [master.ssp_file(arm, step=step) for arm, step in {(r.arm, r.coupling.system_step) for r in runs}]
+               if not p.is_file()]
     if missing:
         print(f"experiments: {', '.join(map(str, missing))} does not exist (run scripts/package)", file=sys.stderr)
         return 1

@@ -477,16 +477,22 @@ def merged(*overrides: dict[str, dict] | None) -> dict[str, dict]:
     return out
 
 
-def ssp_file(arm: str, fmus: Path = FMUS) -> Path:
-    """The packaged SSP system file of `arm`, beside the folder of the FMUs."""
-    return fmus.parent / "systems" / f"flexarm_{arm}.ssp"
+def ssp_file(arm: str, fmus: Path = FMUS, step: float | None = None) -> Path:
+    """The packaged SSP system file of `arm`, beside the folder of the FMUs: the shipped
+    configuration's at its step (1 ms), or with `step` the packager's file for another
+    communication step of systems/flexarm.toml's couplings (flexarm_<arm>_<step>ms.ssp: the
+    DOB sampling at that step, with the joint layer tuned for it)."""
+    suffix = "" if step is None else f"_{round(step * 1e6) / 1e3:g}ms"
+    return fmus.parent / "systems" / f"flexarm_{arm}{suffix}.ssp"
 
 
 def system_parameters(arm: str, mode: str | None = None, scenario: str | None = None, q0=None,
-                      fmus: Path = FMUS, overrides: dict[str, dict] | None = None) -> dict[str, dict]:
-    """The start values of `three_fmus`' system: those of the arm's SSP file, with the
-    controller's mode and scenario, the plant's start pose and then `overrides` changed."""
-    parameters = parameters_from_ssp(ssp_file(arm, fmus))
+                      fmus: Path = FMUS, overrides: dict[str, dict] | None = None,
+                      step: float | None = None) -> dict[str, dict]:
+    """The start values of `three_fmus`' system: those of the arm's SSP file (of `step`, see
+    `ssp_file`), with the controller's mode and scenario, the plant's start pose and then
+    `overrides` changed."""
+    parameters = parameters_from_ssp(ssp_file(arm, fmus, step))
     if mode is not None:
         choose(parameters["controller"], "mode", mode)
     if scenario is not None:
@@ -520,9 +526,11 @@ def wired_system(arm: str, parameters: dict[str, dict], scheme: str = "gauss-sei
 
 def three_fmus(arm: str, mode: str | None = None, scenario: str | None = None, q0=None,
                scheme: str = "gauss-seidel", fmus: Path = FMUS, overrides: dict[str, dict] | None = None,
-               standard: str = "fmi2") -> System:
+               standard: str = "fmi2", step: float | None = None) -> System:
     """The project's system of DESIGN.md section 7 for one arm, with the start values of its
-    SSP file (the tuned configuration of systems/flexarm.toml), optionally changed (see
-    `system_parameters`); standard "fmi3" runs the FMI 3.0 twins in fmus/fmi3."""
+    SSP file (the tuned configuration of systems/flexarm.toml; with `step`, the file of that
+    communication step), optionally changed (see `system_parameters`); standard "fmi3" runs
+    the FMI 3.0 twins in fmus/fmi3."""
     fmu_paths(fmus, standard)
-    return wired_system(arm, system_parameters(arm, mode, scenario, q0, fmus, overrides), scheme, fmus, standard)
+    return wired_system(arm, system_parameters(arm, mode, scenario, q0, fmus, overrides, step), scheme, fmus,
+                        standard)

@@ -52,41 +52,46 @@ def read_signals(path: Path) -> dict[str, np.ndarray]:
 def test_the_couplings_of_the_issue_are_configured():
     """Issue 10: Gauss-Seidel at 1 ms (the reference, first) and Jacobi at 1, 2 and 0.5 ms,
     with Gauss-Seidel at 2 ms as the 2 ms runs' reference. The DOB samples at the step, and
-    each coupling's reference is a Gauss-Seidel one at the same step with the same joint layer."""
+    each coupling's reference is a Gauss-Seidel one at the same step with the same joint
+    layer; the runs at another step than [run] step take the packager's system file of it."""
     assert [(c.scheme, c.step) for c in COUPLINGS.values()] == [
         ("gauss-seidel", 1e-3), ("jacobi", 1e-3), ("gauss-seidel", 2e-3), ("jacobi", 2e-3), ("jacobi", 5e-4)]
-    for c in COUPLINGS.values():
+    for name, c in COUPLINGS.items():
         reference = COUPLINGS[c.reference]
-        assert c.dob_sample_time == c.step
+        toml, toml_reference = CONFIG["couplings"][name], CONFIG["couplings"][c.reference]
+        assert toml["dob_sample_time"] == c.step
         assert reference.scheme == "gauss-seidel"
-        assert (reference.joint_layer, reference.dob_sample_time) == (c.joint_layer, c.dob_sample_time) \
-            or c.reference == "gs-1ms" and c.joint_layer is None
+        assert toml.get("joint_layer") == toml_reference.get("joint_layer") and reference.step == c.step \
+            or c.reference == "gs-1ms" and "joint_layer" not in toml
+        assert c.system_step == (None if c.step == CONFIG["run"]["step"] else c.step)
 
 
-def test_a_coupling_joint_layer_replaces_the_arms_tuning_element_by_element():
+def test_a_run_at_another_step_takes_the_dob_and_its_joint_layer_from_that_steps_system_file():
+    """The 2 ms runs' DOB: T_s = 2 ms and lab9's joint layer replaced, name by name, by
+    [joint_layers."2ms".lab9], as the packager wrote flexarm_lab9_2ms.ssp (checked here
+    against systems/flexarm.toml itself); orbit9, which has no 2 ms tuning, keeps its own."""
     coupling = COUPLINGS["jacobi-2ms"]
-    run = experiments.Run("lab9", "hold", "nn_adaptive", 1.0, 1.0, coupling)
-    dob = experiments.parameters(CONFIG, run)["dob"]
-    layer = CONFIG["joint_layers"][coupling.joint_layer]["lab9"]
-    assert layer
-    for name, value in layer.items():
-        expected = value if isinstance(value, list) else [value] * 9
-        assert [dob[f"{name}[{j}]"] for j in range(1, 10)] == expected, name
-    assert dob["T_s"] == 2e-3
-    # orbit9 has no 2 ms tuning of its own: its joint layer is the .ssp's
-    orbit9 = experiments.parameters(CONFIG, experiments.Run("orbit9", "hold", "nn_adaptive", 1.0, 1.0, coupling))
-    plain = experiments.parameters(CONFIG, experiments.Run("orbit9", "hold", "nn_adaptive", 1.0, 1.0,
-                                                            COUPLINGS["jacobi-0.5ms"]))
-    assert {k: v for k, v in orbit9["dob"].items() if k != "T_s"} == {k: v for k, v in plain["dob"].items() if k != "T_s"}
+    layer = CONFIG["joint_layers"][CONFIG["couplings"]["jacobi-2ms"]["joint_layer"]]
+    for arm in ("lab9", "orbit9"):
+        dob = experiments.parameters(CONFIG, experiments.Run(arm, "hold", "nn_adaptive", 1.0, 1.0, coupling))["dob"]
+        assert dob["T_s"] == 2e-3
+        expected = {**CONFIG["arms"][arm]["joint_layer"], **layer.get(arm, {})}
+        for name, value in expected.items():
+            each = value if isinstance(value, list) else [value] * 9
+            assert [dob[f"{name}[{j}]"] for j in range(1, 10)] == each, (arm, name)
+        plain = experiments.parameters(CONFIG, experiments.Run(arm, "hold", "nn_adaptive", 1.0, 1.0,
+                                                                COUPLINGS["gs-1ms"]))["dob"]
+        changed = {k for k in dob if dob[k] != plain.get(k)}
+        assert changed == {"T_s"} | {f"{n}[{j}]" for n in layer.get(arm, {}) for j in range(1, 10)
+                                     if dob[f"{n}[{j}]"] != plain[f"{n}[{j}]"]}, (arm, changed)
+    assert layer["lab9"] and "orbit9" not in layer
 
 
-def test_a_coupling_naming_an_unknown_joint_layer_or_reference_is_refused():
-    for change, message in (({"joint_layer": "3ms"}, "no [joint_layers.3ms]"),
-                            ({"reference": "gs-3ms"}, "its reference 'gs-3ms' is not a coupling")):
-        config = {**CONFIG, "couplings": {**CONFIG["couplings"], "jacobi-2ms": {**CONFIG["couplings"]["jacobi-2ms"],
-                                                                              **change}}}
-        with pytest.raises(ValueError, match=message.replace("[", r"\[").replace("]", r"\]")):
-            experiments.couplings(config)
+def test_a_coupling_naming_an_unknown_reference_is_refused():
+    config = {**CONFIG, "couplings": {**CONFIG["couplings"], "jacobi-2ms": {**CONFIG["couplings"]["jacobi-2ms"],
+                                                                          "reference": "gs-3ms"}}}
+    with pytest.raises(ValueError, match="its reference 'gs-3ms' is not a coupling"):
+        experiments.couplings(config)
 
 
 @pytest.mark.parametrize("arm", list(CONFIG["arms"]))

@@ -47,9 +47,10 @@ def drives(arm: str) -> list[dict]:
     return [b["drive"] for b in tomllib.loads((ARMS / f"{arm}.toml").read_text())["bodies"]]
 
 
-def dob_parameters(arm: str) -> dict:
-    """The shipped parameter set of the arm's .ssp file for the DOB."""
-    return master.parameters_from_ssp(master.SYSTEMS / f"flexarm_{arm}.ssp")["dob"]
+def dob_parameters(arm: str, step: float | None = None) -> dict:
+    """The shipped parameter set for the DOB of the arm's .ssp file (at `step`: the file of
+    that communication step, see master.ssp_file)."""
+    return master.parameters_from_ssp(master.ssp_file(arm, step=step))["dob"]
 
 
 def start_dob(arm: str, extra: dict | None = None):
@@ -196,17 +197,19 @@ def margins(plant: control.StateSpace, d: dict, servo: bool, observer: bool, max
     return (modulus if delay_margin > 0 else 0.0), delay_margin
 
 
-# The arm's joint layer at each sample time of systems/flexarm.toml's couplings: the .ssp's
-# at 1 ms, with [joint_layers."2ms"] where the arm has one at 2 ms.
-TUNINGS = [(arm, coupling) for coupling in ("gs-1ms", "gs-2ms") for arm in ("lab9", "orbit9")]
+# The arm's joint layer at each communication step of systems/flexarm.toml's couplings, as
+# the packager wrote it into the system file of that step: the DOB sampling at the step
+# (1 ms: flexarm_<arm>.ssp; 0.5 ms the 1 ms tuning redesigned at T_s = 0.5 ms; 2 ms with
+# [joint_layers."2ms"] where the arm has one).
+STEPS = sorted({c.system_step for c in experiments.couplings(CONFIG).values()}, key=lambda s: s or 0.0)
+TUNINGS = [(arm, step) for step in STEPS for arm in ("lab9", "orbit9")]
 
 
-@pytest.fixture(scope="module", params=TUNINGS, ids=[f"{a}-{c}" for a, c in TUNINGS])
+@pytest.fixture(scope="module", params=TUNINGS,
+                ids=[f"{a}-{'shipped' if s is None else f'{s * 1e3:g}ms'}" for a, s in TUNINGS])
 def reported(request):
-    arm, name = request.param
-    coupling = experiments.couplings(CONFIG)[name]
-    extra = {"T_s": coupling.dob_sample_time, **experiments.joint_layer_overrides(CONFIG, coupling, arm)}
-    return arm, fmu_margins(arm, extra)
+    arm, step = request.param
+    return arm, fmu_margins(arm, dob_parameters(arm, step))
 
 
 def test_the_shipped_tuning_keeps_the_margins_on_every_joint(reported):

@@ -71,11 +71,14 @@ def libcosim_run(ssp: Path, steps: int, step: float):
     return np.array(rows)
 
 
-def test_libcosim_runs_the_ssp_file_like_the_fmpy_master():
-    steps, step = 200, 1e-3
-    ssp = master.SYSTEMS / "flexarm_lab9.ssp"
+@pytest.mark.parametrize("step, system_step", [(1e-3, None), (2e-3, 2e-3)], ids=["shipped", "2ms"])
+def test_libcosim_runs_the_ssp_file_like_the_fmpy_master(step, system_step):
+    """The shipped file at its 1 ms, and the packager's file for a 2 ms step (the DOB at
+    T_s = 2 ms with the joint layer tuned for it), each at its own step."""
+    steps = 200
+    ssp = master.ssp_file("lab9", step=system_step)
     theirs = libcosim_run(ssp, steps, step)
-    system = master.three_fmus("lab9", scheme="jacobi")  # the file's own configuration
+    system = master.three_fmus("lab9", scheme="jacobi", step=system_step)  # the file's own configuration
     try:
         ours = system.run(steps * step, step, [f"{e}.{v}" for e, v in SIGNALS])
     finally:
@@ -87,7 +90,8 @@ def test_libcosim_runs_the_ssp_file_like_the_fmpy_master():
         worst = float(np.abs(a - b).max() / scale)
         assert worst < 1e-9, f"{e}.{v}: libcosim and the fmpy master differ by {worst:.1e} (relative)"
         largest = max(largest, worst)
-    print(f"libcosim vs fmpy master, {steps} steps, {len(SIGNALS)} signals: largest relative difference {largest:.1e}")
+    print(f"libcosim vs fmpy master, {ssp.name}, {steps} steps of {step * 1e3:g} ms, {len(SIGNALS)} signals:"
+          f" largest relative difference {largest:.1e}")
     assert np.abs(ours["controller.tau_ff[2]"]).max() > 1.0, "the loop did not run"
 
 

@@ -32,18 +32,21 @@ SIGNALS = {"plant": [f"tau_joint[{j}]" for j in JOINTS] + ["constraint_violation
            "dob": [f"i_cmd[{j}]" for j in JOINTS],
            "controller": [f"ee_err[{k}]" for k in (1, 2, 3)]}
 
-_runs: dict[tuple[str, str, str], dict] = {}
+_runs: dict[tuple[str, str, str, float | None], dict] = {}
 
 
-def libcosim_closed_loop(arm: str, scenario: str, controller: str) -> dict:
-    """One run of the arm's system file in libcosim, with `controller` (systems/flexarm.toml's
+def libcosim_closed_loop(arm: str, scenario: str, controller: str, system_step: float | None = None) -> dict:
+    """One run of the arm's system file (at `system_step`: the packager's file of that
+    communication step, run at it) in libcosim, with `controller` (systems/flexarm.toml's
     mode and DOB switch) and `scenario` set as start values; its metrics, computed once."""
-    if (arm, scenario, controller) in _runs:
-        return _runs[(arm, scenario, controller)]
+    key = (arm, scenario, controller, system_step)
+    if key in _runs:
+        return _runs[key]
     log_output_level(CosimLogLevel.ERROR)
     law = CONFIG["controllers"][controller]
-    execution = CosimExecution.from_ssp_file(str(master.SYSTEMS / f"flexarm_{arm}.ssp"),
-                                             step_size=int(round(STEP * 1e9)))
+    step = STEP if system_step is None else system_step
+    ssp = master.ssp_file(arm, step=system_step)
+    execution = CosimExecution.from_ssp_file(str(ssp), step_size=int(round(step * 1e9)))
     index = {s.name.decode(): s.index for s in execution.slave_infos()}
     refs = {e: {v.name.decode(): v.reference for v in execution.slave_variables(index[e])} for e in SIGNALS}
     # the String and its Integer code both: the file sets both, and a String beside another
@@ -57,11 +60,11 @@ def libcosim_closed_loop(arm: str, scenario: str, controller: str) -> dict:
     observer = CosimObserver.create_last_value()
     execution.add_observer(observer)
     duration = CONFIG["arms"][arm]["duration"]
-    n = int(round(duration / STEP))
+    n = int(round(duration / step))
     rows, failure = [], None
     for k in range(n):
         if not execution.step(1):
-            failure = f"libcosim: the step at t = {k * STEP:g} s failed"
+            failure = f"libcosim: the step at t = {k * step:g} s failed"
             break
         row = []
         for element, names in SIGNALS.items():
@@ -72,11 +75,11 @@ def libcosim_closed_loop(arm: str, scenario: str, controller: str) -> dict:
     assert observer.last_string_values(index["controller"], [refs["controller"]["scenario"]]) == [scenario.encode()]
     names = [f"{e}.{v}" for e, vs in SIGNALS.items() for v in vs]
     data = np.array(rows, dtype=float).reshape(len(rows), len(names))
-    result = {"time": STEP * np.arange(1, len(rows) + 1), **{name: data[:, j] for j, name in enumerate(names)}}
-    dob = master.parameters_from_ssp(master.SYSTEMS / f"flexarm_{arm}.ssp")["dob"]
-    m = experiments.metrics(result, CONFIG["arms"][arm]["startup"], STEP,
+    result = {"time": step * np.arange(1, len(rows) + 1), **{name: data[:, j] for j, name in enumerate(names)}}
+    dob = master.parameters_from_ssp(ssp)["dob"]
+    m = experiments.metrics(result, CONFIG["arms"][arm]["startup"], step,
                             experiments.drives(arm, dob), failure)
-    _runs[(arm, scenario, controller)] = m
+    _runs[key] = m
     return m
 
 
@@ -101,3 +104,24 @@ def test_libcosim_lab9_reaches_the_papers_ratio(scenario, axes):
         assert ratio <= PAPER_RATIO, (f"lab9 {scenario}: peak {axis} error ratio {ratio:.2f}"
                                       f" ({network[axis]['peak']:.2f} against {adaptive[axis]['peak']:.2f} mm)"
                                       f" above the paper's {PAPER_RATIO}")
+
+
+@pytest.mark.parametrize("scenario", ["hold", "track"])
+@pytest.mark.parametrize("arm", list(CONFIG["arms"]))
+def test_libcosim_runs_the_2ms_system_file_bounded_and_as_the_fmpy_masters_jacobi_matrix(arm, scenario):
+    """flexarm_<arm>_2ms.ssp at its 2 ms step for the whole experiment, with the file's
+    controller: bounded, smooth (the 20 Hz metric of issue 10), and with the peak errors of
+    the experiment matrix's Jacobi 2 ms run (the fmpy master, the same start values) to
+    within 1 %: two masters coupling alike."""
+    controller = CONFIG["system_controller"]
+    m = libcosim_closed_loop(arm, scenario, controller, 2e-3)
+    print(f"libcosim 2 ms, {arm} {scenario} {controller}: {experiments.describe(m)}")
+    assert m["bounded"], f"{arm} {scenario}: {experiments.describe(m)}"
+    assert m["torque_above_20hz"]["worst_share"] <= 0.05, experiments.describe(m)
+    coupling = experiments.couplings(CONFIG)["jacobi-2ms"]
+    run = experiments.Run(arm, scenario, controller, CONFIG["arms"][arm]["duration"],
+                          CONFIG["arms"][arm]["startup"], coupling)
+    _, theirs = experiments.measure(CONFIG, run)
+    for axis in "xyz":
+        ours, fmpy = m[axis]["peak"], theirs[axis]["peak"]
+        assert abs(ours - fmpy) <= 0.01 * fmpy + 1e-3, f"peak {axis}: libcosim {ours:.3f} mm, fmpy master {fmpy:.3f} mm"

@@ -54,8 +54,16 @@ def tool(variable: str, what: str) -> Path:
     return path
 
 
-def system_file(arm: str) -> Path:
-    path = SYSTEMS / f"flexarm_{arm}.ssp"
+CONFIG = tomllib.loads((ROOT / "systems" / "flexarm.toml").read_text())
+# Every system file the packager writes: each arm's at [run] step, and at each other step of
+# the couplings (flexarm_<arm>_<step>ms.ssp).
+OTHER_STEPS = sorted({c["step"] for c in CONFIG["couplings"].values()} - {CONFIG["run"]["step"]})
+SYSTEM_FILES = [(arm, step) for arm in ARMS for step in [None, *OTHER_STEPS]]
+SYSTEM_FILE_IDS = [f"{arm}-{'shipped' if step is None else f'{step * 1e3:g}ms'}" for arm, step in SYSTEM_FILES]
+
+
+def system_file(arm: str, step: float | None = None) -> Path:
+    path = SYSTEMS / (f"flexarm_{arm}.ssp" if step is None else f"flexarm_{arm}_{step * 1e3:g}ms.ssp")
     if not path.is_file():
         pytest.fail(f"{path} missing: run scripts/package", pytrace=False)
     return path
@@ -94,8 +102,8 @@ def test_model_description_is_valid_fmi_2_0_5(name, tmp_path):
     xmllint(schema, document)
 
 
-@pytest.mark.parametrize("arm", ARMS)
-def test_system_file_is_valid_ssp_1_0_1(arm, tmp_path):
+@pytest.mark.parametrize("arm, step", SYSTEM_FILES, ids=SYSTEM_FILE_IDS)
+def test_system_file_is_valid_ssp_1_0_1(arm, step, tmp_path):
     """SystemStructure.ssd against the normative XML Schema 1.0 files of SSP 1.0.1, and the
     parameter sets too: that schema can only accept inline content as xs:any (see the note
     in SystemStructureDescription.xsd on ParameterValues), so each inline ssv:ParameterSet
@@ -103,7 +111,7 @@ def test_system_file_is_valid_ssp_1_0_1(arm, tmp_path):
     from lxml import etree
 
     schemas = tool("FLEXARM_SCHEMAS", "XSD schemas") / "ssp1"
-    with zipfile.ZipFile(system_file(arm)) as z:
+    with zipfile.ZipFile(system_file(arm, step)) as z:
         ssd = tmp_path / "SystemStructure.ssd"
         ssd.write_bytes(z.read("SystemStructure.ssd"))
         ssv_files = [n for n in z.namelist() if n.endswith(".ssv")]
@@ -120,12 +128,12 @@ def test_system_file_is_valid_ssp_1_0_1(arm, tmp_path):
         xmllint(schemas / "SystemStructureParameterValues.xsd", document)
 
 
-@pytest.mark.parametrize("arm", ARMS)
-def test_system_file_carries_omsimulators_annotation(arm):
+@pytest.mark.parametrize("arm, step", SYSTEM_FILES, ids=SYSTEM_FILE_IDS)
+def test_system_file_carries_omsimulators_annotation(arm, step):
     """The vendor annotation of ../shared/tools/README.md as the last child of the root
-    ssd:System, with the system's step of systems/flexarm.toml."""
-    step = tomllib.loads((ROOT / "systems" / "flexarm.toml").read_text())["run"]["step"]
-    with zipfile.ZipFile(system_file(arm)) as z:
+    ssd:System, with the file's step: systems/flexarm.toml's [run] step, or the coupling
+    step the file was written for."""
+    with zipfile.ZipFile(system_file(arm, step)) as z:
         root = ET.fromstring(z.read("SystemStructure.ssd"))
     system = root.find("ssd:System", NS)
     last = list(system)[-1]
@@ -134,7 +142,7 @@ def test_system_file_carries_omsimulators_annotation(arm):
     assert annotation.get("type") == "org.openmodelica"
     master = annotation.find("oms:Annotations/oms:SimulationInformation/oms:FixedStepMaster", NS)
     assert master is not None and master.get("description") == "oms-ma"
-    assert float(master.get("stepSize")) == step
+    assert float(master.get("stepSize")) == (CONFIG["run"]["step"] if step is None else step)
 
 
 # --------------------------------------------------------------------------------------

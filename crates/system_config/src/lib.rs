@@ -40,7 +40,53 @@ pub struct SystemConfig {
     pub gains: Gains,
     pub controllers: BTreeMap<String, ControllerSection>,
     pub arms: BTreeMap<String, ArmSection>,
+    /// The coupling schemes of the experiment matrix, by name.
+    #[serde(default)]
+    pub couplings: BTreeMap<String, CouplingSection>,
+    /// Joint-layer tunings for other sample times, by name, then by arm: joint_dob's
+    /// parameters that replace the arm's `[arms.<arm>.joint_layer]` ones of the same name.
+    #[serde(default)]
+    pub joint_layers: BTreeMap<String, BTreeMap<String, BTreeMap<String, PerJoint>>>,
 }
+
+/// A coupling scheme of the experiment matrix: the master's scheme and step, the DOB's
+/// sample time and the joint-layer tuning it runs with (a `[joint_layers]` name).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CouplingSection {
+    pub scheme: String,
+    /// The communication step, s.
+    pub step: f64,
+    /// joint_dob's T_s, s.
+    pub dob_sample_time: f64,
+    #[serde(default)]
+    pub joint_layer: Option<String>,
+    /// The coupling this one's runs are compared with (the experiment's concern).
+    #[serde(default)]
+    pub reference: Option<String>,
+}
+
+/// The system at another communication step than `[run] step`: what the couplings at that
+/// step share, written as a system file of its own (a master takes its step from the file
+/// and cannot choose a joint layer).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StepVariant {
+    /// The communication step, s.
+    pub step: f64,
+    /// joint_dob's T_s, s.
+    pub dob_sample_time: f64,
+    pub joint_layer: Option<String>,
+}
+
+impl StepVariant {
+    /// The step in milliseconds as a file name shows it (`2`, `0.5`).
+    pub fn label(&self) -> String {
+        format!("{}ms", (self.step * 1e9).round() / 1e6)
+    }
+}
+
+/// Schemes a coupling may name: those of `scripts/master.py`.
+const SCHEMES: [&str; 2] = ["gauss-seidel", "jacobi"];
 
 #[derive(Clone, Debug, Deserialize)]
 pub struct RunSection {
@@ -206,6 +252,9 @@ impl SystemConfig {
                 ));
             }
         }
+        config
+            .check_couplings()
+            .map_err(|e| format!("{origin}: {e}"))?;
         for arm in config.arms.keys() {
             let cutoff = config.gains_for(arm).velocity_cutoff.values();
             if !cutoff.iter().all(|f| f.is_finite() && *f >= 0.0) {
@@ -215,6 +264,100 @@ impl SystemConfig {
             }
         }
         Ok(config)
+    }
+
+    /// Refuses a coupling that names an unknown scheme, joint layer or reference, a step or
+    /// T_s that is not a positive whole multiple, couplings at one step that disagree on T_s
+    /// or joint layer, and a joint layer for an arm that has no section.
+    fn check_couplings(&self) -> Result<(), String> {
+        for (name, c) in &self.couplings {
+            if !SCHEMES.contains(&c.scheme.as_str()) {
+                return Err(format!(
+                    "coupling '{name}': scheme '{}' is not one of {SCHEMES:?}",
+                    c.scheme
+                ));
+            }
+            let ratio = c.step / c.dob_sample_time;
+            if !(c.step.is_finite() && c.step > 0.0 && c.dob_sample_time > 0.0)
+                || (ratio - ratio.round()).abs() > 1e-9 * ratio
+                || ratio.round() < 1.0
+            {
+                return Err(format!(
+                    "coupling '{name}': step = {} s must be positive and a whole multiple of dob_sample_time = {} s",
+                    c.step, c.dob_sample_time
+                ));
+            }
+            if let Some(layer) = &c.joint_layer {
+                if !self.joint_layers.contains_key(layer) {
+                    return Err(format!(
+                        "coupling '{name}': joint_layer '{layer}' has no [joint_layers.\"{layer}\"] table"
+                    ));
+                }
+            }
+            if let Some(reference) = &c.reference {
+                if !self.couplings.contains_key(reference) {
+                    return Err(format!(
+                        "coupling '{name}': reference '{reference}' is not a coupling"
+                    ));
+                }
+            }
+        }
+        for (layer, arms) in &self.joint_layers {
+            if let Some(arm) = arms.keys().find(|arm| !self.arms.contains_key(*arm)) {
+                return Err(format!(
+                    "[joint_layers.\"{layer}\".{arm}]: there is no [arms.{arm}] section"
+                ));
+            }
+        }
+        self.step_variants().map(|_| ())
+    }
+
+    /// The systems at the couplings' other steps, one per step, in the order of the steps.
+    pub fn step_variants(&self) -> Result<Vec<StepVariant>, String> {
+        let mut variants: Vec<(&str, StepVariant)> = Vec::new();
+        for (name, c) in &self.couplings {
+            if (c.step - self.run.step).abs() <= 1e-9 * self.run.step {
+                continue;
+            }
+            let variant = StepVariant {
+                step: c.step,
+                dob_sample_time: c.dob_sample_time,
+                joint_layer: c.joint_layer.clone(),
+            };
+            match variants.iter().find(|(_, v)| v.step == c.step) {
+                Some((other, v)) if *v != variant => {
+                    return Err(format!(
+                        "couplings '{other}' and '{name}' share the step {} s but not dob_sample_time and joint_layer: a system file at that step holds one joint layer",
+                        c.step
+                    ))
+                }
+                Some(_) => {}
+                None => variants.push((name, variant)),
+            }
+        }
+        let mut variants: Vec<StepVariant> = variants.into_iter().map(|(_, v)| v).collect();
+        variants.sort_by(|a, b| a.step.total_cmp(&b.step));
+        Ok(variants)
+    }
+
+    /// joint_dob's parameters of `arm` in `variant` (the arm's own without one): the arm's
+    /// `[arms.<arm>.joint_layer]` with the variant's joint layer replacing what it names.
+    pub fn joint_layer(
+        &self,
+        arm: &str,
+        variant: Option<&StepVariant>,
+    ) -> Result<BTreeMap<String, PerJoint>, String> {
+        let mut layer = self.arm(arm)?.joint_layer.clone();
+        if let Some(name) = variant.and_then(|v| v.joint_layer.as_ref()) {
+            let tuning = self
+                .joint_layers
+                .get(name)
+                .ok_or_else(|| format!("no [joint_layers.\"{name}\"] table"))?;
+            if let Some(values) = tuning.get(arm) {
+                layer.extend(values.clone());
+            }
+        }
+        Ok(layer)
     }
 
     /// The controller section of the `.ssp` files' controller.
@@ -401,6 +544,79 @@ mod tests {
         assert_ne!(text, SHIPPED_TOML);
         let e = SystemConfig::parse(&text, "test").unwrap_err();
         assert!(e.contains("velocity_cutoff of arm lab9"), "{e}");
+    }
+
+    #[test]
+    fn each_other_step_of_the_couplings_is_one_system_with_its_joint_layer() {
+        let config = SystemConfig::shipped().unwrap();
+        let variants = config.step_variants().unwrap();
+        let steps: Vec<(String, f64, Option<&str>)> = variants
+            .iter()
+            .map(|v| (v.label(), v.dob_sample_time, v.joint_layer.as_deref()))
+            .collect();
+        assert_eq!(
+            steps,
+            [
+                ("0.5ms".to_string(), 5e-4, None),
+                ("2ms".to_string(), 2e-3, Some("2ms"))
+            ]
+        );
+        // The variant's tuning replaces the arm's by name; what it does not name stays.
+        let lab9 = config.joint_layer("lab9", Some(&variants[1])).unwrap();
+        let own = config.joint_layer("lab9", None).unwrap();
+        let tuning = &config.joint_layers["2ms"]["lab9"];
+        for (name, value) in &own {
+            let expected = tuning.get(name).unwrap_or(value);
+            assert_eq!(&lab9[name], expected, "{name}");
+        }
+        assert!(tuning.keys().all(|name| lab9[name] == tuning[name]));
+        assert_ne!(lab9, own);
+        // orbit9 has no 2 ms tuning: its own.
+        assert_eq!(
+            config.joint_layer("orbit9", Some(&variants[1])).unwrap(),
+            config.joint_layer("orbit9", None).unwrap()
+        );
+    }
+
+    #[test]
+    fn a_coupling_with_an_unknown_joint_layer_reference_or_scheme_is_refused_naming_it() {
+        for (from, to, expected) in [
+            (
+                "joint_layer = \"2ms\"\nreference = \"gs-2ms\"        #",
+                "joint_layer = \"3ms\"\nreference = \"gs-2ms\"        #",
+                "coupling 'gs-2ms': joint_layer '3ms' has no",
+            ),
+            (
+                "reference = \"gs-2ms\"        #",
+                "reference = \"gs-4ms\"        #",
+                "coupling 'gs-2ms': reference 'gs-4ms' is not a coupling",
+            ),
+            (
+                "scheme = \"jacobi\"\nstep = 5e-4",
+                "scheme = \"newton\"\nstep = 5e-4",
+                "coupling 'jacobi-0.5ms': scheme 'newton'",
+            ),
+            (
+                "step = 5e-4\ndob_sample_time = 5e-4",
+                "step = 5e-4\ndob_sample_time = 3e-4",
+                "coupling 'jacobi-0.5ms': step = 0.0005 s must be positive and a whole multiple",
+            ),
+            (
+                "step = 2e-3\ndob_sample_time = 2e-3\njoint_layer = \"2ms\"\nreference = \"gs-2ms\"\n",
+                "step = 2e-3\ndob_sample_time = 1e-3\nreference = \"gs-2ms\"\n",
+                "couplings 'gs-2ms' and 'jacobi-2ms' share the step 0.002 s",
+            ),
+            (
+                "[joint_layers.\"2ms\".lab9]",
+                "[joint_layers.\"2ms\".lab10]",
+                "[joint_layers.\"2ms\".lab10]: there is no [arms.lab10] section",
+            ),
+        ] {
+            let text = SHIPPED_TOML.replacen(from, to, 1);
+            assert_ne!(text, SHIPPED_TOML, "{from}");
+            let e = SystemConfig::parse(&text, "x.toml").unwrap_err();
+            assert!(e.contains("x.toml") && e.contains(expected), "{e}");
+        }
     }
 
     #[test]

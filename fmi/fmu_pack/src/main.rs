@@ -334,15 +334,18 @@ fn run() -> Result<(), String> {
             println!("wrote {}", path.display());
         }
     }
-    // The system of the three FMUs, one SSP file per arm.
+    // The system of the three FMUs, one SSP file per arm and communication step.
     if selected.iter().filter(|p| !p.test_only).count() == 3 {
         let systems = out_dir.parent().unwrap_or(&out_dir).join("systems");
         // The configuration built into the FMUs, so that their defaults and the parameter
         // sets come from the same file.
         let config = system_config::SystemConfig::shipped()?;
+        let variants = config.step_variants()?;
         for arm in arm::SHIPPED {
-            let path = ssp::write_ssp(arm, &config, &out_dir, &systems)?;
-            println!("wrote {}", path.display());
+            for variant in std::iter::once(None).chain(variants.iter().map(Some)) {
+                let path = ssp::write_ssp(arm, &config, variant, &out_dir, &systems)?;
+                println!("wrote {}", path.display());
+            }
         }
     }
     Ok(())

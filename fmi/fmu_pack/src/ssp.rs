@@ -1,9 +1,11 @@
 //! The system of DESIGN.md section 7 as an SSP 1.0 file: `SystemStructure.ssd` (the three
 //! FMUs, their connectors and connections, and the configuration's parameter set, from
 //! `systems/flexarm.toml`) and the FMUs under `resources/`. One file per arm configuration,
-//! so that masters without a parameter-set selector (libcosim) run each configuration as it is.
+//! so that masters without a parameter-set selector (libcosim) run each configuration as it is,
+//! and one per other communication step of the couplings: a master takes the step from the
+//! file, and at 2 ms the joint layer needs another tuning than at 1 ms.
 
-use crate::system_config::{self, Parameters, SystemConfig, Value};
+use crate::system_config::{self, Parameters, StepVariant, SystemConfig, Value};
 use std::collections::BTreeMap;
 
 use quick_xml::events::{BytesDecl, BytesEnd, BytesStart, Event};
@@ -226,23 +228,26 @@ pub fn system_structure(
     String::from_utf8(bytes).expect("quick-xml writes UTF-8")
 }
 
-/// Writes `flexarm_<arm>.ssp` into `out_dir` with the FMUs from `fmu_dir` and the start
-/// values of `config`.
+/// Writes `flexarm_<arm>.ssp` (at `[run] step`) or, for a `variant`, `flexarm_<arm>_<step>ms.ssp`
+/// (at the variant's step, the DOB at its T_s with its joint layer) into `out_dir`, with the
+/// FMUs from `fmu_dir` and the start values of `config`.
 pub fn write_ssp(
     arm: &str,
     config: &SystemConfig,
+    variant: Option<&StepVariant>,
     fmu_dir: &Path,
     out_dir: &Path,
 ) -> Result<PathBuf, String> {
-    let parameters = system_config::parameters(config, arm)?;
-    let step = config.run.step;
+    let parameters = system_config::parameters(config, arm, variant)?;
+    let step = variant.map_or(config.run.step, |v| v.step);
     if !(step.is_finite() && step > 0.0) {
         return Err(format!(
             "[run] step = {step} of the system configuration must be positive"
         ));
     }
+    let suffix = variant.map_or(String::new(), |v| format!("_{}", v.label()));
     std::fs::create_dir_all(out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
-    let path = out_dir.join(format!("flexarm_{arm}.ssp"));
+    let path = out_dir.join(format!("flexarm_{arm}{suffix}.ssp"));
     let file = std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut zip = zip::ZipWriter::new(file);
     let options = SimpleFileOptions::default()

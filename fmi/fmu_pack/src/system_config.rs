@@ -3,7 +3,8 @@
 //! crate, whose tuning rule the controller FMU also applies to its defaults). The gains
 //! scale with each joint's inertia M_ii at the start pose, from the controller's own rigid
 //! model (`rigid_arm`'s CRBA, checked against Pinocchio by the tests); the joint layer's
-//! parameters are the arm's `[arms.<arm>.joint_layer]`.
+//! parameters are the arm's `[arms.<arm>.joint_layer]`, and at another step than `[run]
+//! step` ([`StepVariant`]) the DOB samples at the variant's T_s with its joint layer.
 //!
 //! Each String selector is written with its Integer twin (`arm_code`, `mode_code`,
 //! `scenario_code`; `fmi2::choice`): OMSimulator applies no String start values, and with
@@ -14,7 +15,7 @@ use fmi2::ChoiceSpec;
 use std::collections::BTreeMap;
 
 use system_config::JointValue;
-pub use system_config::SystemConfig;
+pub use system_config::{StepVariant, SystemConfig};
 
 pub use arm::JOINTS;
 
@@ -46,10 +47,11 @@ fn choice(spec: &ChoiceSpec, value: &str) -> Result<[(String, Value); 2], String
 }
 
 /// The start values of the plant, the DOB and the controller for `arm` with the
-/// system's controller and scenario.
+/// system's controller and scenario, at `[run] step` or at the step of `variant`.
 pub fn parameters(
     config: &SystemConfig,
     arm: &str,
+    variant: Option<&StepVariant>,
 ) -> Result<BTreeMap<&'static str, Parameters>, String> {
     let section = config.arm(arm)?;
     let controller = config.system_controller()?;
@@ -72,7 +74,10 @@ pub fn parameters(
         "enable_dob".to_string(),
         Value::Boolean(controller.enable_dob),
     ));
-    for (name, value) in &section.joint_layer {
+    if let Some(v) = variant {
+        dob.push(("T_s".to_string(), Value::Real(v.dob_sample_time)));
+    }
+    for (name, value) in &config.joint_layer(arm, variant)? {
         dob.extend((0..JOINTS).map(|i| {
             let value = match value.of(i) {
                 JointValue::Real(x) => Value::Real(x),

@@ -259,17 +259,25 @@ STOP = 1.0
 STEP = 1e-3
 
 
+def system_name(ssp: Path) -> str:
+    """The name of the file's system (OMSimulator's model name): flexarm_<arm> in every file
+    of the arm, whatever its step."""
+    with zipfile.ZipFile(ssp) as z:
+        return ET.fromstring(z.read("SystemStructure.ssd")).get("name")
+
+
 def omsimulator(tmp: Path, ssp: Path, strings: dict[str, str] | None = None) -> dict[str, np.ndarray]:
-    """OMSimulator's run of `ssp` to STOP: with `strings` ({"element.name": value}) through a
-    Lua script that sets them with oms_setString before initialization, else the command
-    line on the file as it is. Returns the result file's signals by "element.variable"."""
+    """OMSimulator's run of `ssp` to STOP (at the file's step, from its annotation): with
+    `strings` ({"element.name": value}) through a Lua script that sets them with
+    oms_setString before initialization, else the command line on the file as it is.
+    Returns the result file's signals by "element.variable"."""
     folder = tool("FLEXARM_OMSIMULATOR", "OMSimulator")
     exe = folder / "OMSimulator"
     result_file = tmp / "result.mat"
     if strings is None:
         command = [exe, f"--stopTime={STOP}", f"--resultFile={result_file}", f"--tempDir={tmp / 'temp'}", ssp]
     else:
-        model = ssp.stem
+        model = system_name(ssp)
         lines = [f'oms_setTempDirectory("{tmp / "temp"}")',
                  f'model, status = oms_importFile("{ssp}")',
                  'if status ~= 0 then error("import") end',
@@ -289,7 +297,8 @@ def omsimulator(tmp: Path, ssp: Path, strings: dict[str, str] | None = None) -> 
     assert done.returncode == 0, f"OMSimulator failed ({done.returncode}):\n{log}"
     assert "internal error" not in log, log
     print(f"OMSimulator on {ssp.name}:\n{log}")
-    return read_mat(result_file, prefix=f"{ssp.stem}.{ssp.stem}.")
+    name = system_name(ssp)
+    return read_mat(result_file, prefix=f"{name}.{name}.")
 
 
 def read_mat(path: Path, prefix: str) -> dict[str, np.ndarray]:
@@ -311,15 +320,15 @@ def read_mat(path: Path, prefix: str) -> dict[str, np.ndarray]:
     return out
 
 
-def at_communication_points(result: dict[str, np.ndarray], names: list[str]) -> np.ndarray:
-    """The values at t = STEP, 2 STEP, ..., STOP: OMSimulator writes each point twice (after
+def at_communication_points(result: dict[str, np.ndarray], names: list[str], step: float = STEP) -> np.ndarray:
+    """The values at t = step, 2 step, ..., STOP: OMSimulator writes each point twice (after
     the step, and after the inputs were updated); the FMUs' outputs are the same in both, the
     last one is taken."""
     t = result["time"]
     last = {}
     for j, tj in enumerate(t):
-        last[round(tj / STEP)] = j
-    n = round(STOP / STEP)
+        last[round(tj / step)] = j
+    n = round(STOP / step)
     missing = [k for k in range(1, n + 1) if k not in last]
     assert not missing, f"OMSimulator's result has no row at steps {missing[:5]}"
     rows = [last[k] for k in range(1, n + 1)]
@@ -329,21 +338,22 @@ def at_communication_points(result: dict[str, np.ndarray], names: list[str]) -> 
 EE = [f"plant.ee_pos[{k}]" for k in (1, 2, 3)]
 
 
-def libcosim(ssp: Path) -> np.ndarray:
-    """libcosim's run of the same file (its own Jacobi master), the plant's ee_pos after each step."""
+def libcosim(ssp: Path, step: float = STEP) -> np.ndarray:
+    """libcosim's run of the same file (its own Jacobi master) at `step`, the plant's ee_pos
+    after each step."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
 
     log_output_level(CosimLogLevel.ERROR)
-    execution = CosimExecution.from_ssp_file(str(ssp), step_size=round(STEP * 1e9))
+    execution = CosimExecution.from_ssp_file(str(ssp), step_size=round(step * 1e9))
     index = {s.name.decode(): s.index for s in execution.slave_infos()}
     refs = {v.name.decode(): v.reference for v in execution.slave_variables(index["plant"])}
     observer = CosimObserver.create_last_value()
     execution.add_observer(observer)
     wanted = [refs[name.removeprefix("plant.")] for name in EE]
     rows = []
-    for _ in range(round(STOP / STEP)):
+    for _ in range(round(STOP / step)):
         assert execution.step(1), "libcosim step failed"
         rows.append(observer.last_real_values(index["plant"], wanted))
     return np.array(rows)
@@ -354,17 +364,17 @@ def runs(tmp_path_factory):
     """Each master's run of each file, made once for the tests below."""
     cache: dict = {}
 
-    def get(kind: str, arm: str):
-        if (kind, arm) not in cache:
-            ssp = system_file(arm)
+    def get(kind: str, arm: str, step: float | None = None):
+        if (kind, arm, step) not in cache:
+            ssp = system_file(arm, step)
             tmp = tmp_path_factory.mktemp(f"{kind}_{arm}")
             if kind == "libcosim":
-                cache[kind, arm] = libcosim(ssp)
+                cache[kind, arm, step] = libcosim(ssp, step or STEP)
             elif kind == "omsimulator":
-                cache[kind, arm] = omsimulator(tmp, ssp)
+                cache[kind, arm, step] = omsimulator(tmp, ssp)
             else:
-                cache[kind, arm] = omsimulator(tmp, ssp, strings=string_parameters(ssp))
-        return cache[kind, arm]
+                cache[kind, arm, step] = omsimulator(tmp, ssp, strings=string_parameters(ssp))
+        return cache[kind, arm, step]
 
     return get
 
@@ -382,33 +392,36 @@ def string_parameters(ssp: Path) -> dict[str, str]:
     return out
 
 
-def assert_agree(arm: str, theirs: np.ndarray, ours: np.ndarray, what: str):
+def assert_agree(arm: str, theirs: np.ndarray, ours: np.ndarray, what: str, h: float = STEP):
     scale = float(np.abs(ours).max())
     worst = float(np.abs(theirs - ours).max())
     step = int(np.abs(theirs - ours).max(axis=1).argmax()) + 1
     print(f"{arm}, {what}: ee_pos differs by at most {worst:.2e} m ({worst / scale:.1e} of "
-          f"{scale:.3g} m) over {STOP} s, largest at t = {step * STEP:.3f} s")
+          f"{scale:.3g} m) over {STOP} s at {h * 1e3:g} ms steps, largest at t = {step * h:.3f} s")
     # The same tolerance as libcosim against the fmpy master (test_ssp.py): both are Jacobi
     # masters of the same FMUs, at the same step, from the same file.
     assert worst <= 1e-9 * scale, (
         f"{arm}: OMSimulator and libcosim disagree on the end effector by {worst:.3g} m "
-        f"(t = {step * STEP:.3f} s; end: OMSimulator {theirs[-1]}, libcosim {ours[-1]})")
+        f"(t = {step * h:.3f} s; end: OMSimulator {theirs[-1]}, libcosim {ours[-1]})")
 
 
-@pytest.mark.parametrize("arm", ARMS)
-def test_omsimulator_runs_the_unmodified_system_file(runs, arm):
-    result = runs("omsimulator", arm)
-    ee = at_communication_points(result, EE)
+@pytest.mark.parametrize("arm, step", SYSTEM_FILES, ids=SYSTEM_FILE_IDS)
+def test_omsimulator_runs_the_unmodified_system_file(runs, arm, step):
+    """Every system file, each at its own step (OMSimulator takes it from the annotation)."""
+    result = runs("omsimulator", arm, step)
+    ee = at_communication_points(result, EE, step or STEP)
     assert np.all(np.isfinite(ee))
     assert result["time"][-1] == pytest.approx(STOP, abs=1e-12)
 
 
-@pytest.mark.parametrize("arm", ARMS)
-def test_omsimulator_and_libcosim_agree_on_the_unmodified_file(runs, arm):
+@pytest.mark.parametrize("arm, step", SYSTEM_FILES, ids=SYSTEM_FILE_IDS)
+def test_omsimulator_and_libcosim_agree_on_the_unmodified_file(runs, arm, step):
     """OMSimulator 3.0 applies no String start value of an SSP parameter set (arm, mode,
     scenario and the plant's solver then keep the FMUs' defaults), so this holds only where
-    those defaults are the file's values."""
-    assert_agree(arm, at_communication_points(runs("omsimulator", arm), EE), runs("libcosim", arm), "file as it is")
+    those defaults are the file's values. libcosim runs the file at the same step."""
+    h = step or STEP
+    assert_agree(arm, at_communication_points(runs("omsimulator", arm, step), EE, h), runs("libcosim", arm, step),
+                 "file as it is", h)
 
 
 @pytest.mark.parametrize("arm", ARMS)

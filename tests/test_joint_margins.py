@@ -176,7 +176,9 @@ def margins(plant: control.StateSpace, d: dict, servo: bool, observer: bool, max
 
     def open_loop(w):
         z = np.exp(1j * np.atleast_1d(w))
-        p = np.array([(c @ np.linalg.solve(zz * identity - a, b))[0, 0] for zz in z])
+        # C (zI - A)^-1 B at every z in one batched solve
+        x = np.linalg.solve(z[:, None, None] * identity - a, np.broadcast_to(b, (len(z), *b.shape)))
+        p = (c @ x)[:, 0, 0]
         return p * k_of(z)
 
     distance = lambda w: float(np.abs(1.0 + open_loop(w))[0])  # noqa: E731

@@ -1,6 +1,7 @@
 //! How well the RBF-BP network learns the flexible arm's correction as a function of the
 //! rigid reference state, the design issue 12 asks for in place of the task family:
-//! `correction_probe <arm> <training samples> <epochs> <pose half-width rad> <q̈ bound rad/s²>`.
+//! `correction_probe <arm> <training samples> <epochs> <pose half-width rad> <q̈ bound rad/s²>
+//! [<RBF units> <hidden units>]` (48 and 40 by default, the shipped network's).
 //!
 //! Samples: q_r uniform in the box of the start pose ± the half-width, q̈ uniform within
 //! the bound, q̇ = 0. Targets, from the trainer's quasi-static inverse model: the joint
@@ -77,6 +78,8 @@ fn main() -> Result<(), String> {
     let epochs: usize = argument(3, 500);
     let half_width: f64 = argument(4, 0.3);
     let acceleration: f64 = argument(5, 1.0);
+    let rbf_units: usize = argument(6, 48);
+    let hidden_units: usize = argument(7, 40);
     let description =
         ArmDescription::load(&arm, arm::shipped_dir().parent()).map_err(|e| e.to_string())?;
     let model = FlexibleInverseModel::new(&description, &multibody::beam::BeamModes)?;
@@ -106,8 +109,8 @@ fn main() -> Result<(), String> {
     println!("ranges of the offsets (rad) and torques (N m): {ranges:?}");
     let architecture = rbf_bp::Architecture {
         inputs: 2 * JOINTS,
-        rbf_units: 48,
-        hidden_units: 40,
+        rbf_units,
+        hidden_units,
         outputs: 2 * JOINTS,
     };
     let config = rbf_bp::TrainingConfig {

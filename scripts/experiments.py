@@ -132,6 +132,13 @@ def couplings(config: dict) -> dict[str, Coupling]:
     return out
 
 
+def system_steps(config: dict) -> list[float | None]:
+    """The steps the packager writes a system file for: None (the shipped flexarm_<arm>.ssp
+    at [run] step), then each other step of the couplings, ascending."""
+    others = {c.system_step for c in couplings(config).values()} - {None}
+    return [None, *sorted(others)]
+
+
 @dataclass(frozen=True)
 class Run:
     arm: str

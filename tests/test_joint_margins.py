@@ -203,12 +203,10 @@ def margins(plant: control.StateSpace, d: dict, servo: bool, observer: bool, max
 # the packager wrote it into the system file of that step: the DOB sampling at the step
 # (1 ms: flexarm_<arm>.ssp; 0.5 ms the 1 ms tuning redesigned at T_s = 0.5 ms; 2 ms with
 # [joint_layers."2ms"] where the arm has one).
-STEPS = sorted({c.system_step for c in experiments.couplings(CONFIG).values()}, key=lambda s: s or 0.0)
-TUNINGS = [(arm, step) for step in STEPS for arm in ("lab9", "orbit9")]
+TUNINGS = [(arm, step) for step in experiments.system_steps(CONFIG) for arm in ("lab9", "orbit9")]
 
 
-@pytest.fixture(scope="module", params=TUNINGS,
-                ids=[f"{a}-{'shipped' if s is None else f'{s * 1e3:g}ms'}" for a, s in TUNINGS])
+@pytest.fixture(scope="module", params=TUNINGS, ids=[master.ssp_file(a, step=s).stem for a, s in TUNINGS])
 def reported(request):
     arm, step = request.param
     return arm, fmu_margins(arm, dob_parameters(arm, step))

@@ -112,7 +112,9 @@ def test_libcosim_runs_the_2ms_system_file_bounded_and_as_the_fmpy_masters_jacob
     """flexarm_<arm>_2ms.ssp at its 2 ms step for the whole experiment, with the file's
     controller: bounded, smooth (the 20 Hz metric of issue 10), and with the peak errors of
     the experiment matrix's Jacobi 2 ms run (the fmpy master, the same start values) to
-    within 1 %: two masters coupling alike."""
+    1e-8 relative: two Jacobi masters of the same FMUs at the same step compute the same
+    loop (measured: 6e-10 at most, the rounding of 4000 steps; test_ssp.py asks 1e-9 of
+    200 steps)."""
     controller = CONFIG["system_controller"]
     m = libcosim_closed_loop(arm, scenario, controller, 2e-3)
     print(f"libcosim 2 ms, {arm} {scenario} {controller}: {experiments.describe(m)}")
@@ -124,4 +126,4 @@ def test_libcosim_runs_the_2ms_system_file_bounded_and_as_the_fmpy_masters_jacob
     _, theirs = experiments.measure(CONFIG, run)
     for axis in "xyz":
         ours, fmpy = m[axis]["peak"], theirs[axis]["peak"]
-        assert abs(ours - fmpy) <= 0.01 * fmpy + 1e-3, f"peak {axis}: libcosim {ours:.3f} mm, fmpy master {fmpy:.3f} mm"
+        assert abs(ours - fmpy) <= 1e-8 * fmpy, f"peak {axis}: libcosim {ours!r} mm, fmpy master {fmpy!r} mm"

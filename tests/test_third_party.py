@@ -22,6 +22,7 @@ import math
 import os
 import shutil
 import subprocess
+import sys
 import tomllib
 import xml.etree.ElementTree as ET
 import zipfile
@@ -33,7 +34,8 @@ import pytest
 from support.paths import packaged_fmu, TEST_FMUS
 
 ROOT = Path(__file__).resolve().parent.parent
-SYSTEMS = ROOT / "build" / "systems"
+sys.path.insert(0, str(ROOT / "scripts"))
+import experiments  # noqa: E402
 FMU_FILES = ["flex_arm_plant.fmu", "joint_dob.fmu", "nn_adaptive_ctrl.fmu"]
 ARMS = ["lab9", "orbit9"]
 NS = {
@@ -54,16 +56,15 @@ def tool(variable: str, what: str) -> Path:
     return path
 
 
-CONFIG = tomllib.loads((ROOT / "systems" / "flexarm.toml").read_text())
+CONFIG = experiments.load_config()
 # Every system file the packager writes: each arm's at [run] step, and at each other step of
 # the couplings (flexarm_<arm>_<step>ms.ssp).
-OTHER_STEPS = sorted({c["step"] for c in CONFIG["couplings"].values()} - {CONFIG["run"]["step"]})
-SYSTEM_FILES = [(arm, step) for arm in ARMS for step in [None, *OTHER_STEPS]]
-SYSTEM_FILE_IDS = [f"{arm}-{'shipped' if step is None else f'{step * 1e3:g}ms'}" for arm, step in SYSTEM_FILES]
+SYSTEM_FILES = [(arm, step) for arm in ARMS for step in experiments.system_steps(CONFIG)]
+SYSTEM_FILE_IDS = [experiments.master.ssp_file(arm, step=step).stem for arm, step in SYSTEM_FILES]
 
 
 def system_file(arm: str, step: float | None = None) -> Path:
-    path = SYSTEMS / (f"flexarm_{arm}.ssp" if step is None else f"flexarm_{arm}_{step * 1e3:g}ms.ssp")
+    path = experiments.master.ssp_file(arm, step=step)
     if not path.is_file():
         pytest.fail(f"{path} missing: run scripts/package", pytrace=False)
     return path

@@ -1,10 +1,10 @@
 //! Time integration inside one communication step: an embedded Runge-Kutta pair of
 //! Dormand and Prince (5th order with a 4th-order error estimate) with step-size control,
 //! ending exactly at the requested time, for the mechanics; the amplifier lags' currents,
-//! a linear ODE of their own with the command held, are taken exactly at each stage. When an accepted step leaves a constraint residual
-//! or a quaternion norm error above a trigger, the quaternions are normalised and
-//! positions and velocities projected onto the constraint manifold, so the position-level
-//! violation stays below 1e-9.
+//! a linear ODE of their own with the command held, are taken exactly at each stage. When
+//! an accepted step leaves a constraint residual or a quaternion norm error above a
+//! trigger, the quaternions are normalised and positions and velocities projected onto the
+//! constraint manifold, so the position-level violation stays below 1e-9.
 
 use crate::dynamics::{Evaluation, Loads, Solver, Stabilization, Workspace};
 use crate::layout::PackedLayout;

@@ -4,7 +4,8 @@
 //! [<RBF units> <hidden units>]` (48 and 40 by default, the shipped network's).
 //!
 //! Samples: q_r uniform in the box of the start pose ± the half-width, q̈ uniform within
-//! the bound, q̇ = 0. Targets, from the trainer's quasi-static inverse model: the joint
+//! the bound, q̇ = 0. Targets, from the trainer's quasi-static inverse model
+//! (`SampleGenerator::corrected`, the correction of the shipped network's samples): the joint
 //! offset Δq that puts the deflected arm's end effector where the rigid model puts it at
 //! q_r (the null space kept at q_r), and the torque the rigid model misses there, τ_flex −
 //! τ_rigid at the corrected motion. Prints the sampling and training times and the mean
@@ -12,9 +13,9 @@
 //! held-out samples.
 use arm::ArmDescription;
 use rbf_bp::{Samples, Xoshiro256StarStar};
-use rigid_arm::{IkOptions, JointVector};
+use rigid_arm::JointVector;
 use std::time::Instant;
-use train::inverse_model::FlexibleInverseModel;
+use train::SampleGenerator;
 
 const JOINTS: usize = 9;
 
@@ -25,51 +26,37 @@ fn argument<T: std::str::FromStr>(k: usize, default: T) -> T {
         .unwrap_or(default)
 }
 
+/// `count` samples; the ones whose correction does not converge are skipped and counted.
 fn samples(
-    model: &FlexibleInverseModel,
+    generator: &SampleGenerator,
     count: usize,
     half_width: f64,
     acceleration: f64,
     rng: &mut Xoshiro256StarStar,
-) -> Result<Samples, String> {
-    let ik = IkOptions {
-        null_space_tolerance: 1e-11,
-        max_iterations: 20_000,
-        ..IkOptions::default()
-    };
+) -> Result<(Samples, usize), String> {
+    let model = &generator.model;
     let start = JointVector::from_column_slice(&train::START_POSE);
     let rest = JointVector::zeros();
     let mut out = Samples::new(2 * JOINTS, 2 * JOINTS).map_err(|e| e.to_string())?;
     let mut ws = model.rigid.workspace();
     let mut linearization = None;
+    let mut skipped = 0;
     while out.len() < count {
         let q_r = start + JointVector::from_fn(|_, _| rng.uniform(-half_width, half_width));
         let ddq = JointVector::from_fn(|_, _| rng.uniform(-acceleration, acceleration));
         let target = model.rigid.end_effector_position(&mut ws, &q_r);
-        let mut q = q_r;
-        let mut state = None;
-        let mut placed = None;
-        for _ in 0..12 {
-            let s = model.quasi_static(&q, &rest, &ddq, state.as_ref(), &mut linearization)?;
-            if (s.end_effector - target).norm() < 1e-9 {
-                placed = Some(s);
-                break;
-            }
-            let sag = s.end_effector - model.rigid.end_effector_position(&mut ws, &q);
-            q = model
-                .rigid
-                .solve_position(&mut ws, &(target - sag), &q, &q_r, &ik)
-                .map_err(|e| e.to_string())?
-                .q;
-            state = Some(s);
-        }
-        let Some(s) = placed else { continue };
-        let torque = s.torque - model.rigid.rnea(&mut ws, &q, &rest, &ddq);
+        let Ok((q, state)) =
+            generator.corrected(&q_r, &target, &q_r, &rest, &ddq, &mut linearization)
+        else {
+            skipped += 1;
+            continue;
+        };
+        let torque = state.torque - model.rigid.rnea(&mut ws, &q, &rest, &ddq);
         let input: Vec<f64> = q_r.iter().chain(ddq.iter()).copied().collect();
         let target: Vec<f64> = (q - q_r).iter().chain(torque.iter()).copied().collect();
         out.push(&input, &target).map_err(|e| e.to_string())?;
     }
-    Ok(out)
+    Ok((out, skipped))
 }
 
 fn main() -> Result<(), String> {
@@ -82,16 +69,18 @@ fn main() -> Result<(), String> {
     let hidden_units: usize = argument(7, 40);
     let description =
         ArmDescription::load(&arm, arm::shipped_dir().parent()).map_err(|e| e.to_string())?;
-    let model = FlexibleInverseModel::new(&description, &multibody::beam::BeamModes)?;
+    let generator = SampleGenerator::new(&description, train::task_family(&arm))?;
     let mut rng = Xoshiro256StarStar::from_seed(7);
     let started = Instant::now();
-    let training = samples(&model, count, half_width, acceleration, &mut rng)?;
-    let held_out = samples(&model, count / 4, half_width, acceleration, &mut rng)?;
+    let (training, skipped) = samples(&generator, count, half_width, acceleration, &mut rng)?;
+    let (held_out, skipped_held_out) =
+        samples(&generator, count / 4, half_width, acceleration, &mut rng)?;
     println!(
-        "{arm}: {} + {} samples in {:.1} s",
+        "{arm}: {} + {} samples in {:.1} s; {} skipped, their correction not converging",
         training.len(),
         held_out.len(),
-        started.elapsed().as_secs_f64()
+        started.elapsed().as_secs_f64(),
+        skipped + skipped_held_out
     );
     let mut low = [f64::INFINITY; 2 * JOINTS];
     let mut high = [f64::NEG_INFINITY; 2 * JOINTS];

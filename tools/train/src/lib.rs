@@ -253,32 +253,35 @@ impl SampleGenerator {
         Ok(path)
     }
 
-    /// q corrected so that the deflected arm's end effector is at `point.x_d`, with the
-    /// quasi-static state there.
-    fn corrected(
+    /// The link angles, from `q` on, that put the deflected arm's end effector at `x_d` in
+    /// the motion (q̇, q̈) = (`dq`, `ddq`) (the rigid IK's null space drawn to `null_target`),
+    /// with the quasi-static state there.
+    pub fn corrected(
         &self,
-        point: &RigidPoint,
+        q: &JointVector,
+        x_d: &Vector3<f64>,
+        null_target: &JointVector,
         dq: &JointVector,
         ddq: &JointVector,
         linearization: &mut Option<Linearization>,
     ) -> Result<(JointVector, QuasiStatic), String> {
         let mut ws = self.model.rigid.workspace();
-        let mut q = point.q;
+        let mut q = *q;
         let mut state: Option<QuasiStatic> = None;
         for _ in 0..CORRECTION_ITERATIONS {
             let s = self
                 .model
                 .quasi_static(&q, dq, ddq, state.as_ref(), linearization)?;
-            if (s.end_effector - point.x_d).norm() <= END_EFFECTOR_TOLERANCE {
+            if (s.end_effector - x_d).norm() <= END_EFFECTOR_TOLERANCE {
                 return Ok((q, s));
             }
             let sag = s.end_effector - self.model.rigid.end_effector_position(&mut ws, &q);
-            q = self.solve_ik(&(point.x_d - sag), &q, &point.null_target)?;
+            q = self.solve_ik(&(x_d - sag), &q, null_target)?;
             state = Some(s);
         }
         Err(format!(
             "the flexible correction did not put the end effector on {:?} in {CORRECTION_ITERATIONS} iterations",
-            point.x_d.as_slice()
+            x_d.as_slice()
         ))
     }
 
@@ -307,7 +310,14 @@ impl SampleGenerator {
                 for point in &path {
                     let dq = point.q_phase * w;
                     let ddq = point.q_phase_phase * (w * w);
-                    let (q, state) = self.corrected(point, &dq, &ddq, &mut linearization)?;
+                    let (q, state) = self.corrected(
+                        &point.q,
+                        &point.x_d,
+                        &point.null_target,
+                        &dq,
+                        &ddq,
+                        &mut linearization,
+                    )?;
                     corrections.push((q - point.q, state));
                 }
                 for (k, point) in path.iter().enumerate() {

@@ -2,7 +2,7 @@
 outputs, through fmpy (FMU2Slave) and through a Rust loop calling the C API directly
 (tools/fmi_host, binary fmi_bench). The two are measured in alternating rounds in one run,
 so that machine noise affects both alike; the medians and their ratio are printed. The
-controller is measured in each mode (pid, adaptive, nn_adaptive) on lab9's track
+controller is measured in each mode (pid, adaptive, nn_adaptive, nn_correction) on lab9's track
 scenario from the start pose its networks are trained for.
 
 The test model is measured in FMI 3.0 too (issue #14), against its FMI 2.0 twin in the
@@ -51,6 +51,7 @@ CASES = [
     controller("pid"),
     controller("adaptive"),
     controller("nn_adaptive"),
+    controller("nn_correction"),
 ]
 
 

@@ -1,6 +1,6 @@
 """The paper's experiment (section V; DESIGN.md section 8) on the project's three FMUs: the
 `hold` and `track` scenarios on `lab9` and `orbit9` with the controllers `pid` (+ DOB),
-`adaptive` (DOB off) and `nn_adaptive` + DOB, stepped by the fmpy master (scripts/master.py)
+`adaptive` (DOB off), `nn_adaptive` + DOB and `nn_correction` + DOB, stepped by the fmpy master (scripts/master.py)
 under one or more coupling schemes (Gauss-Seidel or Jacobi at a communication step, every
 FMU stepped at it). The matrix, its tuning and the coupling schemes are in
 systems/flexarm.toml. Writes, under build/report/: per coupling scheme a folder with one Parquet
@@ -9,7 +9,7 @@ style of the paper's Figs. 9-12 plus the torque and current spectra; summary.md,
 
     scripts/experiments.py [--quick] [--couplings gs-1ms,jacobi-1ms,jacobi-2ms,jacobi-0.5ms]
                            [--arms lab9,orbit9] [--scenarios hold,track]
-                           [--controllers pid,adaptive,nn_adaptive] [--duration S] [--jobs N]
+                           [--controllers pid,adaptive,nn_adaptive,nn_correction] [--duration S] [--jobs N]
                            [--out DIR] [--interval S] [--format parquet|csv]
 
 What is measured per run (`metrics`):
@@ -533,15 +533,21 @@ def _save(fig, path: Path) -> str:
 # the report
 
 
-def ratios(summary: dict) -> dict:
-    """Peak error of nn_adaptive + DOB over adaptive alone, per arm, scenario and axis (of
+# The network controllers whose peak error the report sets against adaptive alone: the
+# paper's (a network of the hold/track task family) and the network of the flexible
+# correction over a domain of states.
+NETWORK_CONTROLLERS = ("nn_adaptive", "nn_correction")
+
+
+def ratios(summary: dict, network: str = "nn_adaptive") -> dict:
+    """Peak error of `network` + DOB over adaptive alone, per arm, scenario and axis (of
     one coupling scheme's runs); None where either run is unbounded or the baseline has no
     error to compare (track is planar in x-z: adaptive's y error is rounding, up to 1.1e-6
     mm, below NO_ERROR_MM)."""
     out = {}
     for key, runs in summary.items():
-        if "nn_adaptive" in runs and "adaptive" in runs:
-            a, b = runs["nn_adaptive"], runs["adaptive"]
+        if network in runs and "adaptive" in runs:
+            a, b = runs[network], runs["adaptive"]
             usable = a["bounded"] and b["bounded"]
             out[key] = {axis: (a[axis]["peak"] / b[axis]["peak"] if usable and b[axis]["peak"] > NO_ERROR_MM else None)
                         for axis in "xy"}
@@ -634,12 +640,14 @@ def report(summaries: dict, config: dict, schemes: dict[str, Coupling]) -> list[
             cells.append(f"{_torque(m['torque_above_20hz'])}; {_pct(cur['worst_fraction'])} (j{cur['worst_joint']})")
         chatter.append([arm, sc, c] + cells)
     paper = f"{PAPER['nn_adaptive'][0] / PAPER['adaptive'][0]:.2f} / {PAPER['nn_adaptive'][1] / PAPER['adaptive'][1]:.2f}"
-    by_key = {n: ratios(summaries[n]) for n in names}
-    keys = list(dict.fromkeys(k for r in by_key.values() for k in r))
     show = lambda v: "n/a" if v is None else f"{v:.2f}"  # noqa: E731
-    ratio_rows = [key.split("/") + [(f"{show(by_key[n][key]['x'])} / {show(by_key[n][key]['y'])}"
-                                     if key in by_key[n] else "") for n in names]
-                  for key in keys]
+
+    def ratio_rows(network: str) -> list:
+        by_key = {n: ratios(summaries[n], network) for n in names}
+        keys = list(dict.fromkeys(k for r in by_key.values() for k in r))
+        return [key.split("/") + [(f"{show(by_key[n][key]['x'])} / {show(by_key[n][key]['y'])}"
+                                   if key in by_key[n] else "") for n in names]
+                for key in keys]
     blocks: list[str | Table | Item] = [
         "Peak end-effector error x / y / z (mm) over the whole run; UNBOUNDED: the run failed or its"
         f" error passed {ERROR_BOUND * 1e3:.0f} mm (the peaks are those until it stopped).",
@@ -651,7 +659,12 @@ def report(summaries: dict, config: dict, schemes: dict[str, Coupling]) -> list[
         Table(head(["arm", "scenario", "controller"]), chatter),
         "Peak error of nn_adaptive + DOB over adaptive alone, x / y (the paper: "
         f"{paper}, 6.4/5.7 mm to 3.0/2.6 mm; n/a: no error to compare, or a run unbounded).",
-        Table(head(["arm", "scenario"]), ratio_rows)]
+        Table(head(["arm", "scenario"]), ratio_rows("nn_adaptive"))]
+    correction_rows = ratio_rows("nn_correction")
+    if any(cell for row in correction_rows for cell in row[2:]):
+        blocks += ["The same for nn_correction + DOB (the network of the flexible correction over a"
+                   " domain of states, which takes any task and start pose in it).",
+                   Table(head(["arm", "scenario"]), correction_rows)]
     failures = [(n, arm, sc, c, cell(n, arm, sc, c)["failure"]) for n in names for arm, sc, c in _rows(summaries)
                 if cell(n, arm, sc, c) is not None and not cell(n, arm, sc, c)["bounded"]]
     if failures:
@@ -767,7 +780,7 @@ def main(argv=None) -> int:
     p.add_argument("--couplings", help="coupling schemes of systems/flexarm.toml's [couplings] (default: all)")
     p.add_argument("--arms", default="lab9,orbit9")
     p.add_argument("--scenarios", default="hold,track")
-    p.add_argument("--controllers", default="pid,adaptive,nn_adaptive")
+    p.add_argument("--controllers", help="controllers of the config's [controllers] (default: all)")
     p.add_argument("--duration", type=float, help="simulated seconds per run (default: the config's)")
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                    help="runs in parallel processes (default: %(default)s)")
@@ -797,7 +810,7 @@ def main(argv=None) -> int:
             a = config["arms"][arm]
             duration = QUICK_DURATION if args.quick else (args.duration or a["duration"])
             for scenario in args.scenarios.split(","):
-                for controller in args.controllers.split(","):
+                for controller in (args.controllers.split(",") if args.controllers else config["controllers"]):
                     if controller not in config["controllers"]:
                         print(f"experiments: controller '{controller}' is not in {args.config}", file=sys.stderr)
                         return 2
@@ -857,7 +870,9 @@ def main(argv=None) -> int:
     (out / "summary.json").write_text(json.dumps(
         {"couplings": {n: {"scheme": schemes[n].scheme, "step": schemes[n].step, "label": schemes[n].label}
                        for n in chosen},
-         "runs": summaries, "ratio_nn_adaptive_to_adaptive": {n: ratios(s) for n, s in summaries.items()},
+         "runs": summaries,
+         **{f"ratio_{net}_to_adaptive": {n: ratios(s, net) for n, s in summaries.items()}
+            for net in NETWORK_CONTROLLERS},
          "paper": {"adaptive_peak_mm": PAPER["adaptive"], "nn_adaptive_peak_mm": PAPER["nn_adaptive"],
                    "ratio": PAPER_RATIO},
          "limits": {"error_bound_m": ERROR_BOUND, "lost_m": LOST, "chatter_hz": CHATTER_HZ},

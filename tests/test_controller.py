@@ -10,6 +10,7 @@ from __future__ import annotations
 import subprocess
 from pathlib import Path
 
+import json
 import shutil
 import sys
 
@@ -280,6 +281,78 @@ def test_a_start_pose_the_network_was_not_trained_for_is_refused(ctrl_copy):
     q0[3] += 0.1
     log = exit_init_error(ctrl_copy, q0=q0)
     assert "input 'q[4]'" in log and "start pose" in log, log
+
+
+# ---------------------------------------------------------------------------------------
+# Mode nn_correction (the network of the flexible correction over a domain of states)
+
+
+@pytest.mark.parametrize("values", [
+    {"period": 20.0},
+    {"period": 1.5, "scenario": "hold"},
+    {"scenario": "external"},
+    {"arm": "orbit9", "period": 60.0},
+])
+def test_nn_correction_takes_any_task_the_network_does_not_parametrise(ctrl_copy, values):
+    # The network maps the rigid reference's state, not a task family: periods, amplitudes
+    # and scenario external are the generator's business.
+    d, status, mark = initialise(ctrl_copy, mode="nn_correction", **values)
+    try:
+        assert status == OK, d.messages(mark)
+    finally:
+        d.free()
+
+
+def domain(fmu: ExtractedFmu, arm: str) -> dict:
+    return json.loads((fmu.resources / "weights" / f"{arm}_correction.json").read_text())["metadata"]["domain"]
+
+
+def test_nn_correction_refuses_a_start_pose_outside_the_networks_domain_naming_the_input_and_the_bound(ctrl_copy):
+    box = domain(ctrl_copy, "lab9")
+    inside = list(START_POSE)
+    inside[3] += 0.9 * box["pose_half_width"]
+    d, status, mark = initialise(ctrl_copy, q0=inside, mode="nn_correction")
+    try:
+        assert status == OK, d.messages(mark)
+    finally:
+        d.free()
+    outside = list(START_POSE)
+    outside[3] += 1.1 * box["pose_half_width"]
+    log = exit_init_error(ctrl_copy, q0=outside, mode="nn_correction")
+    low = box["start_pose"][3] - box["pose_half_width"]
+    assert f"input 'q[4]' = {outside[3]!r} rad is outside the domain" in log and f"[{low!r}," in log, log
+
+
+def test_nn_correction_refuses_a_rigid_reference_leaving_the_domain_and_keeps_its_state(ctrl_copy):
+    """An external target the arm can only reach outside the box: the step that would
+    leave it fails naming the rigid reference, and the instance is as before that step."""
+    d, status, mark = initialise(ctrl_copy, scenario="external", mode="nn_correction")
+    try:
+        assert status == OK, d.messages(mark)
+        vr = ctrl_copy.vr
+        ee = [vr[f"ee_pos[{k}]"] for k in (1, 2, 3)]
+        status, start = d.get_real(ee)
+        assert status == OK
+        # 80 cm towards the base: the elbow folds far beyond +-0.3 rad
+        target = [start[0] - 0.8, start[1], start[2]]
+        d.must(d.set_real([vr[f"ee_ref_pos[{k}]"] for k in (1, 2, 3)], target), "set ee_ref_pos")
+        q_ref = [vr[f"q_ref[{i}]"] for i in range(1, 10)]
+        t, failed = 0.0, None
+        for _ in range(2000):
+            status, before = d.get_real(q_ref)
+            mark = d.mark()
+            status = d.step(t, 1e-3)
+            if status != OK:
+                failed = status
+                break
+            t += 1e-3
+        assert failed == ERROR, f"the reference never left the domain (t = {t} s)"
+        log = d.messages(mark)
+        assert "the rigid reference of joint" in log and "ee_ref_pos" in log and "outside the domain" in log, log
+        status, after = d.get_real(q_ref)
+        assert status == OK and after == before
+    finally:
+        d.free()
 
 
 def test_nn_adaptive_tracks_against_the_plant_with_a_bounded_error():

@@ -41,7 +41,7 @@ ARMS = ROOT / "crates" / "arm" / "arms"
 JOINTS = range(1, 10)
 # The codes of the Integer twins, as their descriptions document them.
 ARM_CODES = {"lab9": 1, "orbit9": 2}
-MODE_CODES = {"pid": 1, "adaptive": 2, "nn_adaptive": 3}
+MODE_CODES = {"pid": 1, "adaptive": 2, "nn_adaptive": 3, "nn_correction": 4}
 SCENARIO_CODES = {"hold": 1, "track": 2, "external": 3}
 
 

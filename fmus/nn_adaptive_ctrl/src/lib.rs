@@ -2,9 +2,11 @@
 //! section 6). Modes `pid` (the distributed PID baseline), `adaptive` (Part B: the
 //! passivity-based adaptive law with the switching term) and `nn_adaptive` (Parts A + B:
 //! the adaptive law tracking the joint reference of the trained RBF-BP network, with the
-//! network's flexible-arm feedforward, see [`network`]). Scenarios `hold`, `track`
-//! (internal reference generator) and `external` (the `ee_ref_*` inputs; not with
-//! `nn_adaptive`).
+//! network's flexible-arm feedforward, see [`network`]) and `nn_correction` (the adaptive
+//! law tracking the IK's rigid reference corrected by a network of the flexible arm's
+//! correction over a domain of states, for any task and start pose in it, see
+//! [`correction`]). Scenarios `hold`, `track` (internal reference generator) and `external`
+//! (the `ee_ref_*` inputs; not with `nn_adaptive`, whose network knows only hold and track).
 //!
 //! Timing: `fmi2DoStep(t, h)` computes the torque from the measurements at t and the
 //! reference at t (both held over the step), updates the payload estimate over h, and
@@ -45,13 +47,14 @@ use rigid_arm::{DynamicParameters, JointVector, PayloadParameters, PhysicalBound
 use serde::{Deserialize, Serialize};
 use system_config::SystemConfig;
 
+pub mod correction;
 pub mod network;
 mod variables;
 
 pub use arm::JOINTS;
 
-/// The control laws, in the order of `mode_code` (1, 2, 3).
-pub const MODES: [&str; 3] = ["pid", "adaptive", "nn_adaptive"];
+/// The control laws, in the order of `mode_code` (1, 2, 3, 4).
+pub const MODES: [&str; 4] = ["pid", "adaptive", "nn_adaptive", "nn_correction"];
 
 /// The String parameters `arm`, `mode`, `scenario` and their Integer twins
 /// (`fmi2::choice`: OMSimulator sets no String start values).
@@ -297,6 +300,9 @@ pub struct State {
     /// Per joint, whether the torque is being limited to the drive's now: the warning is
     /// given when the limiting starts.
     limiting: [bool; JOINTS],
+    /// Whether the correction network is being evaluated at its domain's rate or
+    /// acceleration bound (nn_correction): the warning is given when that starts.
+    network_at_bound: bool,
 }
 
 /// The signals of the law of each mode.
@@ -305,6 +311,7 @@ enum Law {
     Pid { integral: JointVector },
     Adaptive { estimate: DynamicParameters },
     NnAdaptive { estimate: DynamicParameters },
+    NnCorrection { estimate: DynamicParameters },
 }
 
 /// What the parameters make, with the arm description from the resources.
@@ -334,6 +341,11 @@ enum LawDesign {
         law: Box<network::NnAdaptiveLaw>,
         start: DynamicParameters,
     },
+    NnCorrection {
+        /// Boxed: the network is far larger than the other laws.
+        law: Box<correction::NnCorrectionLaw>,
+        start: DynamicParameters,
+    },
 }
 
 impl LawDesign {
@@ -343,6 +355,7 @@ impl LawDesign {
             LawDesign::Pid(_) => None,
             LawDesign::Adaptive { law, .. } => Some(law),
             LawDesign::NnAdaptive { law, .. } => Some(&law.adaptive),
+            LawDesign::NnCorrection { law, .. } => Some(&law.adaptive),
         }
     }
 
@@ -354,11 +367,13 @@ impl LawDesign {
             },
             LawDesign::Adaptive { start, .. } => Law::Adaptive { estimate: *start },
             LawDesign::NnAdaptive { start, .. } => Law::NnAdaptive { estimate: *start },
+            LawDesign::NnCorrection { start, .. } => Law::NnCorrection { estimate: *start },
         }
     }
 }
 
-/// The step's buffers: the rigid model's, and the network's forward pass in `nn_adaptive`.
+/// The step's buffers: the rigid model's, and the network's forward pass in `nn_adaptive`
+/// and `nn_correction`.
 pub struct Workspace {
     arm: rigid_arm::Workspace,
     network: Option<rbf_bp::Workspace>,
@@ -430,7 +445,7 @@ fn law_design(
             integral: values(&p.ki),
             derivative: values(&p.kd),
         })?)),
-        "adaptive" | "nn_adaptive" => {
+        "adaptive" | "nn_adaptive" | "nn_correction" => {
             let gains = AdaptiveGains {
                 lambda: values(&p.lambda),
                 damping: values(&p.e_gain),
@@ -447,6 +462,17 @@ fn law_design(
             if mode == "nn_adaptive" {
                 let law = Box::new(nn_adaptive_law(p, law, scenario, description, env)?);
                 return Ok(LawDesign::NnAdaptive { law, start });
+            }
+            if mode == "nn_correction" {
+                let network = correction::CorrectionNetwork::load(
+                    &correction::weights_path(resource_dir(env)?, &description.name),
+                    &description.content_hash(),
+                )?;
+                let law = Box::new(correction::NnCorrectionLaw {
+                    adaptive: law,
+                    network,
+                });
+                return Ok(LawDesign::NnCorrection { law, start });
             }
             Ok(LawDesign::Adaptive { law, start })
         }
@@ -468,17 +494,20 @@ fn reference_parameters(p: &Parameters) -> ReferenceParameters {
     }
 }
 
+/// The FMU's resources folder, where the networks' weights are.
+fn resource_dir(env: &Environment) -> Result<&std::path::Path, String> {
+    env.resource_dir.as_deref().ok_or_else(|| {
+        "the FMU was given no resources folder, where the network's weights are".into()
+    })
+}
+
 /// The trained network of this arm from the FMU's resources (network::weights_path).
 fn load_network(
     env: &Environment,
     description: &ArmDescription,
 ) -> Result<network::JointNetwork, String> {
-    let dir = env
-        .resource_dir
-        .as_deref()
-        .ok_or("the FMU was given no resources folder, where the network's weights are")?;
     network::JointNetwork::load(
-        &network::weights_path(dir, &description.name),
+        &network::weights_path(resource_dir(env)?, &description.name),
         &description.content_hash(),
     )
 }
@@ -585,6 +614,7 @@ fn control(
     let (x_d, v_d) = built
         .reference
         .desired(reference, reference.time, (&ext_p, &ext_v));
+    let mut warnings = Vec::new();
     // nn_adaptive: the network's joint reference replaces the online IK's, and its
     // flexible-arm torque corrects the rigid feedforward (network::NnAdaptiveLaw).
     let (r, network_torque) = match &built.law {
@@ -594,6 +624,27 @@ fn control(
                 .as_mut()
                 .ok_or("the workspace has no buffers for the network")?;
             law.joint_reference(model, &mut ws.arm, network_ws, reference.time, &x_d, &v_d)?
+        }
+        // nn_correction: the network corrects the IK's rigid reference for the flexible
+        // arm and adds the torque the rigid model misses (correction::NnCorrectionLaw).
+        LawDesign::NnCorrection { law, .. } => {
+            let network_ws = ws
+                .network
+                .as_mut()
+                .ok_or("the workspace has no buffers for the network")?;
+            let corrected = law.joint_reference(network_ws, &r)?;
+            let at_bound =
+                corrected.rate_clamped.is_some() || corrected.acceleration_clamped.is_some();
+            if at_bound && !state.network_at_bound {
+                warnings.push(bound_warning(
+                    &corrected,
+                    law.network.domain(),
+                    &r,
+                    reference.time,
+                ));
+            }
+            state.network_at_bound = at_bound;
+            (corrected.reference, corrected.torque)
         }
         _ => (r, JointVector::zeros()),
     };
@@ -606,7 +657,8 @@ fn control(
             tau
         }
         (LawDesign::Adaptive { .. }, Law::Adaptive { estimate }, Some(ctrl))
-        | (LawDesign::NnAdaptive { .. }, Law::NnAdaptive { estimate }, Some(ctrl)) => {
+        | (LawDesign::NnAdaptive { .. }, Law::NnAdaptive { estimate }, Some(ctrl))
+        | (LawDesign::NnCorrection { .. }, Law::NnCorrection { estimate }, Some(ctrl)) => {
             let out = ctrl.evaluate(model, &mut ws.arm, &q, &dq, &r, estimate);
             let m = model.crba(&mut ws.arm, &q);
             let reference_theta = model.payload_parameters();
@@ -628,7 +680,8 @@ fn control(
     // What the law asks beyond the drives' limits cannot be delivered: the command and
     // the spring wind-up below are those of the torque the drives can give.
     let drives = &built.drives;
-    let (torque, warnings) = limit_torque(&torque, &drives.torque_limit, &mut state.limiting);
+    let (torque, limit_warnings) = limit_torque(&torque, &drives.torque_limit, &mut state.limiting);
+    warnings.extend(limit_warnings);
     for i in 0..JOINTS {
         if p.joint_compensation {
             // The joint servo positions the motor side; the link side lags it by the
@@ -646,6 +699,32 @@ fn control(
         outputs.ee_err[k] = inputs.ee_pos[k] - x_d[k];
     }
     Ok(warnings)
+}
+
+/// The warning that the correction network is evaluated at its domain's bound for the
+/// rigid reference `r` at `time`.
+fn bound_warning(
+    corrected: &correction::CorrectedReference,
+    domain: &correction::Domain,
+    r: &JointReference,
+    time: f64,
+) -> String {
+    let (what, i, value, bound, unit) =
+        match (corrected.rate_clamped, corrected.acceleration_clamped) {
+            (Some(i), _) => ("rate", i, r.dq[i], domain.rate_bound, "rad/s"),
+            (None, Some(i)) => (
+                "acceleration",
+                i,
+                r.ddq[i],
+                domain.acceleration_bound,
+                "rad/s^2",
+            ),
+            (None, None) => return String::new(),
+        };
+    format!(
+        "t = {time} s: the reference's {what} of joint {} ({value:.4} {unit}) is beyond the correction network's domain (+-{bound} {unit}); the correction is evaluated at the bound until the reference is back inside",
+        i + 1
+    )
 }
 
 /// That the reference's start is one initialisation makes of the parameters: the start
@@ -838,6 +917,7 @@ impl Model for NnAdaptiveCtrl {
             arm: built.rigid.workspace(),
             network: match &built.law {
                 LawDesign::NnAdaptive { law, .. } => Some(law.network.workspace()),
+                LawDesign::NnCorrection { law, .. } => Some(law.network.workspace()),
                 _ => None,
             },
         }
@@ -861,6 +941,21 @@ impl Model for NnAdaptiveCtrl {
         }
         let scenario = built.reference.scenario;
         let mut reference = built.reference.start(&built.rigid, &mut ws.arm, &q0);
+        if let LawDesign::NnCorrection { law, .. } = &built.law {
+            law.network
+                .check_pose(&q0, |i| format!("input 'q[{}]'", i + 1))
+                .map_err(|e| format!("mode {}: {e}", built.mode))?;
+            // The rigid reference starts where its correction is the measured pose, and its
+            // null space is drawn there, not a deflection away.
+            let network_ws = ws
+                .network
+                .as_mut()
+                .ok_or("the workspace has no buffers for the network")?;
+            let rigid_start = law.rigid_start(network_ws, &q0)?;
+            reference = built
+                .reference
+                .start(&built.rigid, &mut ws.arm, &rigid_start);
+        }
         let mut warnings = Vec::new();
         if p.anchor_at_measured && scenario != Scenario::External {
             // A flexible arm at rest is not where the rigid model puts it (lab9's booms sag
@@ -874,11 +969,35 @@ impl Model for NnAdaptiveCtrl {
             reference.start_position = anchor;
             warnings.extend(warning);
         }
+        if let LawDesign::NnCorrection { .. } = &built.law {
+            // The network's start leaves the rigid end effector off the task's start by its
+            // error (a few tenths of a millimetre on lab9), which the IK would take up in
+            // one step, a rate jump that its acceleration turns into a torque kick: the
+            // rigid reference starts on the task instead.
+            let options = rigid_arm::IkOptions {
+                null_space_gain: 0.0,
+                ..rigid_arm::IkOptions::default()
+            };
+            let on_task = built
+                .rigid
+                .solve_position(
+                    &mut ws.arm,
+                    &reference.start_position,
+                    &reference.q,
+                    &reference.q,
+                    &options,
+                )
+                .map_err(|e| format!("mode {}: the rigid reference's start: {e}", built.mode))?
+                .q;
+            reference.q = on_task;
+            reference.start_joints = on_task;
+        }
         let mut state = State {
             law: built.law.start(),
             velocity_filter: built.velocity_filter.at_rest(),
             reference,
             limiting: [false; JOINTS],
+            network_at_bound: false,
         };
         warnings.extend(control(built, p, inputs, &mut state, outputs, ws, None)?);
         check_outputs(outputs)?;
@@ -953,11 +1072,20 @@ impl Model for NnAdaptiveCtrl {
                     .check_start_pose(&state.reference.start_joints)
                     .map_err(|e| format!("field 'state.reference.start_joints': {e}"))?;
             }
+            (LawDesign::NnCorrection { law, .. }, Law::NnCorrection { estimate }) => {
+                law.adaptive
+                    .check_estimate(estimate)
+                    .map_err(|e| format!("field 'state.law.NnCorrection.estimate': {e}"))?;
+                law.network.check_pose(&state.reference.start_joints, |i| {
+                    format!("field 'state.reference.start_joints[{i}]'")
+                })?;
+            }
             (_, given) => {
                 let variant = match given {
                     Law::Pid { .. } => "Pid",
                     Law::Adaptive { .. } => "Adaptive",
                     Law::NnAdaptive { .. } => "NnAdaptive",
+                    Law::NnCorrection { .. } => "NnCorrection",
                 };
                 return Err(format!(
                     "field 'state.law' holds the signals of law {variant}, not those of the {} law of parameter 'mode'",
@@ -1085,6 +1213,10 @@ mod tests {
             let (_, description) = rigid_model(arm, &env).unwrap();
             let network = load_network(&env, &description).unwrap();
             assert_eq!(network.task_family().start_pose, config.run.q0, "{arm}");
+            let path = correction::weights_path(&env.resource_dir.clone().unwrap(), arm);
+            let correction =
+                correction::CorrectionNetwork::load(&path, &description.content_hash()).unwrap();
+            assert_eq!(correction.domain().start_pose, config.run.q0, "{arm}");
         }
         remove(env);
     }

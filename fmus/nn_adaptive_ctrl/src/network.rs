@@ -221,6 +221,57 @@ impl NetworkReference {
     }
 }
 
+/// The input and output names a controller's network must have, and what to say of a file
+/// that has others.
+pub(crate) struct Layout {
+    pub inputs: Vec<String>,
+    pub outputs: Vec<String>,
+    /// The layout in words, for the message.
+    pub described: &'static str,
+    /// The command that trains the network.
+    pub trainer: &'static str,
+    /// What the metadata records, for the message when it is missing.
+    pub metadata: &'static str,
+}
+
+/// Reads the weights file `path` for the arm description whose content hash is `arm_hash`,
+/// checks its layout against `layout` and its metadata as the trainer's record `M`. Every
+/// refusal names the file and what is wrong.
+pub(crate) fn load_weights<M: serde::de::DeserializeOwned>(
+    path: &Path,
+    arm_hash: &str,
+    layout: &Layout,
+) -> Result<(Network, M), String> {
+    let weights = Weights::load(path, arm_hash).map_err(|e| e.to_string())?;
+    let file = path.display();
+    if weights.input_names != layout.inputs
+        || weights.output_names != layout.outputs
+        || weights.dimensions.inputs != layout.inputs.len()
+        || weights.dimensions.outputs != layout.outputs.len()
+    {
+        return Err(format!(
+            "weights file {file}: the network's inputs or outputs ({} inputs {:?}, {} outputs {:?}) are not those of this controller ({}); retrain it with {}",
+            weights.dimensions.inputs,
+            weights.input_names,
+            weights.dimensions.outputs,
+            weights.output_names,
+            layout.described,
+            layout.trainer
+        ));
+    }
+    let metadata = weights
+        .metadata
+        .clone()
+        .ok_or_else(|| format!("weights file {file}: no metadata ({})", layout.metadata))?;
+    let metadata: M = serde_json::from_value(metadata).map_err(|e| {
+        format!("weights file {file}: metadata is not the training record of tools/train: {e}")
+    })?;
+    let network = weights
+        .to_network()
+        .map_err(|e| format!("weights file {file}: {e}"))?;
+    Ok((network, metadata))
+}
+
 /// A trained network loaded for one arm, with its task family. The buffers of its forward
 /// pass are the caller's ([`Self::workspace`], one per FMU instance), so that the network
 /// is shared by the FMU states of the instance and evaluated without allocating or locking.
@@ -236,25 +287,16 @@ impl JointNetwork {
     /// Reads and checks the weights file `path` for the arm description whose content hash
     /// is `arm_hash`. Every refusal names the file and what is wrong.
     pub fn load(path: &Path, arm_hash: &str) -> Result<Self, String> {
-        let weights = Weights::load(path, arm_hash).map_err(|e| e.to_string())?;
+        let layout = Layout {
+            inputs: INPUT_NAMES.iter().map(|s| s.to_string()).collect(),
+            outputs: output_names(),
+            described: "12 inputs x_d, v_d, phase, scenario, amplitudes, angular frequency; 36 outputs q_d, dq_d_dphase, ddq_d_dphase2, tau",
+            trainer: "tools/train's train",
+            metadata: "the task family the network was trained on",
+        };
+        let (network, metadata): (Network, TrainingMetadata) =
+            load_weights(path, arm_hash, &layout)?;
         let file = path.display();
-        let expected_outputs = output_names();
-        if weights.input_names != INPUT_NAMES
-            || weights.output_names != expected_outputs
-            || weights.dimensions.inputs != INPUTS
-            || weights.dimensions.outputs != OUTPUTS
-        {
-            return Err(format!(
-                "weights file {file}: the network's inputs or outputs ({} inputs {:?}, {} outputs) are not those of this controller ({INPUTS} inputs {INPUT_NAMES:?}, {OUTPUTS} outputs q_d, dq_d_dphase, ddq_d_dphase2, tau); retrain it with tools/train",
-                weights.dimensions.inputs, weights.input_names, weights.dimensions.outputs
-            ));
-        }
-        let metadata = weights.metadata.clone().ok_or_else(|| {
-            format!("weights file {file}: no metadata (the task family the network was trained on)")
-        })?;
-        let metadata: TrainingMetadata = serde_json::from_value(metadata).map_err(|e| {
-            format!("weights file {file}: metadata is not the training record of tools/train: {e}")
-        })?;
         metadata
             .task_family
             .validate()
@@ -267,9 +309,6 @@ impl JointNetwork {
             ));
         }
         let task_family = metadata.task_family.clone();
-        let network = weights
-            .to_network()
-            .map_err(|e| format!("weights file {file}: {e}"))?;
         Ok(Self {
             network,
             task_family,

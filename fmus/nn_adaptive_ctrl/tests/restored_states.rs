@@ -36,7 +36,7 @@ fn controlling(mode: &str, steps: usize) -> (Driver<NnAdaptiveCtrl>, Vec<u8>) {
 
 #[test]
 fn a_genuine_state_restores_bit_for_bit() {
-    for mode in ["pid", "adaptive", "nn_adaptive"] {
+    for mode in ["pid", "adaptive", "nn_adaptive", "nn_correction"] {
         let (mut d, bytes) = controlling(mode, 10);
         d.step(10.0 * STEP, STEP).unwrap();
         d.load(&bytes).unwrap();
@@ -155,6 +155,19 @@ fn crafted_controller_states_are_refused_naming_the_field() {
     });
     assert!(
         why.contains("field 'state.reference.start_joints': input 'q[4]'"),
+        "{why}"
+    );
+    // nn_correction: the reference's start is inside the network's domain (+-0.3 rad).
+    let (mut d, base) = controlling("nn_correction", 3);
+    let why = d.refusal_of(&base, |t| {
+        let q = at(t, &["data", "state", "reference", "start_joints", "3"]);
+        if let Value::F64(q) = q {
+            *q += 0.5;
+        }
+    });
+    assert!(
+        why.contains("field 'state.reference.start_joints[3]'")
+            && why.contains("outside the domain the network"),
         "{why}"
     );
     let (mut d, base) = controlling("pid", 3);

@@ -19,7 +19,7 @@ const WARM_UP: usize = 5;
 #[test]
 fn a_step_allocates_nothing() {
     let dir = common::resources("step_allocations");
-    for mode in ["pid", "adaptive", "nn_adaptive"] {
+    for mode in ["pid", "adaptive", "nn_adaptive", "nn_correction"] {
         for scenario in ["hold", "track"] {
             let mut d = Driver::<NnAdaptiveCtrl>::new(dir.clone()).unwrap();
             d.set_string("arm", "lab9").unwrap();

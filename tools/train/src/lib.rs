@@ -25,6 +25,8 @@
 //! The input is `nn_adaptive_ctrl::network::network_input` of the task and time, the
 //! target the corrected q_d, q̇_d, q̈_d and τ.
 
+pub mod cli;
+pub mod correction;
 pub mod inverse_model;
 
 use adaptive_control::reference::{ReferenceGenerator, ReferenceParameters, Scenario};
@@ -159,6 +161,52 @@ const CORRECTION_ITERATIONS: usize = 12;
 /// Phase step of the differences of the rigid path, rad.
 const PHASE_STEP: f64 = 0.01;
 
+/// The position-level IK of the rigid model onto `target` from `start`, the null space
+/// drawn to `null_target`.
+fn solve_ik(
+    model: &FlexibleInverseModel,
+    target: &Vector3<f64>,
+    start: &JointVector,
+    null_target: &JointVector,
+) -> Result<JointVector, String> {
+    let mut ws = model.rigid.workspace();
+    model
+        .rigid
+        .solve_position(&mut ws, target, start, null_target, &ik_options())
+        .map(|s| s.q)
+        .map_err(|e| e.to_string())
+}
+
+/// The link angles, from `q` on, that put the deflected arm's end effector at `x_d` in the
+/// motion (q̇, q̈) = (`dq`, `ddq`) (the rigid IK's null space drawn to `null_target`), with
+/// the quasi-static state there.
+pub fn corrected(
+    model: &FlexibleInverseModel,
+    q: &JointVector,
+    x_d: &Vector3<f64>,
+    null_target: &JointVector,
+    dq: &JointVector,
+    ddq: &JointVector,
+    linearization: &mut Option<Linearization>,
+) -> Result<(JointVector, QuasiStatic), String> {
+    let mut ws = model.rigid.workspace();
+    let mut q = *q;
+    let mut state: Option<QuasiStatic> = None;
+    for _ in 0..CORRECTION_ITERATIONS {
+        let s = model.quasi_static(&q, dq, ddq, state.as_ref(), linearization)?;
+        if (s.end_effector - x_d).norm() <= END_EFFECTOR_TOLERANCE {
+            return Ok((q, s));
+        }
+        let sag = s.end_effector - model.rigid.end_effector_position(&mut ws, &q);
+        q = solve_ik(model, &(x_d - sag), &q, null_target)?;
+        state = Some(s);
+    }
+    Err(format!(
+        "the flexible correction did not put the end effector on {:?} in {CORRECTION_ITERATIONS} iterations",
+        x_d.as_slice()
+    ))
+}
+
 /// One point of the rigid path: q and its first and second derivatives in the phase.
 struct RigidPoint {
     x_d: Vector3<f64>,
@@ -190,12 +238,7 @@ impl SampleGenerator {
         start: &JointVector,
         null_target: &JointVector,
     ) -> Result<JointVector, String> {
-        let mut ws = self.model.rigid.workspace();
-        self.model
-            .rigid
-            .solve_position(&mut ws, target, start, null_target, &ik_options())
-            .map(|s| s.q)
-            .map_err(|e| e.to_string())
+        solve_ik(&self.model, target, start, null_target)
     }
 
     /// The rigid path of (scenario, amplitude) at the phases of `grid`, parametrised by the
@@ -255,7 +298,7 @@ impl SampleGenerator {
 
     /// The link angles, from `q` on, that put the deflected arm's end effector at `x_d` in
     /// the motion (q̇, q̈) = (`dq`, `ddq`) (the rigid IK's null space drawn to `null_target`),
-    /// with the quasi-static state there.
+    /// with the quasi-static state there ([`corrected`]).
     pub fn corrected(
         &self,
         q: &JointVector,
@@ -265,24 +308,7 @@ impl SampleGenerator {
         ddq: &JointVector,
         linearization: &mut Option<Linearization>,
     ) -> Result<(JointVector, QuasiStatic), String> {
-        let mut ws = self.model.rigid.workspace();
-        let mut q = *q;
-        let mut state: Option<QuasiStatic> = None;
-        for _ in 0..CORRECTION_ITERATIONS {
-            let s = self
-                .model
-                .quasi_static(&q, dq, ddq, state.as_ref(), linearization)?;
-            if (s.end_effector - x_d).norm() <= END_EFFECTOR_TOLERANCE {
-                return Ok((q, s));
-            }
-            let sag = s.end_effector - self.model.rigid.end_effector_position(&mut ws, &q);
-            q = self.solve_ik(&(x_d - sag), &q, null_target)?;
-            state = Some(s);
-        }
-        Err(format!(
-            "the flexible correction did not put the end effector on {:?} in {CORRECTION_ITERATIONS} iterations",
-            x_d.as_slice()
-        ))
+        corrected(&self.model, q, x_d, null_target, dq, ddq, linearization)
     }
 
     /// The samples of `grid`, appended to `samples`; `on_trajectory` is called after each
@@ -452,6 +478,30 @@ impl Default for TrainingSettings {
     }
 }
 
+/// Trains a network of `architecture` on `samples` and returns its weights with the content
+/// hash of `description`, the input and output names and the trainer's `metadata`: what every
+/// network of the controller's resources carries.
+pub fn trained_weights(
+    description: &ArmDescription,
+    architecture: rbf_bp::Architecture,
+    samples: &Samples,
+    config: &rbf_bp::TrainingConfig,
+    names: (Vec<String>, Vec<String>),
+    metadata: &impl serde::Serialize,
+    on_progress: impl FnMut(usize, f64),
+) -> Result<rbf_bp::Weights, String> {
+    let trained =
+        rbf_bp::train(architecture, samples, config, on_progress).map_err(|e| e.to_string())?;
+    let mut weights = rbf_bp::Weights::from_network(
+        &trained.network,
+        &trained.report,
+        description.content_hash(),
+    );
+    (weights.input_names, weights.output_names) = names;
+    weights.metadata = Some(serde_json::to_value(metadata).map_err(|e| e.to_string())?);
+    Ok(weights)
+}
+
 /// Trains the network on `samples` for `description` and returns its weights with the
 /// description's content hash, the input and output names and the task family.
 pub fn train_arm(
@@ -467,24 +517,26 @@ pub fn train_arm(
         hidden_units: settings.hidden_units,
         outputs: OUTPUTS,
     };
-    let trained = rbf_bp::train(architecture, samples, &settings.config, on_progress)
-        .map_err(|e| e.to_string())?;
-    let mut weights = rbf_bp::Weights::from_network(
-        &trained.network,
-        &trained.report,
-        description.content_hash(),
-    );
-    weights.input_names = nn_adaptive_ctrl::network::INPUT_NAMES
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    weights.output_names = nn_adaptive_ctrl::network::output_names();
     let (physical_target_min, physical_target_max) = physical_target_range(samples);
     let metadata = nn_adaptive_ctrl::network::TrainingMetadata {
         task_family: family.clone(),
         physical_target_min,
         physical_target_max,
     };
-    weights.metadata = Some(serde_json::to_value(metadata).map_err(|e| e.to_string())?);
-    Ok(weights)
+    let names = (
+        nn_adaptive_ctrl::network::INPUT_NAMES
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+        nn_adaptive_ctrl::network::output_names(),
+    );
+    trained_weights(
+        description,
+        architecture,
+        samples,
+        &settings.config,
+        names,
+        &metadata,
+        on_progress,
+    )
 }

@@ -9,10 +9,11 @@
 //! packager puts into the FMU's resources/weights/). The arms train in parallel threads.
 
 use arm::ArmDescription;
-use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
-use std::path::{Path, PathBuf};
+use indicatif::ProgressBar;
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
+use train::cli::{exit, train_arms, CommonOptions, COMMON_USAGE};
 use train::{
     empty_samples, physical_target_range, relative_error, task_family, train_arm, TaskGrid,
     TrainingSettings,
@@ -25,55 +26,30 @@ struct Options {
 }
 
 fn parse() -> Result<Option<Options>, String> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .ancestors()
-        .nth(2)
-        .expect("tools/train is two levels below the workspace root")
-        .to_path_buf();
-    let mut options = Options {
-        arms: arm::SHIPPED.iter().map(|s| s.to_string()).collect(),
-        settings: TrainingSettings::default(),
-        out: root.join("fmus/nn_adaptive_ctrl/weights"),
-    };
+    let defaults = TrainingSettings::default();
+    let mut common = CommonOptions::new(defaults.rbf_units, defaults.hidden_units, defaults.config);
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
-        let mut value = |name: &str| args.next().ok_or(format!("{name} needs a value"));
-        let settings = &mut options.settings;
+        if common.take(&arg, &mut args)? {
+            continue;
+        }
         match arg.as_str() {
-            "--arm" => {
-                let arm = value("--arm")?;
-                options.arms = if arm == "all" {
-                    options.arms
-                } else {
-                    vec![arm]
-                };
-            }
-            "--seed" => settings.config.seed = number(&arg, value(&arg)?)?,
-            "--epochs" => settings.config.max_epochs = number(&arg, value(&arg)?)?,
-            "--rbf-units" => settings.rbf_units = number(&arg, value(&arg)?)?,
-            "--hidden-units" => settings.hidden_units = number(&arg, value(&arg)?)?,
-            "--learning-rate" => settings.config.learning_rate = number(&arg, value(&arg)?)?,
-            "--final-learning-rate-fraction" => {
-                settings.config.final_learning_rate_fraction = number(&arg, value(&arg)?)?
-            }
-            "--batch-size" => settings.config.batch_size = Some(number(&arg, value(&arg)?)?),
-            "--out" => options.out = PathBuf::from(value("--out")?),
             "-h" | "--help" => {
-                println!("usage: train [--arm lab9|orbit9|all] [--seed N] [--epochs N] [--out DIR] [--rbf-units N] [--hidden-units N] [--learning-rate X] [--final-learning-rate-fraction X] [--batch-size N]");
+                println!("usage: train {COMMON_USAGE}");
                 return Ok(None);
             }
             other => return Err(format!("unknown argument '{other}' (try --help)")),
         }
     }
-    Ok(Some(options))
-}
-
-/// `text` as a number, or an error naming the option.
-fn number<T: std::str::FromStr>(option: &str, text: String) -> Result<T, String>
-where
-    T::Err: std::fmt::Display,
-{
-    text.parse().map_err(|e| format!("{option} {text}: {e}"))
+    Ok(Some(Options {
+        arms: common.arms,
+        settings: TrainingSettings {
+            rbf_units: common.rbf_units,
+            hidden_units: common.hidden_units,
+            config: common.config,
+        },
+        out: common.out,
+    }))
 }
 
 fn run_arm(name: &str, options: &Options, bar: ProgressBar) -> Result<String, String> {
@@ -140,52 +116,11 @@ fn run() -> Result<(), String> {
     let Some(options) = parse()? else {
         return Ok(());
     };
-    let bars = MultiProgress::new();
-    let style = ProgressStyle::with_template("[{elapsed_precise}] {wide_bar} {pos}/{len} {msg}")
-        .unwrap_or_else(|_| ProgressStyle::default_bar());
-    let started = Instant::now();
-    let reports: Vec<Result<String, String>> = std::thread::scope(|scope| {
-        let handles: Vec<_> = options
-            .arms
-            .iter()
-            .map(|name| {
-                let bar = bars.add(ProgressBar::new(1).with_style(style.clone()));
-                let options = &options;
-                scope.spawn(move || run_arm(name, options, bar))
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join()
-                    .unwrap_or_else(|_| Err("a training thread panicked".into()))
-            })
-            .collect()
-    });
-    let mut failed = false;
-    for report in reports {
-        match report {
-            Ok(line) => println!("{line}"),
-            Err(e) => {
-                eprintln!("train: {e}");
-                failed = true;
-            }
-        }
-    }
-    println!("total {:.1} s", started.elapsed().as_secs_f64());
-    if failed {
-        Err("training failed".into())
-    } else {
-        Ok(())
-    }
+    train_arms("train", &options.arms, |name, bar| {
+        run_arm(name, &options, bar)
+    })
 }
 
 fn main() -> ExitCode {
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("train: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    exit("train", run())
 }

@@ -1,0 +1,455 @@
+//! Mode `nn_correction`: Part A of the controller (the paper's Fig. 5) as a trained RBF-BP
+//! network of what the controller's rigid model misses of the FLEXIBLE arm over a domain of
+//! states, instead of [`crate::network`]'s network of one task family; and the one
+//! definition of its input and output layout that the trainer (`tools/train`,
+//! `train_correction`) and the FMU share.
+//!
+//! # What the network maps ([`INPUTS`] values, [`input_names`]; [`OUTPUTS`], [`output_names`])
+//!
+//! From the state of the rigid reference, the joint angles q_r, rates q̇_r and
+//! accelerations q̈_r that the controller's closed-loop IK gives for the desired end-effector motion (whatever
+//! makes it: `hold`, `track` or an `external` trajectory), to the flexible correction:
+//!
+//! * the joint offset Δq that puts the DEFLECTED arm's end effector where the rigid model
+//!   puts it at q_r (booms bent by gravity and by the inertial loads of the motion q̇_r,
+//!   q̈_r; the null space kept at q_r), so that q_d = q_r + Δq;
+//! * the torque the rigid model misses there, Δτ = τ_flex − τ_rigid at (q_d, q̇_r, q̈_r)
+//!   (link side, armature included, friction excluded).
+//!
+//! The trainer computes both from the plant's own model (its quasi-static inverse model,
+//! `tools/train`). The correction's rates are the derivatives of Δq along the reference
+//! ([`NnCorrectionLaw::joint_reference`]), not outputs: the network stays a function of the
+//! state, as the paper's Fig. 5 draws it, and a task it never saw is just another path
+//! through the same states.
+//!
+//! # The domain
+//!
+//! The network is valid only where it was trained: joint angles in the box of the start
+//! pose ± the half-width, rates and accelerations within their bounds. The trainer stores both as the
+//! weights file's `metadata` ([`Domain`]). A measured start pose or a rigid reference outside
+//! the box is refused, naming the variable and the bound ([`CorrectionNetwork::check_pose`]);
+//! a rate or an acceleration beyond its bound (the IK's rates jump when a task starts
+//! moving) is evaluated at the bound, with a warning.
+
+use crate::network::{load_weights, Layout};
+use adaptive_control::JointReference;
+use rbf_bp::{Network, Workspace};
+use rigid_arm::JointVector;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+use crate::JOINTS;
+
+/// Number of network inputs: q_r, q̇_r and q̈_r of the nine joints.
+pub const INPUTS: usize = 3 * JOINTS;
+/// Number of network outputs: Δq and Δτ of the nine joints.
+pub const OUTPUTS: usize = 2 * JOINTS;
+
+fn names(parts: &[&str]) -> Vec<String> {
+    parts
+        .iter()
+        .flat_map(|name| (1..=JOINTS).map(move |i| format!("{name}[{i}]")))
+        .collect()
+}
+
+/// The names of the inputs, in order (stored in the weights file and checked on loading):
+/// `q_r[i]`, `dq_r[i]`, `ddq_r[i]`.
+pub fn input_names() -> Vec<String> {
+    names(&["q_r", "dq_r", "ddq_r"])
+}
+
+/// The names of the outputs, in order: `q_offset[i]`, `tau_correction[i]`.
+pub fn output_names() -> Vec<String> {
+    names(&["q_offset", "tau_correction"])
+}
+
+/// Where the FMU looks for the correction network of the arm named `arm_name`.
+pub fn weights_path(resource_dir: &Path, arm_name: &str) -> PathBuf {
+    resource_dir
+        .join("weights")
+        .join(format!("{arm_name}_correction.json"))
+}
+
+/// The states a network was trained on (the weights file's `metadata.domain`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Domain {
+    /// The centre of the box of joint angles, rad.
+    pub start_pose: [f64; JOINTS],
+    /// Half the box's width in every joint, rad.
+    pub pose_half_width: f64,
+    /// Largest joint rate of the samples, rad/s.
+    pub rate_bound: f64,
+    /// Largest joint acceleration of the samples, rad/s^2.
+    pub acceleration_bound: f64,
+}
+
+impl Domain {
+    /// Refuses a domain that cannot be right (non-finite values, an empty box).
+    pub fn validate(&self) -> Result<(), String> {
+        if !self.start_pose.iter().all(|x| x.is_finite()) {
+            return Err("start_pose must be finite".into());
+        }
+        for (name, value) in [
+            ("pose_half_width", self.pose_half_width),
+            ("rate_bound", self.rate_bound),
+            ("acceleration_bound", self.acceleration_bound),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(format!("{name} = {value} must be positive"));
+            }
+        }
+        Ok(())
+    }
+
+    /// `[low, high]` of joint `i`'s angle (0-based).
+    pub fn pose_range(&self, i: usize) -> [f64; 2] {
+        [
+            self.start_pose[i] - self.pose_half_width,
+            self.start_pose[i] + self.pose_half_width,
+        ]
+    }
+
+    /// The first joint (0-based) whose angle in `q` is outside the box, if any.
+    pub fn joint_outside(&self, q: &JointVector) -> Option<usize> {
+        (0..JOINTS).find(|&i| {
+            let [low, high] = self.pose_range(i);
+            !(q[i] >= low && q[i] <= high)
+        })
+    }
+}
+
+/// What the trainer stores as the weights file's `metadata`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainingMetadata {
+    /// The states the network may be used on.
+    pub domain: Domain,
+    /// Smallest value of each output over the training set: the ranges the relative errors
+    /// are measured against.
+    pub target_min: Vec<f64>,
+    /// Largest value of each output, as `target_min`.
+    pub target_max: Vec<f64>,
+}
+
+/// The network's correction at one state of the rigid reference.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Correction {
+    /// Δq, rad.
+    pub q_offset: JointVector,
+    /// Δτ, N m.
+    pub torque: JointVector,
+}
+
+impl Correction {
+    /// The correction from an output vector laid out as [`output_names`].
+    pub fn from_outputs(outputs: &[f64; OUTPUTS]) -> Self {
+        Self {
+            q_offset: JointVector::from_column_slice(&outputs[..JOINTS]),
+            torque: JointVector::from_column_slice(&outputs[JOINTS..]),
+        }
+    }
+
+    /// The inverse of [`Self::from_outputs`] (the trainer's targets).
+    pub fn to_outputs(&self) -> [f64; OUTPUTS] {
+        let mut outputs = [0.0; OUTPUTS];
+        outputs[..JOINTS].copy_from_slice(self.q_offset.as_slice());
+        outputs[JOINTS..].copy_from_slice(self.torque.as_slice());
+        outputs
+    }
+}
+
+/// The network's input at the rigid reference's angles `q`, rates `dq` and accelerations
+/// `ddq`.
+pub fn network_input(q: &JointVector, dq: &JointVector, ddq: &JointVector) -> [f64; INPUTS] {
+    let mut input = [0.0; INPUTS];
+    for (k, part) in [q, dq, ddq].into_iter().enumerate() {
+        input[k * JOINTS..(k + 1) * JOINTS].copy_from_slice(part.as_slice());
+    }
+    input
+}
+
+/// A trained network loaded for one arm, with its domain. The buffers of its forward pass
+/// are the caller's ([`Self::workspace`], one per FMU instance), so that the network is
+/// shared by the FMU states of the instance and evaluated without allocating or locking.
+#[derive(Debug)]
+pub struct CorrectionNetwork {
+    network: Network,
+    metadata: TrainingMetadata,
+    path: PathBuf,
+}
+
+impl CorrectionNetwork {
+    /// Reads and checks the weights file `path` for the arm description whose content hash
+    /// is `arm_hash`. Every refusal names the file and what is wrong.
+    pub fn load(path: &Path, arm_hash: &str) -> Result<Self, String> {
+        let layout = Layout {
+            inputs: input_names(),
+            outputs: output_names(),
+            described: "27 inputs q_r, dq_r, ddq_r; 18 outputs q_offset, tau_correction",
+            trainer: "tools/train's train_correction",
+            metadata: "the domain the network was trained on",
+        };
+        let (network, metadata): (Network, TrainingMetadata) =
+            load_weights(path, arm_hash, &layout)?;
+        let file = path.display();
+        metadata
+            .domain
+            .validate()
+            .map_err(|e| format!("weights file {file}: metadata.domain: {e}"))?;
+        if metadata.target_min.len() != OUTPUTS || metadata.target_max.len() != OUTPUTS {
+            return Err(format!(
+                "weights file {file}: metadata.target_min/max need {OUTPUTS} values"
+            ));
+        }
+        Ok(Self {
+            network,
+            metadata,
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// The buffers [`Self::evaluate`] needs.
+    pub fn workspace(&self) -> Workspace {
+        self.network.workspace()
+    }
+
+    /// The states the network was trained on.
+    pub fn domain(&self) -> &Domain {
+        &self.metadata.domain
+    }
+
+    /// What training recorded (domain, ranges of the training targets).
+    pub fn metadata(&self) -> &TrainingMetadata {
+        &self.metadata
+    }
+
+    /// The network itself.
+    pub fn network(&self) -> &Network {
+        &self.network
+    }
+
+    /// The file the network was read from.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Refuses joint angles `q` outside the domain's box; `variable(i)` names the variable
+    /// that holds joint `i`'s angle (0-based) in the message.
+    pub fn check_pose(
+        &self,
+        q: &JointVector,
+        variable: impl Fn(usize) -> String,
+    ) -> Result<(), String> {
+        let domain = self.domain();
+        match domain.joint_outside(q) {
+            None => Ok(()),
+            Some(i) => {
+                let [low, high] = domain.pose_range(i);
+                Err(format!(
+                    "{} = {} rad is outside the domain the network ({}) was trained on: [{low}, {high}] rad (start pose {} +- {} rad)",
+                    variable(i),
+                    q[i],
+                    self.path.display(),
+                    domain.start_pose[i],
+                    domain.pose_half_width
+                ))
+            }
+        }
+    }
+
+    /// The forward pass at the angles `q`, rates `dq` and accelerations `ddq` with the
+    /// buffers `workspace` (of [`Self::workspace`]); allocates nothing. The caller keeps
+    /// `dq` and `ddq` within the domain.
+    pub fn evaluate(
+        &self,
+        workspace: &mut Workspace,
+        q: &JointVector,
+        dq: &JointVector,
+        ddq: &JointVector,
+    ) -> Result<Correction, String> {
+        let mut outputs = [0.0; OUTPUTS];
+        self.network
+            .forward(workspace, &network_input(q, dq, ddq), &mut outputs)
+            .map_err(|e| e.to_string())?;
+        if outputs.iter().any(|x| !x.is_finite()) {
+            return Err(format!(
+                "the network ({}) gave a non-finite output",
+                self.path.display()
+            ));
+        }
+        Ok(Correction::from_outputs(&outputs))
+    }
+}
+
+/// The time step of the differences along the reference that give the correction's
+/// rates, s: the correction changes on the scale of the task's period (seconds), so the
+/// truncation error is about (0.01 / period)^2 of the rate, and the network is smooth
+/// enough that rounding does not show at this step.
+const DIFFERENCE_STEP: f64 = 1e-2;
+
+/// Iterations of the start's fixed point q_r + Δq(q_r) = q_0; Δq changes by about a
+/// hundredth of itself per change of q_r, so each iteration gains two digits.
+const START_ITERATIONS: usize = 20;
+
+/// The `nn_correction` law: Part B (the adaptive law with its payload estimate) tracking the
+/// rigid reference corrected by the network, plus the network's torque correction.
+///
+/// With the IK's rigid reference (q_r, q̇_r, q̈_r) and the network's Δq, Δτ:
+///
+/// q_d = q_r + Δq,  q̇_d = q̇_r + dΔq/dt,  q̈_d = q̈_r + d²Δq/dt²
+///
+/// u = [M̂ a + Ĉ v + ĝ − E ξ + ε](q, q̇; q_d, q̇_d, q̈_d)  +  Δτ
+///
+/// The first bracket is the adaptive law (36), (44) exactly as in mode `adaptive`, at the
+/// measured state, with the adapting payload estimate θ̂. Δτ is what the flexible arm needs
+/// beyond the rigid model's inverse dynamics along the same motion; adding the flexible
+/// torque whole would count the rigid-body torque twice.
+///
+/// This is the law's design, made from the parameters: the payload estimate θ̂ it adapts
+/// is the caller's (the FMU's state).
+#[derive(Debug)]
+pub struct NnCorrectionLaw {
+    pub adaptive: adaptive_control::AdaptiveController,
+    pub network: CorrectionNetwork,
+}
+
+/// The corrected reference, the torque correction, and what of the reference was beyond
+/// the domain's bounds (evaluated at the bound).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CorrectedReference {
+    pub reference: JointReference,
+    pub torque: JointVector,
+    /// The first joint (0-based) whose rate was beyond the bound.
+    pub rate_clamped: Option<usize>,
+    /// The first joint (0-based) whose acceleration was beyond the bound.
+    pub acceleration_clamped: Option<usize>,
+}
+
+impl NnCorrectionLaw {
+    /// The network's correction of the rigid reference `rigid` (see the type's
+    /// documentation). Refuses a reference outside the domain's box, naming it.
+    pub fn joint_reference(
+        &self,
+        network_ws: &mut Workspace,
+        rigid: &JointReference,
+    ) -> Result<CorrectedReference, String> {
+        self.network.check_pose(&rigid.q, |i| {
+            format!(
+                "the rigid reference of joint {} (from the task or ee_ref_pos)",
+                i + 1
+            )
+        })?;
+        let domain = self.network.domain();
+        let within = |x: &JointVector, bound: f64| {
+            let outside = (0..JOINTS).find(|&i| x[i].abs() > bound);
+            (x.map(|v| v.clamp(-bound, bound)), outside)
+        };
+        let (dq, rate_clamped) = within(&rigid.dq, domain.rate_bound);
+        let (ddq, acceleration_clamped) = within(&rigid.ddq, domain.acceleration_bound);
+        // Along the reference: q(t + dt), q̇(t + dt) to second order, q̈ held.
+        let at = |ws: &mut Workspace, dt: f64| {
+            let q = rigid.q + dq * dt + ddq * (0.5 * dt * dt);
+            let (dq, _) = within(&(dq + ddq * dt), domain.rate_bound);
+            self.network.evaluate(ws, &q, &dq, &ddq)
+        };
+        let now = at(network_ws, 0.0)?;
+        let ahead = at(network_ws, DIFFERENCE_STEP)?.q_offset;
+        let behind = at(network_ws, -DIFFERENCE_STEP)?.q_offset;
+        let h = DIFFERENCE_STEP;
+        Ok(CorrectedReference {
+            reference: JointReference {
+                q: rigid.q + now.q_offset,
+                dq: rigid.dq + (ahead - behind) / (2.0 * h),
+                ddq: rigid.ddq + (ahead - 2.0 * now.q_offset + behind) / (h * h),
+            },
+            torque: now.torque,
+            rate_clamped,
+            acceleration_clamped,
+        })
+    }
+
+    /// The rigid reference's angles at rest whose corrected reference is the measured
+    /// start pose `q0`: q_r with q_r + Δq(q_r) = q_0, so that the reference starts where
+    /// the arm is instead of a deflection away.
+    pub fn rigid_start(
+        &self,
+        network_ws: &mut Workspace,
+        q0: &JointVector,
+    ) -> Result<JointVector, String> {
+        let rest = JointVector::zeros();
+        let mut q_r = *q0;
+        for _ in 0..START_ITERATIONS {
+            let offset = self
+                .network
+                .evaluate(network_ws, &q_r, &rest, &rest)?
+                .q_offset;
+            let next = q0 - offset;
+            let change = (next - q_r).amax();
+            q_r = next;
+            if change <= 1e-14 {
+                break;
+            }
+        }
+        Ok(q_r)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped(arm: &str) -> (PathBuf, String) {
+        let crate_dir = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let description = arm::ArmDescription::load(arm, Some(&arm::shipped_dir().join("..")))
+            .expect("shipped description");
+        (weights_path(crate_dir, arm), description.content_hash())
+    }
+
+    #[test]
+    fn the_layout_is_nine_angles_and_accelerations_to_nine_offsets_and_torques() {
+        let correction = Correction {
+            q_offset: JointVector::from_fn(|i, _| i as f64),
+            torque: JointVector::from_fn(|i, _| 10.0 + i as f64),
+        };
+        let outputs = correction.to_outputs();
+        assert_eq!(outputs[JOINTS + 2], 12.0);
+        assert_eq!(Correction::from_outputs(&outputs), correction);
+        let q = JointVector::from_fn(|i, _| i as f64);
+        let input = network_input(&q, &(q * 2.0), &(q * 3.0));
+        assert_eq!(
+            (input[3], input[JOINTS + 3], input[2 * JOINTS + 3]),
+            (3.0, 6.0, 9.0)
+        );
+        assert_eq!(input_names()[2 * JOINTS], "ddq_r[1]");
+        assert_eq!(output_names()[OUTPUTS - 1], "tau_correction[9]");
+    }
+
+    #[test]
+    fn the_shipped_weights_load_and_a_foreign_layout_is_refused_naming_the_file() {
+        let (path, hash) = shipped("lab9");
+        let network = CorrectionNetwork::load(&path, &hash).expect("shipped weights");
+        let domain = network.domain().clone();
+        let mut q = JointVector::from_column_slice(&domain.start_pose);
+        network.check_pose(&q, |i| format!("q[{}]", i + 1)).unwrap();
+        q[4] += 1.01 * domain.pose_half_width;
+        let error = network
+            .check_pose(&q, |i| format!("input 'q[{}]'", i + 1))
+            .unwrap_err();
+        assert!(
+            error.contains("input 'q[5]'") && error.contains(&path.display().to_string()),
+            "{error}"
+        );
+
+        let mut weights = rbf_bp::Weights::load(&path, &hash).expect("shipped weights");
+        weights.input_names.swap(0, 1);
+        let copy = std::env::temp_dir().join(format!("nn_layout_{}.json", std::process::id()));
+        weights.save(&copy).expect("save");
+        let error = CorrectionNetwork::load(&copy, &hash).unwrap_err();
+        let _ = std::fs::remove_file(&copy);
+        assert!(
+            error.contains(&copy.display().to_string()) && error.contains("retrain"),
+            "{error}"
+        );
+    }
+}

@@ -51,7 +51,7 @@ def libcosim_closed_loop(arm: str, scenario: str, controller: str, system_step: 
     refs = {e: {v.name.decode(): v.reference for v in execution.slave_variables(index[e])} for e in SIGNALS}
     # the String and its Integer code both: the file sets both, and a String beside another
     # code is a contradiction the controller refuses
-    mode_code = ["pid", "adaptive", "nn_adaptive"].index(law["mode"]) + 1
+    mode_code = ["pid", "adaptive", "nn_adaptive", "nn_correction"].index(law["mode"]) + 1
     scenario_code = ["hold", "track", "external"].index(scenario) + 1
     for name, text, code in [("mode", law["mode"], mode_code), ("scenario", scenario, scenario_code)]:
         assert execution.string_initial_value(index["controller"], refs["controller"][name], text)
@@ -127,3 +127,24 @@ def test_libcosim_runs_the_2ms_system_file_bounded_and_as_the_fmpy_masters_jacob
     for axis in "xyz":
         ours, fmpy = m[axis]["peak"], theirs[axis]["peak"]
         assert abs(ours - fmpy) <= 1e-8 * fmpy, f"peak {axis}: libcosim {ours!r} mm, fmpy master {fmpy!r} mm"
+
+
+@pytest.mark.parametrize("scenario", ["hold", "track"])
+def test_libcosim_runs_nn_correction_as_the_fmpy_masters_jacobi_matrix(scenario):
+    """Mode nn_correction in the second master: lab9's shipped 1 ms system file with the mode
+    set as a start value (String and code) runs the whole experiment in libcosim with the
+    peak errors of the matrix's Jacobi 1 ms run in the fmpy master to 1e-8 of the run's
+    largest peak (measured: 1.3e-9 at most, on `track`'s out-of-plane y, 0.37 mm, where the
+    two masters part by 4e-9 mm; 1.5e-11 at most on the other axes)."""
+    m = libcosim_closed_loop("lab9", scenario, "nn_correction")
+    print(f"libcosim, lab9 {scenario} nn_correction: {experiments.describe(m)}")
+    assert m["bounded"], experiments.describe(m)
+    coupling = experiments.couplings(CONFIG)["jacobi-1ms"]
+    run = experiments.Run("lab9", scenario, "nn_correction", CONFIG["arms"]["lab9"]["duration"],
+                          CONFIG["arms"]["lab9"]["startup"], coupling)
+    _, theirs = experiments.measure(CONFIG, run)
+    scale = max(theirs[axis]["peak"] for axis in "xyz")
+    for axis in "xyz":
+        ours, fmpy = m[axis]["peak"], theirs[axis]["peak"]
+        print(f"  peak {axis}: libcosim {ours!r}, fmpy {fmpy!r}, apart {abs(ours - fmpy) / scale:.2e} of {scale:.2f} mm")
+        assert abs(ours - fmpy) <= 1e-8 * scale, f"peak {axis}: libcosim {ours!r} mm, fmpy master {fmpy!r} mm"

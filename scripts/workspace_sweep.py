@@ -1,11 +1,11 @@
 """The workspace sweep (issue 12, item 5): per arm, seeded random tasks from random start
 poses inside the correction network's domain, each run with `adaptive` (DOB off) and
-`nn_correction` + DOB, the three FMUs of the arm's SSP file in the fmpy master (Gauss-Seidel,
-1 ms). Writes build/report/workspace/summary.md, summary.json and ratios.png (the ratios as
+`nn_correction` + DOB, the three FMUs of the arm's SSP file in the fmpy master at 1 ms
+(Gauss-Seidel, or with --scheme jacobi the coupling of libcosim and OMSimulator). Writes build/report/workspace/summary.md, summary.json and ratios.png (the ratios as
 a strip plot per arm).
 
     scripts/workspace_sweep.py [--arms lab9,orbit9] [--tasks 20] [--seed 1] [--duration S]
-                               [--jobs N] [--out DIR]
+                               [--scheme gauss-seidel|jacobi] [--jobs N] [--out DIR]
 
 The tasks cycle through three kinds:
 - `hold`: the controller's own scenario, a null-space reciprocation of random amplitude and
@@ -114,7 +114,7 @@ def external(task: Task, start: np.ndarray, t: float) -> tuple[np.ndarray, np.nd
 ERR = [f"controller.ee_err[{k}]" for k in (1, 2, 3)]
 
 
-def run(task: Task, controller: str) -> dict:
+def run(task: Task, controller: str, scheme: str = "gauss-seidel") -> dict:
     """One task with one controller: peak |error| in x, y, z (mm) over the whole run, or the
     failure."""
     law = experiments.load_config()["controllers"][controller]
@@ -122,7 +122,8 @@ def run(task: Task, controller: str) -> dict:
     overrides = {"dob": {"enable_dob": bool(law["enable_dob"])}, "controller": {"period": task.period}}
     if task.kind == "hold":
         overrides["controller"]["null_amplitude"] = task.null_amplitude
-    system = master.three_fmus(task.arm, law["mode"], scenario, list(task.q0), overrides=overrides)
+    system = master.three_fmus(task.arm, law["mode"], scenario, list(task.q0), scheme=scheme,
+                               overrides=overrides)
     peaks = np.zeros(3)
     try:
         controller_unit = system.units["controller"]
@@ -154,13 +155,13 @@ def ratio(adaptive: dict, network: dict) -> float | None:
 
 
 def _job(args):
-    task, controller = args
-    return run(task, controller)
+    return run(*args)
 
 
-def sweep(arms: list[str], count: int, seed: int, duration: float | None, jobs: int) -> list[dict]:
+def sweep(arms: list[str], count: int, seed: int, duration: float | None, jobs: int,
+          scheme: str = "gauss-seidel") -> list[dict]:
     all_tasks = [t for arm in arms for t in tasks(arm, count, seed, duration)]
-    work = [(t, c) for t in all_tasks for c in CONTROLLERS]
+    work = [(t, c, scheme) for t in all_tasks for c in CONTROLLERS]
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         results = list(pool.map(_job, work))
     by = {(w[0].arm, w[0].index, w[1]): r for w, r in zip(work, results)}
@@ -239,6 +240,7 @@ def main(argv=None) -> int:
     p.add_argument("--tasks", type=int, default=20, help="tasks per arm (default: %(default)s)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--duration", type=float, help="simulated seconds per run (default: the arm's)")
+    p.add_argument("--scheme", choices=["gauss-seidel", "jacobi"], default="gauss-seidel")
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
     p.add_argument("--out", type=Path, default=OUT)
     args = p.parse_args(argv)
@@ -247,12 +249,13 @@ def main(argv=None) -> int:
     if unknown:
         print(f"workspace_sweep: no pace for arm(s) {', '.join(unknown)} (have {', '.join(PACE)})", file=sys.stderr)
         return 2
-    rows = sweep(arms, args.tasks, args.seed, args.duration, args.jobs)
+    rows = sweep(arms, args.tasks, args.seed, args.duration, args.jobs, args.scheme)
     args.out.mkdir(parents=True, exist_ok=True)
     table = markdown(rows, arms)
     (args.out / "summary.md").write_text(table)
     (args.out / "summary.json").write_text(json.dumps(
-        {"rows": rows, "statistics": {arm: statistics(rows, arm) for arm in arms}, "seed": args.seed}, indent=2))
+        {"rows": rows, "statistics": {arm: statistics(rows, arm) for arm in arms}, "seed": args.seed,
+         "scheme": args.scheme}, indent=2))
     strip_plot(rows, arms, args.out / "ratios.png")
     print(table)
     print(f"report: {args.out}")

@@ -2,7 +2,8 @@
 the rigid reference's state to the flexible correction, so the controller runs from a start
 pose that is not the nominal one and on an `external` trajectory, which mode nn_adaptive (the
 network of the paper's task family) refuses. Each run is the three FMUs
-of the arm's SSP file in the fmpy master (Gauss-Seidel, 1 ms) on lab9, whose booms sag by
+of the arm's SSP file in the fmpy master at 1 ms, under Gauss-Seidel and under Jacobi
+(libcosim's and OMSimulator's coupling), on lab9, whose booms sag by
 about 40 mm at the end effector; the measure is the peak end-effector error after the first
 half second, against mode adaptive (the rigid model alone) on the same task."""
 
@@ -12,6 +13,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
@@ -32,16 +34,20 @@ def peak_error(out: dict) -> float:
     return float(err[out["time"] > SETTLE].max())
 
 
-def test_nn_correction_holds_from_a_start_pose_that_is_not_the_nominal_one():
+SCHEMES = ["gauss-seidel", "jacobi"]
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_nn_correction_holds_from_a_start_pose_that_is_not_the_nominal_one(scheme):
     peaks = {}
     for mode in ("adaptive", "nn_correction"):
-        system = master.three_fmus("lab9", mode, "hold", OFF_NOMINAL,
+        system = master.three_fmus("lab9", mode, "hold", OFF_NOMINAL, scheme=scheme,
                                    overrides={"controller": {"null_amplitude": 0.1}})
         try:
             peaks[mode] = peak_error(system.run(3.0, STEP, ERR))
         finally:
             system.close()
-    print(f"lab9 hold from {OFF_NOMINAL.round(3).tolist()}: peak end-effector error after {SETTLE} s,"
+    print(f"{scheme}, lab9 hold from {OFF_NOMINAL.round(3).tolist()}: peak end-effector error after {SETTLE} s,"
           f" mm: {({k: round(v * 1e3, 3) for k, v in peaks.items()})}")
     assert peaks["nn_correction"] <= 0.47 * peaks["adaptive"], peaks
 
@@ -55,8 +61,8 @@ def smooth_path(start: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
     return start + offset, rate
 
 
-def run_external(mode: str, duration: float) -> float:
-    system = master.three_fmus("lab9", mode, "external", START_POSE)
+def run_external(mode: str, duration: float, scheme: str) -> float:
+    system = master.three_fmus("lab9", mode, "external", START_POSE, scheme=scheme)
     try:
         controller = system.units["controller"]
         vr = [controller.vr[f"ee_ref_{kind}[{k}]"] for kind in ("pos", "vel") for k in (1, 2, 3)]
@@ -74,8 +80,9 @@ def run_external(mode: str, duration: float) -> float:
     return peak_error({"time": np.array(times), **{name: errors[:, j] for j, name in enumerate(ERR)}})
 
 
-def test_nn_correction_follows_an_external_trajectory():
-    peaks = {mode: run_external(mode, 4.0) for mode in ("adaptive", "nn_correction")}
-    print(f"lab9 external (6 cm x, 1.5 cm z, 4 s): peak end-effector error after {SETTLE} s, mm:"
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_nn_correction_follows_an_external_trajectory(scheme):
+    peaks = {mode: run_external(mode, 4.0, scheme) for mode in ("adaptive", "nn_correction")}
+    print(f"{scheme}, lab9 external (6 cm x, 1.5 cm z, 4 s): peak end-effector error after {SETTLE} s, mm:"
           f" {({k: round(v * 1e3, 3) for k, v in peaks.items()})}")
     assert peaks["nn_correction"] <= 0.47 * peaks["adaptive"], peaks

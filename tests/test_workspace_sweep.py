@@ -43,9 +43,12 @@ def test_an_external_path_starts_at_rest_and_its_velocity_is_its_derivative(kind
     assert ws.external(task, start, task.period / 2)[0][0] <= start[0]
 
 
-def test_a_short_sweep_runs_every_kind_with_both_controllers(tmp_path):
-    assert ws.main(["--arms", "lab9", "--tasks", "3", "--duration", "1.0", "--jobs", "2", "--out", str(tmp_path)]) == 0
+@pytest.mark.parametrize("scheme", ["gauss-seidel", "jacobi"])
+def test_a_short_sweep_runs_every_kind_with_both_controllers(tmp_path, scheme):
+    assert ws.main(["--arms", "lab9", "--tasks", "3", "--duration", "1.0", "--jobs", "2", "--scheme", scheme,
+                    "--out", str(tmp_path)]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["scheme"] == scheme
     assert [r["task"]["kind"] for r in summary["rows"]] == list(ws.KINDS)
     for row in summary["rows"]:
         for controller in ws.CONTROLLERS:

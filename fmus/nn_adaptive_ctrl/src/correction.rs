@@ -31,9 +31,9 @@
 //! a rate or an acceleration beyond its bound (the IK's rates jump when a task starts
 //! moving) is evaluated at the bound, with a warning.
 
-use crate::network::{load_weights, Layout};
+use crate::network::{Layout, TrainedNetwork};
 use adaptive_control::JointReference;
-use rbf_bp::{Network, Workspace};
+use rbf_bp::Workspace;
 use rigid_arm::JointVector;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -169,15 +169,8 @@ pub fn network_input(q: &JointVector, dq: &JointVector, ddq: &JointVector) -> [f
     input
 }
 
-/// A trained network loaded for one arm, with its domain. The buffers of its forward pass
-/// are the caller's ([`Self::workspace`], one per FMU instance), so that the network is
-/// shared by the FMU states of the instance and evaluated without allocating or locking.
-#[derive(Debug)]
-pub struct CorrectionNetwork {
-    network: Network,
-    metadata: TrainingMetadata,
-    path: PathBuf,
-}
+/// The network of the flexible correction (mode `nn_correction`).
+pub type CorrectionNetwork = TrainedNetwork<TrainingMetadata>;
 
 impl CorrectionNetwork {
     /// Reads and checks the weights file `path` for the arm description whose content hash
@@ -190,9 +183,8 @@ impl CorrectionNetwork {
             trainer: "tools/train's train_correction",
             metadata: "the domain the network was trained on",
         };
-        let (network, metadata): (Network, TrainingMetadata) =
-            load_weights(path, arm_hash, &layout)?;
-        let file = path.display();
+        let loaded = Self::read(path, arm_hash, &layout)?;
+        let (metadata, file) = (loaded.metadata(), path.display());
         metadata
             .domain
             .validate()
@@ -202,36 +194,12 @@ impl CorrectionNetwork {
                 "weights file {file}: metadata.target_min/max need {OUTPUTS} values"
             ));
         }
-        Ok(Self {
-            network,
-            metadata,
-            path: path.to_path_buf(),
-        })
-    }
-
-    /// The buffers [`Self::evaluate`] needs.
-    pub fn workspace(&self) -> Workspace {
-        self.network.workspace()
+        Ok(loaded)
     }
 
     /// The states the network was trained on.
     pub fn domain(&self) -> &Domain {
-        &self.metadata.domain
-    }
-
-    /// What training recorded (domain, ranges of the training targets).
-    pub fn metadata(&self) -> &TrainingMetadata {
-        &self.metadata
-    }
-
-    /// The network itself.
-    pub fn network(&self) -> &Network {
-        &self.network
-    }
-
-    /// The file the network was read from.
-    pub fn path(&self) -> &Path {
-        &self.path
+        &self.metadata().domain
     }
 
     /// Refuses joint angles `q` outside the domain's box; `variable(i)` names the variable
@@ -250,7 +218,7 @@ impl CorrectionNetwork {
                     "{} = {} rad is outside the domain the network ({}) was trained on: [{low}, {high}] rad (start pose {} +- {} rad)",
                     variable(i),
                     q[i],
-                    self.path.display(),
+                    self.path().display(),
                     domain.start_pose[i],
                     domain.pose_half_width
                 ))
@@ -269,15 +237,7 @@ impl CorrectionNetwork {
         ddq: &JointVector,
     ) -> Result<Correction, String> {
         let mut outputs = [0.0; OUTPUTS];
-        self.network
-            .forward(workspace, &network_input(q, dq, ddq), &mut outputs)
-            .map_err(|e| e.to_string())?;
-        if outputs.iter().any(|x| !x.is_finite()) {
-            return Err(format!(
-                "the network ({}) gave a non-finite output",
-                self.path.display()
-            ));
-        }
+        self.forward_finite(workspace, &network_input(q, dq, ddq), &mut outputs)?;
         Ok(Correction::from_outputs(&outputs))
     }
 }
@@ -291,6 +251,8 @@ const DIFFERENCE_STEP: f64 = 1e-2;
 /// Iterations of the start's fixed point q_r + Δq(q_r) = q_0; Δq changes by about a
 /// hundredth of itself per change of q_r, so each iteration gains two digits.
 const START_ITERATIONS: usize = 20;
+/// Largest change of q_r, rad, at which the start's fixed point counts as reached.
+const START_TOLERANCE: f64 = 1e-14;
 
 /// The `nn_correction` law: Part B (the adaptive law with its payload estimate) tracking the
 /// rigid reference corrected by the network, plus the network's torque correction.
@@ -320,10 +282,37 @@ pub struct NnCorrectionLaw {
 pub struct CorrectedReference {
     pub reference: JointReference,
     pub torque: JointVector,
-    /// The first joint (0-based) whose rate was beyond the bound.
-    pub rate_clamped: Option<usize>,
-    /// The first joint (0-based) whose acceleration was beyond the bound.
-    pub acceleration_clamped: Option<usize>,
+    /// The first rate, else the first acceleration, of the rigid reference beyond its bound.
+    pub beyond_bound: Option<BeyondBound>,
+}
+
+/// A rate or acceleration of the rigid reference beyond the domain's bound.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BeyondBound {
+    /// "rate" or "acceleration".
+    pub what: &'static str,
+    /// 0-based.
+    pub joint: usize,
+    pub value: f64,
+    pub bound: f64,
+    pub unit: &'static str,
+}
+
+impl BeyondBound {
+    /// The warning at the reference's time `time`.
+    pub fn message(&self, time: f64) -> String {
+        let Self {
+            what,
+            value,
+            bound,
+            unit,
+            ..
+        } = self;
+        format!(
+            "t = {time} s: the reference's {what} of joint {} ({value:.4} {unit}) is beyond the correction network's domain (+-{bound} {unit}); the correction is evaluated at the bound until the reference is back inside",
+            self.joint + 1
+        )
+    }
 }
 
 impl NnCorrectionLaw {
@@ -341,16 +330,32 @@ impl NnCorrectionLaw {
             )
         })?;
         let domain = self.network.domain();
-        let within = |x: &JointVector, bound: f64| {
-            let outside = (0..JOINTS).find(|&i| x[i].abs() > bound);
-            (x.map(|v| v.clamp(-bound, bound)), outside)
+        let within = |x: &JointVector, bound: f64| x.map(|v| v.clamp(-bound, bound));
+        let beyond = |x: &JointVector, bound: f64, what, unit| {
+            (0..JOINTS)
+                .find(|&i| x[i].abs() > bound)
+                .map(|joint| BeyondBound {
+                    what,
+                    joint,
+                    value: x[joint],
+                    bound,
+                    unit,
+                })
         };
-        let (dq, rate_clamped) = within(&rigid.dq, domain.rate_bound);
-        let (ddq, acceleration_clamped) = within(&rigid.ddq, domain.acceleration_bound);
+        let beyond_bound = beyond(&rigid.dq, domain.rate_bound, "rate", "rad/s").or_else(|| {
+            beyond(
+                &rigid.ddq,
+                domain.acceleration_bound,
+                "acceleration",
+                "rad/s^2",
+            )
+        });
+        let dq = within(&rigid.dq, domain.rate_bound);
+        let ddq = within(&rigid.ddq, domain.acceleration_bound);
         // Along the reference: q(t + dt), q̇(t + dt) to second order, q̈ held.
         let at = |ws: &mut Workspace, dt: f64| {
             let q = rigid.q + dq * dt + ddq * (0.5 * dt * dt);
-            let (dq, _) = within(&(dq + ddq * dt), domain.rate_bound);
+            let dq = within(&(dq + ddq * dt), domain.rate_bound);
             self.network.evaluate(ws, &q, &dq, &ddq)
         };
         let now = at(network_ws, 0.0)?;
@@ -364,8 +369,7 @@ impl NnCorrectionLaw {
                 ddq: rigid.ddq + (ahead - 2.0 * now.q_offset + behind) / (h * h),
             },
             torque: now.torque,
-            rate_clamped,
-            acceleration_clamped,
+            beyond_bound,
         })
     }
 
@@ -387,11 +391,14 @@ impl NnCorrectionLaw {
             let next = q0 - offset;
             let change = (next - q_r).amax();
             q_r = next;
-            if change <= 1e-14 {
-                break;
+            if change <= START_TOLERANCE {
+                return Ok(q_r);
             }
         }
-        Ok(q_r)
+        Err(format!(
+            "the rigid reference's start q_r + dq(q_r) = q[..] did not converge in {START_ITERATIONS} iterations (the network {} is not a small correction there)",
+            self.network.path().display()
+        ))
     }
 }
 
@@ -407,7 +414,7 @@ mod tests {
     }
 
     #[test]
-    fn the_layout_is_nine_angles_and_accelerations_to_nine_offsets_and_torques() {
+    fn the_layout_is_nine_angles_rates_and_accelerations_to_nine_offsets_and_torques() {
         let correction = Correction {
             q_offset: JointVector::from_fn(|i, _| i as f64),
             torque: JointVector::from_fn(|i, _| 10.0 + i as f64),

@@ -628,22 +628,11 @@ fn control(
         // nn_correction: the network corrects the IK's rigid reference for the flexible
         // arm and adds the torque the rigid model misses (correction::NnCorrectionLaw).
         LawDesign::NnCorrection { law, .. } => {
-            let network_ws = ws
-                .network
-                .as_mut()
-                .ok_or("the workspace has no buffers for the network")?;
-            let corrected = law.joint_reference(network_ws, &r)?;
-            let at_bound =
-                corrected.rate_clamped.is_some() || corrected.acceleration_clamped.is_some();
-            if at_bound && !state.network_at_bound {
-                warnings.push(bound_warning(
-                    &corrected,
-                    law.network.domain(),
-                    &r,
-                    reference.time,
-                ));
+            let corrected = law.joint_reference(network_workspace(ws)?, &r)?;
+            if let (Some(beyond), false) = (&corrected.beyond_bound, state.network_at_bound) {
+                warnings.push(beyond.message(reference.time));
             }
-            state.network_at_bound = at_bound;
+            state.network_at_bound = corrected.beyond_bound.is_some();
             (corrected.reference, corrected.torque)
         }
         _ => (r, JointVector::zeros()),
@@ -701,30 +690,11 @@ fn control(
     Ok(warnings)
 }
 
-/// The warning that the correction network is evaluated at its domain's bound for the
-/// rigid reference `r` at `time`.
-fn bound_warning(
-    corrected: &correction::CorrectedReference,
-    domain: &correction::Domain,
-    r: &JointReference,
-    time: f64,
-) -> String {
-    let (what, i, value, bound, unit) =
-        match (corrected.rate_clamped, corrected.acceleration_clamped) {
-            (Some(i), _) => ("rate", i, r.dq[i], domain.rate_bound, "rad/s"),
-            (None, Some(i)) => (
-                "acceleration",
-                i,
-                r.ddq[i],
-                domain.acceleration_bound,
-                "rad/s^2",
-            ),
-            (None, None) => return String::new(),
-        };
-    format!(
-        "t = {time} s: the reference's {what} of joint {} ({value:.4} {unit}) is beyond the correction network's domain (+-{bound} {unit}); the correction is evaluated at the bound until the reference is back inside",
-        i + 1
-    )
+/// The buffers of the network's forward pass (modes `nn_adaptive` and `nn_correction`).
+fn network_workspace(ws: &mut Workspace) -> Result<&mut rbf_bp::Workspace, String> {
+    ws.network
+        .as_mut()
+        .ok_or_else(|| "the workspace has no buffers for the network".into())
 }
 
 /// That the reference's start is one initialisation makes of the parameters: the start
@@ -940,22 +910,19 @@ impl Model for NnAdaptiveCtrl {
                 .map_err(|e| format!("mode {}: {e}", built.mode))?;
         }
         let scenario = built.reference.scenario;
-        let mut reference = built.reference.start(&built.rigid, &mut ws.arm, &q0);
-        if let LawDesign::NnCorrection { law, .. } = &built.law {
-            law.network
-                .check_pose(&q0, |i| format!("input 'q[{}]'", i + 1))
-                .map_err(|e| format!("mode {}: {e}", built.mode))?;
-            // The rigid reference starts where its correction is the measured pose, and its
-            // null space is drawn there, not a deflection away.
-            let network_ws = ws
-                .network
-                .as_mut()
-                .ok_or("the workspace has no buffers for the network")?;
-            let rigid_start = law.rigid_start(network_ws, &q0)?;
-            reference = built
-                .reference
-                .start(&built.rigid, &mut ws.arm, &rigid_start);
-        }
+        // nn_correction: the rigid reference starts where its correction is the measured
+        // pose, and its null space is drawn there, not a deflection away.
+        let start = match &built.law {
+            LawDesign::NnCorrection { law, .. } => {
+                law.network
+                    .check_pose(&q0, |i| format!("input 'q[{}]'", i + 1))
+                    .map_err(|e| format!("mode {}: {e}", built.mode))?;
+                law.rigid_start(network_workspace(ws)?, &q0)
+                    .map_err(|e| format!("mode {}: {e}", built.mode))?
+            }
+            _ => q0,
+        };
+        let mut reference = built.reference.start(&built.rigid, &mut ws.arm, &start);
         let mut warnings = Vec::new();
         if p.anchor_at_measured && scenario != Scenario::External {
             // A flexible arm at rest is not where the rigid model puts it (lab9's booms sag

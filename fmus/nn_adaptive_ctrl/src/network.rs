@@ -234,101 +234,66 @@ pub(crate) struct Layout {
     pub metadata: &'static str,
 }
 
-/// Reads the weights file `path` for the arm description whose content hash is `arm_hash`,
-/// checks its layout against `layout` and its metadata as the trainer's record `M`. Every
-/// refusal names the file and what is wrong.
-pub(crate) fn load_weights<M: serde::de::DeserializeOwned>(
-    path: &Path,
-    arm_hash: &str,
-    layout: &Layout,
-) -> Result<(Network, M), String> {
-    let weights = Weights::load(path, arm_hash).map_err(|e| e.to_string())?;
-    let file = path.display();
-    if weights.input_names != layout.inputs
-        || weights.output_names != layout.outputs
-        || weights.dimensions.inputs != layout.inputs.len()
-        || weights.dimensions.outputs != layout.outputs.len()
-    {
-        return Err(format!(
-            "weights file {file}: the network's inputs or outputs ({} inputs {:?}, {} outputs {:?}) are not those of this controller ({}); retrain it with {}",
-            weights.dimensions.inputs,
-            weights.input_names,
-            weights.dimensions.outputs,
-            weights.output_names,
-            layout.described,
-            layout.trainer
-        ));
-    }
-    let metadata = weights
-        .metadata
-        .clone()
-        .ok_or_else(|| format!("weights file {file}: no metadata ({})", layout.metadata))?;
-    let metadata: M = serde_json::from_value(metadata).map_err(|e| {
-        format!("weights file {file}: metadata is not the training record of tools/train: {e}")
-    })?;
-    let network = weights
-        .to_network()
-        .map_err(|e| format!("weights file {file}: {e}"))?;
-    Ok((network, metadata))
-}
-
-/// A trained network loaded for one arm, with its task family. The buffers of its forward
-/// pass are the caller's ([`Self::workspace`], one per FMU instance), so that the network
-/// is shared by the FMU states of the instance and evaluated without allocating or locking.
+/// A trained network loaded for one arm with its trainer's record `M` (the weights file's
+/// `metadata`) and the file it came from: what both networks of the controller are. The
+/// buffers of its forward pass are the caller's ([`Self::workspace`], one per FMU instance),
+/// so that the network is shared by the FMU states of the instance and evaluated without
+/// allocating or locking.
 #[derive(Debug)]
-pub struct JointNetwork {
+pub struct TrainedNetwork<M> {
     network: Network,
-    task_family: TaskFamily,
-    metadata: TrainingMetadata,
+    metadata: M,
     path: PathBuf,
 }
 
-impl JointNetwork {
-    /// Reads and checks the weights file `path` for the arm description whose content hash
-    /// is `arm_hash`. Every refusal names the file and what is wrong.
-    pub fn load(path: &Path, arm_hash: &str) -> Result<Self, String> {
-        let layout = Layout {
-            inputs: INPUT_NAMES.iter().map(|s| s.to_string()).collect(),
-            outputs: output_names(),
-            described: "12 inputs x_d, v_d, phase, scenario, amplitudes, angular frequency; 36 outputs q_d, dq_d_dphase, ddq_d_dphase2, tau",
-            trainer: "tools/train's train",
-            metadata: "the task family the network was trained on",
-        };
-        let (network, metadata): (Network, TrainingMetadata) =
-            load_weights(path, arm_hash, &layout)?;
+impl<M: serde::de::DeserializeOwned> TrainedNetwork<M> {
+    /// Reads the weights file `path` for the arm description whose content hash is
+    /// `arm_hash`, checks its layout against `layout` and its metadata as the trainer's
+    /// record `M`. Every refusal names the file and what is wrong.
+    pub(crate) fn read(path: &Path, arm_hash: &str, layout: &Layout) -> Result<Self, String> {
+        let weights = Weights::load(path, arm_hash).map_err(|e| e.to_string())?;
         let file = path.display();
-        metadata
-            .task_family
-            .validate()
-            .map_err(|e| format!("weights file {file}: metadata.task_family: {e}"))?;
-        if metadata.physical_target_min.len() != OUTPUTS
-            || metadata.physical_target_max.len() != OUTPUTS
+        if weights.input_names != layout.inputs
+            || weights.output_names != layout.outputs
+            || weights.dimensions.inputs != layout.inputs.len()
+            || weights.dimensions.outputs != layout.outputs.len()
         {
             return Err(format!(
-                "weights file {file}: metadata.physical_target_min/max need {OUTPUTS} values"
+                "weights file {file}: the network's inputs or outputs ({} inputs {:?}, {} outputs {:?}) are not those of this controller ({}); retrain it with {}",
+                weights.dimensions.inputs,
+                weights.input_names,
+                weights.dimensions.outputs,
+                weights.output_names,
+                layout.described,
+                layout.trainer
             ));
         }
-        let task_family = metadata.task_family.clone();
+        let metadata = weights
+            .metadata
+            .clone()
+            .ok_or_else(|| format!("weights file {file}: no metadata ({})", layout.metadata))?;
+        let metadata: M = serde_json::from_value(metadata).map_err(|e| {
+            format!("weights file {file}: metadata is not the training record of tools/train: {e}")
+        })?;
+        let network = weights
+            .to_network()
+            .map_err(|e| format!("weights file {file}: {e}"))?;
         Ok(Self {
             network,
-            task_family,
             metadata,
             path: path.to_path_buf(),
         })
     }
+}
 
-    /// The buffers [`Self::evaluate`] needs.
+impl<M> TrainedNetwork<M> {
+    /// The buffers of the forward pass.
     pub fn workspace(&self) -> Workspace {
         self.network.workspace()
     }
 
-    /// The task family the network was trained on.
-    pub fn task_family(&self) -> &TaskFamily {
-        &self.task_family
-    }
-
-    /// What training recorded (task family, ranges of the training targets).
-    pub fn metadata(&self) -> &TrainingMetadata {
+    /// What training recorded.
+    pub fn metadata(&self) -> &M {
         &self.metadata
     }
 
@@ -342,6 +307,62 @@ impl JointNetwork {
         &self.path
     }
 
+    /// The forward pass at `input` into `outputs` with the buffers `workspace` (of
+    /// [`Self::workspace`]); allocates nothing; a non-finite output is an error.
+    pub(crate) fn forward_finite(
+        &self,
+        workspace: &mut Workspace,
+        input: &[f64],
+        outputs: &mut [f64],
+    ) -> Result<(), String> {
+        self.network
+            .forward(workspace, input, outputs)
+            .map_err(|e| e.to_string())?;
+        if outputs.iter().any(|x| !x.is_finite()) {
+            return Err(format!(
+                "the network ({}) gave a non-finite output",
+                self.path.display()
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The network of the task family (mode `nn_adaptive`).
+pub type JointNetwork = TrainedNetwork<TrainingMetadata>;
+
+impl JointNetwork {
+    /// Reads and checks the weights file `path` for the arm description whose content hash
+    /// is `arm_hash`. Every refusal names the file and what is wrong.
+    pub fn load(path: &Path, arm_hash: &str) -> Result<Self, String> {
+        let layout = Layout {
+            inputs: INPUT_NAMES.iter().map(|s| s.to_string()).collect(),
+            outputs: output_names(),
+            described: "12 inputs x_d, v_d, phase, scenario, amplitudes, angular frequency; 36 outputs q_d, dq_d_dphase, ddq_d_dphase2, tau",
+            trainer: "tools/train's train",
+            metadata: "the task family the network was trained on",
+        };
+        let loaded = Self::read(path, arm_hash, &layout)?;
+        let (metadata, file) = (&loaded.metadata, path.display());
+        metadata
+            .task_family
+            .validate()
+            .map_err(|e| format!("weights file {file}: metadata.task_family: {e}"))?;
+        if metadata.physical_target_min.len() != OUTPUTS
+            || metadata.physical_target_max.len() != OUTPUTS
+        {
+            return Err(format!(
+                "weights file {file}: metadata.physical_target_min/max need {OUTPUTS} values"
+            ));
+        }
+        Ok(loaded)
+    }
+
+    /// The task family the network was trained on.
+    pub fn task_family(&self) -> &TaskFamily {
+        &self.metadata.task_family
+    }
+
     /// Refuses a task outside the network's family, naming the parameter or the input.
     pub fn check_task(&self, task: &Task, start_pose: &JointVector) -> Result<(), String> {
         self.check_task_parameters(task)?;
@@ -350,7 +371,7 @@ impl JointNetwork {
 
     /// Refuses task parameters outside the network's family, naming the parameter.
     pub fn check_task_parameters(&self, task: &Task) -> Result<(), String> {
-        let family = &self.task_family;
+        let family = self.task_family();
         match task.scenario {
             Scenario::Hold => within(
                 "null_amplitude",
@@ -369,7 +390,7 @@ impl JointNetwork {
     /// Refuses a start pose (the measured joint angles at initialisation) that the network
     /// was not trained for, naming the input.
     pub fn check_start_pose(&self, start_pose: &JointVector) -> Result<(), String> {
-        let family = &self.task_family;
+        let family = self.task_family();
         let file = self.path.display();
         for (i, (measured, trained)) in start_pose.iter().zip(&family.start_pose).enumerate() {
             if (measured - trained).abs() > family.start_pose_tolerance {
@@ -391,15 +412,7 @@ impl JointNetwork {
         input: &[f64; INPUTS],
     ) -> Result<NetworkReference, String> {
         let mut outputs = [0.0; OUTPUTS];
-        self.network
-            .forward(workspace, input, &mut outputs)
-            .map_err(|e| e.to_string())?;
-        if outputs.iter().any(|x| !x.is_finite()) {
-            return Err(format!(
-                "the network ({}) gave a non-finite output",
-                self.path.display()
-            ));
-        }
+        self.forward_finite(workspace, input, &mut outputs)?;
         Ok(NetworkReference::from_outputs(
             &outputs,
             input[ANGULAR_FREQUENCY_INPUT],

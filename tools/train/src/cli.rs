@@ -2,6 +2,7 @@
 //! arms trained side by side, each on its thread with its progress bar.
 
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -133,3 +134,43 @@ impl CommonOptions {
 
 /// The usage line of the common options.
 pub const COMMON_USAGE: &str = "[--arm lab9|orbit9|all] [--seed N] [--epochs N] [--out DIR] [--rbf-units N] [--hidden-units N] [--learning-rate X] [--final-learning-rate-fraction X] [--batch-size N]";
+
+/// Runs `train` (which reports each epoch and its SSE) with `bar` showing the epochs and,
+/// every thousandth of them, the SSE against `config`'s target; returns what `train` gives
+/// and the seconds it took.
+pub fn train_with_progress<T>(
+    name: &str,
+    bar: &ProgressBar,
+    config: &rbf_bp::TrainingConfig,
+    train: impl FnOnce(&mut dyn FnMut(usize, f64)) -> Result<T, String>,
+) -> Result<(T, f64), String> {
+    bar.set_length(config.max_epochs as u64);
+    bar.set_position(0);
+    let (target, stride) = (config.target_sse, (config.max_epochs / 1000).max(1));
+    let started = Instant::now();
+    let trained = train(&mut |epoch, sse| {
+        bar.set_position(epoch as u64);
+        if epoch % stride == 0 {
+            bar.set_message(format!("{name}: SSE {sse:.4e} (target {target:.1e})"));
+        }
+    })?;
+    Ok((trained, started.elapsed().as_secs_f64()))
+}
+
+/// Writes `weights` as `out/file_name` and closes `bar` with the final SSE; returns the path.
+pub fn save_weights(
+    weights: &rbf_bp::Weights,
+    out: &Path,
+    file_name: &str,
+    name: &str,
+    bar: &ProgressBar,
+) -> Result<PathBuf, String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let path = out.join(file_name);
+    weights.save(&path).map_err(|e| e.to_string())?;
+    bar.finish_with_message(format!(
+        "{name}: SSE {:.4e} after {} epochs",
+        weights.final_sse, weights.training_epochs
+    ));
+    Ok(path)
+}

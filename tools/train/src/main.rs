@@ -13,7 +13,9 @@ use indicatif::ProgressBar;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
-use train::cli::{exit, train_arms, CommonOptions, COMMON_USAGE};
+use train::cli::{
+    exit, save_weights, train_arms, train_with_progress, CommonOptions, COMMON_USAGE,
+};
 use train::{
     empty_samples, physical_target_range, relative_error, task_family, train_arm, TaskGrid,
     TrainingSettings,
@@ -72,29 +74,14 @@ fn run_arm(name: &str, options: &Options, bar: ProgressBar) -> Result<String, St
     })?;
     let sampled = started.elapsed().as_secs_f64();
     let settings = &options.settings;
-    bar.set_length(settings.config.max_epochs as u64);
-    bar.set_position(0);
-    let target = settings.config.target_sse;
-    let stride = (settings.config.max_epochs / 1000).max(1);
-    let training_started = Instant::now();
-    let weights = train_arm(&description, &family, &samples, settings, |epoch, sse| {
-        bar.set_position(epoch as u64);
-        if epoch % stride == 0 {
-            bar.set_message(format!("{name}: SSE {sse:.4e} (target {target:.1e})"));
-        }
+    let (weights, trained) = train_with_progress(name, &bar, &settings.config, |progress| {
+        train_arm(&description, &family, &samples, settings, progress)
     })?;
-    let trained = training_started.elapsed().as_secs_f64();
     let network = weights.to_network().map_err(|e| e.to_string())?;
     let (low, high) = physical_target_range(&samples);
     let error = relative_error(&network, &held_out, &low, &high)?;
     let train_error = relative_error(&network, &samples, &low, &high)?;
-    std::fs::create_dir_all(&options.out).map_err(|e| format!("{}: {e}", options.out.display()))?;
-    let path = options.out.join(format!("{name}.json"));
-    weights.save(&path).map_err(|e| e.to_string())?;
-    bar.finish_with_message(format!(
-        "{name}: SSE {:.4e} after {} epochs",
-        weights.final_sse, weights.training_epochs
-    ));
+    let path = save_weights(&weights, &options.out, &format!("{name}.json"), name, &bar)?;
     Ok(format!(
         "{name}: {} training and {} held-out samples in {sampled:.1} s, training {trained:.1} s ({} epochs, SSE {:.4e}); mean relative error training {:.4} %, held-out {:.4} % (q_d {:.4} %, dq_d {:.4} %, ddq_d {:.4} %, tau {:.4} %; largest {:.3} %); wrote {}",
         samples.len(),

@@ -450,7 +450,8 @@ mod tests {
 
         let mut weights = rbf_bp::Weights::load(&path, &hash).expect("shipped weights");
         weights.input_names.swap(0, 1);
-        let copy = std::env::temp_dir().join(format!("nn_layout_{}.json", std::process::id()));
+        let copy =
+            std::env::temp_dir().join(format!("nn_correction_layout_{}.json", std::process::id()));
         weights.save(&copy).expect("save");
         let error = CorrectionNetwork::load(&copy, &hash).unwrap_err();
         let _ = std::fs::remove_file(&copy);

@@ -8,8 +8,11 @@
    tolerances, against real time: through the layer's instance from Rust (`plant_timing`,
    the FMU's own cost) and through fmpy's `simulate_fmu` (what a Python user sees).
    With the commands changing at every step (`plant_timing --changing`), as in the closed loop.
-3. The accuracy those tolerances give: the largest joint-angle and end-effector-position
-   differences over the run against a reference run at rtol 1e-10, atol 1e-12."""
+   Each with the default integrator (bs3) and with dopri5, alternating, 3 rounds: medians and
+   their ratio.
+3. The accuracy those tolerances give with each integrator: the largest joint-angle and
+   end-effector-position differences over the run against a dopri5 run at rtol 1e-10,
+   atol 1e-12."""
 
 import argparse
 import json
@@ -27,6 +30,7 @@ from fmpy import simulate_fmu
 ROOT = Path(__file__).resolve().parent.parent
 BIN = ROOT / "target" / "release"
 DEFAULT_TOLERANCES = (1e-6, 1e-8)  # the FMU's start values of rtol, atol
+INTEGRATORS = ["bs3", "dopri5"]  # the FMU's default first, then the baseline
 REFERENCE_TOLERANCES = (1e-10, 1e-12)
 # The motion (as in plant_timing): from the stretched pose (q0's default is the shipped
 # system's start pose; the README's figures are from this one), joints 1 and 4 start at
@@ -65,8 +69,9 @@ def evaluation_costs(rounds):
     return statistics.median(plant), statistics.median(rigid)
 
 
-def plant_timing(arm, seconds, tolerances, trajectory=None, changing=False):
-    args = [str(BIN / "examples" / "plant_timing"), arm, repr(seconds), *map(repr, tolerances)]
+def plant_timing(arm, seconds, tolerances, trajectory=None, changing=False, integrator="bs3"):
+    args = [str(BIN / "examples" / "plant_timing"), arm, repr(seconds), *map(repr, tolerances),
+            f"--integrator={integrator}"]
     if trajectory is not None:
         args.append(str(trajectory))
     if changing:
@@ -76,11 +81,12 @@ def plant_timing(arm, seconds, tolerances, trajectory=None, changing=False):
     return float(out.stdout.split()[0])
 
 
-def fmpy_timing(arm, seconds):
+def fmpy_timing(arm, seconds, integrator):
     start = time.perf_counter()
     result = simulate_fmu(str(ROOT / "build/fmus/flex_arm_plant.fmu"), fmi_type="CoSimulation",
                           stop_time=seconds, output_interval=1e-3,
-                          start_values={"arm": arm, **MOTION}, output=["constraint_violation"])
+                          start_values={"arm": arm, "integrator": integrator, **MOTION},
+                          output=["constraint_violation"])
     return time.perf_counter() - start, float(result["constraint_violation"].max())
 
 
@@ -95,44 +101,62 @@ def main():
              f"Pinocchio ABA, rigid, free flyer (Python): {r:.1f} us", f"{p / r:.2f}", "<= 3 (issue 11)")]
     accuracy = []
     folder = Path(tempfile.mkdtemp())
+    default, baseline = INTEGRATORS
     for arm in ["orbit9", "lab9"]:
-        walls = [plant_timing(arm, args.seconds, DEFAULT_TOLERANCES, folder / f"{arm}.csv" if k == 0 else None)
-                 for k in range(3)]
-        wall = statistics.median(walls)
-        rows.append((f"FMU alone, {arm}, {args.seconds:g} s at 1 ms (Rust, layer's instance)", f"{wall:.2f} s wall",
-                     "real time", f"{args.seconds / wall:.1f} x faster", ">= 100"))
-        fmpy_wall, violation = fmpy_timing(arm, args.seconds)
-        rows.append((f"same through fmpy simulate_fmu", f"{fmpy_wall:.2f} s wall", "real time",
-                     f"{args.seconds / fmpy_wall:.1f} x faster", ">= 100"))
-        walls = [plant_timing(arm, args.seconds, DEFAULT_TOLERANCES,
-                              folder / f"{arm}-changing.csv" if k == 0 else None, changing=True)
-                 for k in range(3)]
-        wall = statistics.median(walls)
-        rows.append((f"same (Rust), the commands changing every step", f"{wall:.2f} s wall",
-                     "real time", f"{args.seconds / wall:.1f} x faster", ">= 100"))
-        for name, changing in [("", False), ("-changing", True)]:
+        for changing in [False, True]:
+            name = "-changing" if changing else ""
+            walls = {m: [] for m in INTEGRATORS}
+            for k in range(3):
+                for m in INTEGRATORS:
+                    walls[m].append(plant_timing(arm, args.seconds, DEFAULT_TOLERANCES,
+                                                 folder / f"{arm}{name}-{m}.csv" if k == 0 else None,
+                                                 changing=changing, integrator=m))
+            wall = {m: statistics.median(w) for m, w in walls.items()}
+            what = "the commands changing every step" if changing else "the commands held"
+            rows.append((f"FMU alone, {arm}, {args.seconds:g} s at 1 ms (Rust, layer's instance), {what}",
+                         f"{default} {wall[default]:.2f} s wall, {args.seconds / wall[default]:.1f} x real time",
+                         f"{baseline} {wall[baseline]:.2f} s, {args.seconds / wall[baseline]:.1f} x",
+                         f"{wall[baseline] / wall[default]:.2f}", ">= 100 x real time"))
             plant_timing(arm, args.seconds, REFERENCE_TOLERANCES, folder / f"{arm}{name}-reference.csv",
-                         changing=changing)
-            run = np.loadtxt(folder / f"{arm}{name}.csv", delimiter=",", skiprows=1)
+                         changing=changing, integrator="dopri5")
             reference = np.loadtxt(folder / f"{arm}{name}-reference.csv", delimiter=",", skiprows=1)
-            dq = np.abs(run[:, 1:10] - reference[:, 1:10]).max()
-            dee = np.linalg.norm(run[:, 10:13] - reference[:, 10:13], axis=1).max()
-            accuracy.append((arm + (", commands changing" if changing else ""), dq, dee,
-                             np.ptp(reference[:, 1:10], axis=0).max(), violation))
+            for m in INTEGRATORS:
+                run = np.loadtxt(folder / f"{arm}{name}-{m}.csv", delimiter=",", skiprows=1)
+                dq = np.abs(run[:, 1:10] - reference[:, 1:10]).max()
+                dee = np.linalg.norm(run[:, 10:13] - reference[:, 10:13], axis=1).max()
+                accuracy.append((f"{arm}, {m}" + (", commands changing" if changing else ""), dq, dee,
+                                 np.ptp(reference[:, 1:10], axis=0).max()))
+        fmpy_walls = {m: [] for m in INTEGRATORS}
+        violations = []
+        for _ in range(2):
+            for m in INTEGRATORS:
+                wall_m, violation = fmpy_timing(arm, args.seconds, m)
+                fmpy_walls[m].append(wall_m)
+                violations.append(violation)
+        fw = {m: statistics.median(w) for m, w in fmpy_walls.items()}
+        rows.append(("same through fmpy simulate_fmu, the commands held",
+                     f"{default} {fw[default]:.2f} s wall, {args.seconds / fw[default]:.1f} x real time",
+                     f"{baseline} {fw[baseline]:.2f} s, {args.seconds / fw[baseline]:.1f} x",
+                     f"{fw[baseline] / fw[default]:.2f}", ">= 100 x real time"))
+        accuracy.append((f"{arm}, fmpy runs: largest constraint violation", max(violations), None, None))
 
     widths = [max(len(row[i]) for row in rows) for i in range(5)]
-    header = ("plant (2 modes per direction, compliant joints)", "measured", "baseline", "ratio", "target")
+    header = ("plant (2 modes per direction, compliant joints)", "measured", "baseline", "ratio (baseline / measured)",
+              "target")
     widths = [max(w, len(h)) for w, h in zip(widths, header)]
     line = lambda cells: "| " + " | ".join(c.ljust(w) for c, w in zip(cells, widths)) + " |"
     print(line(header))
     print("| " + " | ".join("-" * w for w in widths) + " |")
     for row in rows:
         print(line(row))
-    print(f"\ndefault tolerances rtol {DEFAULT_TOLERANCES[0]:g}, atol {DEFAULT_TOLERANCES[1]:g}, against a reference"
+    print(f"\ndefault tolerances rtol {DEFAULT_TOLERANCES[0]:g}, atol {DEFAULT_TOLERANCES[1]:g}, against a dopri5"
           f" run at rtol {REFERENCE_TOLERANCES[0]:g}, atol {REFERENCE_TOLERANCES[1]:g} ({args.seconds:g} s, every 1 ms):")
-    for arm, dq, dee, travel, violation in accuracy:
-        print(f"  {arm}: largest joint-angle error {dq:.1e} rad (joints travel up to {travel:.2f} rad),"
-              f" end-effector position error {dee:.1e} m; largest constraint violation {violation:.1e}")
+    for what, dq, dee, travel in accuracy:
+        if dee is None:
+            print(f"  {what} {dq:.1e}")
+        else:
+            print(f"  {what}: largest joint-angle error {dq:.1e} rad (joints travel up to {travel:.2f} rad),"
+                  f" end-effector position error {dee:.1e} m")
 
 
 if __name__ == "__main__":

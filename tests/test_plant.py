@@ -211,6 +211,7 @@ PARAMETERS = {
     "rtol": ("Real", 0, None),
     "atol": ("Real", 0, None),
     "solver": ("String", 0, None),
+    "integrator": ("String", 0, None),
     "q0": ("Real", 9, "rad"),
     "dq0": ("Real", 9, "rad/s"),
     "base_vel0": ("Real", 6, TWIST_UNITS),
@@ -828,12 +829,16 @@ def test_kkt_and_null_space_solvers_give_the_same_trajectory(make_dut, arm):
     """Every state output within 1e-9 of its largest magnitude over the run. The joint
     accelerations equal at the same state (t = 0) to 1e-9 too; along the run they are
     compared to 1e-7 only: in lab9's stiff drives (k / J up to 1e7 s^-2) the 1e-13 rounding
-    differences of the states become 1e-9 differences of ddq."""
+    differences of the states become 1e-9 differences of ddq. The integrator runs at rtol
+    1e-9: at the default 1e-6 the solvers' rounding differences can tip one step's error
+    test the other way, and the two runs then differ by a step's local error, not the
+    solve's (lab9 with bs3: 1.2e-7 in ddq; 3.4e-10 at rtol 1e-9)."""
     q0 = [0.3, 0.8, -0.2, 0.9, 0.3, 0.4, -0.6, 0.5, 0.2]
     dq0 = [0.1, -0.1, 0.2, 0.1, 0.0, -0.2, 0.3, 0.1, -0.3]
     records = {}
     for solver in ("kkt", "null_space", "auto"):
-        p = Plant(make_dut(), {"arm": arm, "solver": solver, "q0": q0, "dq0": dq0}, TRAJECTORY + ["ddq"])
+        p = Plant(make_dut(), {"arm": arm, "solver": solver, "q0": q0, "dq0": dq0, "rtol": 1e-9, "atol": 1e-11},
+                  TRAJECTORY + ["ddq"])
         records[solver] = p.run(round(SOLVER_T / SOLVER_H), SOLVER_H, lambda k, t: p.set("i_cmd", 0.5 * np.sin(3 * t + np.arange(9))))
     reference = records["kkt"]
     for solver in ("null_space", "auto"):
@@ -847,6 +852,56 @@ def test_kkt_and_null_space_solvers_give_the_same_trajectory(make_dut, arm):
             if name == "ddq":
                 first = np.abs(a[0] - b[0]).max() / max(np.abs(a[0]).max(), 1e-300)
                 assert first < 1e-9, f"{arm}: ddq at t = 0, kkt vs {solver}: {first:.1e}"
+
+
+# --------------------------------------------------------------------------------------
+# 6b. The integrator parameter
+
+
+def test_the_integrator_is_bs3_by_default(plant):
+    v = plant.var["integrator"]
+    assert (v.causality, v.type, v.start) == ("parameter", "String", "bs3")
+
+
+@pytest.mark.parametrize("bad", ["rk4", "", "BS3", "dopri5 "])
+def test_an_unknown_integrator_is_refused_naming_the_parameter_and_the_choices(make_dut, bad):
+    dut = make_dut(logging_on=True)
+    before = dut.core()[1]
+    mark = dut.mark()
+    assert dut.set_string([dut.fmu.vr["integrator"]], [bad]) == ERROR
+    dut.assert_logged(mark, ERROR, "fmi2SetString", "'integrator'", f"'{bad}' is not one of: bs3, dopri5")
+    assert dut.core() == ("error", before), "the refused value changed the instance"
+    # After fmi2Reset the instance initialises and steps with its default.
+    dut.must(dut.reset(), "fmi2Reset")
+    dut.must(dut.setup(0.0), "fmi2SetupExperiment")
+    dut.must(dut.enter_init(), "fmi2EnterInitializationMode")
+    assert dut.get_string([dut.fmu.vr["integrator"]]) == (OK, ["bs3"])
+    dut.must(dut.exit_init(), "fmi2ExitInitializationMode")
+    assert dut.step(0.0, 1e-3) == OK
+
+
+INTEGRATOR_T = 1.0  # s of lab9 and orbit9 with the commands changing at every 1 ms step
+
+
+@pytest.mark.parametrize("arm", ["lab9", "orbit9"])
+def test_both_integrators_follow_a_tight_dopri5_run_to_1e_5(make_dut, arm):
+    """Through the FMU, at the default tolerances, with i_cmd new at every step as from a
+    controller: joint angles within 1e-5 rad and the end effector within 1e-5 m of a run at
+    rtol 1e-10 (issue 11's accuracy bar; measured 1.7e-6 rad and 4e-7 m for bs3 on lab9)."""
+    outputs = ["q", "ee_pos"]
+
+    def run(params):
+        p = Plant(make_dut(), {"arm": arm, **params}, outputs)
+        steps = round(INTEGRATOR_T / 1e-3)
+        rec = p.run(steps, 1e-3, lambda k, t: p.set("i_cmd", 0.2 * np.sin(2 * np.pi * 2 * t + np.arange(9))))
+        return p.col(rec, "q"), p.col(rec, "ee_pos")
+
+    q_ref, ee_ref = run({"integrator": "dopri5", "rtol": 1e-10, "atol": 1e-12})
+    for integrator in ["bs3", "dopri5"]:
+        q, ee = run({"integrator": integrator})
+        dq = np.abs(q - q_ref).max()
+        dee = np.linalg.norm(ee - ee_ref, axis=1).max()
+        assert dq < 1e-5 and dee < 1e-5, f"{arm} {integrator}: {dq:.1e} rad, {dee:.1e} m from the tight run"
 
 
 # --------------------------------------------------------------------------------------

@@ -1,10 +1,19 @@
-//! Time integration inside one communication step: an embedded Runge-Kutta pair of
-//! Dormand and Prince (5th order with a 4th-order error estimate) with step-size control,
-//! ending exactly at the requested time, for the mechanics; the amplifier lags' currents,
-//! a linear ODE of their own with the command held, are taken exactly at each stage. When
-//! an accepted step leaves a constraint residual or a quaternion norm error above a
-//! trigger, the quaternions are normalised and positions and velocities projected onto the
+//! Time integration inside one communication step: an explicit embedded Runge-Kutta pair
+//! with step-size control, ending exactly at the requested time, for the mechanics:
+//! Dormand and Prince's 5(4), the accuracy reference, or Bogacki and Shampine's 3(2), which
+//! the plant FMU steps with by default (three evaluations a step instead of six; where the
+//! stiff joint modes bound the step, its stability interval on the negative real axis,
+//! 2.5/h against Dormand-Prince's 3.3/h, still allows three quarters of the step). The amplifier lags' currents, a linear ODE of their own with the
+//! command held, are taken exactly at each stage (Dormand-Prince) or as a quadratic with
+//! the exact decay's integral (Bogacki-Shampine, [`ArmModel::stage_currents`]). When an
+//! accepted step leaves a constraint residual or a quaternion norm error above a trigger,
+//! the quaternions are normalised and positions and velocities projected onto the
 //! constraint manifold, so the position-level violation stays below 1e-9.
+//!
+//! Why no implicit method: the joints' fast modes (lab9's wrist, -1.7e3 ± 2.9e3i 1/s) are
+//! excited by every new current command, and a step that follows the joint angles to
+//! 1e-5 rad has to resolve them, which an explicit pair at its stability bound already does
+//! (measured with a Rosenbrock-W method: docs/integration.md).
 
 use crate::dynamics::{Evaluation, Loads, Solver, Stabilization, Workspace};
 use crate::layout::PackedLayout;
@@ -204,7 +213,6 @@ pub const PROJECTION_TRIGGER: f64 = 1e-10;
 /// five; the memory term damps that oscillation. The accuracy is unchanged: every step
 /// still meets the tolerances.
 const CONTROL_BETA: f64 = 0.04;
-const CONTROL_ALPHA: f64 = 0.2 - 0.75 * CONTROL_BETA;
 /// The error memory is not allowed below this, so that one very accurate step does not
 /// make the next one grow by the largest factor.
 const SMALLEST_REMEMBERED_ERROR: f64 = 1e-4;
@@ -220,11 +228,11 @@ const SMALLEST_FACTOR: f64 = 0.2;
 const LARGEST_FACTOR: f64 = 5.0;
 
 /// The nodes c_i of the Dormand-Prince tableau: where in the step each stage is.
-const NODES: [f64; 7] = [0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0, 1.0];
+const DOPRI_NODES: [f64; 7] = [0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0, 1.0];
 
 /// The Dormand-Prince tableau. The mechanics do not depend on time explicitly; the
-/// currents, which do through the amplifier lags, are taken at the nodes ([`NODES`]).
-const A: [[f64; 6]; 7] = [
+/// currents, which do through the amplifier lags, are taken at the nodes ([`DOPRI_NODES`]).
+const DOPRI_A: [[f64; 6]; 7] = [
     [0.0; 6],
     [1.0 / 5.0, 0.0, 0.0, 0.0, 0.0, 0.0],
     [3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0, 0.0],
@@ -254,8 +262,8 @@ const A: [[f64; 6]; 7] = [
         11.0 / 84.0,
     ],
 ];
-/// 5th-order weights are A[6]; the error weights are b5 − b4.
-const E: [f64; 7] = [
+/// 5th-order weights are DOPRI_A[6]; the error weights are b5 − b4.
+const DOPRI_ERROR: [f64; 7] = [
     71.0 / 57600.0,
     0.0,
     -71.0 / 16695.0,
@@ -264,6 +272,65 @@ const E: [f64; 7] = [
     22.0 / 525.0,
     -1.0 / 40.0,
 ];
+
+/// An explicit embedded Runge-Kutta pair whose last stage is evaluated at the solution
+/// ("first same as last"): its nodes, its rows a_ij (stage i from the stages before it;
+/// the last row is the solution's weights), the error weights b − b̂, and the error
+/// estimate's order plus one (the step-size control's exponent is its inverse).
+#[derive(Debug)]
+struct ExplicitPair {
+    nodes: &'static [f64],
+    rows: &'static [&'static [f64]],
+    error: &'static [f64],
+    error_order: f64,
+    /// Whether the stages inside the step see the amplifier currents' quadratic stand-in
+    /// ([`ArmModel::stage_currents`]) instead of their exact values.
+    quadratic_currents: bool,
+}
+
+impl ExplicitPair {
+    fn stages(&self) -> usize {
+        self.nodes.len()
+    }
+}
+
+const DORMAND_PRINCE: ExplicitPair = ExplicitPair {
+    nodes: &DOPRI_NODES,
+    rows: &[
+        &DOPRI_A[0],
+        &DOPRI_A[1],
+        &DOPRI_A[2],
+        &DOPRI_A[3],
+        &DOPRI_A[4],
+        &DOPRI_A[5],
+        &DOPRI_A[6],
+    ],
+    error: &DOPRI_ERROR,
+    error_order: 5.0,
+    quadratic_currents: false,
+};
+
+/// Bogacki and Shampine's 3(2) pair (Appl. Math. Lett. 2, 1989; MATLAB's ode23): three
+/// new evaluations a step. Its region of absolute stability reaches −2.51 on the real axis
+/// and ±1.73i on the imaginary one, against Dormand-Prince's −3.31 and ±0.98i (beyond
+/// which Dormand-Prince amplifies an undamped mode slightly), for half the evaluations.
+const BOGACKI_SHAMPINE: ExplicitPair = ExplicitPair {
+    nodes: &[0.0, 0.5, 0.75, 1.0],
+    rows: &[
+        &[],
+        &[0.5],
+        &[0.0, 0.75],
+        &[2.0 / 9.0, 1.0 / 3.0, 4.0 / 9.0],
+    ],
+    error: &[
+        2.0 / 9.0 - 7.0 / 24.0,
+        1.0 / 3.0 - 1.0 / 4.0,
+        4.0 / 9.0 - 1.0 / 3.0,
+        -1.0 / 8.0,
+    ],
+    error_order: 3.0,
+    quadratic_currents: true,
+};
 
 /// The buffers of the integrator for one model, made once by [`ArmModel::integrator`]: with
 /// them a step allocates nothing. They also carry the derivative at the end of the last
@@ -293,6 +360,16 @@ pub struct Integrator {
     first_stage_solver: Solver,
     /// The most steps one call attempts: [`MAX_ATTEMPTED_STEPS`] unless set.
     step_limit: usize,
+    method: Method,
+}
+
+/// The explicit pair [`ArmModel::advance_with`] steps with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Method {
+    /// Dormand and Prince's 5(4) pair, six evaluations a step: the accuracy reference.
+    DormandPrince,
+    /// Bogacki and Shampine's 3(2) pair, three evaluations a step.
+    BogackiShampine,
 }
 
 impl Integrator {
@@ -343,6 +420,15 @@ impl ArmModel {
             first_stage_wrenches: [[0.0; 6]; 2],
             first_stage_solver: Solver::Auto,
             step_limit: MAX_ATTEMPTED_STEPS,
+            method: Method::DormandPrince,
+        }
+    }
+
+    /// The buffers of the integrator for this model, stepping with `method`.
+    pub fn integrator_with(&self, method: Method) -> Integrator {
+        Integrator {
+            method,
+            ..self.integrator()
         }
     }
 
@@ -468,12 +554,51 @@ impl ArmModel {
         t: f64,
         out: &mut DVector<f64>,
     ) {
+        self.lagged_currents(y, inputs, out, |drive| (-t / drive.current_lag).exp());
+    }
+
+    /// Each current c + (i(0) − c) `decay`(its drive), with the command c clamped to the
+    /// drive's max_current and i(0) from `y`, into `out`.
+    fn lagged_currents(
+        &self,
+        y: &DVector<f64>,
+        inputs: &StepInputs,
+        out: &mut DVector<f64>,
+        decay: impl Fn(&arm::Drive) -> f64,
+    ) {
         let first = self.packed().currents();
         for (j, joint) in self.joints.iter().enumerate() {
             let drive = &joint.drive;
             let command = inputs.current_command[j].clamp(-drive.max_current, drive.max_current);
-            out[first + j] = command + (y[first + j] - command) * (-t / drive.current_lag).exp();
+            out[first + j] = command + (y[first + j] - command) * decay(drive);
         }
+    }
+
+    /// The currents a stage at `node` h into a step of `h` sees, into `out`: the quadratic
+    /// in time that equals the exact decay i(t) = c + (i(0) − c) e^(−t/τ) at both ends of
+    /// the step and has its integral over it. A lag far shorter than the step (lab9's τ is
+    /// 0.2 ms) is sampled by a 3rd-order pair's three nodes too coarsely to give the drive
+    /// the impulse it gets, ∫ i dt, which the quadratic gives exactly (the pair integrates
+    /// a quadratic forcing exactly); at the ends it is the exact current, so the last stage
+    /// is still the next step's first.
+    pub(crate) fn stage_currents(
+        &self,
+        y: &DVector<f64>,
+        inputs: &StepInputs,
+        h: f64,
+        node: f64,
+        out: &mut DVector<f64>,
+    ) {
+        self.lagged_currents(y, inputs, out, |drive| {
+            let r = h / drive.current_lag;
+            let end = (-r).exp();
+            // ∫₀¹ e^(−r s) ds (r > 0: a step has a length).
+            let mean = -(-r).exp_m1() / r;
+            // p(s) = 1 + a s + b s² with p(1) = e^(−r) and ∫₀¹ p = mean.
+            let a = 6.0 * (mean - 1.0) - 2.0 * (end - 1.0);
+            let b = end - 1.0 - a;
+            1.0 + node * (a + node * b)
+        });
     }
 
     /// k_1 = f(y) at the start of a step, into `it.stages[0]`.
@@ -563,35 +688,52 @@ impl ArmModel {
         if !reusable {
             self.first_stage(it, inputs, solver, &mut report)?;
         }
+        let pair = match it.method {
+            Method::DormandPrince => &DORMAND_PRINCE,
+            Method::BogackiShampine => &BOGACKI_SHAMPINE,
+        };
         let mut elapsed = 0.0;
-        let mut h = if it.work.next_step > 0.0 {
-            it.work.next_step.min(duration)
+        // The step the error control proposes; the step taken is the rest of the call cut
+        // into equal pieces none longer than it.
+        let mut proposal = if it.work.next_step > 0.0 {
+            it.work.next_step
         } else {
             duration.min(1e-3)
         };
+        let mut h;
         let h_min = 1e-12 * duration.max(1.0);
         let mut rejected_before = false;
         while elapsed < duration {
             if report.accepted + report.rejected == it.step_limit {
                 return Err(format!(
                     "the integrator's limit of {} steps in one call ({} accepted, {} \
-                     rejected, the next of {h:.1e} s) reached only t + {elapsed:.3e} s of the \
+                     rejected, the next of {proposal:.1e} s) reached only t + {elapsed:.3e} s of the \
                      {duration:.3e} s asked",
                     it.step_limit, report.accepted, report.rejected
                 ));
             }
-            let last = h >= duration - elapsed - 1e-14 * duration;
-            if last {
-                h = duration - elapsed;
-            }
-            for stage in 1..7 {
+            // Equal pieces, so that the step taken depends on the proposal only through
+            // their number: two masters whose inputs differ by rounding (a time kept in
+            // nanoseconds against one in seconds) then step the plant alike, where a last
+            // piece of whatever is left would carry the difference into every later step.
+            // Between two communication points the pieces also share the error evenly.
+            let remaining = duration - elapsed;
+            let pieces = (remaining / proposal * (1.0 - 1e-12)).ceil().max(1.0);
+            let last = pieces == 1.0;
+            h = if last { remaining } else { remaining / pieces };
+            for stage in 1..pair.stages() {
                 it.y_stage.copy_from(&it.y);
-                for i in 0..stage {
-                    if A[stage][i] != 0.0 {
-                        it.y_stage.axpy(h * A[stage][i], &it.stages[i], 1.0);
+                for (i, &a) in pair.rows[stage].iter().enumerate() {
+                    if a != 0.0 {
+                        it.y_stage.axpy(h * a, &it.stages[i], 1.0);
                     }
                 }
-                self.exact_currents(&it.y, inputs, NODES[stage] * h, &mut it.y_stage);
+                let node = pair.nodes[stage];
+                if pair.quadratic_currents {
+                    self.stage_currents(&it.y, inputs, h, node, &mut it.y_stage);
+                } else {
+                    self.exact_currents(&it.y, inputs, node * h, &mut it.y_stage);
+                }
                 self.rate(
                     &mut it.dynamics,
                     &mut it.coordinates,
@@ -604,12 +746,12 @@ impl ArmModel {
                     &mut it.stages[stage],
                 )?;
             }
-            // The seventh stage's state is the 5th-order solution itself.
+            // The last stage's state is the solution itself.
             std::mem::swap(&mut it.y_new, &mut it.y_stage);
             it.error.fill(0.0);
-            for (i, ki) in it.stages.iter().enumerate() {
-                if E[i] != 0.0 {
-                    it.error.axpy(h * E[i], ki, 1.0);
+            for (&e, ki) in pair.error.iter().zip(&it.stages) {
+                if e != 0.0 {
+                    it.error.axpy(h * e, ki, 1.0);
                 }
             }
             // The currents are exact (the last stage's state has them at t + h).
@@ -629,13 +771,13 @@ impl ArmModel {
             } else if norm.is_infinite() {
                 SMALLEST_FACTOR
             } else if norm <= 1.0 {
-                let factor =
-                    SAFETY * norm.powf(-CONTROL_ALPHA) * it.work.last_error.powf(CONTROL_BETA);
+                let alpha = 1.0 / pair.error_order - 0.75 * CONTROL_BETA;
+                let factor = SAFETY * norm.powf(-alpha) * it.work.last_error.powf(CONTROL_BETA);
                 // Right after a rejection the step does not grow again.
                 let largest = if rejected_before { 1.0 } else { LARGEST_FACTOR };
                 factor.clamp(SMALLEST_FACTOR, largest)
             } else {
-                (SAFETY * norm.powf(-0.2)).clamp(SMALLEST_FACTOR, 1.0)
+                (SAFETY * norm.powf(-1.0 / pair.error_order)).clamp(SMALLEST_FACTOR, 1.0)
             };
             if norm <= 1.0 {
                 std::mem::swap(&mut it.y, &mut it.y_new);
@@ -663,7 +805,7 @@ impl ArmModel {
                     self.first_stage(it, inputs, solver, &mut report)?;
                 } else {
                     report.constraint_violation = end_violation;
-                    it.stages.swap(0, 6);
+                    it.stages.swap(0, pair.stages() - 1);
                 }
                 it.work
                     .angle_reference
@@ -672,15 +814,15 @@ impl ArmModel {
                 report.accepted += 1;
                 rejected_before = false;
                 it.work.last_error = norm.max(SMALLEST_REMEMBERED_ERROR);
+                proposal = h * factor;
                 if !last {
-                    it.work.next_step = h * factor;
+                    it.work.next_step = proposal;
                 }
-                h *= factor;
             } else {
                 report.rejected += 1;
                 rejected_before = true;
-                h *= factor;
-                if h < h_min {
+                proposal = h * factor;
+                if proposal < h_min {
                     return Err(format!(
                         "the step size fell below {h_min:.1e} s at t + {elapsed:.3e} s: the tolerances cannot be met"
                     ));
@@ -709,6 +851,102 @@ impl ArmModel {
         for b in self.layout.bodies() {
             let norm = y.rows(b.quaternion(), 4).norm();
             y.rows_mut(b.quaternion(), 4).unscale_mut(norm);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The order conditions of Butcher's trees up to `order` (3 at most here) for the
+    /// weights `b` with the pair's rows, and the rows' sums are the nodes.
+    fn check_order(pair: &ExplicitPair, b: &[f64], order: usize) {
+        let s = pair.stages();
+        let a = |i: usize, j: usize| pair.rows[i].get(j).copied().unwrap_or(0.0);
+        let c = pair.nodes;
+        for i in 0..s {
+            let sum: f64 = pair.rows[i].iter().sum();
+            assert!(
+                (sum - c[i]).abs() < 1e-14,
+                "row {i}: {sum} vs node {}",
+                c[i]
+            );
+        }
+        let dot = |f: &dyn Fn(usize) -> f64| (0..s).map(|i| b[i] * f(i)).sum::<f64>();
+        let conditions: [(usize, f64, f64); 4] = [
+            (1, dot(&|_| 1.0), 1.0),
+            (2, dot(&|i| c[i]), 0.5),
+            (3, dot(&|i| c[i] * c[i]), 1.0 / 3.0),
+            (3, dot(&|i| (0..s).map(|j| a(i, j) * c[j]).sum()), 1.0 / 6.0),
+        ];
+        for (tree_order, value, exact) in conditions {
+            if tree_order <= order {
+                assert!(
+                    (value - exact).abs() < 1e-14,
+                    "order {tree_order}: {value} vs {exact}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_pairs_meet_their_order_conditions() {
+        for (pair, order) in [(&BOGACKI_SHAMPINE, 3), (&DORMAND_PRINCE, 3)] {
+            let s = pair.stages();
+            let solution = pair.rows[s - 1];
+            let mut b = solution.to_vec();
+            b.resize(s, 0.0);
+            check_order(pair, &b, order);
+            // The embedded solution, b − e, is one order lower.
+            let embedded: Vec<f64> = b.iter().zip(pair.error).map(|(b, e)| b - e).collect();
+            check_order(pair, &embedded, order - 1);
+        }
+    }
+
+    /// The stages' stand-in for the decaying current equals the exact decay at both ends of
+    /// the step and has its integral, for lags from far longer to far shorter than the step.
+    #[test]
+    fn the_stage_currents_have_the_decays_ends_and_integral() {
+        let d = arm::ArmDescription::load(
+            "lab9",
+            Some(std::path::Path::new(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../arm"
+            ))),
+        )
+        .unwrap();
+        let model = ArmModel::new(&d, Default::default(), &crate::beam::BeamModes).unwrap();
+        let l = model.packed();
+        let tau = model.joints[0].drive.current_lag;
+        let inputs = StepInputs {
+            current_command: vec![1.0; 9],
+            ..StepInputs::default()
+        };
+        let mut y = DVector::zeros(l.len());
+        let mut out = DVector::zeros(l.len());
+        let rule = arm::modes::GaussLegendre::new(8).unwrap();
+        for h in [1e-9, 1e-6, 1e-4, 1e-3, 2e-2] {
+            y.rows_mut(l.currents(), l.joints).fill(0.0);
+            let r = h / tau;
+            let exact_end = 1.0 - (-r).exp();
+            let exact_mean = 1.0 + (-r).exp_m1() / r;
+            let mut at = |node: f64| {
+                model.stage_currents(&y, &inputs, h, node, &mut out);
+                out[l.currents()]
+            };
+            assert!(at(0.0).abs() < 1e-15, "h {h}: start {}", at(0.0));
+            assert!(
+                (at(1.0) - exact_end).abs() < 1e-15,
+                "h {h}: end {}",
+                at(1.0)
+            );
+            let mean = rule.integrate(0.0, 1.0, 1, &mut at).unwrap();
+            // Amperes of a 1 A step: rounding's size.
+            assert!(
+                (mean - exact_mean).abs() < 1e-14,
+                "h {h}: mean {mean} vs {exact_mean}"
+            );
         }
     }
 }

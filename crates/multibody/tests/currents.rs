@@ -1,11 +1,11 @@
 //! The amplifier lags are taken exactly: over a call with the command held, each current is
 //! i(t) = c + (i(0) − c) e^(−t/τ), whatever the steps; and with the command changing at every
 //! communication step, as a controller's does, the motion at the default tolerances stays
-//! within 1e-5 (rad, m) of a run at tolerances four orders tighter.
+//! within 1e-5 (rad, m) of a run at tolerances four orders tighter, with either method.
 
 use arm::ArmDescription;
 use multibody::beam::BeamModes;
-use multibody::integrate::{PlantState, StepInputs, Tolerances};
+use multibody::integrate::{Method, PlantState, StepInputs, Tolerances};
 use multibody::kinematics::Placement;
 use multibody::{ArmModel, ModelOptions, Solver};
 use std::path::Path;
@@ -43,7 +43,12 @@ const TIGHT: Tolerances = Tolerances {
 
 #[test]
 fn a_held_command_gives_the_lags_exact_solution() {
-    for arm in ["lab9", "orbit9"] {
+    for (arm, method) in [
+        ("lab9", Method::DormandPrince),
+        ("orbit9", Method::DormandPrince),
+        ("lab9", Method::BogackiShampine),
+        ("orbit9", Method::BogackiShampine),
+    ] {
         let model = model(arm);
         let mut state = start(&model);
         let command: Vec<f64> = (0..9).map(|j| 0.3 * (j as f64 - 4.0) / 4.0).collect();
@@ -51,7 +56,7 @@ fn a_held_command_gives_the_lags_exact_solution() {
             current_command: command.clone(),
             ..StepInputs::default()
         };
-        let mut it = model.integrator();
+        let mut it = model.integrator_with(method);
         let mut elapsed = 0.0;
         for duration in [1e-4, 1e-3, 2.5e-3] {
             model
@@ -69,7 +74,7 @@ fn a_held_command_gives_the_lags_exact_solution() {
                 let exact = command[j] * (1.0 - (-elapsed / joint.drive.current_lag).exp());
                 assert!(
                     (state.current[j] - exact).abs() <= 1e-14 * (1.0 + exact.abs()),
-                    "{arm} joint {}: {} A after {elapsed} s, the lag gives {exact}",
+                    "{arm} {method:?} joint {}: {} A after {elapsed} s, the lag gives {exact}",
                     j + 1,
                     state.current[j]
                 );
@@ -80,9 +85,9 @@ fn a_held_command_gives_the_lags_exact_solution() {
 
 /// Joint angles and end-effector positions at every millisecond of two seconds with the
 /// command changing at each.
-fn changing_commands(model: &ArmModel, tolerances: &Tolerances) -> Vec<Vec<f64>> {
+fn changing_commands(model: &ArmModel, method: Method, tolerances: &Tolerances) -> Vec<Vec<f64>> {
     let mut state = start(model);
-    let mut it = model.integrator();
+    let mut it = model.integrator_with(method);
     let mut inputs = StepInputs {
         current_command: vec![0.0; 9],
         ..StepInputs::default()
@@ -108,18 +113,19 @@ fn changing_commands(model: &ArmModel, tolerances: &Tolerances) -> Vec<Vec<f64>>
 fn a_command_changing_every_step_keeps_the_motion_within_1e_5_of_a_tight_run() {
     for arm in ["lab9", "orbit9"] {
         let model = model(arm);
-        let (default, tight) = (
-            changing_commands(&model, &DEFAULT),
-            changing_commands(&model, &TIGHT),
-        );
-        let worst = default
-            .iter()
-            .zip(&tight)
-            .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
-            .fold(0.0, f64::max);
-        assert!(
-            worst <= 1e-5,
-            "{arm}: {worst:e} (rad or m) from the tight run"
-        );
+        let tight = changing_commands(&model, Method::DormandPrince, &TIGHT);
+        for method in [Method::DormandPrince, Method::BogackiShampine] {
+            let default = changing_commands(&model, method, &DEFAULT);
+            let worst = default
+                .iter()
+                .zip(&tight)
+                .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+                .fold(0.0, f64::max);
+            println!("{arm} {method:?}: {worst:.2e} (rad or m) from the tight run");
+            assert!(
+                worst <= 1e-5,
+                "{arm} {method:?}: {worst:e} (rad or m) from the tight run"
+            );
+        }
     }
 }

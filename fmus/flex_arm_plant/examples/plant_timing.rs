@@ -19,6 +19,11 @@ fn run() -> Result<(), String> {
     let mut args: Vec<String> = std::env::args().collect();
     let changing = args.iter().any(|a| a == "--changing");
     args.retain(|a| a != "--changing");
+    let integrator = args
+        .iter()
+        .find_map(|a| a.strip_prefix("--integrator="))
+        .map(str::to_string);
+    args.retain(|a| !a.starts_with("--integrator="));
     if !(5..=6).contains(&args.len()) {
         return Err(
             "usage: plant_timing <arm> <seconds> <rtol> <atol> [trajectory.csv] [--changing]"
@@ -33,6 +38,9 @@ fn run() -> Result<(), String> {
     let (seconds, rtol, atol) = (number(2)?, number(3)?, number(4)?);
     let mut d = driver::with_shipped_arms()?;
     d.set_string("arm", &args[1])?;
+    if let Some(integrator) = &integrator {
+        d.set_string("integrator", integrator)?;
+    }
     d.set_reals(&[
         ("rtol", rtol),
         ("atol", atol),

@@ -9,7 +9,7 @@ use fmi2::{
     get, set, Causality, Choice, ChoiceSpec, Data, DefaultExperiment, Environment, Initialize,
     Model, ModelInfo, Start, Step, StepError, Variables,
 };
-use multibody::integrate::{Integrator, PlantState, StepInputs, Tolerances};
+use multibody::integrate::{Integrator, Method, PlantState, StepInputs, Tolerances};
 use multibody::kinematics::Placement;
 use multibody::{ArmModel, Coordinates, Loads, ModelOptions, Solver};
 use nalgebra::{Rotation3, UnitQuaternion};
@@ -114,6 +114,7 @@ pub struct Parameters {
     rtol: f64,
     atol: f64,
     solver: String,
+    integrator: String,
     q0: [f64; JOINTS],
     dq0: [f64; JOINTS],
     base_vel0: [f64; 6],
@@ -131,6 +132,7 @@ pub struct Inputs {
 pub struct Built {
     model: ArmModel,
     solver: Solver,
+    method: Method,
 }
 
 /// What a step works in, so that it allocates nothing.
@@ -145,9 +147,9 @@ pub struct Buffers {
 }
 
 impl Buffers {
-    fn new(model: &ArmModel) -> Self {
+    fn new(model: &ArmModel, method: Method) -> Self {
         Self {
-            integrator: model.integrator(),
+            integrator: model.integrator_with(method),
             inputs: StepInputs {
                 current_command: vec![0.0; JOINTS],
                 ..StepInputs::default()
@@ -179,6 +181,14 @@ fn solver_of(name: &str) -> Result<Solver, String> {
         "kkt" => Ok(Solver::Kkt),
         "null_space" => Ok(Solver::NullSpace),
         other => Err(format!("'{other}' is not one of: auto, kkt, null_space")),
+    }
+}
+
+fn method_of(name: &str) -> Result<Method, String> {
+    match name {
+        "bs3" => Ok(Method::BogackiShampine),
+        "dopri5" => Ok(Method::DormandPrince),
+        other => Err(format!("'{other}' is not one of: bs3, dopri5")),
     }
 }
 
@@ -465,6 +475,10 @@ impl Model for FlexArmPlant {
             .parameter(set!(parameters.solver))
             .check(|s: &String| solver_of(s).map(|_| ()))
             .description("Acceleration solve: auto (KKT, null space where rank-deficient) | kkt | null_space");
+        v.string("integrator", get!(parameters.integrator))
+            .parameter(set!(parameters.integrator))
+            .check(|s: &String| method_of(s).map(|_| ()))
+            .description("Time integration: bs3 (explicit Bogacki-Shampine 3(2), three evaluations a step) | dopri5 (explicit Dormand-Prince 5(4), six evaluations a step, the accuracy reference)");
         for i in 0..JOINTS {
             v.real(format!("q0[{}]", i + 1), get!(parameters.q0[i]))
                 .parameter(set!(parameters.q0[i]))
@@ -539,7 +553,8 @@ impl Model for FlexArmPlant {
         let start_parameters: Vec<String> = v
             .iter()
             .filter(|x| {
-                x.causality == Causality::Parameter && !["rtol", "atol"].contains(&x.name.as_str())
+                x.causality == Causality::Parameter
+                    && !["rtol", "atol", "integrator"].contains(&x.name.as_str())
             })
             .map(|x| x.name.clone())
             .collect();
@@ -596,6 +611,7 @@ impl Model for FlexArmPlant {
                 rtol: 1e-6,
                 atol: 1e-8,
                 solver: "auto".into(),
+                integrator: "bs3".into(),
                 q0: start_pose,
                 dq0: [0.0; JOINTS],
                 base_vel0: [0.0; 6],
@@ -612,14 +628,17 @@ impl Model for FlexArmPlant {
     fn build(parameters: &Parameters, env: &Environment) -> Result<Built, String> {
         let solver =
             solver_of(&parameters.solver).map_err(|e| format!("parameter 'solver': {e}"))?;
+        let method = method_of(&parameters.integrator)
+            .map_err(|e| format!("parameter 'integrator': {e}"))?;
         Ok(Built {
             model: parameters.build_model(env)?,
             solver,
+            method,
         })
     }
 
     fn workspace(built: &Built) -> Buffers {
-        Buffers::new(&built.model)
+        Buffers::new(&built.model, built.method)
     }
 
     fn initialize(init: Initialize<'_, Self>) -> Result<PlantState, String> {

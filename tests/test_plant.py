@@ -205,6 +205,7 @@ PARAMETERS = {
     "payload_mass": ("Real", 0, "kg"),
     "modal_damping": ("Real", 0, None),
     "modes_per_direction": ("Integer", 0, None),
+    "boom_modes": ("String", 0, None),
     "rigid_joints": ("Boolean", 0, None),
     "friction": ("Boolean", 0, None),
     "start_in_equilibrium": ("Boolean", 0, None),
@@ -878,6 +879,36 @@ def test_an_unknown_integrator_is_refused_naming_the_parameter_and_the_choices(m
     assert dut.get_string([dut.fmu.vr["integrator"]]) == (OK, ["bs3"])
     dut.must(dut.exit_init(), "fmi2ExitInitializationMode")
     assert dut.step(0.0, 1e-3) == OK
+
+
+@pytest.mark.parametrize("bad", ["tip", "", "Clamped_free"])
+def test_an_unknown_boom_basis_is_refused_naming_the_parameter_and_the_choices(make_dut, bad):
+    dut = make_dut(logging_on=True)
+    assert dut.fmu.var["boom_modes"].start == "clamped_free"
+    before = dut.core()[1]
+    mark = dut.mark()
+    assert dut.set_string([dut.fmu.vr["boom_modes"]], [bad]) == ERROR
+    dut.assert_logged(mark, ERROR, "fmi2SetString", "'boom_modes'", f"'{bad}' is not one of: clamped_free, tip_corrected")
+    assert dut.core() == ("error", before), "the refused value changed the instance"
+
+
+def test_the_tip_corrected_booms_hold_their_static_sag_and_sag_more(make_dut):
+    """lab9 started in static equilibrium at the nominal pose with tip-corrected booms and
+    held by its holding currents stays where it starts (the equilibrium is one of its own
+    model): the tips move by less than 1e-6 m in 0.2 s. Its booms sag at least as much as
+    with the clamped-free modes: the static deflections under a tip load are in its span,
+    which can only make a boom softer (a Ritz model's strain energy is an upper bound)."""
+    sag = {}
+    for basis in ["clamped_free", "tip_corrected"]:
+        p = Plant(make_dut(), {"arm": "lab9", "boom_modes": basis}, ["tip_deflection", "tau_joint"])
+        first = p.read()
+        p.set("i_cmd", holding_currents("lab9", first[p.columns["tau_joint"]]))
+        tip = p.col(p.run(200, 1e-3), "tip_deflection")
+        sag[basis] = np.abs(tip[0])
+        moved = np.abs(tip - tip[0]).max()
+        assert moved < 1e-6, f"{basis}: the tips moved {moved:.1e} m"
+    assert np.all(sag["tip_corrected"] >= sag["clamped_free"] * (1 - 1e-9)), sag
+    print(f"lab9 static tip deflections, clamped-free {sag['clamped_free']} m, tip-corrected {sag['tip_corrected']} m")
 
 
 INTEGRATOR_T = 1.0  # s of lab9 and orbit9 with the commands changing at every 1 ms step

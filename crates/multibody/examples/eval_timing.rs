@@ -28,7 +28,7 @@ fn run() -> Result<(), String> {
             payload_mass: d.payload.mass,
             ..ModelOptions::default()
         },
-        &multibody::beam::BeamModes,
+        &multibody::beam::CLAMPED_FREE,
     )?;
     let p = Placement {
         joint_angle: vec![0.3, 0.5, -0.2, 0.4, 0.1, 0.7, -0.5, 0.2, 0.9],

@@ -1,21 +1,26 @@
-//! The assumed modes of the arm's flexible links: clamped-free Euler-Bernoulli beams from
-//! `arm::modes`, turned into the modal data the dynamics uses.
+//! The assumed modes of the arm's flexible links: Euler-Bernoulli beam functions from
+//! `arm::modes` (clamped-free modes, or those with the static tip deflections), turned into
+//! the modal data the dynamics uses.
 
 use crate::model::{coriolis_products, Attachment, ModalBody, ModeProvider};
-use arm::modes::LinkModes;
+use arm::modes::{LinkModes, ModeBasis};
 use nalgebra::DMatrix;
 
-/// Clamped-free beam modes in both bending directions (2), (3).
-pub struct BeamModes;
+/// Beam functions of `basis` in both bending directions (2), (3).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Beam(pub ModeBasis);
 
-impl ModeProvider for BeamModes {
+/// The paper's clamped-free beam modes.
+pub const CLAMPED_FREE: Beam = Beam(ModeBasis::ClampedFree);
+
+impl ModeProvider for Beam {
     fn modal_body(
         &self,
         flexible: &arm::Flexible,
         per_direction: usize,
         damping_ratio: f64,
     ) -> Result<ModalBody, String> {
-        let modes = LinkModes::new(flexible, per_direction)?;
+        let modes = LinkModes::with_basis(flexible, per_direction, self.0)?;
         let n = modes.coordinates();
         let first = modes.modal_first_moment();
         Ok(ModalBody {
@@ -37,7 +42,7 @@ impl ModeProvider for BeamModes {
         per_direction: usize,
         x: f64,
     ) -> Result<Attachment, String> {
-        let modes = LinkModes::new(flexible, per_direction)?;
+        let modes = LinkModes::with_basis(flexible, per_direction, self.0)?;
         let a = modes.attachment(x)?;
         let n = modes.coordinates();
         Ok(Attachment {

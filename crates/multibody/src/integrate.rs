@@ -916,7 +916,7 @@ mod tests {
             ))),
         )
         .unwrap();
-        let model = ArmModel::new(&d, Default::default(), &crate::beam::BeamModes).unwrap();
+        let model = ArmModel::new(&d, Default::default(), &crate::beam::CLAMPED_FREE).unwrap();
         let l = model.packed();
         let tau = model.joints[0].drive.current_lag;
         let inputs = StepInputs {

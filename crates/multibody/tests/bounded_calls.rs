@@ -3,7 +3,7 @@
 //! the dynamics at non-finite coordinates are refused rather than handed to the SVD.
 
 use arm::ArmDescription;
-use multibody::beam::BeamModes;
+use multibody::beam::CLAMPED_FREE;
 use multibody::integrate::{
     Integrator, PlantState, StepInputs, Tolerances, MAX_ATTEMPTED_STEPS, STABILIZATION,
 };
@@ -26,7 +26,7 @@ fn lab9() -> ArmModel {
         rigid_joints: false,
         friction: true,
     };
-    ArmModel::new(&description, options, &BeamModes).unwrap()
+    ArmModel::new(&description, options, &CLAMPED_FREE).unwrap()
 }
 
 const TOLERANCES: Tolerances = Tolerances {

@@ -4,7 +4,7 @@
 //! within 1e-5 (rad, m) of a run at tolerances four orders tighter, with either method.
 
 use arm::ArmDescription;
-use multibody::beam::BeamModes;
+use multibody::beam::CLAMPED_FREE;
 use multibody::integrate::{Method, PlantState, StepInputs, Tolerances};
 use multibody::kinematics::Placement;
 use multibody::{ArmModel, ModelOptions, Solver};
@@ -20,7 +20,7 @@ fn model(arm: &str) -> ArmModel {
         payload_mass: description.payload.mass,
         ..ModelOptions::default()
     };
-    ArmModel::new(&description, options, &BeamModes).unwrap()
+    ArmModel::new(&description, options, &CLAMPED_FREE).unwrap()
 }
 
 fn start(model: &ArmModel) -> PlantState {

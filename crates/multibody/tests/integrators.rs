@@ -5,7 +5,7 @@
 //! constraints; beside Dormand-Prince at the same tolerances.
 
 use arm::ArmDescription;
-use multibody::beam::BeamModes;
+use multibody::beam::CLAMPED_FREE;
 use multibody::integrate::{Method, PlantState, StepInputs, Tolerances};
 use multibody::kinematics::{Deformation, Placement};
 use multibody::{ArmModel, ModelOptions, Solver};
@@ -32,7 +32,7 @@ fn conservative_orbit9() -> ArmModel {
         friction: false,
         ..ModelOptions::default()
     };
-    ArmModel::new(&description, options, &BeamModes).unwrap()
+    ArmModel::new(&description, options, &CLAMPED_FREE).unwrap()
 }
 
 /// The start: a bent pose with the joints and the base moving, and boom 1 deflected by

@@ -191,7 +191,7 @@ fn energy_and_momentum_are_conserved_with_flexible_links() {
             rigid_joints,
             friction: false,
         };
-        let model = ArmModel::new(&description, options, &multibody::beam::BeamModes).unwrap();
+        let model = ArmModel::new(&description, options, &multibody::beam::CLAMPED_FREE).unwrap();
         assert_eq!(model.total_modes(), 8);
         let p = placement(&model, &mut seq);
         let (e0, e1, m0, m1, violation) = run(&model, &p, 0.3);

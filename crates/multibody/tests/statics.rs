@@ -24,7 +24,7 @@ fn lab9(payload_mass: f64, rigid_joints: bool) -> ArmModel {
         rigid_joints,
         ..ModelOptions::default()
     };
-    ArmModel::new(&arm("lab9"), options, &multibody::beam::BeamModes).unwrap()
+    ArmModel::new(&arm("lab9"), options, &multibody::beam::CLAMPED_FREE).unwrap()
 }
 
 const BENT: [f64; 9] = [0.2, 0.3, -0.1, 0.6, 0.2, 0.1, -0.4, 0.3, 0.1];
@@ -63,7 +63,7 @@ fn a_deformed_placement_satisfies_every_constraint_and_keeps_the_joint_angles() 
         let model = ArmModel::new(
             &arm(name),
             ModelOptions::default(),
-            &multibody::beam::BeamModes,
+            &multibody::beam::CLAMPED_FREE,
         )
         .unwrap();
         let n = model.total_modes();
@@ -287,7 +287,7 @@ fn without_gravity_the_equilibrium_is_the_undeformed_arm_exactly() {
             payload_mass: 200.0,
             ..ModelOptions::default()
         },
-        &multibody::beam::BeamModes,
+        &multibody::beam::CLAMPED_FREE,
     )
     .unwrap();
     let p = at(&BENT, &[0.1; 9]);
@@ -314,7 +314,7 @@ fn a_free_floating_arm_in_gravity_falls_undeformed() {
             payload_mass: 200.0,
             ..ModelOptions::default()
         },
-        &multibody::beam::BeamModes,
+        &multibody::beam::CLAMPED_FREE,
     )
     .unwrap();
     let eq = model.static_equilibrium(&at(&BENT, &[0.0; 9])).unwrap();

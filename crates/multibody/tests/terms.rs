@@ -7,7 +7,7 @@
 
 use arm::modes::LinkModes;
 use arm::Flexible;
-use multibody::beam::BeamModes;
+use multibody::beam::CLAMPED_FREE;
 use multibody::model::{BodyModel, ModeProvider};
 use multibody::terms::BodyInertia;
 use multibody::terms::{add_gravity_force, body_inertia, mass_matrix, quadratic_velocity};
@@ -50,7 +50,9 @@ fn agree_force(what: &str, computed: &DVector<f64>, reference: &DVector<f64>, n:
 /// The boom alone as a body of the model (no rigid mass on it).
 fn beam_body(flexible: &Flexible, per_direction: usize) -> (BodyModel, LinkModes) {
     let link = LinkModes::new(flexible, per_direction).unwrap();
-    let modes = BeamModes.modal_body(flexible, per_direction, 0.0).unwrap();
+    let modes = CLAMPED_FREE
+        .modal_body(flexible, per_direction, 0.0)
+        .unwrap();
     let body = BodyModel {
         name: "boom".into(),
         mass: link.mass(),

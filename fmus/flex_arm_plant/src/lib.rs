@@ -4,6 +4,7 @@
 //! revolute-joint constraints, KKT / null-space solve, error-controlled integration); this
 //! crate binds it to the variables of DESIGN.md section 4.3.
 
+use arm::modes::ModeBasis;
 use arm::{ArmDescription, BaseKind};
 use fmi2::{
     get, set, Causality, Choice, ChoiceSpec, Data, DefaultExperiment, Environment, Initialize,
@@ -108,6 +109,7 @@ pub struct Parameters {
     payload_mass: f64,
     modal_damping: f64,
     modes_per_direction: i32,
+    boom_modes: String,
     rigid_joints: bool,
     friction: bool,
     start_in_equilibrium: bool,
@@ -184,6 +186,16 @@ fn solver_of(name: &str) -> Result<Solver, String> {
     }
 }
 
+fn basis_of(name: &str) -> Result<ModeBasis, String> {
+    match name {
+        "clamped_free" => Ok(ModeBasis::ClampedFree),
+        "tip_corrected" => Ok(ModeBasis::TipCorrected),
+        other => Err(format!(
+            "'{other}' is not one of: clamped_free, tip_corrected"
+        )),
+    }
+}
+
 fn method_of(name: &str) -> Result<Method, String> {
     match name {
         "bs3" => Ok(Method::BogackiShampine),
@@ -243,7 +255,9 @@ impl Parameters {
         let model = ArmModel::new(
             &description,
             self.options(&description),
-            &multibody::beam::BeamModes,
+            &multibody::beam::Beam(
+                basis_of(&self.boom_modes).map_err(|e| format!("parameter 'boom_modes': {e}"))?,
+            ),
         )
         .map_err(|e| format!("arm '{arm}': {e}"))?;
         check_outputs_show(&model).map_err(|e| format!("arm '{arm}': {e}"))?;
@@ -452,6 +466,10 @@ impl Model for FlexArmPlant {
             .min(0)
             .max(MAX_SHOWN_MODES_PER_DIRECTION)
             .description("Assumed modes per bending direction of each boom (0: rigid links)");
+        v.string("boom_modes", get!(parameters.boom_modes))
+            .parameter(set!(parameters.boom_modes))
+            .check(|s: &String| basis_of(s).map(|_| ()))
+            .description("The booms' assumed modes: clamped_free (the clamped-free beam's eigenmodes, the paper's) | tip_corrected (the first modes_per_direction - 2 of them and the static deflections under a tip force and moment, as Ritz modes: converge where a boom carries the next link, docs/design.md)");
         v.boolean("rigid_joints", get!(parameters.rigid_joints))
             .parameter(set!(parameters.rigid_joints))
             .description("Motor and link side locked (rotor as armature), no joint compliance");
@@ -605,6 +623,7 @@ impl Model for FlexArmPlant {
                 payload_mass: -1.0,
                 modal_damping: 0.01,
                 modes_per_direction: 2,
+                boom_modes: "clamped_free".into(),
                 rigid_joints: false,
                 friction: true,
                 start_in_equilibrium: true,

@@ -65,7 +65,7 @@ fn the_projection_allocates_nothing() {
         let model = ArmModel::new(
             &description,
             ModelOptions::default(),
-            &multibody::beam::BeamModes,
+            &multibody::beam::CLAMPED_FREE,
         )
         .unwrap();
         let placement = Placement {

@@ -64,7 +64,7 @@ impl CorrectionSampler {
     pub fn new(description: &ArmDescription, domain: Domain) -> Result<Self, String> {
         domain.validate()?;
         Ok(Self {
-            model: FlexibleInverseModel::new(description, &multibody::beam::BeamModes)?,
+            model: FlexibleInverseModel::new(description, &multibody::beam::CLAMPED_FREE)?,
             domain,
         })
     }

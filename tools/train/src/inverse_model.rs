@@ -72,7 +72,7 @@ const MAX_ITERATIONS: usize = 30;
 
 impl FlexibleInverseModel {
     /// Both models of `description` with the plant's default modal options
-    /// (`ModelOptions::default()`) and `modes` (the plant uses `multibody::beam::BeamModes`).
+    /// (`ModelOptions::default()`) and `modes` (the plant uses `multibody::beam::CLAMPED_FREE`).
     pub fn new(description: &ArmDescription, modes: &dyn ModeProvider) -> Result<Self, String> {
         let mut fixed = description.clone();
         fixed.base.kind = BaseKind::Fixed;

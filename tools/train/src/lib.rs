@@ -227,7 +227,7 @@ impl SampleGenerator {
     pub fn new(description: &ArmDescription, family: TaskFamily) -> Result<Self, String> {
         family.validate()?;
         Ok(Self {
-            model: FlexibleInverseModel::new(description, &multibody::beam::BeamModes)?,
+            model: FlexibleInverseModel::new(description, &multibody::beam::CLAMPED_FREE)?,
             family,
         })
     }

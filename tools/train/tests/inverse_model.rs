@@ -46,9 +46,13 @@ fn without_modes_the_torques_equal_the_rigid_newton_euler_torques() {
             friction: false,
             ..ModelOptions::default()
         };
-        let model =
-            FlexibleInverseModel::with_options(&arm, &fixed, options, &multibody::beam::BeamModes)
-                .expect("model");
+        let model = FlexibleInverseModel::with_options(
+            &arm,
+            &fixed,
+            options,
+            &multibody::beam::CLAMPED_FREE,
+        )
+        .expect("model");
         assert_eq!(model.modal_count(), 0);
         let mut ws = model.rigid.workspace();
         for (q, dq, ddq) in states(10) {
@@ -72,7 +76,7 @@ fn without_modes_the_torques_equal_the_rigid_newton_euler_torques() {
 #[test]
 fn the_booms_of_lab9_sag_under_gravity_by_centimetres() {
     let arm = description("lab9");
-    let model = FlexibleInverseModel::new(&arm, &multibody::beam::BeamModes).expect("model");
+    let model = FlexibleInverseModel::new(&arm, &multibody::beam::CLAMPED_FREE).expect("model");
     let q = JointVector::from_column_slice(&START_POSE);
     let zero = JointVector::zeros();
     let state = model

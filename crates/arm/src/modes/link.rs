@@ -58,14 +58,170 @@ impl Attachment {
     }
 }
 
+/// Which functions span a link's deflection in each bending direction.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ModeBasis {
+    /// The clamped-free beam's first m eigenmodes, the paper's assumed modes. They carry no
+    /// bending moment and no shear at the tip, so where the tip carries the next link (a
+    /// stiff or locked joint) the frequencies converge slowly, from above.
+    #[default]
+    ClampedFree,
+    /// The first m − 2 clamped-free modes and the beam's static deflections under a tip
+    /// force and a tip moment, combined into the m Ritz modes of the beam alone (M- and
+    /// K-orthogonal, each with unit tip deflection): the tip's shear and moment are in the
+    /// span. With one mode, the tip-force deflection alone.
+    TipCorrected,
+}
+
+/// The m functions of one bending direction: the clamped-free modes, and for
+/// [`ModeBasis::TipCorrected`] the combination (candidates × m) of the modes and the static
+/// tip deflections that makes the Ritz modes.
+#[derive(Clone, Debug, PartialEq)]
+struct Basis {
+    length: f64,
+    modes: Vec<ClampedFreeMode>,
+    /// Rows: the clamped-free modes, then the tip-force and tip-moment deflections (those
+    /// that are used); columns: the basis functions. None: the modes themselves.
+    combination: Option<DMatrix<f64>>,
+}
+
+impl Basis {
+    fn new(
+        length: f64,
+        per_direction: usize,
+        kind: ModeBasis,
+        rule: &GaussLegendre,
+    ) -> Result<Self, String> {
+        let eigenmodes = match kind {
+            ModeBasis::ClampedFree => per_direction,
+            ModeBasis::TipCorrected => per_direction.saturating_sub(2),
+        };
+        let modes = (1..=eigenmodes)
+            .map(|number| ClampedFreeMode::new(number, length))
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut basis = Basis {
+            length,
+            modes,
+            combination: None,
+        };
+        if kind == ModeBasis::TipCorrected && per_direction > 0 {
+            basis.combination = Some(basis.ritz_combination(per_direction, rule)?);
+        }
+        Ok(basis)
+    }
+
+    fn count(&self) -> usize {
+        self.combination
+            .as_ref()
+            .map_or(self.modes.len(), DMatrix::ncols)
+    }
+
+    fn highest_beta_l(&self) -> f64 {
+        self.modes.last().map_or(0.0, ClampedFreeMode::beta_l)
+    }
+
+    /// The value and first three derivatives at x of the tip-force (k = 0) and tip-moment
+    /// (k = 1) static deflections of the clamped beam, each with unit tip deflection.
+    fn static_deflection(&self, k: usize, x: f64) -> [f64; 4] {
+        let l = self.length;
+        if k == 0 {
+            let l3 = l * l * l;
+            [
+                (3.0 * l * x * x - x * x * x) / (2.0 * l3),
+                (6.0 * l * x - 3.0 * x * x) / (2.0 * l3),
+                3.0 * (l - x) / l3,
+                -3.0 / l3,
+            ]
+        } else {
+            let l2 = l * l;
+            [x * x / l2, 2.0 * x / l2, 2.0 / l2, 0.0]
+        }
+    }
+
+    /// The candidates at x: the clamped-free modes, then `statics` static deflections.
+    fn candidates(&self, x: f64, statics: usize, out: &mut Vec<[f64; 4]>) {
+        out.clear();
+        out.extend(self.modes.iter().map(|m| m.derivatives_unchecked(x)));
+        out.extend((0..statics).map(|k| self.static_deflection(k, x)));
+    }
+
+    /// The Ritz modes of the beam alone in the span of the candidates: K u = λ M u with
+    /// M = ∫ g gᵀ dx and K = ∫ g'' g''ᵀ dx (a uniform beam: ρA and EI only scale λ), in
+    /// ascending order, each scaled to unit tip deflection.
+    fn ritz_combination(
+        &self,
+        per_direction: usize,
+        rule: &GaussLegendre,
+    ) -> Result<DMatrix<f64>, String> {
+        let statics = per_direction.min(2);
+        let n = self.modes.len() + statics;
+        let (mut mass, mut stiffness): (DMatrix<f64>, DMatrix<f64>) =
+            (DMatrix::zeros(n, n), DMatrix::zeros(n, n));
+        let panels =
+            MIN_PANELS.max((2.0 * self.highest_beta_l() / MAX_PANEL_PHASE).ceil() as usize);
+        let mut g = Vec::with_capacity(n);
+        for (x, w) in rule.composite(0.0, self.length, panels) {
+            self.candidates(x, statics, &mut g);
+            for i in 0..n {
+                for j in 0..n {
+                    mass[(i, j)] += w * g[i][0] * g[j][0];
+                    stiffness[(i, j)] += w * g[i][2] * g[j][2];
+                }
+            }
+        }
+        let degenerate =
+            "the tip-corrected basis is degenerate: its functions are not linearly independent";
+        let cholesky = mass.cholesky().ok_or(degenerate)?;
+        let l_inv = cholesky.l().try_inverse().ok_or(degenerate)?;
+        let reduced: DMatrix<f64> = &l_inv * &stiffness * l_inv.transpose();
+        let eigen = nalgebra::SymmetricEigen::new((&reduced + reduced.transpose()) * 0.5);
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&a, &b| eigen.eigenvalues[a].total_cmp(&eigen.eigenvalues[b]));
+        let vectors = l_inv.transpose() * &eigen.eigenvectors;
+        let mut combination = DMatrix::zeros(n, n);
+        for (column, &k) in order.iter().enumerate() {
+            // Every candidate has unit tip deflection: the Ritz mode's is the sum.
+            let tip: f64 = vectors.column(k).sum();
+            if !tip.is_finite() || tip.abs() <= 1e-12 * vectors.column(k).amax() {
+                return Err("a tip-corrected mode has no tip deflection to scale it by".into());
+            }
+            combination.set_column(column, &(vectors.column(k) / tip));
+        }
+        Ok(combination)
+    }
+
+    /// The value and first three derivatives of each basis function at x into `out`
+    /// (`count()` long); `scratch` holds the candidates.
+    fn derivatives(&self, x: f64, scratch: &mut Vec<[f64; 4]>, out: &mut [[f64; 4]]) {
+        match &self.combination {
+            None => {
+                for (o, mode) in out.iter_mut().zip(&self.modes) {
+                    *o = mode.derivatives_unchecked(x);
+                }
+            }
+            Some(c) => {
+                self.candidates(x, c.nrows() - self.modes.len(), scratch);
+                for (j, o) in out.iter_mut().enumerate() {
+                    *o = [0.0; 4];
+                    for (k, g) in scratch.iter().enumerate() {
+                        for d in 0..4 {
+                            o[d] += c[(k, j)] * g[d];
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// Everything the dynamics evaluates per step ([`Attachment`], [`Self::inertia`],
 /// [`Self::quadratic_velocity`], ...) works from these precomputed integrals without
 /// allocating.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LinkModes {
     flexible: Flexible,
-    /// The modes of one direction; y and z share them (same beam), only EI differs.
-    modes: Vec<ClampedFreeMode>,
+    /// The functions of one direction; y and z share them (same beam), only EI differs.
+    basis: Basis,
     mass: f64,
     first_moment: Vector3<f64>,
     /// `∫ρ u0 u0ᵀ dx`.
@@ -81,9 +237,19 @@ pub struct LinkModes {
 }
 
 impl LinkModes {
-    /// The link `flexible` with `modes_per_direction` modes (0..=[`MAX_MODES_PER_DIRECTION`];
-    /// 0 is a rigid link) for each bending direction.
+    /// The link `flexible` with `modes_per_direction` clamped-free modes
+    /// (0..=[`MAX_MODES_PER_DIRECTION`]; 0 is a rigid link) for each bending direction.
     pub fn new(flexible: &Flexible, modes_per_direction: usize) -> Result<Self, String> {
+        Self::with_basis(flexible, modes_per_direction, ModeBasis::ClampedFree)
+    }
+
+    /// The link `flexible` with `modes_per_direction` functions of `basis` for each bending
+    /// direction.
+    pub fn with_basis(
+        flexible: &Flexible,
+        modes_per_direction: usize,
+        basis: ModeBasis,
+    ) -> Result<Self, String> {
         for (name, value) in [
             ("length", flexible.length),
             ("mass_per_length", flexible.mass_per_length),
@@ -104,18 +270,16 @@ impl LinkModes {
         }
         let length = flexible.length;
         let density = flexible.mass_per_length;
-        let modes = (1..=modes_per_direction)
-            .map(|number| ClampedFreeMode::new(number, length))
-            .collect::<Result<Vec<_>, _>>()?;
+        let rule = GaussLegendre::new(GAUSS_POINTS)?;
+        let basis = Basis::new(length, modes_per_direction, basis, &rule)?;
         let n = 2 * modes_per_direction;
 
-        let highest_beta_l = modes.last().map_or(0.0, ClampedFreeMode::beta_l);
-        let panels = MIN_PANELS.max((2.0 * highest_beta_l / MAX_PANEL_PHASE).ceil() as usize);
-        let rule = GaussLegendre::new(GAUSS_POINTS)?;
+        let panels =
+            MIN_PANELS.max((2.0 * basis.highest_beta_l() / MAX_PANEL_PHASE).ceil() as usize);
 
         let mut link = Self {
             flexible: flexible.clone(),
-            modes,
+            basis,
             mass: 0.0,
             first_moment: Vector3::zeros(),
             reference_products: Matrix3::zeros(),
@@ -129,11 +293,12 @@ impl LinkModes {
         };
         let mut shape = Matrix3xX::zeros(n);
         let mut curvature = DVector::zeros(n);
+        let (mut scratch, mut functions) = (Vec::new(), vec![[0.0; 4]; modes_per_direction]);
         for (x, weight) in rule.composite(0.0, length, panels) {
             let element_mass = weight * density;
             let reference = Vector3::new(x, 0.0, 0.0);
-            for (j, mode) in link.modes.iter().enumerate() {
-                let [value, _, second, _] = mode.derivatives_unchecked(x);
+            link.basis.derivatives(x, &mut scratch, &mut functions);
+            for (j, &[value, _, second, _]) in functions.iter().enumerate() {
                 shape[(1, j)] = value;
                 shape[(2, modes_per_direction + j)] = value;
                 curvature[j] = second;
@@ -191,18 +356,20 @@ impl LinkModes {
         &self.flexible
     }
 
-    /// The modes of one bending direction (the same for y and z).
+    /// The clamped-free modes of one bending direction the basis is made of (the same for y
+    /// and z): all of it for [`ModeBasis::ClampedFree`], the first m − 2 for
+    /// [`ModeBasis::TipCorrected`].
     pub fn modes(&self) -> &[ClampedFreeMode] {
-        &self.modes
+        &self.basis.modes
     }
 
     pub fn modes_per_direction(&self) -> usize {
-        self.modes.len()
+        self.basis.count()
     }
 
     /// n, the number of modal coordinates (2 × modes per direction).
     pub fn coordinates(&self) -> usize {
-        2 * self.modes.len()
+        2 * self.basis.count()
     }
 
     /// The beam's mass `m_b = ∫ρ dx = ρL`, kg.
@@ -294,9 +461,10 @@ impl LinkModes {
         }
         shape.fill(0.0);
         slope.fill(0.0);
-        let m = self.modes.len();
-        for (j, mode) in self.modes.iter().enumerate() {
-            let [value, derivative, _, _] = mode.derivatives_unchecked(x);
+        let m = self.basis.count();
+        let (mut scratch, mut functions) = (Vec::new(), vec![[0.0; 4]; m]);
+        self.basis.derivatives(x, &mut scratch, &mut functions);
+        for (j, &[value, derivative, _, _]) in functions.iter().enumerate() {
             shape[(1, j)] = value;
             shape[(2, m + j)] = value;
             // Right-hand rule: a slope dv/dx turns x toward y (about +z), a slope dw/dx

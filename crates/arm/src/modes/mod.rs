@@ -10,7 +10,10 @@
 //!
 //! * **Mode shapes** are the clamped-free beam's eigenfunctions
 //!   `φ_n(x) = cosh βx − cos βx − σ_n (sinh βx − sin βx)` ([`ClampedFreeMode`]), scaled so
-//!   that `φ_n(L) = 1`: a modal coordinate is that mode's tip deflection in metres.
+//!   that `φ_n(L) = 1`: a modal coordinate is that mode's tip deflection in metres. With
+//!   [`ModeBasis::TipCorrected`] the last two are replaced by the static deflections under a
+//!   tip force and a tip moment, and the m functions are the Ritz modes of the beam in that
+//!   span, again each with unit tip deflection.
 //! * **Modal coordinates**: with `m` modes per direction, `q_f` has `n = 2m` entries
 //!   `[y-mode 1, ..., y-mode m, z-mode 1, ..., z-mode m]`, each that mode's tip deflection
 //!   in metres.
@@ -57,7 +60,7 @@ pub mod quadrature;
 mod tests;
 
 pub use beam::{beta_l, ClampedFreeMode};
-pub use link::{Attachment, LinkModes};
+pub use link::{Attachment, LinkModes, ModeBasis};
 pub use quadrature::GaussLegendre;
 
 /// Most modes per bending direction a link accepts. Euler-Bernoulli theory stops describing a

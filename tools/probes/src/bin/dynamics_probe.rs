@@ -77,7 +77,7 @@ fn run() -> Result<(), String> {
         "null_space" => Solver::NullSpace,
         other => return Err(format!("unknown solver '{other}'")),
     };
-    let model = ArmModel::new(&description, options, &multibody::beam::BeamModes)?;
+    let model = ArmModel::new(&description, options, &multibody::beam::CLAMPED_FREE)?;
     let mut results = Vec::new();
     for s in &request.states {
         let q = s.base_quaternion;

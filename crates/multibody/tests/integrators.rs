@@ -88,10 +88,12 @@ fn run(model: &ArmModel, method: Method, tip: f64, seconds: f64) -> Run {
 
 /// Twenty seconds of the undamped arm coasting: the energy never rises above its start
 /// and, with the default method, falls at every step (Dormand-Prince's rises by about 1e-8
-/// in some); the constraints hold to 1e-9; the momentum drifts by truncation error, which
-/// at these tolerances is 2.8e-8 of its largest component for Bogacki-Shampine and 1.8e-8
-/// for Dormand-Prince (issue 11 asks 1e-8: neither method meets it at the default
-/// tolerances; at rtol 5e-7 Bogacki-Shampine gives 1.2e-8).
+/// in some); the constraints hold to 1e-9; the momentum about the inertial origin drifts by
+/// truncation error, which here (the released boom rings in the fast modes, and r × P
+/// carries the centre of mass's position error) is 2.8e-8 of its largest component for
+/// Bogacki-Shampine and 1.8e-8 for Dormand-Prince; at rtol 5e-7 Bogacki-Shampine gives
+/// 1.2e-8. (The FMU's coasting run in tests/test_plant.py keeps its `momentum` output,
+/// linear and about the centre of mass, to 7e-10, and asserts 1e-8.)
 #[test]
 fn the_default_integrator_keeps_the_momentum_and_never_adds_energy() {
     let model = conservative_orbit9();

@@ -3,9 +3,10 @@
 //! Dormand and Prince's 5(4), the accuracy reference, or Bogacki and Shampine's 3(2), which
 //! the plant FMU steps with by default (three evaluations a step instead of six; where the
 //! stiff joint modes bound the step, its stability interval on the negative real axis,
-//! 2.5/h against Dormand-Prince's 3.3/h, still allows three quarters of the step). The amplifier lags' currents, a linear ODE of their own with the
-//! command held, are taken exactly at each stage (Dormand-Prince) or as a quadratic with
-//! the exact decay's integral (Bogacki-Shampine, [`ArmModel::stage_currents`]). When an
+//! 2.5/h against Dormand-Prince's 3.3/h, still allows three quarters of the step). The
+//! amplifier lags' currents, a linear ODE of their own with the command held, are taken
+//! exactly at each stage (Dormand-Prince) or as a quadratic with the exact decay's integral
+//! (Bogacki-Shampine, [`DecayQuadratic`]). When an
 //! accepted step leaves a constraint residual or a quaternion norm error above a trigger,
 //! the quaternions are normalised and positions and velocities projected onto the
 //! constraint manifold, so the position-level violation stays below 1e-9.
@@ -273,6 +274,38 @@ const DOPRI_ERROR: [f64; 7] = [
     -1.0 / 40.0,
 ];
 
+/// What the stages of a 3rd-order pair see of an amplifier lag's decay e^(−r s) over a
+/// step (s = t/h, r = h/τ): the quadratic p(s) = 1 + a s + b s² that equals the decay at
+/// both ends of the step and has its integral over it. A lag far shorter than the step
+/// (lab9's τ is 0.2 ms) is sampled by the pair's three nodes too coarsely to give the drive
+/// the impulse it gets, ∫ i dt, which the quadratic gives exactly (the pair integrates a
+/// quadratic forcing exactly); at the ends it is the exact decay, so the last stage is
+/// still the next step's first.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct DecayQuadratic {
+    a: f64,
+    b: f64,
+}
+
+impl DecayQuadratic {
+    /// For r = h/τ > 0 (a step has a length).
+    fn new(r: f64) -> Self {
+        let end = (-r).exp();
+        // ∫₀¹ e^(−r s) ds
+        let mean = -(-r).exp_m1() / r;
+        let a = 6.0 * (mean - 1.0) - 2.0 * (end - 1.0);
+        DecayQuadratic {
+            a,
+            b: end - 1.0 - a,
+        }
+    }
+
+    /// p(s).
+    fn at(&self, s: f64) -> f64 {
+        1.0 + s * (self.a + s * self.b)
+    }
+}
+
 /// An explicit embedded Runge-Kutta pair whose last stage is evaluated at the solution
 /// ("first same as last"): its nodes, its rows a_ij (stage i from the stages before it;
 /// the last row is the solution's weights), the error weights b − b̂, and the error
@@ -284,7 +317,7 @@ struct ExplicitPair {
     error: &'static [f64],
     error_order: f64,
     /// Whether the stages inside the step see the amplifier currents' quadratic stand-in
-    /// ([`ArmModel::stage_currents`]) instead of their exact values.
+    /// ([`DecayQuadratic`]) instead of their exact values.
     quadratic_currents: bool,
 }
 
@@ -360,6 +393,10 @@ pub struct Integrator {
     first_stage_solver: Solver,
     /// The most steps one call attempts: [`MAX_ATTEMPTED_STEPS`] unless set.
     step_limit: usize,
+    /// Per joint, the coefficients (a, b) of the stages' stand-in for the decaying current
+    /// ([`DecayQuadratic`]) for steps of `decay_step` (0: none made yet).
+    decay: Vec<DecayQuadratic>,
+    decay_step: f64,
     method: Method,
 }
 
@@ -420,6 +457,8 @@ impl ArmModel {
             first_stage_wrenches: [[0.0; 6]; 2],
             first_stage_solver: Solver::Auto,
             step_limit: MAX_ATTEMPTED_STEPS,
+            decay: vec![DecayQuadratic::default(); l.joints],
+            decay_step: 0.0,
             method: Method::DormandPrince,
         }
     }
@@ -554,7 +593,7 @@ impl ArmModel {
         t: f64,
         out: &mut DVector<f64>,
     ) {
-        self.lagged_currents(y, inputs, out, |drive| (-t / drive.current_lag).exp());
+        self.lagged_currents(y, inputs, out, |_, drive| (-t / drive.current_lag).exp());
     }
 
     /// Each current c + (i(0) − c) `decay`(its drive), with the command c clamped to the
@@ -564,41 +603,27 @@ impl ArmModel {
         y: &DVector<f64>,
         inputs: &StepInputs,
         out: &mut DVector<f64>,
-        decay: impl Fn(&arm::Drive) -> f64,
+        decay: impl Fn(usize, &arm::Drive) -> f64,
     ) {
         let first = self.packed().currents();
         for (j, joint) in self.joints.iter().enumerate() {
             let drive = &joint.drive;
             let command = inputs.current_command[j].clamp(-drive.max_current, drive.max_current);
-            out[first + j] = command + (y[first + j] - command) * decay(drive);
+            out[first + j] = command + (y[first + j] - command) * decay(j, drive);
         }
     }
 
-    /// The currents a stage at `node` h into a step of `h` sees, into `out`: the quadratic
-    /// in time that equals the exact decay i(t) = c + (i(0) − c) e^(−t/τ) at both ends of
-    /// the step and has its integral over it. A lag far shorter than the step (lab9's τ is
-    /// 0.2 ms) is sampled by a 3rd-order pair's three nodes too coarsely to give the drive
-    /// the impulse it gets, ∫ i dt, which the quadratic gives exactly (the pair integrates
-    /// a quadratic forcing exactly); at the ends it is the exact current, so the last stage
-    /// is still the next step's first.
+    /// The currents a stage at `node` of a step sees, into `out`, from the joints'
+    /// [`DecayQuadratic`]s for that step's length.
     pub(crate) fn stage_currents(
         &self,
         y: &DVector<f64>,
         inputs: &StepInputs,
-        h: f64,
+        decay: &[DecayQuadratic],
         node: f64,
         out: &mut DVector<f64>,
     ) {
-        self.lagged_currents(y, inputs, out, |drive| {
-            let r = h / drive.current_lag;
-            let end = (-r).exp();
-            // ∫₀¹ e^(−r s) ds (r > 0: a step has a length).
-            let mean = -(-r).exp_m1() / r;
-            // p(s) = 1 + a s + b s² with p(1) = e^(−r) and ∫₀¹ p = mean.
-            let a = 6.0 * (mean - 1.0) - 2.0 * (end - 1.0);
-            let b = end - 1.0 - a;
-            1.0 + node * (a + node * b)
-        });
+        self.lagged_currents(y, inputs, out, |j, _| decay[j].at(node));
     }
 
     /// k_1 = f(y) at the start of a step, into `it.stages[0]`.
@@ -721,6 +746,13 @@ impl ArmModel {
             let pieces = (remaining / proposal * (1.0 - 1e-12)).ceil().max(1.0);
             let last = pieces == 1.0;
             h = if last { remaining } else { remaining / pieces };
+            // Equal pieces repeat one length: the quadratics change only with it.
+            if pair.quadratic_currents && h != it.decay_step {
+                for (d, joint) in it.decay.iter_mut().zip(&self.joints) {
+                    *d = DecayQuadratic::new(h / joint.drive.current_lag);
+                }
+                it.decay_step = h;
+            }
             for stage in 1..pair.stages() {
                 it.y_stage.copy_from(&it.y);
                 for (i, &a) in pair.rows[stage].iter().enumerate() {
@@ -730,7 +762,7 @@ impl ArmModel {
                 }
                 let node = pair.nodes[stage];
                 if pair.quadratic_currents {
-                    self.stage_currents(&it.y, inputs, h, node, &mut it.y_stage);
+                    self.stage_currents(&it.y, inputs, &it.decay, node, &mut it.y_stage);
                 } else {
                     self.exact_currents(&it.y, inputs, node * h, &mut it.y_stage);
                 }
@@ -931,8 +963,13 @@ mod tests {
             let r = h / tau;
             let exact_end = 1.0 - (-r).exp();
             let exact_mean = 1.0 + (-r).exp_m1() / r;
+            let decay: Vec<DecayQuadratic> = model
+                .joints
+                .iter()
+                .map(|j| DecayQuadratic::new(h / j.drive.current_lag))
+                .collect();
             let mut at = |node: f64| {
-                model.stage_currents(&y, &inputs, h, node, &mut out);
+                model.stage_currents(&y, &inputs, &decay, node, &mut out);
                 out[l.currents()]
             };
             assert!(at(0.0).abs() < 1e-15, "h {h}: start {}", at(0.0));

@@ -174,15 +174,7 @@ pub fn empty_samples() -> Samples {
 
 /// The smallest and largest value of each output over `samples`.
 pub fn target_range(samples: &Samples) -> (Vec<f64>, Vec<f64>) {
-    let mut low = vec![f64::INFINITY; OUTPUTS];
-    let mut high = vec![f64::NEG_INFINITY; OUTPUTS];
-    for (_, target) in samples.iter() {
-        for (m, value) in target.iter().enumerate() {
-            low[m] = low[m].min(*value);
-            high[m] = high[m].max(*value);
-        }
-    }
-    (low, high)
+    crate::column_ranges(OUTPUTS, samples.iter().map(|(_, target)| target))
 }
 
 /// Errors of a network on samples, relative to each output's range over the TRAINING set

@@ -390,17 +390,31 @@ fn physical(values: &[f64], input: &[f64]) -> [f64; OUTPUTS] {
     NetworkReference::from_outputs(&array, input[ANGULAR_FREQUENCY_INPUT]).to_outputs(1.0)
 }
 
-/// The smallest and largest value of each output over `samples`, in physical units.
-pub fn physical_target_range(samples: &Samples) -> (Vec<f64>, Vec<f64>) {
-    let mut low = vec![f64::INFINITY; OUTPUTS];
-    let mut high = vec![f64::NEG_INFINITY; OUTPUTS];
-    for (input, target) in samples.iter() {
-        for (m, value) in physical(target, input).iter().enumerate() {
+/// The smallest and largest value of each of `width` columns over `rows`: the output
+/// ranges the relative errors are measured against.
+pub fn column_ranges<R: AsRef<[f64]>>(
+    width: usize,
+    rows: impl IntoIterator<Item = R>,
+) -> (Vec<f64>, Vec<f64>) {
+    let mut low = vec![f64::INFINITY; width];
+    let mut high = vec![f64::NEG_INFINITY; width];
+    for row in rows {
+        for (m, value) in row.as_ref().iter().enumerate() {
             low[m] = low[m].min(*value);
             high[m] = high[m].max(*value);
         }
     }
     (low, high)
+}
+
+/// The smallest and largest value of each output over `samples`, in physical units.
+pub fn physical_target_range(samples: &Samples) -> (Vec<f64>, Vec<f64>) {
+    column_ranges(
+        OUTPUTS,
+        samples
+            .iter()
+            .map(|(input, target)| physical(target, input)),
+    )
 }
 
 /// Errors of a network on samples in physical units, relative to each output's range over

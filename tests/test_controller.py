@@ -13,6 +13,7 @@ from pathlib import Path
 import json
 import shutil
 import sys
+import tomllib
 
 import fmpy
 import numpy as np
@@ -26,7 +27,8 @@ from support.fmi import Dut, ERROR, ExtractedFmu, OK, WARNING
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
 import master  # noqa: E402
-from support.paths import FMUS, HOST_BIN
+from support.arms import ARMS
+from support.paths import FMUS, HOST_BIN, ROOT
 
 FMU = FMUS / "nn_adaptive_ctrl.fmu"
 
@@ -204,7 +206,9 @@ def initialise(fmu: ExtractedFmu, q0=START_POSE, **values):
     for name, value in strings.items():
         d.must(d.set_string([fmu.vr[name]], [value]), f"set {name}")
     for name, value in values.items():
-        if not isinstance(value, str):
+        if isinstance(value, bool):
+            d.must(d.set_boolean([fmu.vr[name]], [value]), f"set {name}")
+        elif not isinstance(value, str):
             d.must(d.set_real([fmu.vr[name]], [value]), f"set {name}")
     d.must(d.setup(0.0), "setup")
     d.must(d.enter_init(), "enter init")
@@ -476,3 +480,97 @@ def test_a_velocity_cutoff_beyond_the_steps_nyquist_frequency_is_refused_naming_
         d.assert_logged(mark, ERROR, "velocity_cutoff[7]", "300 Hz", "250 Hz")
     finally:
         d.free()
+
+
+# The drives' friction and the reference's acceleration bound
+
+def drives(arm: str) -> list[dict]:
+    with (ARMS / f"{arm}.toml").open("rb") as f:
+        return [body["drive"] for body in tomllib.load(f)["bodies"]]
+
+
+def drive_friction(drive: dict, rate: float) -> float:
+    """The arm description's friction of a drive turning at the joint rate `rate`: viscous
+    and smooth Coulomb on the motor side, seen at the joint (crates/arm, `Drive`)."""
+    motor = drive["gear_ratio"] * rate
+    return drive["gear_ratio"] * (drive["viscous_friction"] * motor
+                                  + drive["coulomb_friction"] * np.tanh(motor / drive["coulomb_velocity"]))
+
+
+def _steps(fmu: ExtractedFmu, steps: int, h: float, names: list[str], **values) -> np.ndarray:
+    """The outputs `names` after each of `steps` steps of the controller initialised with
+    `values`, the measurement held at the start pose."""
+    d, status, mark = initialise(fmu, **values)
+    try:
+        assert status == OK, d.messages(mark)
+        vrs = [fmu.vr[n] for n in names]
+        out = np.zeros((steps, len(names)))
+        for k in range(steps):
+            d.must(d.step(k * h, h), f"step {k}")
+            status, out[k] = d.get_real(vrs)
+        return out
+    finally:
+        d.free()
+
+
+@pytest.mark.parametrize("mode", ["adaptive", "pid"])
+def test_the_model_based_laws_add_the_drives_friction_at_the_reference_rate(ctrl_copy, mode):
+    """tau_ff with friction_compensation[n] on, less the same run with it off, is joint n's
+    drive friction (the arm description's model) at the reference rate dq_ref for the
+    adaptive law, on exactly the joints where it is on; the PID, which knows no model,
+    adds none. lab9 `hold` with a small null-space motion (no torque at a drive's limit)."""
+    flags = [True, False] * 4 + [True]
+    names = [f"tau_ff[{j}]" for j in range(1, 10)] + [f"dq_ref[{j}]" for j in range(1, 10)]
+    task = {"mode": mode, "scenario": "hold", "null_amplitude": 0.01}
+    on = _steps(ctrl_copy, 200, 1e-3, names, **task,
+                **{f"friction_compensation[{j}]": f for j, f in enumerate(flags, 1)})
+    off = _steps(ctrl_copy, 200, 1e-3, names, **task, **{f"friction_compensation[{j}]": False for j in range(1, 10)})
+    np.testing.assert_array_equal(on[:, 9:], off[:, 9:])
+    rates = on[:, 9:]
+    assert np.abs(rates[:, flags]).max() > 1e-3, "the reference does not move"
+    arm = drives("lab9")
+    expected = np.array([[drive_friction(arm[j], r[j]) if flags[j] and mode != "pid" else 0.0 for j in range(9)]
+                         for r in rates])
+    scale = np.abs(on[:, :9]).max()
+    assert np.abs(on[:, :9] - off[:, :9] - expected).max() <= 1e-12 * scale
+    if mode == "adaptive":
+        assert np.abs(expected).max() > 0.1  # N m: the comparison is not of zeros
+
+
+def test_the_reference_acceleration_bound_is_the_rule_on_the_free_floating_base_and_holds(ctrl_copy, tmp_path):
+    """orbit9's bound, reference_torque_share tau_max / H*_ii at the start pose with H* the
+    generalized inertia of the free-floating arm from Pinocchio's free-flyer model
+    (H_m - H_bm^T H_b^-1 H_bm of pin.crba), and lab9's (share 0: none). On orbit9 `track`
+    the IK's reference rates then change by at most the bound each step, and reach it."""
+    from support.arms import pinocchio_arm
+
+    config = tomllib.loads((ROOT / "systems" / "flexarm.toml").read_text())
+    share = config["arms"]["orbit9"]["gains"]["reference_torque_share"]
+    assert config["gains"]["reference_torque_share"] == 0.0
+    with (ARMS / "orbit9.toml").open("rb") as f:
+        description = tomllib.load(f)
+    urdf = tmp_path / "orbit9.urdf"
+    subprocess.run([str(HOST_BIN / "arm_urdf"), "orbit9", str(urdf), repr(description["payload"]["mass"])],
+                   check=True, capture_output=True)
+    model = pinocchio_arm(urdf, description["gravity"], free_flyer=True)
+    q = np.concatenate([np.zeros(3), [0.0, 0.0, 0.0, 1.0], config["run"]["q0"]])
+    m = pin.crba(model, model.createData(), q)
+    m = np.triu(m) + np.triu(m, 1).T
+    generalized = m[6:, 6:] - m[6:, :6] @ np.linalg.solve(m[:6, :6], m[:6, 6:])
+    limit = np.array([d["gear_ratio"] * d["torque_constant"] * d["max_current"] for d in (b["drive"] for b in description["bodies"])])
+    expected = share * limit / np.diag(generalized)
+    names = [f"reference_acceleration[{j}]" for j in range(1, 10)]
+    for arm, want in (("orbit9", expected), ("lab9", np.zeros(9))):
+        d, status, mark = initialise(ctrl_copy, mode="adaptive", arm=arm, scenario="track")
+        try:
+            assert status == OK, d.messages(mark)
+            status, got = d.get_real([ctrl_copy.vr[n] for n in names])
+            np.testing.assert_allclose(got, want, rtol=1e-9, atol=0, err_msg=arm)
+        finally:
+            d.free()
+    h = 1e-3
+    rates = _steps(ctrl_copy, 300, h, [f"dq_ref[{j}]" for j in range(1, 10)], mode="adaptive", arm="orbit9",
+                   scenario="track")
+    shares = np.abs(np.diff(np.vstack([np.zeros(9), rates]), axis=0) / h) / expected
+    assert shares.max() <= 1.0 + 1e-9, shares.max()
+    assert shares.max() >= 1.0 - 1e-9, "the bound never acts"

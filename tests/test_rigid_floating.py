@@ -19,7 +19,9 @@ relative to the largest entry of Pinocchio's value:
 - the end-effector Jacobian vs `pin.getFrameJacobian(..., LOCAL_WORLD_ALIGNED)`, and the
   generalized Jacobian J* = J_m - J_b H_b^-1 H_bm built from that Jacobian and `pin.crba`'s
   blocks; the base twist that keeps zero momentum gives Pinocchio's momentum zero, and J* dq
-  is Pinocchio's end-effector velocity at that twist.
+  is Pinocchio's end-effector velocity at that twist;
+- the free-floating inverse dynamics (joint torques at zero momentum, no base wrench) run
+  forwards through `pin.aba`, and the generalized inertia against `pin.crba`'s blocks.
 
 Build: `cargo build --release -p arm -p rigid_arm -p probes --bins`; binaries are taken from
 the folder in FLEXARM_HOST_BIN (default target/release).
@@ -174,6 +176,34 @@ def test_generalized_jacobian_matches_pinocchio(ref: Reference):
         worst["zero_momentum"] = max(worst["zero_momentum"], np.abs(hg).max() / np.abs(joints_only).max())
         worst["ee_velocity"] = max(worst["ee_velocity"], rel(np.array(r["generalized_jacobian"]) @ dq, jacobian @ v))
     print(f"\n{ref.name} generalized Jacobian, largest relative differences: "
+          + ", ".join(f"{k} {v:.1e}" for k, v in worst.items()))
+    assert max(worst.values()) < TOL, f"{ref.name}: largest relative differences {worst}"
+
+
+def test_free_floating_inverse_dynamics_matches_pinocchios_forward_dynamics(ref: Reference):
+    """The controller's model of a free-floating arm (the joint torques for q_ddot at q_dot with
+    zero momentum and no wrench on the base) against Pinocchio's ABA run forwards: from the
+    zero-momentum base twist and those torques with a zero base wrench, pin.aba gives back the
+    joint accelerations asked for and the model's base acceleration. The generalized inertia
+    H* = H_m - H_bm^T H_b^-1 H_bm against pin.crba's blocks."""
+    model, data = ref.model, ref.data
+    worst = {k: 0.0 for k in ("joint_acceleration", "base_acceleration", "base_twist", "generalized_inertia")}
+    for s, r in zip(ref.states, ref.answer["results"]):
+        q, dq, ddq = ref.configuration(s), s["v"][6:], s["a"][6:]
+        twist = np.array(r["free_floating_base_twist"])
+        v = np.concatenate([twist, dq])
+        acceleration = pin.aba(model, data, q, v, np.concatenate([np.zeros(6), r["free_floating_torque"]])).copy()
+        worst["joint_acceleration"] = max(worst["joint_acceleration"], rel(acceleration[6:], ddq))
+        worst["base_acceleration"] = max(worst["base_acceleration"],
+                                         rel(r["free_floating_base_acceleration"], acceleration[:6]))
+        # The twist keeps Pinocchio's momentum at zero (relative to what the joints alone give).
+        joints_only = pin.computeCentroidalMomentum(model, data, q, np.concatenate([np.zeros(6), dq])).vector.copy()
+        hg = pin.computeCentroidalMomentum(model, data, q, v).vector.copy()
+        worst["base_twist"] = max(worst["base_twist"], np.abs(hg).max() / np.abs(joints_only).max())
+        m = full(pin.crba(model, data, q).copy())
+        reduced = m[6:, 6:] - m[6:, :6] @ np.linalg.solve(m[:6, :6], m[:6, 6:])
+        worst["generalized_inertia"] = max(worst["generalized_inertia"], rel(r["generalized_inertia"], reduced))
+    print(f"\n{ref.name} free-floating inverse dynamics, largest relative differences: "
           + ", ".join(f"{k} {v:.1e}" for k, v in worst.items()))
     assert max(worst.values()) < TOL, f"{ref.name}: largest relative differences {worst}"
 

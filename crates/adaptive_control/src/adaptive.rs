@@ -8,9 +8,15 @@
 //! Lyapunov function V = ½ ξᵀ M ξ + q̃ᵀ Λ E q̃ + ½ θ̃ᵀ Γ θ̃ (39) non-increasing:
 //! V̇ = −q̃ᵀ Λ E Λ q̃ − q̃̇ᵀ E q̃̇ (41) for diagonal Λ and E. The switching term (44) with
 //! AᵀP e = ξ adds ξᵀ ε ≤ 0.
+//!
+//! On a free-floating arm (`crate::model`) the rigid model's torque is the free-floating
+//! one: the payload's regressor stays the fixed-base arm's (the reduced model is not linear
+//! in the payload's parameters, H_b⁻¹ carries them), and what the base's reaction changes
+//! at the model's payload is added to it, `τ*(q, q̇, a) − τ(q, q̇, a)`.
 
+use crate::model::{ArmModel, BasePose};
 use rigid_arm::payload::{project_dynamic_parameters, PhysicalBounds};
-use rigid_arm::{DynamicParameters, JointVector, RigidArm, Workspace};
+use rigid_arm::{DynamicParameters, JointVector, Workspace};
 use serde::{Deserialize, Serialize};
 
 /// The joint-space reference the law tracks.
@@ -117,10 +123,12 @@ impl AdaptiveController {
     }
 
     /// The control (36) plus ε (44) at the measured state with the estimate `estimate`,
-    /// and the update direction (38).
+    /// and the update direction (38), on `model` with the base where the reference puts it.
+    #[allow(clippy::too_many_arguments)]
     pub fn evaluate(
         &self,
-        arm: &RigidArm,
+        model: ArmModel<'_>,
+        base: &BasePose,
         ws: &mut Workspace,
         q: &JointVector,
         dq: &JointVector,
@@ -133,7 +141,8 @@ impl AdaptiveController {
         let v = reference.dq - g.lambda.component_mul(&error);
         let a = reference.ddq - g.lambda.component_mul(&error_rate);
         let sliding = dq - v;
-        let regression = arm.payload_regressor(ws, q, dq, &v, &a);
+        let regression = model.arm().payload_regressor(ws, q, dq, &v, &a);
+        let base_reaction = model.base_reaction_torque(ws, base, q, dq, &a);
         let norm = sliding.norm();
         let robust = if g.robust_gain == 0.0 {
             JointVector::zeros()
@@ -142,7 +151,7 @@ impl AdaptiveController {
         } else {
             -(g.robust_gain / g.boundary_layer) * sliding
         };
-        let torque = regression.without_payload + regression.regressor * estimate
+        let torque = regression.without_payload + regression.regressor * estimate + base_reaction
             - g.damping.component_mul(&sliding)
             + robust;
         let parameter_rate = -g

@@ -5,10 +5,12 @@
 //! them to its variables.
 
 pub mod adaptive;
+pub mod model;
 pub mod pid;
 pub mod reference;
 pub mod velocity_filter;
 
 pub use adaptive::{AdaptiveController, AdaptiveGains, AdaptiveOutput, JointReference};
+pub use model::{ArmModel, BasePose};
 pub use pid::{JointPid, PidGains};
 pub use velocity_filter::{CutoffError, FilterState, VelocityFilter};

@@ -3,10 +3,13 @@
 //! space (the water-bottle test), `track` moves the end effector back and forth along a
 //! straight line, `external` follows the `ee_ref_pos`/`ee_ref_vel` inputs. The joint-space
 //! reference comes from closed-loop inverse kinematics by damped least squares with a
-//! null-space term (`rigid_arm::ik`), integrated at the controller's step.
+//! null-space term (`rigid_arm::ik`), integrated at the controller's step. On a
+//! free-floating arm the IK moves the end effector by the generalized Jacobian and carries
+//! the base pose that the joints' motion gives it (`crate::model`).
 
+use crate::model::{ArmModel, BasePose};
 use nalgebra::Vector3;
-use rigid_arm::{JointVector, RigidArm, Workspace};
+use rigid_arm::{damped_least_squares, JointVector, RigidArm, Workspace};
 use serde::{Deserialize, Serialize};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -45,6 +48,12 @@ pub struct ReferenceParameters {
     pub null_gain: f64,
     /// Damping of the least-squares inverse, m.
     pub damping: f64,
+    /// The largest joint acceleration the reference asks for, per joint, rad/s^2 (0: no
+    /// bound). Where the IK's joint rates would change faster, the change of all of them is
+    /// scaled down by one factor (the direction of the change is kept) and the end
+    /// effector's feedback in the IK takes up the lag: a task that starts at full speed
+    /// from rest asks the drives only for accelerations they can give.
+    pub max_acceleration: JointVector,
 }
 
 /// The generator's design: the scenario and the shape of its motion, checked.
@@ -64,6 +73,9 @@ pub struct ReferenceMotion {
     pub dq: JointVector,
     pub ddq: JointVector,
     pub time: f64,
+    /// Where the joints' motion has put the base (free-floating arm; at the origin on a
+    /// fixed base).
+    pub base: BasePose,
 }
 
 /// The sign pattern of the null-space reciprocation: neighbouring joints move against each
@@ -83,6 +95,17 @@ impl ReferenceGenerator {
             if !(x.is_finite() && x > 0.0) {
                 return Err(format!("parameter {name} = {x} must be positive"));
             }
+        }
+        if let Some(i) = parameters
+            .max_acceleration
+            .iter()
+            .position(|x| !(x.is_finite() && *x >= 0.0))
+        {
+            return Err(format!(
+                "parameter reference_acceleration[{}] = {} must be zero (no bound) or positive",
+                i + 1,
+                parameters.max_acceleration[i]
+            ));
         }
         Ok(Self {
             scenario,
@@ -105,6 +128,7 @@ impl ReferenceGenerator {
             dq: JointVector::zeros(),
             ddq: JointVector::zeros(),
             time: 0.0,
+            base: BasePose::default(),
         }
     }
 
@@ -143,29 +167,51 @@ impl ReferenceGenerator {
         }
     }
 
-    /// Advances the joint reference of `motion` by `h` with closed-loop IK; on an error
-    /// `motion` is unchanged.
+    /// The joint rates `dq` after `previous` a step `h` before, with their change scaled down
+    /// to the acceleration bound where it asks for more.
+    fn within_acceleration_bound(
+        &self,
+        previous: &JointVector,
+        dq: JointVector,
+        h: f64,
+    ) -> JointVector {
+        let change = dq - previous;
+        let excess = change
+            .iter()
+            .zip(self.parameters.max_acceleration.iter())
+            .filter(|(_, bound)| **bound > 0.0)
+            .map(|(d, bound)| d.abs() / (bound * h))
+            .fold(1.0, f64::max);
+        if excess > 1.0 {
+            previous + change / excess
+        } else {
+            dq
+        }
+    }
+
+    /// Advances the joint reference of `motion` by `h` with closed-loop IK on `model`; on
+    /// an error `motion` is unchanged.
     pub fn advance(
         &self,
         motion: &mut ReferenceMotion,
-        arm: &RigidArm,
+        model: ArmModel<'_>,
         ws: &mut Workspace,
         h: f64,
         external: (&Vector3<f64>, &Vector3<f64>),
     ) -> Result<(), String> {
         let t = motion.time + h;
         let (x_d, v_d) = self.desired(motion, t, external);
-        let x = arm.end_effector_position(ws, &motion.q);
+        let (x, jacobian) = model.end_effector(ws, &motion.base, &motion.q);
         let task = v_d + self.parameters.ik_gain * (x_d - x);
         let null_target = self.null_space_target(motion, t);
         let null_velocity = self.parameters.null_gain * (null_target - motion.q);
-        let dq = arm.dls_joint_velocity(
-            ws,
-            &motion.q,
-            &task,
-            &null_velocity,
-            self.parameters.damping,
-        )?;
+        let dls = damped_least_squares(&jacobian, self.parameters.damping)?;
+        let dq = self.within_acceleration_bound(
+            &motion.dq,
+            dls.pseudo_inverse * task + dls.projector * null_velocity,
+            h,
+        );
+        motion.base = model.advance_base(ws, &motion.base, &motion.q, &dq, h);
         motion.ddq = (dq - motion.dq) / h;
         motion.dq = dq;
         motion.q += h * dq;

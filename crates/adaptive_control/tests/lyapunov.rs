@@ -2,7 +2,7 @@
 //! the Lyapunov function (39), evaluated with the true mass matrix and the true payload
 //! parameters, does not increase (41), and the tracking error decays.
 
-use adaptive_control::{AdaptiveController, AdaptiveGains};
+use adaptive_control::{AdaptiveController, AdaptiveGains, ArmModel, BasePose};
 use rigid_arm::payload::PhysicalBounds;
 use rigid_arm::{DynamicParameters, JointVector, PayloadParameters, RigidArm};
 
@@ -19,12 +19,23 @@ struct Loop {
 }
 
 impl Loop {
-    fn rate(&self, t: f64, s: &State) -> State {
+    /// The law at time `t` in state `s`.
+    fn law(&self, t: f64, s: &State) -> adaptive_control::AdaptiveOutput {
         let (q, dq, theta) = s;
-        let mut ws = self.model.workspace();
-        let out = self
-            .controller
-            .evaluate(&self.model, &mut ws, q, dq, &reference(t), theta);
+        self.controller.evaluate(
+            ArmModel::FixedBase(&self.model),
+            &BasePose::default(),
+            &mut self.model.workspace(),
+            q,
+            dq,
+            &reference(t),
+            theta,
+        )
+    }
+
+    fn rate(&self, t: f64, s: &State) -> State {
+        let (q, dq, _) = s;
+        let out = self.law(t, s);
         let mut pws = self.plant.workspace();
         let m = self.plant.crba(&mut pws, q);
         let bias = self.plant.rnea(&mut pws, q, dq, &JointVector::zeros());
@@ -33,11 +44,8 @@ impl Loop {
     }
 
     fn lyapunov(&self, t: f64, s: &State, truth: &DynamicParameters) -> f64 {
-        let (q, dq, theta) = s;
-        let mut ws = self.model.workspace();
-        let out = self
-            .controller
-            .evaluate(&self.model, &mut ws, q, dq, &reference(t), theta);
+        let (q, _, theta) = s;
+        let out = self.law(t, s);
         let m = self.plant.crba(&mut self.plant.workspace(), q);
         self.controller.tracking_energy(&m, &out) + self.controller.parameter_energy(theta, truth)
     }

@@ -4,7 +4,7 @@
 //! exciting multi-sine reference; the switching term (43)-(44) with its boundary layer keeps
 //! the sliding variable within eta without chattering, while eta -> 0 chatters.
 
-use adaptive_control::{AdaptiveController, AdaptiveGains};
+use adaptive_control::{AdaptiveController, AdaptiveGains, ArmModel, BasePose};
 use rigid_arm::payload::PhysicalBounds;
 use rigid_arm::{DynamicParameters, JointVector, PayloadParameters, RigidArm};
 
@@ -58,7 +58,15 @@ fn run(setup: &Setup) -> Trace {
     let mut ws = model.workspace();
     let mut pws = plant.workspace();
     let mut rate = |t: f64, q: &JointVector, dq: &JointVector, theta: &DynamicParameters| {
-        let out = controller.evaluate(&model, &mut ws, q, dq, &reference(t), theta);
+        let out = controller.evaluate(
+            ArmModel::FixedBase(&model),
+            &BasePose::default(),
+            &mut ws,
+            q,
+            dq,
+            &reference(t),
+            theta,
+        );
         let m = plant.crba(&mut pws, q);
         let bias = plant.rnea(&mut pws, q, dq, &JointVector::zeros());
         let ddq = m.cholesky().unwrap().solve(&(out.torque - bias));
@@ -112,7 +120,15 @@ fn run_sampled(setup: &Setup) -> Trace {
     let samples = (setup.seconds / SAMPLE).round() as usize;
     for k in 0..samples {
         let t = k as f64 * SAMPLE;
-        let out = controller.evaluate(&model, &mut ws, &q, &dq, &reference(t), &theta);
+        let out = controller.evaluate(
+            ArmModel::FixedBase(&model),
+            &BasePose::default(),
+            &mut ws,
+            &q,
+            &dq,
+            &reference(t),
+            &theta,
+        );
         trace.time.push(t);
         trace.error.push(out.error.amax());
         trace.sliding.push(out.sliding.amax());

@@ -118,6 +118,21 @@ impl Drive {
     pub fn reflected_viscous_friction(&self) -> f64 {
         self.gear_ratio * self.gear_ratio * self.viscous_friction
     }
+
+    /// The largest torque the drive gives at the joint, N K_t i_max, N m.
+    pub fn torque_limit(&self) -> f64 {
+        self.gear_ratio * self.torque_constant * self.max_current
+    }
+
+    /// The friction torque at the joint turning at `joint_rate` (rad/s, the motor's rate
+    /// divided by N): viscous and smooth Coulomb friction on the motor side, seen at the
+    /// joint (times N), N m. The plant's model of it, and the controller's.
+    pub fn friction_torque(&self, joint_rate: f64) -> f64 {
+        let motor_rate = self.gear_ratio * joint_rate;
+        self.gear_ratio
+            * (self.viscous_friction * motor_rate
+                + self.coulomb_friction * (motor_rate / self.coulomb_velocity).tanh())
+    }
 }
 
 /// A flexible link: a uniform Euler-Bernoulli beam along the body's x-axis, clamped at the

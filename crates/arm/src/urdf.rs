@@ -167,7 +167,7 @@ pub fn to_urdf(arm: &ArmDescription, payload_mass: f64) -> String {
     for (k, body) in arm.bodies.iter().enumerate() {
         let j = &body.joint;
         let d = &body.drive;
-        let effort = d.gear_ratio * d.torque_constant * d.max_current;
+        let effort = d.torque_limit();
         let _ = writeln!(
             out,
             "  <joint name=\"{}\" type=\"revolute\">",

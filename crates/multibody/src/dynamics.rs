@@ -63,14 +63,6 @@ pub struct Evaluation {
     pub used_null_space: bool,
 }
 
-fn friction_torque(d: &arm::Drive, joint_rate: f64) -> f64 {
-    // Viscous + smooth Coulomb on the motor side, seen at the joint (times N).
-    let motor_rate = d.gear_ratio * joint_rate;
-    d.gear_ratio
-        * (d.viscous_friction * motor_rate
-            + d.coulomb_friction * (motor_rate / d.coulomb_velocity).tanh())
-}
-
 /// Which constraint block sits at a place of the row order.
 #[derive(Clone, Copy, Debug)]
 enum BlockId {
@@ -441,7 +433,7 @@ impl ArmModel {
                 None => 0.0,
             };
             if self.options.friction {
-                rotor_force -= friction_torque(d, rotor_rate);
+                rotor_force -= d.friction_torque(rotor_rate);
             }
             let mut spring_torque = 0.0;
             if self.options.rigid_joints {

@@ -345,17 +345,52 @@ impl FloatingArm {
         to_inertial_axes(config, &(j_m - j_b * coupling))
     }
 
+    /// The inverse dynamics of the free-floating arm at zero momentum with nothing acting
+    /// on its base (Umetani and Yoshida's reduced model, the one a controller of a
+    /// free-floating arm needs): the joint torques that give q̈ at q̇, with the base moving
+    /// at the momentum-conserving twist `v_b = -H_b⁻¹ H_bm q̇` and accelerating as the zero
+    /// base wrench requires. From one [`Self::rnea`] with `a_b = 0`, whose base wrench `w`
+    /// the base's acceleration `a_b = -H_b⁻¹ w` cancels: `τ = τ(a_b = 0) + H_bmᵀ a_b`. Equal
+    /// to `H* q̈ + c*(q, q̇)`, `H* = H_m - H_bmᵀ H_b⁻¹ H_bm` the generalized inertia.
+    pub fn free_floating_inverse_dynamics(
+        &self,
+        ws: &mut Workspace,
+        config: &FloatingConfiguration,
+        dq: &JointVector,
+        ddq: &JointVector,
+    ) -> FreeFloatingMotion {
+        let rows = self.base_rows(ws, &config.joints);
+        let base = positive_definite_base(&rows);
+        let base_twist = -base.solve(&(rows.coupling * dq));
+        let fixed_base = self.rnea(
+            ws,
+            config,
+            &floating_vector(&base_twist, dq),
+            &floating_vector(&Motion::zeros(), ddq),
+        );
+        let base_acceleration = -base.solve(&base_part(&fixed_base));
+        FreeFloatingMotion {
+            torque: joint_part(&fixed_base) + rows.coupling.transpose() * base_acceleration,
+            base_twist,
+            base_acceleration,
+        }
+    }
+
+    /// The generalized inertia `H* = H_m - H_bmᵀ H_b⁻¹ H_bm` (Umetani and Yoshida 1989): the
+    /// joint-space mass matrix of the free-floating arm at zero momentum, symmetric and
+    /// positive definite. Depends on q alone.
+    pub fn generalized_inertia(&self, ws: &mut Workspace, q: &JointVector) -> crate::JointMatrix {
+        let rows = self.base_rows(ws, q);
+        let reduced = self.arm.crba(ws, q)
+            - rows.coupling.transpose() * positive_definite_base(&rows).solve(&rows.coupling);
+        (reduced + reduced.transpose()) * 0.5
+    }
+
     /// `H_b⁻¹ H_bm`: the base twist per unit joint rate at zero momentum, with the sign
     /// reversed.
     fn base_coupling(&self, ws: &mut Workspace, q: &JointVector) -> SMatrix<f64, 6, JOINTS> {
         let rows = self.base_rows(ws, q);
-        // H_b is the composite inertia of a base with positive mass and positive-definite
-        // rotational inertia (ArmDescription::validate) plus bodies with non-negative ones,
-        // so it is positive definite.
-        rows.base
-            .cholesky()
-            .expect("H_b is positive definite")
-            .solve(&rows.coupling)
+        positive_definite_base(&rows).solve(&rows.coupling)
     }
 
     /// `(J_b, J_m)` in base axes: `J_b` maps the base twist at the base origin to the
@@ -372,6 +407,25 @@ impl FloatingArm {
             .copy_from(&(-p.cross_matrix()));
         (j_b, j_m)
     }
+}
+
+/// What [`FloatingArm::free_floating_inverse_dynamics`] gives: the joint torques and the
+/// base's motion that goes with them (base axes, as [`FloatingVector`]'s base part).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FreeFloatingMotion {
+    pub torque: JointVector,
+    /// The base twist that keeps the momentum at zero, `v_b = -H_b⁻¹ H_bm q̇`.
+    pub base_twist: Motion,
+    /// The base's spatial acceleration `a_b` with no wrench on it.
+    pub base_acceleration: Motion,
+}
+
+/// The Cholesky factor of `H_b`.
+fn positive_definite_base(rows: &BaseRows) -> nalgebra::Cholesky<f64, nalgebra::Const<6>> {
+    // H_b is the composite inertia of a base with positive mass and positive-definite
+    // rotational inertia (ArmDescription::validate) plus bodies with non-negative ones,
+    // so it is positive definite.
+    rows.base.cholesky().expect("H_b is positive definite")
 }
 
 /// `G_M_b`: the base frame seen from the frame at the centre of mass with inertial axes, so

@@ -13,18 +13,15 @@
 //! law estimates, see [`payload`]). No friction, no flexibility.
 //!
 //! The base is fixed: the base frame is the inertial (world) frame. For the free-floating
-//! `orbit9` this is a deliberate model mismatch: the controller uses the fixed-base model of
-//! the arm (its joint-space dynamics as if the 6000 kg spacecraft were held), and the
-//! reaction of the spacecraft on the arm is part of the uncertainty the adaptive and robust
-//! terms (37)-(44) and the disturbance observer must absorb. The shipped base (6000 kg) is
-//! about seven times the arm's mass (895 kg, plus up to a 200 kg payload), so the mismatch
-//! is not negligible in fast motions; it is the price of a model whose parameters the
-//! adaptive law can estimate from joint measurements alone.
-//!
+//! `orbit9` that alone would be a model mismatch the controller cannot afford: the 6000 kg
+//! spacecraft turns by centiradians under the arm's motion (a 15 m arm), and at zero
+//! momentum the shoulder's generalized inertia is a twelfth of the fixed-base M_ii.
 //! [`floating::FloatingArm`] is the same arm on a free-flying base (the description's
-//! `base.inertial` on a 6-DoF root): mass matrix, inverse dynamics, momentum, centroidal map
-//! and the generalized Jacobian, for a controller that accounts for the base's reaction.
-//! The controller does not use it yet.
+//! `base.inertial` on a 6-DoF root): mass matrix, inverse dynamics, momentum, centroidal
+//! map, the generalized Jacobian, the free-floating inverse dynamics at zero momentum and
+//! the generalized inertia; the controller's reference and laws use it on a free-floating
+//! arm (`adaptive_control::model`). The payload regressor stays this model's (the reduced
+//! model is not linear in the payload's parameters).
 //!
 //! # Conventions
 //!
@@ -64,6 +61,7 @@ pub mod spatial;
 pub use dynamics::Regression;
 pub use floating::{
     FloatingArm, FloatingConfiguration, FloatingJacobian, FloatingMatrix, FloatingVector,
+    FreeFloatingMotion,
 };
 pub use ik::{damped_least_squares, DampedLeastSquares, IkError, IkOptions, IkSolution};
 pub use inertia_range::{joint_inertia_range, InertiaRange};

@@ -10,9 +10,16 @@
 //! fixed): Lambda_i = lambda, E_i = damping_rate M_ii, Kp_i = lambda E_i, Kd_i = E_i,
 //! Ki_i = integral_rate Kp_i, with an arm's `[arms.<arm>.gains]` replacing any of the three
 //! rates; and the cutoff of the law's velocity filter (`velocity_cutoff`, per joint). An arm's `[arms.<arm>.joint_layer]` holds joint_dob's parameters for it.
+//!
+//! The reference's acceleration bound ([`SystemConfig::reference_acceleration`]): joint i's
+//! reference may accelerate at `reference_torque_share` τ_max,i / H_ii, the share of its
+//! drive's torque that accelerates the joint's own inertia at the start pose on the arm's
+//! own base ([`effective_joint_inertias`]: M_ii on a fixed base, the generalized inertia
+//! H*_ii on a free-floating one); the rest of the torque is left to the feedback and the
+//! model's other terms.
 
-use arm::ArmDescription;
-use rigid_arm::{JointVector, PayloadParameters, RigidArm};
+use arm::{ArmDescription, BaseKind};
+use rigid_arm::{FloatingArm, JointVector, PayloadParameters, RigidArm};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -107,6 +114,10 @@ pub struct Gains {
     /// The cutoff of the outer law's velocity filter, Hz (0: the rates unfiltered).
     #[serde(default)]
     pub velocity_cutoff: RealPerJoint,
+    /// The share of each drive's torque the reference's acceleration may ask for (0: no
+    /// bound).
+    #[serde(default)]
+    pub reference_torque_share: f64,
 }
 
 /// A real number for every joint, or one per joint.
@@ -161,6 +172,7 @@ pub struct RateOverrides {
     pub damping_rate: Option<f64>,
     pub integral_rate: Option<f64>,
     pub velocity_cutoff: Option<RealPerJoint>,
+    pub reference_torque_share: Option<f64>,
 }
 
 /// A joint-layer parameter: the same for every joint, or one value per joint.
@@ -263,6 +275,20 @@ impl SystemConfig {
                 ));
             }
         }
+        for (arm, share) in std::iter::once(("every arm", config.gains.reference_torque_share))
+            .chain(
+                config
+                    .arms
+                    .keys()
+                    .map(|arm| (arm.as_str(), config.gains_for(arm).reference_torque_share)),
+            )
+        {
+            if !(0.0..=1.0).contains(&share) {
+                return Err(format!(
+                    "{origin}: reference_torque_share = {share} ({arm}) must be within [0, 1] (0: no bound on the reference's acceleration)"
+                ));
+            }
+        }
         Ok(config)
     }
 
@@ -360,6 +386,32 @@ impl SystemConfig {
         Ok(layer)
     }
 
+    /// Per joint, whether the outer law compensates the drive's friction: where the arm's
+    /// joint layer has no disturbance observer on the joint (`dob_active` off; orbit9's).
+    /// Where it has one, the friction is the observer's to estimate (both at once fought:
+    /// orbit9 `hold` with the wrist's observers, y error 8.3 mm against 0.65 mm without
+    /// them), and a controller run without the DOB (`adaptive`, the paper's "only adaptive
+    /// control") is left without it, as the paper's baseline.
+    pub fn friction_compensation(
+        &self,
+        arm: &str,
+        variant: Option<&StepVariant>,
+    ) -> Result<[bool; JOINTS], String> {
+        let observer = self.joint_layer(arm, variant)?.get("dob_active").cloned();
+        let mut compensation = [true; JOINTS];
+        for (i, c) in compensation.iter_mut().enumerate() {
+            let active = match observer.as_ref().map(|v| v.of(i)) {
+                None => true,
+                Some(JointValue::Boolean(active)) => active,
+                Some(JointValue::Real(_)) => {
+                    return Err(format!("arm {arm}: dob_active must be Boolean"))
+                }
+            };
+            *c = !active;
+        }
+        Ok(compensation)
+    }
+
     /// The controller section of the `.ssp` files' controller.
     pub fn system_controller(&self) -> Result<&ControllerSection, String> {
         self.controllers
@@ -394,8 +446,23 @@ impl SystemConfig {
             g.damping_rate = o.damping_rate.unwrap_or(g.damping_rate);
             g.integral_rate = o.integral_rate.unwrap_or(g.integral_rate);
             g.velocity_cutoff = o.velocity_cutoff.unwrap_or(g.velocity_cutoff);
+            g.reference_torque_share = o.reference_torque_share.unwrap_or(g.reference_torque_share);
         }
         g
+    }
+
+    /// The reference's acceleration bound of each joint of `description` (module
+    /// documentation), rad/s^2; zeros (no bound) where `reference_torque_share` is 0.
+    pub fn reference_acceleration(
+        &self,
+        arm: &str,
+        description: &ArmDescription,
+    ) -> Result<[f64; JOINTS], String> {
+        let share = self.gains_for(arm).reference_torque_share;
+        let inertia = effective_joint_inertias(description, &self.q0())?;
+        Ok(std::array::from_fn(|i| {
+            share * description.bodies[i].drive.torque_limit() / inertia[i]
+        }))
     }
 
     /// The rule: the gains of `arm` for joint inertias `inertia` (M_ii at the start pose).
@@ -418,6 +485,25 @@ impl SystemConfig {
 pub fn joint_inertias(model: &RigidArm, q: &JointVector) -> [f64; JOINTS] {
     let m = model.crba(&mut model.workspace(), q);
     std::array::from_fn(|i| m[(i, i)])
+}
+
+/// The inertia a joint's torque accelerates at `q` on the arm's own base: M_ii of the
+/// rigid-equivalent arm on a fixed base; on a free-floating one the diagonal of the
+/// generalized inertia H* = H_m - H_bmᵀ H_b⁻¹ H_bm, which the base's reaction lightens (on
+/// orbit9's shoulder to a twelfth of M_ii).
+pub fn effective_joint_inertias(
+    description: &ArmDescription,
+    q: &JointVector,
+) -> Result<[f64; JOINTS], String> {
+    let model = rigid_model(description)?;
+    match description.base.kind {
+        BaseKind::Fixed => Ok(joint_inertias(&model, q)),
+        BaseKind::FreeFloating => {
+            let floating = FloatingArm::new(description, model.payload())?;
+            let h = floating.generalized_inertia(&mut model.workspace(), q);
+            Ok(std::array::from_fn(|i| h[(i, i)]))
+        }
+    }
 }
 
 /// The rigid-equivalent model of `description` with its own payload, on which the rule
@@ -641,5 +727,67 @@ mod tests {
             assert!(m[i] > body.drive.reflected_inertia(), "joint {}", i + 1);
         }
         assert!(m[0] > m[8]);
+    }
+
+    fn shipped_arm(name: &str) -> ArmDescription {
+        ArmDescription::load(name, arm::shipped_dir().parent()).unwrap()
+    }
+
+    #[test]
+    fn the_laws_compensate_friction_where_the_joint_layer_has_no_observer() {
+        let config = SystemConfig::shipped().unwrap();
+        assert_eq!(
+            config.friction_compensation("lab9", None).unwrap(),
+            [false; JOINTS]
+        );
+        assert_eq!(
+            config.friction_compensation("orbit9", None).unwrap(),
+            [true; JOINTS]
+        );
+        let wrist = SHIPPED_TOML.replace(
+            "[arms.orbit9.joint_layer]\nservo_active = false\ndob_active = false",
+            "[arms.orbit9.joint_layer]\nservo_active = false\ndob_active = [false, false, false, false, false, true, true, true, true]",
+        );
+        assert_ne!(wrist, SHIPPED_TOML, "orbit9's joint layer moved");
+        let config = SystemConfig::parse(&wrist, "test").unwrap();
+        let compensated = config.friction_compensation("orbit9", None).unwrap();
+        assert_eq!(
+            compensated,
+            [true, true, true, true, true, false, false, false, false]
+        );
+    }
+
+    #[test]
+    fn the_reference_bound_is_the_share_of_the_drive_over_the_inertia_on_the_arms_base() {
+        let config = SystemConfig::shipped().unwrap();
+        let q0 = config.q0();
+        // lab9: no bound (share 0).
+        let lab9 = shipped_arm("lab9");
+        assert_eq!(
+            config.reference_acceleration("lab9", &lab9).unwrap(),
+            [0.0; JOINTS]
+        );
+        // orbit9: half of each drive over the generalized inertia, lighter than M_ii.
+        let orbit9 = shipped_arm("orbit9");
+        let bound = config.reference_acceleration("orbit9", &orbit9).unwrap();
+        let generalized = effective_joint_inertias(&orbit9, &q0).unwrap();
+        let fixed = joint_inertias(&rigid_model(&orbit9).unwrap(), &q0);
+        for i in 0..JOINTS {
+            let drive = &orbit9.bodies[i].drive;
+            assert_eq!(bound[i], 0.5 * drive.torque_limit() / generalized[i]);
+            assert!(generalized[i] < fixed[i], "joint {}", i + 1);
+        }
+        // The shoulder at a twelfth of its fixed-base inertia (docs/controller.md).
+        assert!(generalized[0] < fixed[0] / 10.0);
+        let wrong = SHIPPED_TOML.replace(
+            "reference_torque_share = 0.5",
+            "reference_torque_share = 1.5",
+        );
+        assert_ne!(wrong, SHIPPED_TOML);
+        let e = SystemConfig::parse(&wrong, "test").unwrap_err();
+        assert!(
+            e.contains("reference_torque_share = 1.5 (orbit9) must be within [0, 1]"),
+            "{e}"
+        );
     }
 }

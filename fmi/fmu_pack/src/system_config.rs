@@ -111,6 +111,22 @@ pub fn parameters(
     law.extend(per_joint("Kd", &gains.kd));
     law.extend(per_joint("Ki", &gains.ki));
     law.extend(per_joint("velocity_cutoff", &gains.velocity_cutoff));
+    law.extend(
+        config
+            .friction_compensation(arm, variant)?
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                (
+                    format!("friction_compensation[{}]", i + 1),
+                    Value::Boolean(*c),
+                )
+            }),
+    );
+    law.extend(per_joint(
+        "reference_acceleration",
+        &config.reference_acceleration(arm, &description)?,
+    ));
 
     Ok(BTreeMap::from([
         ("plant", plant),

@@ -33,8 +33,8 @@ use adaptive_control::reference::{
     ReferenceGenerator, ReferenceMotion, ReferenceParameters, Scenario,
 };
 use adaptive_control::{
-    AdaptiveController, AdaptiveGains, FilterState, JointPid, JointReference, PidGains,
-    VelocityFilter,
+    AdaptiveController, AdaptiveGains, ArmModel, BasePose, FilterState, JointPid, JointReference,
+    PidGains, VelocityFilter,
 };
 use arm::limits::{MAX_JOINT_ANGLE, MAX_JOINT_RATE, MAX_POSITION, MAX_SPEED};
 use arm::ArmDescription;
@@ -43,7 +43,9 @@ use fmi2::{
     ModelInfo, Start, Step, StepError, Variables,
 };
 use nalgebra::Vector3;
-use rigid_arm::{DynamicParameters, JointVector, PayloadParameters, PhysicalBounds, RigidArm};
+use rigid_arm::{
+    DynamicParameters, FloatingArm, JointVector, PayloadParameters, PhysicalBounds, RigidArm,
+};
 use serde::{Deserialize, Serialize};
 use system_config::SystemConfig;
 
@@ -124,25 +126,29 @@ pub const ETA_RANGE: (f64, f64) = (1e-6, MAX_JOINT_RATE);
 /// sample.
 pub const MAX_VELOCITY_CUTOFF: f64 = 1e4;
 
+/// The largest `reference_acceleration`, rad/s^2: a joint rate of `MAX_JOINT_RATE` reached in
+/// a millisecond; the rule's bounds on the shipped arms are 0.07 to 80.
+pub const MAX_REFERENCE_ACCELERATION: f64 = 1e3 * MAX_JOINT_RATE;
+
 /// A parameter whose default follows the arm in use unless it was set.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-struct ArmDependent {
-    value: f64,
-    /// Set through `fmi2SetReal`: the value wins over the arm's.
+struct ArmDependent<T = f64> {
+    value: T,
+    /// Set through `fmi2SetReal` (`fmi2SetBoolean`): the value wins over the arm's.
     set: bool,
 }
 
-impl ArmDependent {
-    fn default(value: f64) -> Self {
+impl<T: Copy> ArmDependent<T> {
+    fn default(value: T) -> Self {
         Self { value, set: false }
     }
 
-    fn explicit(value: f64) -> Self {
+    fn explicit(value: T) -> Self {
         Self { value, set: true }
     }
 
     /// Takes the arm's value unless the parameter was set.
-    fn follow(&mut self, arm_value: f64) {
+    fn follow(&mut self, arm_value: T) {
         if !self.set {
             self.value = arm_value;
         }
@@ -219,6 +225,8 @@ struct DriveLimits {
     reflected_inertia: [f64; JOINTS],
     /// The largest torque the drive gives, N K_t i_max, N m.
     torque_limit: [f64; JOINTS],
+    /// The drives, for their friction (`arm::Drive::friction_torque`).
+    drives: [arm::Drive; JOINTS],
 }
 
 impl DriveLimits {
@@ -227,12 +235,13 @@ impl DriveLimits {
             joint_stiffness: [0.0; JOINTS],
             reflected_inertia: [0.0; JOINTS],
             torque_limit: [0.0; JOINTS],
+            drives: std::array::from_fn(|i| description.bodies[i].drive.clone()),
         };
         for (i, body) in description.bodies.iter().enumerate().take(JOINTS) {
             let drive = &body.drive;
             limits.joint_stiffness[i] = drive.joint_stiffness;
             limits.reflected_inertia[i] = drive.reflected_inertia();
-            limits.torque_limit[i] = drive.gear_ratio * drive.torque_constant * drive.max_current;
+            limits.torque_limit[i] = drive.torque_limit();
         }
         limits
     }
@@ -264,6 +273,8 @@ pub struct Parameters {
     ki: [ArmDependent; JOINTS],
     kd: [ArmDependent; JOINTS],
     velocity_cutoff: [ArmDependent; JOINTS],
+    reference_acceleration: [ArmDependent; JOINTS],
+    friction_compensation: [ArmDependent<bool>; JOINTS],
     joint_compensation: bool,
     anchor_at_measured: bool,
 }
@@ -287,6 +298,9 @@ pub struct Outputs {
     theta_hat: [f64; 10],
     lyapunov: f64,
     ee_err: [f64; 3],
+    /// Where the reference has put the base (free-floating arm; the origin on a fixed one).
+    base_ref_pos: [f64; 3],
+    base_ref_quat: [f64; 4],
 }
 
 /// What evolves, and what the inputs fixed at initialisation (the reference's start).
@@ -320,6 +334,9 @@ pub struct Built {
     arm: String,
     mode: String,
     rigid: RigidArm,
+    /// The same arm on its free-floating base, for an arm whose base floats (orbit9): the
+    /// reference and the adaptive laws then know the base's reaction (`adaptive_control::model`).
+    floating: Option<FloatingArm>,
     /// How far the measured end effector may be from the rigid model's to be the task's
     /// anchor, m.
     anchor_tolerance: f64,
@@ -327,6 +344,16 @@ pub struct Built {
     law: LawDesign,
     velocity_filter: VelocityFilter,
     reference: ReferenceGenerator,
+}
+
+impl Built {
+    /// The model the reference and the laws use.
+    fn model(&self) -> ArmModel<'_> {
+        match &self.floating {
+            Some(floating) => ArmModel::FreeFloating(floating),
+            None => ArmModel::FixedBase(&self.rigid),
+        }
+    }
 }
 
 /// The law of each mode as the parameters design it, with the estimate it starts from.
@@ -410,11 +437,25 @@ fn choices(p: &Parameters) -> Result<(String, String, Scenario), String> {
 /// `model`: the gains by systems/flexarm.toml's rule (exactly the values the packager
 /// writes into the arm's .ssp file), and the values of its `[arms.<arm>]` section if it
 /// is a shipped arm (an arm from a file keeps the start values, lab9's).
-fn follow_arm(p: &mut Parameters, arm: &str, model: &RigidArm) -> Result<(), String> {
+fn follow_arm(
+    p: &mut Parameters,
+    arm: &str,
+    model: &RigidArm,
+    description: &ArmDescription,
+) -> Result<(), String> {
     let config = SystemConfig::shipped()?;
     let inertia = system_config::joint_inertias(model, &config.q0());
     let gains = config.joint_gains(arm, &inertia);
+    let acceleration = config.reference_acceleration(arm, description)?;
+    // Where the shipped joint layer observes the joint, the friction is the observer's (an
+    // arm without a section: observed everywhere, as joint_dob's defaults).
+    let compensation = match config.arm(arm) {
+        Ok(_) => config.friction_compensation(arm, None)?,
+        Err(_) => [false; JOINTS],
+    };
     for i in 0..JOINTS {
+        p.friction_compensation[i].follow(compensation[i]);
+        p.reference_acceleration[i].follow(acceleration[i]);
         p.lambda[i].follow(gains.lambda[i]);
         p.e_gain[i].follow(gains.damping[i]);
         p.kp[i].follow(gains.kp[i]);
@@ -491,6 +532,7 @@ fn reference_parameters(p: &Parameters) -> ReferenceParameters {
         ik_gain: p.ik_gain,
         null_gain: p.null_gain,
         damping: p.ik_damping,
+        max_acceleration: values(&p.reference_acceleration),
     }
 }
 
@@ -538,12 +580,14 @@ fn nn_adaptive_law(
 
 /// The names of the outputs that are not finite.
 fn non_finite_outputs(o: &Outputs) -> Vec<String> {
-    let arrays: [(&str, &[f64]); 5] = [
+    let arrays: [(&str, &[f64]); 7] = [
         ("tau_ff", &o.tau_ff),
         ("q_ref", &o.q_ref),
         ("dq_ref", &o.dq_ref),
         ("theta_hat", &o.theta_hat),
         ("ee_err", &o.ee_err),
+        ("base_ref_pos", &o.base_ref_pos),
+        ("base_ref_quat", &o.base_ref_quat),
     ];
     let mut names: Vec<String> = arrays
         .iter()
@@ -648,8 +692,16 @@ fn control(
         (LawDesign::Adaptive { .. }, Law::Adaptive { estimate }, Some(ctrl))
         | (LawDesign::NnAdaptive { .. }, Law::NnAdaptive { estimate }, Some(ctrl))
         | (LawDesign::NnCorrection { .. }, Law::NnCorrection { estimate }, Some(ctrl)) => {
-            let out = ctrl.evaluate(model, &mut ws.arm, &q, &dq, &r, estimate);
-            let m = model.crba(&mut ws.arm, &q);
+            let out = ctrl.evaluate(
+                built.model(),
+                &reference.base,
+                &mut ws.arm,
+                &q,
+                &dq,
+                &r,
+                estimate,
+            );
+            let m = built.model().joint_inertia(&mut ws.arm, &q);
             let reference_theta = model.payload_parameters();
             outputs.lyapunov =
                 ctrl.tracking_energy(&m, &out) + ctrl.parameter_energy(estimate, &reference_theta);
@@ -659,7 +711,16 @@ fn control(
             for (k, x) in estimate.iter().enumerate() {
                 outputs.theta_hat[k] = *x;
             }
-            out.torque + network_torque
+            // The drives' friction at the reference rate (not the measured one, whose sign
+            // flips with every ripple of a slow joint).
+            let friction = JointVector::from_fn(|i, _| {
+                if p.friction_compensation[i].value {
+                    built.drives.drives[i].friction_torque(r.dq[i])
+                } else {
+                    0.0
+                }
+            });
+            out.torque + network_torque + friction
         }
         _ => return Err(format!("the law's state is not the {} law's", built.mode)),
     };
@@ -686,7 +747,10 @@ fn control(
     }
     for k in 0..3 {
         outputs.ee_err[k] = inputs.ee_pos[k] - x_d[k];
+        outputs.base_ref_pos[k] = reference.base.position[k];
     }
+    let attitude = reference.base.orientation.quaternion();
+    outputs.base_ref_quat = [attitude.w, attitude.i, attitude.j, attitude.k];
     Ok(warnings)
 }
 
@@ -742,6 +806,26 @@ fn check_reference_start(
         ));
     }
     Ok(())
+}
+
+/// That the reference's base pose is one the model makes: a pose on a free-floating base,
+/// the inertial origin on a fixed one.
+fn check_reference_base(built: &Built, motion: &ReferenceMotion) -> Result<(), String> {
+    if built.floating.is_some() {
+        motion
+            .base
+            .check()
+            .map_err(|e| format!("field 'state.reference.base': {e}"))
+    } else if motion.base != BasePose::default() {
+        Err(format!(
+            "field 'state.reference.base' = {:?} m, {:?}: the base of arm '{}' is fixed, so the reference keeps it at the origin",
+            motion.base.position.as_slice(),
+            motion.base.orientation.coords.as_slice(),
+            built.arm
+        ))
+    } else {
+        Ok(())
+    }
 }
 
 /// That the limiting flags and the torque command agree with the drives' limits.
@@ -812,12 +896,15 @@ impl Model for NnAdaptiveCtrl {
             ki: [ArmDependent::default(0.0); JOINTS],
             kd: [ArmDependent::default(0.0); JOINTS],
             velocity_cutoff: [ArmDependent::default(0.0); JOINTS],
+            reference_acceleration: [ArmDependent::default(0.0); JOINTS],
+            // The system's for the default arm: follow_arm below.
+            friction_compensation: [ArmDependent::default(true); JOINTS],
             joint_compensation: true,
             anchor_at_measured: true,
         };
-        let (rigid, _) =
+        let (rigid, description) =
             rigid_model(default_arm, env).map_err(|e| format!("the default arm: {e}"))?;
-        follow_arm(&mut parameters, default_arm, &rigid)?;
+        follow_arm(&mut parameters, default_arm, &rigid, &description)?;
         // Unconnected, the measured end effector is where the controller's own model puts it
         // at the start pose, consistent with the measured joint angles' start values.
         let ee = rigid.end_effector_position(&mut rigid.workspace(), &q0);
@@ -837,6 +924,8 @@ impl Model for NnAdaptiveCtrl {
                 theta_hat: [0.0; 10],
                 lyapunov: 0.0,
                 ee_err: [0.0; 3],
+                base_ref_pos: [0.0; 3],
+                base_ref_quat: [1.0, 0.0, 0.0, 0.0],
             },
         })
     }
@@ -846,8 +935,8 @@ impl Model for NnAdaptiveCtrl {
     /// arm is loaded, as initialisation always reported it.
     fn resolve(p: &mut Parameters, env: &Environment) -> Result<(), String> {
         let (arm, _, _) = choices(p)?;
-        let (model, _) = rigid_model(&arm, env)?;
-        follow_arm(p, &arm, &model)
+        let (model, description) = rigid_model(&arm, env)?;
+        follow_arm(p, &arm, &model, &description)
     }
 
     /// The outputs are the law's, first evaluated at `fmi2ExitInitializationMode`: in
@@ -865,6 +954,10 @@ impl Model for NnAdaptiveCtrl {
     fn build(p: &Parameters, env: &Environment) -> Result<Built, String> {
         let (arm, mode, scenario) = choices(p)?;
         let (rigid, description) = rigid_model(&arm, env)?;
+        let floating = match description.base.kind {
+            arm::BaseKind::FreeFloating => Some(FloatingArm::new(&description, rigid.payload())?),
+            arm::BaseKind::Fixed => None,
+        };
         let law = law_design(p, &mode, scenario, &description, env)
             .map_err(|e| format!("mode {mode}: {e}"))?;
         let reference = ReferenceGenerator::new(scenario, reference_parameters(p))?;
@@ -875,6 +968,7 @@ impl Model for NnAdaptiveCtrl {
             mode,
             anchor_tolerance: ANCHOR_TOLERANCE_OF_REACH * rigid.reach(),
             rigid,
+            floating,
             drives: DriveLimits::of(&description),
             law,
             velocity_filter,
@@ -1010,7 +1104,7 @@ impl Model for NnAdaptiveCtrl {
             .reference
             .advance(
                 &mut state.reference,
-                &built.rigid,
+                built.model(),
                 &mut workspace.arm,
                 step,
                 (&p, &v),
@@ -1065,6 +1159,7 @@ impl Model for NnAdaptiveCtrl {
             .check_state(&state.velocity_filter)
             .map_err(|e| format!("field 'state.velocity_filter': {e}"))?;
         check_reference_start(&data.parameters, built, &state.reference)?;
+        check_reference_base(built, &state.reference)?;
         check_limiting(&data.outputs, state, &built.drives)
     }
 }
@@ -1216,6 +1311,18 @@ mod tests {
             assert_eq!(c.ki[i].value, gains.ki[i]);
             // orbit9's own inertias and rates, not lab9's start values
             assert_ne!(c.kp[i].value, lab9_kp[i].value, "joint {}", i + 1);
+        }
+        // orbit9's joint layer has no observer and its reference a bound; lab9's start
+        // values are the opposite.
+        let start = NnAdaptiveCtrl::start(&env).unwrap().parameters;
+        let (_, description) = rigid_model("orbit9", &env).unwrap();
+        let bound = config
+            .reference_acceleration("orbit9", &description)
+            .unwrap();
+        for (i, bound) in bound.iter().enumerate() {
+            assert!(c.friction_compensation[i].value && !start.friction_compensation[i].value);
+            assert_eq!(c.reference_acceleration[i].value, *bound);
+            assert!(*bound > 0.0 && start.reference_acceleration[i].value == 0.0);
         }
         remove(env);
     }

@@ -173,6 +173,19 @@ impl NnAdaptiveCtrl {
                 .description(format!(
                     "Cutoff of the second-order Butterworth low-pass through which every law takes joint {n}'s measured rate dq (0: unfiltered); below half the sampling rate of the communication step; {rule}: velocity_cutoff"
                 ));
+            v.boolean(format!("friction_compensation[{n}]"), get!(parameters.friction_compensation[i].value))
+                .parameter(move |m: &mut Data<Self>, x| m.parameters.friction_compensation[i] = ArmDependent::explicit(x))
+                .description(format!(
+                    "The model-based laws (adaptive, nn_adaptive, nn_correction) add joint {n}'s drive friction at the reference rate dq_ref (the arm description's viscous and smooth Coulomb friction, motor side, seen at the joint), for a joint on which no disturbance observer acts; unless set, on where the shipped joint layer of the arm in use has no observer on joint {n} (dob_active, systems/flexarm.toml; orbit9: every joint), at initialisation (start value: lab9's, off)"
+                ));
+            v.real(format!("reference_acceleration[{n}]"), get!(parameters.reference_acceleration[i].value))
+                .parameter(move |m: &mut Data<Self>, x| m.parameters.reference_acceleration[i] = ArmDependent::explicit(x))
+                .unit("rad/s2")
+                .min(0.0)
+                .max(MAX_REFERENCE_ACCELERATION)
+                .description(format!(
+                    "Largest acceleration of joint {n}'s reference from the online IK (pid, adaptive, nn_correction; 0: no bound): where the IK's rates would change faster, the change of all of them is scaled down and the IK's end-effector feedback takes up the lag; {rule}: reference_torque_share tau_max / H_ii(q0), H the joint-space inertia on the arm's own base (the generalized inertia on a free-floating one)"
+                ));
         }
         for i in 0..JOINTS {
             let n = i + 1;
@@ -256,6 +269,34 @@ impl NnAdaptiveCtrl {
                     "End-effector error (measured minus desired), component {}",
                     i + 1
                 ));
+        }
+        // Where the reference puts the base: 3 components of its origin, 4 of its attitude.
+        for (quaternion, count, what) in [
+            (false, 3, "origin"),
+            (true, 4, "attitude quaternion (w, x, y, z)"),
+        ] {
+            let name = if quaternion {
+                "base_ref_quat"
+            } else {
+                "base_ref_pos"
+            };
+            for k in 0..count {
+                let mut b = v.real(format!("{name}[{}]", k + 1), move |m: &Data<Self>| {
+                    if quaternion {
+                        m.outputs.base_ref_quat[k]
+                    } else {
+                        m.outputs.base_ref_pos[k]
+                    }
+                });
+                b.output()
+                    .discrete()
+                    .depends_on(&[])
+                    .initially_depends_on::<&str>(&[])
+                    .description(format!("Where the reference puts the base: its {what}, component {} (inertial frame, from the start; on a free-floating arm the reaction to the reference's joint motion by momentum conservation, on a fixed base the origin and the identity)", k + 1));
+                if !quaternion {
+                    b.unit("m");
+                }
+            }
         }
     }
 }

@@ -175,6 +175,36 @@ fn crafted_controller_states_are_refused_naming_the_field() {
         *at(t, &["data", "state"]) = Value::Option(None);
     });
     assert!(why.contains("field 'state' is missing"), "{why}");
+    // The reference's base pose: at the origin on lab9's fixed base, a pose on orbit9's
+    // free-floating one.
+    let (mut d, base) = controlling("adaptive", 3);
+    let why = d.refusal_of(&base, |t| {
+        *at(t, &["data", "state", "reference", "base", "position", "0"]) = Value::F64(0.01)
+    });
+    assert!(
+        why.contains("field 'state.reference.base' = [0.01, 0.0, 0.0] m")
+            && why.contains("the base of arm 'lab9' is fixed"),
+        "{why}"
+    );
+    let mut d = Driver::<NnAdaptiveCtrl>::new(common::resources("floating")).unwrap();
+    d.set_string("arm", "orbit9").unwrap();
+    d.set_string("mode", "adaptive").unwrap();
+    d.set_reals(&[("q[2]", 0.4)]).unwrap();
+    d.initialize().unwrap();
+    for n in 0..3 {
+        d.step(n as f64 * STEP, STEP).unwrap();
+    }
+    let base = d.save().unwrap();
+    let why = d.refusal_of(&base, |t| {
+        *at(
+            t,
+            &["data", "state", "reference", "base", "orientation", "3"],
+        ) = Value::F64(2.0)
+    });
+    assert!(
+        why.contains("field 'state.reference.base': the base attitude's quaternion has norm"),
+        "{why}"
+    );
 }
 
 thread_local! {

@@ -18,9 +18,12 @@
 //! the arm description's payload, rigid joints (the link angle is what the controller
 //! measures, so the joint springs' twist does not move the end effector for given link
 //! angles; it is returned as `joint_deflection` = τ / k for a motor-side reference), no
-//! friction (the disturbance observer compensates it), and a FIXED base: the controller's
-//! model of the free-floating `orbit9` is fixed-base too (see `rigid_arm`), so the base
-//! reaction is left to the adaptive law and the DOB, consistently.
+//! friction (the controller's friction compensation and the disturbance observer take it),
+//! and a FIXED base. On the free-floating `orbit9` the sample generator poses the problem in
+//! the coordinates of the base where the rigid path has put it (`tools/train`: the base's
+//! reaction is in the rigid path), and the deflection comes from the loads of a held base:
+//! in zero gravity only the motion's inertial loads bend the booms (under a millimetre at
+//! orbit9's rates), and what a moving base changes in them is smaller still.
 //!
 //! The end effector of the deflected arm, [`QuasiStatic::end_effector`], is where the plant
 //! puts it at these link angles; `tools/train` corrects q until that point is on the

@@ -13,7 +13,15 @@
 //!    (`rigid_arm::RigidArm::solve_position`: x(q) = x_d, min ½|q − q_0(t)|² on the
 //!    self-motion manifold, warm-started along the phase), the exact solution that the
 //!    generator's closed-loop IK approximates with a lag; q̇ and q̈ by central differences
-//!    in the phase (step 0.01 rad, truncation error about 1e-5 relative);
+//!    in the phase (step 0.01 rad, truncation error about 1e-5 relative). On a
+//!    free-floating arm (orbit9) the path is marched in the phase from the start, each
+//!    point the IK at the base pose that the joints' motion there has given the base
+//!    (momentum conservation from rest, `rigid_arm::FloatingArm`), solved with it as one
+//!    fixed point; the flexible correction below is then posed in that base's coordinates.
+//!    The path depends on the phase alone (the reaction is geometric) but need not close
+//!    (a closed loop of the joints turns a free base by an amount of second order in its
+//!    size): the network, a function of the phase's sine and cosine, gives the first
+//!    period's;
 //! 3. the flexible correction ([`inverse_model`]): at q, the plant's model gives the
 //!    quasi-static deflection of the booms under gravity and the inertial loads of the
 //!    motion, and the end effector of the deflected arm; q is corrected by IK onto
@@ -30,14 +38,15 @@ pub mod correction;
 pub mod inverse_model;
 
 use adaptive_control::reference::{ReferenceGenerator, ReferenceParameters, Scenario};
-use arm::ArmDescription;
+use adaptive_control::BasePose;
+use arm::{ArmDescription, BaseKind, JOINTS};
 use inverse_model::{FlexibleInverseModel, Linearization, QuasiStatic};
 use nalgebra::Vector3;
 use nn_adaptive_ctrl::network::{
     network_input, NetworkReference, Task, TaskFamily, ANGULAR_FREQUENCY_INPUT, INPUTS, OUTPUTS,
 };
 use rbf_bp::{Network, Samples};
-use rigid_arm::{IkOptions, JointVector};
+use rigid_arm::{FloatingArm, IkOptions, JointVector};
 
 /// The start pose of the task family: the project's standard pose (systems/flexarm.toml,
 /// the system tests), elbow and wrist bent so that the arm is away from the stretched
@@ -141,6 +150,7 @@ fn generator_parameters(task: &Task) -> ReferenceParameters {
         ik_gain: 20.0,
         null_gain: 2.0,
         damping: 1e-2,
+        max_acceleration: JointVector::zeros(),
     }
 }
 
@@ -210,6 +220,9 @@ pub fn corrected(
 /// One point of the rigid path: q and its first and second derivatives in the phase.
 struct RigidPoint {
     x_d: Vector3<f64>,
+    /// x_d in the coordinates of the base where the path has put it (x_d on a fixed base):
+    /// the flexible correction, which is computed on the base, puts the end effector there.
+    target: Vector3<f64>,
     v_d_per_frequency: Vector3<f64>,
     null_target: JointVector,
     q: JointVector,
@@ -217,18 +230,90 @@ struct RigidPoint {
     q_phase_phase: JointVector,
 }
 
+/// The joint angles of the rigid path and where they have put the base.
+#[derive(Clone, Copy, Debug)]
+struct PathPoint {
+    q: JointVector,
+    base: BasePose,
+}
+
+/// The largest phase step of the march along a free-floating arm's path, rad.
+const MAX_MARCH_STEP: f64 = std::f64::consts::TAU / 64.0;
+
+/// How close the joint angles of a free-floating arm's path point are to the fixed point
+/// of IK and base motion, rad: the position IK's own precision (1e-10 m on a 15 m arm).
+const FLOATING_TOLERANCE: f64 = 1e-10;
+const FLOATING_ITERATIONS: usize = 100;
+/// Memory of the Anderson acceleration.
+const ANDERSON_MEMORY: usize = 4;
+
+/// The fixed point `x = g(x)` from `start` by Anderson acceleration (Walker and Ni, "Anderson
+/// acceleration for fixed-point iterations", SIAM J. Numer. Anal. 49(4), 2011, with memory
+/// [`ANDERSON_MEMORY`]): returns g(x) at the first x with |g(x) - x|_inf <= `tolerance`.
+fn anderson_fixed_point(
+    mut g: impl FnMut(&JointVector) -> Result<JointVector, String>,
+    start: JointVector,
+    tolerance: f64,
+) -> Result<JointVector, String> {
+    let mut x = start;
+    let mut gx = g(&x)?;
+    let mut f = gx - x;
+    let mut history: std::collections::VecDeque<(JointVector, JointVector)> =
+        std::collections::VecDeque::new();
+    for _ in 0..FLOATING_ITERATIONS {
+        if f.amax() <= tolerance {
+            return Ok(gx);
+        }
+        let next = if history.is_empty() {
+            gx
+        } else {
+            // γ = argmin |f - ΔF γ|; x+ = g(x) - ΔG γ with ΔG = ΔX + ΔF.
+            let m = history.len();
+            let delta_f = nalgebra::DMatrix::from_fn(JOINTS, m, |i, k| history[k].1[i]);
+            let gamma = delta_f
+                .svd(true, true)
+                .solve(&nalgebra::DVector::from_column_slice(f.as_slice()), 1e-14)?;
+            let mut next = gx;
+            for (k, (dx, df)) in history.iter().enumerate() {
+                next -= (dx + df) * gamma[k];
+            }
+            next
+        };
+        let g_next = g(&next)?;
+        let f_next = g_next - next;
+        history.push_back((next - x, f_next - f));
+        if history.len() > ANDERSON_MEMORY {
+            history.pop_front();
+        }
+        (x, gx, f) = (next, g_next, f_next);
+    }
+    Err(format!(
+        "the free-floating path point did not converge in {FLOATING_ITERATIONS} iterations (|g(q) - q| = {:.2e} rad)",
+        f.amax()
+    ))
+}
+
 /// The sample generator of one arm.
 pub struct SampleGenerator {
     pub model: FlexibleInverseModel,
     pub family: TaskFamily,
+    /// The rigid model on its free-floating base, for an arm whose base floats: its path
+    /// carries the base's reaction (see [`SampleGenerator::generate`]).
+    floating: Option<FloatingArm>,
 }
 
 impl SampleGenerator {
     pub fn new(description: &ArmDescription, family: TaskFamily) -> Result<Self, String> {
         family.validate()?;
+        let model = FlexibleInverseModel::new(description, &multibody::beam::CLAMPED_FREE)?;
+        let floating = match description.base.kind {
+            BaseKind::FreeFloating => Some(FloatingArm::new(description, model.rigid.payload())?),
+            BaseKind::Fixed => None,
+        };
         Ok(Self {
-            model: FlexibleInverseModel::new(description, &multibody::beam::CLAMPED_FREE)?,
+            model,
             family,
+            floating,
         })
     }
 
@@ -273,27 +358,79 @@ impl SampleGenerator {
             let (x, v) = generator.desired(&motion, phase, (&none, &none));
             (x, v, generator.null_space_target(&motion, phase))
         };
-        let mut warm = q0;
+        // The path point at `phase`, reached from `from`.
+        let solve = |from: &PathPoint, phase: f64| -> Result<PathPoint, String> {
+            let (x_d, _, null_target) = at(phase);
+            match &self.floating {
+                None => Ok(PathPoint {
+                    q: self.solve_ik(&x_d, &from.q, &null_target)?,
+                    base: from.base,
+                }),
+                Some(floating) => self.floating_point(floating, from, &x_d, &null_target),
+            }
+        };
+        let mut from = PathPoint {
+            q: q0,
+            base: BasePose::default(),
+        };
+        let mut from_phase = 0.0;
         let mut path = Vec::with_capacity(grid.phases);
         for k in 0..grid.phases {
             let phase = grid.phase_offset + std::f64::consts::TAU * k as f64 / grid.phases as f64;
+            if self.floating.is_some() {
+                // The base's pose is the integral of the joints' motion from the start.
+                while phase - from_phase > MAX_MARCH_STEP {
+                    from_phase += MAX_MARCH_STEP;
+                    from = solve(&from, from_phase)?;
+                }
+            }
             let (x_d, v_d, null_target) = at(phase);
-            let q = self.solve_ik(&x_d, &warm, &null_target)?;
-            let (x_plus, _, null_plus) = at(phase + PHASE_STEP);
-            let (x_minus, _, null_minus) = at(phase - PHASE_STEP);
-            let q_plus = self.solve_ik(&x_plus, &q, &null_plus)?;
-            let q_minus = self.solve_ik(&x_minus, &q, &null_minus)?;
+            let point = solve(&from, phase)?;
+            let q = point.q;
+            let q_plus = solve(&point, phase + PHASE_STEP)?.q;
+            let q_minus = solve(&point, phase - PHASE_STEP)?.q;
             path.push(RigidPoint {
                 x_d,
+                target: point.base.to_base(&x_d),
                 v_d_per_frequency: v_d,
                 null_target,
                 q,
                 q_phase: (q_plus - q_minus) / (2.0 * PHASE_STEP),
                 q_phase_phase: (q_plus - 2.0 * q + q_minus) / (PHASE_STEP * PHASE_STEP),
             });
-            warm = q;
+            (from, from_phase) = (point, phase);
         }
         Ok(path)
+    }
+
+    /// The point of a free-floating arm's path where the end effector is at `x_d` (inertial)
+    /// after the joints have moved there from `from`: the position IK at the base pose that
+    /// the motion from `from` gives the base (momentum conservation from rest: the base
+    /// turns and shifts by the momentum-conserving twist of the joint increment, taken at
+    /// the increment's midpoint), which itself depends on the joint angles, so the two are
+    /// solved together as a fixed point.
+    fn floating_point(
+        &self,
+        floating: &FloatingArm,
+        from: &PathPoint,
+        x_d: &Vector3<f64>,
+        null_target: &JointVector,
+    ) -> Result<PathPoint, String> {
+        let mut ws = floating.arm().workspace();
+        let mut base_at = |q: &JointVector| {
+            let midpoint = (from.q + q) * 0.5;
+            let twist = floating.momentum_conserving_base_twist(&mut ws, &midpoint, &(q - from.q));
+            from.base.moved(&twist, 1.0)
+        };
+        let q = anderson_fixed_point(
+            |q| self.solve_ik(&base_at(q).to_base(x_d), q, null_target),
+            from.q,
+            FLOATING_TOLERANCE,
+        )?;
+        Ok(PathPoint {
+            q,
+            base: base_at(&q),
+        })
     }
 
     /// The link angles, from `q` on, that put the deflected arm's end effector at `x_d` in
@@ -338,7 +475,7 @@ impl SampleGenerator {
                     let ddq = point.q_phase_phase * (w * w);
                     let (q, state) = self.corrected(
                         &point.q,
-                        &point.x_d,
+                        &point.target,
                         &point.null_target,
                         &dq,
                         &ddq,

@@ -11,7 +11,9 @@
 //! "results": [{"mass_matrix": 15x15, "rnea": [..15], "momentum": [6],
 //! "centroidal_map": 6x15, "centre_of_mass": [3], "jacobian": 6x15,
 //! "generalized_jacobian": 6x9, "zero_momentum_base_twist": [6] (for q̇ = v[6..]),
-//! "ee_position": [3]}]}`. Matrices are lists of rows. Errors go to stderr with exit code 1.
+//! "ee_position": [3], "free_floating_torque": [9], "free_floating_base_twist": [6],
+//! "free_floating_base_acceleration": [6] (the free-floating inverse dynamics at q̇ = v[6..],
+//! q̈ = a[6..]), "generalized_inertia": 9x9}]}`. Matrices are lists of rows. Errors go to stderr with exit code 1.
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use probes::rows;
@@ -41,6 +43,10 @@ struct Answer {
     generalized_jacobian: Vec<Vec<f64>>,
     zero_momentum_base_twist: Vec<f64>,
     ee_position: Vec<f64>,
+    free_floating_torque: Vec<f64>,
+    free_floating_base_twist: Vec<f64>,
+    free_floating_base_acceleration: Vec<f64>,
+    generalized_inertia: Vec<Vec<f64>>,
 }
 
 fn finite(values: &[f64], len: usize, what: &str) -> Result<(), String> {
@@ -99,6 +105,12 @@ fn run() -> Result<(), String> {
         let v = FloatingVector::from_column_slice(&s.v);
         let a = FloatingVector::from_column_slice(&s.a);
         let q = &config.joints;
+        let free = model.free_floating_inverse_dynamics(
+            &mut ws,
+            &config,
+            &joint_part(&v),
+            &joint_part(&a),
+        );
         results.push(Answer {
             mass_matrix: rows(&model.crba(&mut ws, q)),
             rnea: model.rnea(&mut ws, &config, &v, &a).as_slice().to_vec(),
@@ -117,6 +129,10 @@ fn run() -> Result<(), String> {
                 .vector
                 .as_slice()
                 .to_vec(),
+            free_floating_torque: free.torque.as_slice().to_vec(),
+            free_floating_base_twist: free.base_twist.as_slice().to_vec(),
+            free_floating_base_acceleration: free.base_acceleration.as_slice().to_vec(),
+            generalized_inertia: rows(&model.generalized_inertia(&mut ws, q)),
         });
     }
     let base = model.base_inertia();

@@ -142,6 +142,27 @@ impl<'a> ArmModel<'a> {
         }
     }
 
+    /// The joint torques for (q, q̇, q̈) on the arm's own base (the model's payload): the
+    /// RNEA on a fixed base, the free-floating inverse dynamics at zero momentum on a
+    /// floating one.
+    pub fn inverse_dynamics(
+        &self,
+        ws: &mut Workspace,
+        base: &BasePose,
+        q: &JointVector,
+        dq: &JointVector,
+        ddq: &JointVector,
+    ) -> JointVector {
+        match self {
+            ArmModel::FixedBase(arm) => arm.rnea(ws, q, dq, ddq),
+            ArmModel::FreeFloating(floating) => {
+                floating
+                    .free_floating_inverse_dynamics(ws, &base.configuration(q), dq, ddq)
+                    .torque
+            }
+        }
+    }
+
     /// What the free-floating base changes in the inverse dynamics at (q, q̇, q̈): the
     /// free-floating torque less the fixed-base one (both with the model's payload). Zero on
     /// a fixed base.
@@ -156,10 +177,7 @@ impl<'a> ArmModel<'a> {
         match self {
             ArmModel::FixedBase(_) => JointVector::zeros(),
             ArmModel::FreeFloating(floating) => {
-                let free = floating
-                    .free_floating_inverse_dynamics(ws, &base.configuration(q), dq, ddq)
-                    .torque;
-                free - floating.arm().rnea(ws, q, dq, ddq)
+                self.inverse_dynamics(ws, base, q, dq, ddq) - floating.arm().rnea(ws, q, dq, ddq)
             }
         }
     }

@@ -667,7 +667,15 @@ fn control(
                 .network
                 .as_mut()
                 .ok_or("the workspace has no buffers for the network")?;
-            law.joint_reference(model, &mut ws.arm, network_ws, reference.time, &x_d, &v_d)?
+            law.joint_reference(
+                built.model(),
+                &reference.base,
+                &mut ws.arm,
+                network_ws,
+                reference.time,
+                &x_d,
+                &v_d,
+            )?
         }
         // nn_correction: the network corrects the IK's rigid reference for the flexible
         // arm and adds the torque the rigid model misses (correction::NnCorrectionLaw).

@@ -447,10 +447,13 @@ pub struct NnAdaptiveLaw {
 impl NnAdaptiveLaw {
     /// The network's joint reference at time `t` of the reference generator, where it
     /// wants the end effector at `x_d` moving with `v_d`, and the feedforward correction
-    /// τ_nn − τ_rigid (see the type's documentation).
+    /// τ_nn − τ_rigid (see the type's documentation), τ_rigid on the base `model` has, where
+    /// the reference puts it.
+    #[allow(clippy::too_many_arguments)]
     pub fn joint_reference(
         &self,
-        arm: &rigid_arm::RigidArm,
+        model: adaptive_control::ArmModel<'_>,
+        base: &adaptive_control::BasePose,
         ws: &mut rigid_arm::Workspace,
         network_ws: &mut Workspace,
         t: f64,
@@ -459,7 +462,9 @@ impl NnAdaptiveLaw {
     ) -> Result<(adaptive_control::JointReference, JointVector), String> {
         let input = network_input(&self.task, t, x_d, v_d);
         let out = self.network.evaluate(network_ws, &input)?;
-        let rigid = arm.rnea(ws, &out.q, &out.dq, &out.ddq);
+        // The rigid model's torque on the arm's own base: the flexible model the network
+        // learnt is the plant's, free-floating where the plant's base floats.
+        let rigid = model.inverse_dynamics(ws, base, &out.q, &out.dq, &out.ddq);
         Ok((
             adaptive_control::JointReference {
                 q: out.q,

@@ -83,7 +83,7 @@ impl CorrectionSampler {
         let (q, state) = corrected(model, q_r, &target, q_r, dq_r, ddq_r, linearization)?;
         Ok(Correction {
             q_offset: q - q_r,
-            torque: state.torque - model.rigid.rnea(&mut ws, &q, dq_r, ddq_r),
+            torque: state.torque - model.rigid_torque(&q, dq_r, ddq_r),
         })
     }
 

@@ -19,11 +19,12 @@
 //! measures, so the joint springs' twist does not move the end effector for given link
 //! angles; it is returned as `joint_deflection` = τ / k for a motor-side reference), no
 //! friction (the controller's friction compensation and the disturbance observer take it),
-//! and a FIXED base. On the free-floating `orbit9` the sample generator poses the problem in
-//! the coordinates of the base where the rigid path has put it (`tools/train`: the base's
-//! reaction is in the rigid path), and the deflection comes from the loads of a held base:
-//! in zero gravity only the motion's inertial loads bend the booms (under a millimetre at
-//! orbit9's rates), and what a moving base changes in them is smaller still.
+//! and the description's base. On the free-floating `orbit9` the base sits at the origin and
+//! moves at the twist that keeps the rigid arm's momentum at zero, and its acceleration is
+//! what the plant's dynamics give (nothing acts on it): the loads that bend the booms are
+//! those of the floating arm, on the shoulder up to twelve times smaller than a held base's.
+//! The sample generator poses the problem in the coordinates of the base where the rigid
+//! path has put it (`tools/train`: the base's turn is in the rigid path).
 //!
 //! The end effector of the deflected arm, [`QuasiStatic::end_effector`], is where the plant
 //! puts it at these link angles; `tools/train` corrects q until that point is on the
@@ -34,12 +35,15 @@ use multibody::model::ModeProvider;
 use multibody::state::set_quaternion;
 use multibody::{ArmModel, Coordinates, Loads, ModelOptions, Solver, Stabilization};
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Unit, UnitQuaternion, Vector3};
-use rigid_arm::{JointVector, PayloadParameters, RigidArm};
+use rigid_arm::{FloatingArm, FloatingConfiguration, JointVector, PayloadParameters, RigidArm};
 
 /// The flexible model and the controller's rigid model of one arm.
 pub struct FlexibleInverseModel {
     pub flexible: ArmModel,
     pub rigid: RigidArm,
+    /// The rigid model on its free-floating base, for an arm whose base floats: it gives the
+    /// base's twist at zero momentum and the rigid torques there.
+    pub floating: Option<FloatingArm>,
     /// Motor torque per ampere at the link side, N K_t.
     torque_per_current: JointVector,
     joint_stiffness: JointVector,
@@ -77,27 +81,28 @@ impl FlexibleInverseModel {
     /// Both models of `description` with the plant's default modal options
     /// (`ModelOptions::default()`) and `modes` (the plant uses `multibody::beam::CLAMPED_FREE`).
     pub fn new(description: &ArmDescription, modes: &dyn ModeProvider) -> Result<Self, String> {
-        let mut fixed = description.clone();
-        fixed.base.kind = BaseKind::Fixed;
         let options = ModelOptions {
             payload_mass: description.payload.mass,
             rigid_joints: true,
             friction: false,
             ..ModelOptions::default()
         };
-        Self::with_options(description, &fixed, options, modes)
+        Self::with_options(description, options, modes)
     }
 
     /// As [`Self::new`] with explicit options (tests use zero modes for the rigid limit).
     pub fn with_options(
         description: &ArmDescription,
-        fixed: &ArmDescription,
         options: ModelOptions,
         modes: &dyn ModeProvider,
     ) -> Result<Self, String> {
-        let flexible = ArmModel::new(fixed, options.clone(), modes)?;
+        let flexible = ArmModel::new(description, options.clone(), modes)?;
         let payload = PayloadParameters::from_description(description, options.payload_mass)?;
         let rigid = RigidArm::new(description, &payload)?;
+        let floating = match description.base.kind {
+            BaseKind::FreeFloating => Some(FloatingArm::new(description, &payload)?),
+            BaseKind::Fixed => None,
+        };
         let torque_per_current = JointVector::from_iterator(
             description
                 .bodies
@@ -118,10 +123,32 @@ impl FlexibleInverseModel {
         Ok(Self {
             flexible,
             rigid,
+            floating,
             torque_per_current,
             joint_stiffness,
             flexible_bodies,
         })
+    }
+
+    /// The rigid model's joint torques for (q, q̇, q̈) on the arm's own base: the RNEA on a
+    /// fixed base, the free-floating inverse dynamics at zero momentum on a floating one
+    /// (the base at the origin: in zero gravity its pose does not enter).
+    pub fn rigid_torque(
+        &self,
+        q: &JointVector,
+        dq: &JointVector,
+        ddq: &JointVector,
+    ) -> JointVector {
+        let mut ws = self.rigid.workspace();
+        match &self.floating {
+            None => self.rigid.rnea(&mut ws, q, dq, ddq),
+            Some(floating) => {
+                let config = FloatingConfiguration::at_origin(*q);
+                floating
+                    .free_floating_inverse_dynamics(&mut ws, &config, dq, ddq)
+                    .torque
+            }
+        }
     }
 
     /// Number of modal coordinates.
@@ -148,6 +175,19 @@ impl FlexibleInverseModel {
         let mut rotation = Matrix3::identity();
         let mut velocity = Vector3::zeros();
         let mut omega = Vector3::<f64>::zeros();
+        if let Some(floating) = &self.floating {
+            // The base at the origin, moving at the twist that keeps the rigid arm's momentum
+            // at zero (the deflection's share of the momentum, with the modal rates zero, is
+            // of the order of the deflection times the rates).
+            let twist = floating.momentum_conserving_base_twist(&mut self.rigid.workspace(), q, dq);
+            velocity = Vector3::new(twist[0], twist[1], twist[2]);
+            omega = Vector3::new(twist[3], twist[4], twist[5]);
+            let base = model.layout.body(0);
+            for k in 0..3 {
+                c.velocity[base.linear() + k] = velocity[k];
+                c.velocity[base.angular() + k] = omega[k];
+            }
+        }
         for (j, joint) in model.joints.iter().enumerate() {
             let (shift, tilt) = match (
                 &joint.attachment,
@@ -272,8 +312,7 @@ impl FlexibleInverseModel {
                 z.rows_mut(nf, JOINTS).copy_from(&s.current);
             }
             None => {
-                let mut ws = self.rigid.workspace();
-                let tau = self.rigid.rnea(&mut ws, q, dq, ddq);
+                let tau = self.rigid_torque(q, dq, ddq);
                 z.rows_mut(nf, JOINTS)
                     .copy_from(&tau.component_div(&self.torque_per_current));
             }

@@ -110,6 +110,9 @@ fn lab9_network_on_held_out_samples() {
 
 #[test]
 fn orbit9_network_on_held_out_samples() {
-    // Measured 0.7144 %, and 0.213 mm left of 7.24 mm (no gravity: the inertial loads).
-    check("orbit9", 0.0074, 0.035);
+    // Measured 0.8413 %, and 0.024 mm left of 0.69 mm (no gravity: the inertial loads of the
+    // free-floating arm). Trained on a held base the network measured 0.7144 % and 0.213 mm
+    // of 7.24 mm: the held base's loads, up to twelve times larger, made the targets' range
+    // (to which the error is relative) larger too.
+    check("orbit9", 0.0087, 0.035);
 }

@@ -1,6 +1,7 @@
 //! The flexible quasi-static inverse model against independent references: in the rigid
-//! limit (no modes) its torques equal the controller's rigid-body RNEA (`rigid_arm`,
-//! itself checked against Pinocchio), and on the flexible lab9 it finds the gravity sag
+//! limit (no modes) its torques equal the controller's rigid-body inverse dynamics on the
+//! arm's base (`rigid_arm`'s RNEA, or its free-floating inverse dynamics on orbit9's
+//! floating base, both checked against Pinocchio), and on the flexible lab9 it finds the gravity sag
 //! that the rigid model cannot see. (That the corrected joint path puts the deflected end
 //! effector on the path is checked by `train` itself, sample by sample, to 1e-8 m.)
 
@@ -34,11 +35,19 @@ fn states(count: usize) -> Vec<(JointVector, JointVector, JointVector)> {
 }
 
 #[test]
-fn without_modes_the_torques_equal_the_rigid_newton_euler_torques() {
-    for name in arm::SHIPPED {
-        let arm = description(name);
-        let mut fixed = arm.clone();
+fn without_modes_the_torques_equal_the_rigid_inverse_dynamics_on_the_arms_base() {
+    // Every shipped arm on a fixed base against the RNEA, and orbit9 on its free-floating
+    // base against the free-floating inverse dynamics at zero momentum (`rigid_arm`, run
+    // forwards through Pinocchio's ABA in tests/test_rigid_floating.py): the plant's
+    // multibody model, with the base at the rigid model's momentum-conserving twist and
+    // free to accelerate, needs the same torques.
+    let cases = arm::SHIPPED.iter().map(|name| {
+        let mut fixed = description(name);
         fixed.base.kind = arm::BaseKind::Fixed;
+        (name.to_string(), fixed)
+    });
+    let floating = std::iter::once(("orbit9 (free-floating)".to_string(), description("orbit9")));
+    for (name, arm) in cases.chain(floating) {
         let options = ModelOptions {
             payload_mass: arm.payload.mass,
             modes_per_direction: 0,
@@ -46,27 +55,32 @@ fn without_modes_the_torques_equal_the_rigid_newton_euler_torques() {
             friction: false,
             ..ModelOptions::default()
         };
-        let model = FlexibleInverseModel::with_options(
-            &arm,
-            &fixed,
-            options,
-            &multibody::beam::CLAMPED_FREE,
-        )
-        .expect("model");
+        let model =
+            FlexibleInverseModel::with_options(&arm, options, &multibody::beam::CLAMPED_FREE)
+                .expect("model");
         assert_eq!(model.modal_count(), 0);
+        assert_eq!(
+            model.floating.is_some(),
+            arm.base.kind == arm::BaseKind::FreeFloating
+        );
         let mut ws = model.rigid.workspace();
         for (q, dq, ddq) in states(10) {
             let state = model
                 .quasi_static(&q, &dq, &ddq, None, &mut None)
                 .expect("solve");
-            let rigid = model.rigid.rnea(&mut ws, &q, &dq, &ddq);
+            let rigid = model.rigid_torque(&q, &dq, &ddq);
             let scale = rigid.amax().max(1.0);
             assert!(
                 (state.torque - rigid).amax() <= 1e-7 * scale,
-                "{name}: flexible-model torque {:?} vs RNEA {:?}",
+                "{name}: flexible-model torque {:?} vs rigid {:?}",
                 state.torque.as_slice(),
                 rigid.as_slice()
             );
+            if model.floating.is_some() {
+                // The held base's torques differ: the comparison is not of the same thing.
+                let held = model.rigid.rnea(&mut ws, &q, &dq, &ddq);
+                assert!((held - rigid).amax() > 1e-2 * scale, "{name}");
+            }
             let ee = model.rigid.end_effector_position(&mut ws, &q);
             assert!((state.end_effector - ee).norm() < 1e-9);
         }

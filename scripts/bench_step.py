@@ -3,7 +3,8 @@ outputs, through fmpy (FMU2Slave) and through a Rust loop calling the C API dire
 (tools/fmi_host, binary fmi_bench). The two are measured in alternating rounds in one run,
 so that machine noise affects both alike; the medians and their ratio are printed. The
 controller is measured in each mode (pid, adaptive, nn_adaptive, nn_correction) on lab9's track
-scenario from the start pose its networks are trained for.
+scenario from the start pose its networks are trained for, and in modes pid and adaptive on
+orbit9's, whose free-floating model the IK and the law use.
 
 The test model is measured in FMI 3.0 too (issue #14), against its FMI 2.0 twin in the
 same alternating rounds: one fmi3DoStep plus one fmi3GetFloat64 of the array x (one value
@@ -34,11 +35,11 @@ BIN = ROOT / "target" / "release"
 START_POSE = [0.0, 0.4, 0.0, -0.8, 0.0, 0.0, 0.4, 0.0, 0.0]
 
 
-def controller(mode):
-    settings = {"arm": "lab9", "mode": mode, "scenario": "track",
+def controller(mode, arm="lab9"):
+    settings = {"arm": arm, "mode": mode, "scenario": "track",
                 **{f"q[{i + 1}]": q for i, q in enumerate(START_POSE)}}
     return ("fmus/nn_adaptive_ctrl.fmu", 1e-3, [f"tau_ff[{i}]" for i in range(1, 10)] + ["lyapunov"],
-            f"controller, mode {mode}, lab9 track, one 1 ms step", settings)
+            f"controller, mode {mode}, {arm} track, one 1 ms step", settings)
 
 
 # (FMU under --build, communication step, outputs read after each step, what the step does, settings
@@ -52,6 +53,9 @@ CASES = [
     controller("adaptive"),
     controller("nn_adaptive"),
     controller("nn_correction"),
+    # orbit9's free-floating model in the IK (pid) and in the IK and the law (adaptive)
+    controller("pid", "orbit9"),
+    controller("adaptive", "orbit9"),
 ]
 
 

@@ -1,5 +1,6 @@
 """The controller on orbit9's free-floating base, in the closed loop with the plant (fmpy
-master, the shipped SSP configuration, Gauss-Seidel 1 ms).
+master, the shipped SSP configuration, 1 ms, Gauss-Seidel and Jacobi, libcosim's and
+OMSimulator's coupling).
 
 The controller predicts the base's reaction to its reference's joint motion from momentum
 conservation of its rigid model (`adaptive_control::model`, outputs base_ref_pos and
@@ -23,8 +24,8 @@ import master  # noqa: E402
 QUAT = [1, 2, 3, 4]
 
 
-def run(arm: str, scenario: str, stop: float) -> dict[str, np.ndarray]:
-    system = master.three_fmus(arm, mode="adaptive", scenario=scenario)
+def run(arm: str, scenario: str, stop: float, scheme: str = "gauss-seidel") -> dict[str, np.ndarray]:
+    system = master.three_fmus(arm, mode="adaptive", scenario=scenario, scheme=scheme)
     try:
         record = ([f"plant.base_quat[{k}]" for k in QUAT] + [f"controller.base_ref_quat[{k}]" for k in QUAT]
                   + [f"plant.base_pos[{k}]" for k in (1, 2, 3)] + [f"controller.base_ref_pos[{k}]" for k in (1, 2, 3)])
@@ -37,9 +38,10 @@ def quaternions(r: dict, element: str, name: str) -> np.ndarray:
     return np.array([r[f"{element}.{name}[{k}]"] for k in QUAT])
 
 
+@pytest.mark.parametrize("scheme", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("scenario, share", [("track", 0.05), ("hold", 0.1)])
-def test_the_plant_base_turns_as_the_controller_predicts(scenario, share):
-    r = run("orbit9", scenario, 20.0)
+def test_the_plant_base_turns_as_the_controller_predicts(scenario, share, scheme):
+    r = run("orbit9", scenario, 20.0, scheme)
     plant = quaternions(r, "plant", "base_quat")
     predicted = quaternions(r, "controller", "base_ref_quat")
     turn = 2.0 * np.arccos(np.clip(np.abs(plant[0]), 0.0, 1.0))
@@ -47,7 +49,7 @@ def test_the_plant_base_turns_as_the_controller_predicts(scenario, share):
     shift = np.array([r[f"plant.base_pos[{k}]"] for k in (1, 2, 3)])
     shift -= shift[:, :1]
     predicted_shift = np.array([r[f"controller.base_ref_pos[{k}]"] for k in (1, 2, 3)])
-    print(f"\norbit9 {scenario}: the plant's base turns by up to {turn.max():.3e} rad, the prediction is "
+    print(f"\norbit9 {scenario}, {scheme}: the plant's base turns by up to {turn.max():.3e} rad, the prediction is "
           f"{apart.max():.3e} rad from it ({100 * apart.max() / turn.max():.2f} %); it shifts by up to "
           f"{np.abs(shift).max():.3e} m, the prediction {np.abs(shift - predicted_shift).max():.3e} m from it")
     # The base turns by centiradians (a 15 m arm: tens of millimetres at the end effector).

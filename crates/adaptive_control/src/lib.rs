@@ -11,6 +11,6 @@ pub mod reference;
 pub mod velocity_filter;
 
 pub use adaptive::{AdaptiveController, AdaptiveGains, AdaptiveOutput, JointReference};
-pub use model::{ArmModel, BasePose};
+pub use model::{ArmModel, BasePose, EndEffector};
 pub use pid::{JointPid, PidGains};
 pub use velocity_filter::{CutoffError, FilterState, VelocityFilter};

@@ -7,10 +7,10 @@
 //! joint path is the fixed-base one, and orbit9's base reaction (up to 7 mrad of attitude,
 //! on a 15 m arm) put the end effector 80 mm off the task.
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{SMatrix, UnitQuaternion, Vector3};
 use rigid_arm::spatial::{angular, linear, Motion};
 use rigid_arm::{
-    FloatingArm, FloatingConfiguration, JointVector, PositionJacobian, RigidArm, Workspace,
+    FloatingArm, FloatingConfiguration, JointVector, PositionJacobian, RigidArm, Workspace, JOINTS,
 };
 use serde::{Deserialize, Serialize};
 
@@ -81,6 +81,26 @@ impl BasePose {
     }
 }
 
+/// The end effector at a pose of the joints: where it is, how the joint rates move it, and
+/// (on a free-floating base) how they move the base.
+pub struct EndEffector {
+    pub position: Vector3<f64>,
+    pub jacobian: PositionJacobian,
+    /// `H_b⁻¹ H_bm` at the joints: the base twist is `-H_b⁻¹ H_bm q̇` (free-floating base).
+    base_coupling: Option<SMatrix<f64, 6, JOINTS>>,
+}
+
+impl EndEffector {
+    /// The base pose after the joints have moved from this pose at `dq` for `h`: unchanged
+    /// on a fixed base, moved by the momentum-conserving twist on a free-floating one.
+    pub fn moved_base(&self, base: &BasePose, dq: &JointVector, h: f64) -> BasePose {
+        match &self.base_coupling {
+            None => *base,
+            Some(coupling) => base.moved(&-(coupling * dq), h),
+        }
+    }
+}
+
 impl<'a> ArmModel<'a> {
     /// The fixed-base model of the chain (the arm relative to its base).
     pub fn arm(&self) -> &'a RigidArm {
@@ -88,11 +108,6 @@ impl<'a> ArmModel<'a> {
             ArmModel::FixedBase(arm) => arm,
             ArmModel::FreeFloating(floating) => floating.arm(),
         }
-    }
-
-    /// Whether the base floats.
-    pub fn floats(&self) -> bool {
-        matches!(self, ArmModel::FreeFloating(_))
     }
 
     /// The end-effector position at `q` with the base at `base`, and the map from the joint
@@ -103,41 +118,30 @@ impl<'a> ArmModel<'a> {
         ws: &mut Workspace,
         base: &BasePose,
         q: &JointVector,
-    ) -> (Vector3<f64>, PositionJacobian) {
+    ) -> EndEffector {
         match self {
-            ArmModel::FixedBase(arm) => (
-                arm.end_effector_position(ws, q),
-                arm.position_jacobian(ws, q),
-            ),
+            ArmModel::FixedBase(arm) => EndEffector {
+                position: arm.end_effector_position(ws, q),
+                jacobian: arm.position_jacobian(ws, q),
+                base_coupling: None,
+            },
             ArmModel::FreeFloating(floating) => {
                 let config = base.configuration(q);
                 let position = floating
                     .end_effector_placement(ws, &config)
                     .translation
                     .vector;
+                // One solve with H_b for the Jacobian and the base's motion both.
+                let coupling = floating.base_coupling(ws, q);
                 let jacobian = floating
-                    .generalized_jacobian(ws, &config)
+                    .generalized_jacobian_with(ws, &config, &coupling)
                     .fixed_rows::<3>(0)
                     .into_owned();
-                (position, jacobian)
-            }
-        }
-    }
-
-    /// The base pose after the joints have moved from `q` at `dq` for `h`: unchanged on a
-    /// fixed base, moved by the momentum-conserving twist on a free-floating one.
-    pub fn advance_base(
-        &self,
-        ws: &mut Workspace,
-        base: &BasePose,
-        q: &JointVector,
-        dq: &JointVector,
-        h: f64,
-    ) -> BasePose {
-        match self {
-            ArmModel::FixedBase(_) => *base,
-            ArmModel::FreeFloating(floating) => {
-                base.moved(&floating.momentum_conserving_base_twist(ws, q, dq), h)
+                EndEffector {
+                    position,
+                    jacobian,
+                    base_coupling: Some(coupling),
+                }
             }
         }
     }

@@ -201,17 +201,17 @@ impl ReferenceGenerator {
     ) -> Result<(), String> {
         let t = motion.time + h;
         let (x_d, v_d) = self.desired(motion, t, external);
-        let (x, jacobian) = model.end_effector(ws, &motion.base, &motion.q);
-        let task = v_d + self.parameters.ik_gain * (x_d - x);
+        let end_effector = model.end_effector(ws, &motion.base, &motion.q);
+        let task = v_d + self.parameters.ik_gain * (x_d - end_effector.position);
         let null_target = self.null_space_target(motion, t);
         let null_velocity = self.parameters.null_gain * (null_target - motion.q);
-        let dls = damped_least_squares(&jacobian, self.parameters.damping)?;
+        let dls = damped_least_squares(&end_effector.jacobian, self.parameters.damping)?;
         let dq = self.within_acceleration_bound(
             &motion.dq,
             dls.pseudo_inverse * task + dls.projector * null_velocity,
             h,
         );
-        motion.base = model.advance_base(ws, &motion.base, &motion.q, &dq, h);
+        motion.base = end_effector.moved_base(&motion.base, &dq, h);
         motion.ddq = (dq - motion.dq) / h;
         motion.dq = dq;
         motion.q += h * dq;

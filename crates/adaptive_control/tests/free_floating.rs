@@ -8,7 +8,7 @@ use adaptive_control::reference::{
 use adaptive_control::{ArmModel, BasePose};
 use arm::ArmDescription;
 use nalgebra::Vector3;
-use rigid_arm::{FloatingArm, FloatingConfiguration, JointVector, PayloadParameters, Workspace};
+use rigid_arm::{FloatingArm, JointVector, PayloadParameters, Workspace};
 
 const START_POSE: [f64; 9] = [0.0, 0.4, 0.0, -0.8, 0.0, 0.0, 0.4, 0.0, 0.0];
 const STEP: f64 = 1e-3;
@@ -36,10 +36,6 @@ fn generator(scenario: Scenario, max_acceleration: JointVector) -> ReferenceGene
     .unwrap()
 }
 
-fn configuration(base: &BasePose, q: &JointVector) -> FloatingConfiguration {
-    base.configuration(q)
-}
-
 /// One step of `generator`'s reference on orbit9's free-floating base; how far the end
 /// effector it plans is from the task then.
 fn step(
@@ -58,7 +54,7 @@ fn step(
             (&none, &none),
         )
         .unwrap();
-    let config = configuration(&motion.base, &motion.q);
+    let config = motion.base.configuration(&motion.q);
     let x = floating
         .end_effector_placement(ws, &config)
         .translation
@@ -76,13 +72,13 @@ fn run(scenario: Scenario) -> (f64, f64, f64) {
     let generator = generator(scenario, JointVector::zeros());
     let q0 = JointVector::from_column_slice(&START_POSE);
     let mut motion = generator.start(floating.arm(), &mut ws, &q0);
-    let com0 = floating.centre_of_mass(&mut ws, &configuration(&motion.base, &q0));
+    let com0 = floating.centre_of_mass(&mut ws, &motion.base.configuration(&q0));
     let (mut drift, mut fixed_motion, mut off_task) = (0.0_f64, 0.0_f64, 0.0_f64);
     for _ in 0..20_000 {
         off_task = off_task.max(step(&generator, &mut motion, &floating, &mut ws));
-        let config = configuration(&motion.base, &motion.q);
+        let config = motion.base.configuration(&motion.q);
         drift = drift.max((floating.centre_of_mass(&mut ws, &config) - com0).norm());
-        let still = configuration(&BasePose::default(), &motion.q);
+        let still = BasePose::default().configuration(&motion.q);
         fixed_motion = fixed_motion.max((floating.centre_of_mass(&mut ws, &still) - com0).norm());
     }
     (drift, fixed_motion, off_task)

@@ -341,6 +341,17 @@ impl FloatingArm {
         config: &FloatingConfiguration,
     ) -> Jacobian {
         let coupling = self.base_coupling(ws, &config.joints);
+        self.generalized_jacobian_with(ws, config, &coupling)
+    }
+
+    /// [`Self::generalized_jacobian`] with `H_b⁻¹ H_bm` at the configuration's joints given
+    /// ([`Self::base_coupling`]), for a caller that needs it for the base's motion too.
+    pub fn generalized_jacobian_with(
+        &self,
+        ws: &mut Workspace,
+        config: &FloatingConfiguration,
+        coupling: &SMatrix<f64, 6, JOINTS>,
+    ) -> Jacobian {
         let (j_b, j_m) = self.base_frame_jacobians(ws, &config.joints);
         to_inertial_axes(config, &(j_m - j_b * coupling))
     }
@@ -388,7 +399,7 @@ impl FloatingArm {
 
     /// `H_b⁻¹ H_bm`: the base twist per unit joint rate at zero momentum, with the sign
     /// reversed.
-    fn base_coupling(&self, ws: &mut Workspace, q: &JointVector) -> SMatrix<f64, 6, JOINTS> {
+    pub fn base_coupling(&self, ws: &mut Workspace, q: &JointVector) -> SMatrix<f64, 6, JOINTS> {
         let rows = self.base_rows(ws, q);
         positive_definite_base(&rows).solve(&rows.coupling)
     }

@@ -13,6 +13,7 @@ array `name`; each connection and each recording reads and writes whole arrays.
 
 from __future__ import annotations
 
+import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -84,6 +85,8 @@ class Unit:
     types: dict[str, str]
     log: Log = field(repr=False)
     callbacks: fmi2CallbackFunctions = field(repr=False)
+    # where fmpy extracted the FMU: removed on close (a run of the matrix extracts three)
+    folder: str = field(default="", repr=False)
 
     def messages(self) -> str:
         return "\n".join(f"[{r.category}] {r.message}" for r in self.log.records[-20:]) or "(no messages)"
@@ -107,7 +110,7 @@ def load(name: str, path: Path) -> Unit:
                       instanceName=name)
     slave.instantiate(callbacks=callbacks)
     return Unit(name, slave, {v.name: v.valueReference for v in md.modelVariables},
-                {v.name: v.type for v in md.modelVariables}, log, callbacks)
+                {v.name: v.type for v in md.modelVariables}, log, callbacks, folder)
 
 
 class System:
@@ -262,6 +265,8 @@ class System:
                 pass
             u.slave.freeInstance()
             u.log.close()
+            if u.folder:
+                shutil.rmtree(u.folder, ignore_errors=True)
 
 
 @dataclass
@@ -306,7 +311,7 @@ def load3(name: str, path: Path) -> Unit3:
             elements[v.name] = (v.name, 0)
     vr = {n: variables[var].valueReference for n, (var, _) in elements.items()}
     types = {n: _FMI3_TYPES.get(variables[var].type, variables[var].type) for n, (var, _) in elements.items()}
-    return Unit3(name, slave, vr, types, log, None, variables, sizes, elements)
+    return Unit3(name, slave, vr, types, log, None, folder, variables=variables, sizes=sizes, elements=elements)
 
 
 def _start_values(u: Unit3, var: str) -> list:

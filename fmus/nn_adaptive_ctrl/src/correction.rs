@@ -1,8 +1,15 @@
-//! Mode `nn_correction`: Part A of the controller (the paper's Fig. 5) as a trained RBF-BP
-//! network of what the controller's rigid model misses of the FLEXIBLE arm over a domain of
+//! Mode `nn_correction`: Part A of the controller (the paper's Fig. 5) as a fitted network
+//! of what the controller's rigid model misses of the FLEXIBLE arm over a domain of
 //! states, instead of [`crate::network`]'s network of one task family; and the one
-//! definition of its input and output layout that the trainer (`tools/train`,
+//! definition of its input and output layout and basis that the trainer (`tools/train`,
 //! `train_correction`) and the FMU share.
+//!
+//! The network is a functional-link network ([`functional_link`]; [`basis`], [`Degrees`]),
+//! not the RBF-BP network of mode `nn_adaptive`: over this 27-dimensional domain the
+//! RBF-BP network of 96 kernels and 80 hidden units stopped at 0.60 % (lab9) and 0.84 %
+//! (orbit9) held-out error after 12 minutes of training, and one trained on what the basis
+//! leaves learnt nothing of it; the basis in the structure of the quasi-static loads,
+//! fitted by least squares, gives about a third of that (docs/controller.md).
 //!
 //! # What the network maps ([`INPUTS`] values, [`input_names`]; [`OUTPUTS`], [`output_names`])
 //!
@@ -31,9 +38,7 @@
 //! a rate or an acceleration beyond its bound (the IK's rates jump when a task starts
 //! moving) is evaluated at the bound, with a warning.
 
-use crate::network::{Layout, TrainedNetwork};
 use adaptive_control::JointReference;
-use rbf_bp::Workspace;
 use rigid_arm::JointVector;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -125,6 +130,8 @@ impl Domain {
 pub struct TrainingMetadata {
     /// The states the network may be used on.
     pub domain: Domain,
+    /// The basis's degrees ([`basis`] of the domain and these is the file's basis).
+    pub degrees: Degrees,
     /// Smallest value of each output over the training set: the ranges the relative errors
     /// are measured against.
     pub target_min: Vec<f64>,
@@ -169,22 +176,93 @@ pub fn network_input(q: &JointVector, dq: &JointVector, ddq: &JointVector) -> [f
     input
 }
 
-/// The network of the flexible correction (mode `nn_correction`).
-pub type CorrectionNetwork = TrainedNetwork<TrainingMetadata>;
+/// The degrees of the correction's basis (the weights file's `basis` is made from them
+/// and the domain by [`basis`]).
+///
+/// Why this shape: the trainer's correction is quasi-static, so the booms' deflection is
+/// linear in their loads, and the loads are gravity (a function of q), M(q) q̈ (linear in
+/// q̈) and the velocity products C(q)[q̇, q̇] (quadratic in q̇); the torque the rigid
+/// model misses adds the products of load and deflection (q̈ q̈). In q̇ and q̈ the
+/// correction is a polynomial of known degree; only in q is it transcendental, and over
+/// the domain's box of ±0.3 rad Legendre polynomials of low degree follow it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Degrees {
+    /// Of the part that depends on q alone (gravity, the rest state).
+    pub pose: usize,
+    /// Of the coefficients of q̈_i.
+    pub acceleration: usize,
+    /// Of the coefficients of q̇_i q̇_j.
+    pub rate_pairs: usize,
+    /// Of the coefficients of q̈_i q̈_j.
+    pub acceleration_pairs: usize,
+}
+
+/// The basis of the correction over `domain`: each input's interval is its box or bound,
+/// q the smooth inputs, and the terms of [`Degrees`].
+pub fn basis(domain: &Domain, degrees: &Degrees) -> functional_link::Basis {
+    let (q, dq, ddq): (Vec<usize>, Vec<usize>, Vec<usize>) = (
+        (0..JOINTS).collect(),
+        (JOINTS..2 * JOINTS).collect(),
+        (2 * JOINTS..3 * JOINTS).collect(),
+    );
+    let mut input_low = vec![0.0; INPUTS];
+    let mut input_high = vec![0.0; INPUTS];
+    for i in 0..JOINTS {
+        [input_low[i], input_high[i]] = domain.pose_range(i);
+        (input_low[JOINTS + i], input_high[JOINTS + i]) = (-domain.rate_bound, domain.rate_bound);
+        (input_low[2 * JOINTS + i], input_high[2 * JOINTS + i]) =
+            (-domain.acceleration_bound, domain.acceleration_bound);
+    }
+    let term = |factors: Vec<Vec<usize>>, degree| functional_link::Term { factors, degree };
+    functional_link::Basis {
+        input_low,
+        input_high,
+        smooth: q,
+        terms: vec![
+            term(vec![], degrees.pose),
+            term(vec![ddq.clone()], degrees.acceleration),
+            term(vec![dq.clone(), dq], degrees.rate_pairs),
+            term(vec![ddq.clone(), ddq], degrees.acceleration_pairs),
+        ],
+    }
+}
+
+/// The points one evaluation takes: the reference now and a step ahead and behind.
+const POINTS: usize = 3;
+
+/// The buffers of the correction's evaluation.
+pub type Workspace = functional_link::Workspace;
+
+/// The fitted correction of mode `nn_correction`: a functional-link network
+/// ([`functional_link`]) of [`basis`], read from its file, with the trainer's record.
+#[derive(Debug)]
+pub struct CorrectionNetwork {
+    model: functional_link::Model,
+    metadata: TrainingMetadata,
+    path: PathBuf,
+}
 
 impl CorrectionNetwork {
     /// Reads and checks the weights file `path` for the arm description whose content hash
-    /// is `arm_hash`. Every refusal names the file and what is wrong.
+    /// is `arm_hash`: its layout, its domain, and that its basis is this controller's basis
+    /// over that domain. Every refusal names the file and what is wrong.
     pub fn load(path: &Path, arm_hash: &str) -> Result<Self, String> {
-        let layout = Layout {
-            inputs: input_names(),
-            outputs: output_names(),
-            described: "27 inputs q_r, dq_r, ddq_r; 18 outputs q_offset, tau_correction",
-            trainer: "tools/train's train_correction",
-            metadata: "the domain the network was trained on",
-        };
-        let loaded = Self::read(path, arm_hash, &layout)?;
-        let (metadata, file) = (loaded.metadata(), path.display());
+        let (stored, model) = functional_link::ModelFile::load(path, arm_hash)
+            .map_err(|e| format!("weights file {e}"))?;
+        let file = path.display();
+        if stored.input_names != input_names() || stored.output_names != output_names() {
+            return Err(format!(
+                "weights file {file}: the network's inputs or outputs ({:?}, {:?}) are not those of this controller (27 inputs q_r, dq_r, ddq_r; 18 outputs q_offset, tau_correction); retrain it with tools/train's train_correction",
+                stored.input_names, stored.output_names
+            ));
+        }
+        let metadata: TrainingMetadata =
+            serde_json::from_value(stored.metadata.clone()).map_err(|e| {
+                format!(
+                    "weights file {file}: metadata is not the training record of tools/train: {e}"
+                )
+            })?;
         metadata
             .domain
             .validate()
@@ -194,7 +272,42 @@ impl CorrectionNetwork {
                 "weights file {file}: metadata.target_min/max need {OUTPUTS} values"
             ));
         }
-        Ok(loaded)
+        let expected = basis(&metadata.domain, &metadata.degrees);
+        if stored.basis != expected {
+            return Err(format!(
+                "weights file {file}: its basis is not the correction's basis over its domain with degrees {:?}; retrain it with tools/train's train_correction",
+                metadata.degrees
+            ));
+        }
+        Ok(Self::new(model, metadata, path.to_path_buf()))
+    }
+
+    /// A fitted `model` with the trainer's `metadata` (the trainer's own evaluation).
+    pub fn new(model: functional_link::Model, metadata: TrainingMetadata, path: PathBuf) -> Self {
+        Self {
+            model,
+            metadata,
+            path,
+        }
+    }
+
+    /// The buffers of [`Self::evaluate`] and [`NnCorrectionLaw::joint_reference`].
+    pub fn workspace(&self) -> Workspace {
+        self.model.workspace(POINTS)
+    }
+
+    /// What training recorded.
+    pub fn metadata(&self) -> &TrainingMetadata {
+        &self.metadata
+    }
+
+    pub fn model(&self) -> &functional_link::Model {
+        &self.model
+    }
+
+    /// The file the network was read from.
+    pub fn path(&self) -> &Path {
+        &self.path
     }
 
     /// The states the network was trained on.
@@ -226,9 +339,48 @@ impl CorrectionNetwork {
         }
     }
 
-    /// The forward pass at the angles `q`, rates `dq` and accelerations `ddq` with the
-    /// buffers `workspace` (of [`Self::workspace`]); allocates nothing. The caller keeps
-    /// `dq` and `ddq` within the domain.
+    /// The correction at `now` and the offsets alone at `around` (what the differences
+    /// along the reference need), in one pass over the coefficients.
+    pub fn evaluate_along(
+        &self,
+        workspace: &mut Workspace,
+        now: (&JointVector, &JointVector, &JointVector),
+        around: [(&JointVector, &JointVector, &JointVector); 2],
+    ) -> Result<(Correction, JointVector, JointVector), String> {
+        let input =
+            |(q, dq, ddq): (&JointVector, &JointVector, &JointVector)| network_input(q, dq, ddq);
+        let inputs = [input(now), input(around[0]), input(around[1])];
+        let mut correction = [0.0; OUTPUTS];
+        let mut offsets = [[0.0; JOINTS]; 2];
+        {
+            let [first, second] = &mut offsets;
+            self.model.evaluate(
+                workspace,
+                &[&inputs[0], &inputs[1], &inputs[2]],
+                &mut [&mut correction, first, second],
+            )?;
+        }
+        if correction
+            .iter()
+            .chain(offsets.iter().flatten())
+            .any(|x| !x.is_finite())
+        {
+            return Err(format!(
+                "the network ({}) gave a non-finite output",
+                self.path.display()
+            ));
+        }
+        let offset = |o: &[f64; JOINTS]| JointVector::from_column_slice(o);
+        Ok((
+            Correction::from_outputs(&correction),
+            offset(&offsets[0]),
+            offset(&offsets[1]),
+        ))
+    }
+
+    /// The correction at the angles `q`, rates `dq` and accelerations `ddq` with the buffers
+    /// `workspace` (of [`Self::workspace`]); allocates nothing. The caller keeps `dq` and
+    /// `ddq` within the domain.
     pub fn evaluate(
         &self,
         workspace: &mut Workspace,
@@ -237,8 +389,24 @@ impl CorrectionNetwork {
         ddq: &JointVector,
     ) -> Result<Correction, String> {
         let mut outputs = [0.0; OUTPUTS];
-        self.forward_finite(workspace, &network_input(q, dq, ddq), &mut outputs)?;
+        self.model.evaluate(
+            workspace,
+            &[&network_input(q, dq, ddq)],
+            &mut [&mut outputs],
+        )?;
+        self.finite(outputs.iter())?;
         Ok(Correction::from_outputs(&outputs))
+    }
+
+    /// A non-finite output is an error naming the file.
+    fn finite<'a>(&self, mut values: impl Iterator<Item = &'a f64>) -> Result<(), String> {
+        if values.any(|x| !x.is_finite()) {
+            return Err(format!(
+                "the network ({}) gave a non-finite output",
+                self.path.display()
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -353,15 +521,19 @@ impl NnCorrectionLaw {
         let dq = within(&rigid.dq, domain.rate_bound);
         let ddq = within(&rigid.ddq, domain.acceleration_bound);
         // Along the reference: q(t + dt), q̇(t + dt) to second order, q̈ held.
-        let at = |ws: &mut Workspace, dt: f64| {
-            let q = rigid.q + dq * dt + ddq * (0.5 * dt * dt);
-            let dq = within(&(dq + ddq * dt), domain.rate_bound);
-            self.network.evaluate(ws, &q, &dq, &ddq)
-        };
-        let now = at(network_ws, 0.0)?;
-        let ahead = at(network_ws, DIFFERENCE_STEP)?.q_offset;
-        let behind = at(network_ws, -DIFFERENCE_STEP)?.q_offset;
         let h = DIFFERENCE_STEP;
+        let along = |dt: f64| {
+            (
+                rigid.q + dq * dt + ddq * (0.5 * dt * dt),
+                within(&(dq + ddq * dt), domain.rate_bound),
+            )
+        };
+        let ((q_ahead, dq_ahead), (q_behind, dq_behind)) = (along(h), along(-h));
+        let (now, ahead, behind) = self.network.evaluate_along(
+            network_ws,
+            (&rigid.q, &dq, &ddq),
+            [(&q_ahead, &dq_ahead, &ddq), (&q_behind, &dq_behind, &ddq)],
+        )?;
         Ok(CorrectedReference {
             reference: JointReference {
                 q: rigid.q + now.q_offset,
@@ -448,15 +620,28 @@ mod tests {
             "{error}"
         );
 
-        let mut weights = rbf_bp::Weights::load(&path, &hash).expect("shipped weights");
-        weights.input_names.swap(0, 1);
+        let (stored, _) = functional_link::ModelFile::load(&path, &hash).expect("shipped weights");
         let copy =
             std::env::temp_dir().join(format!("nn_correction_layout_{}.json", std::process::id()));
-        weights.save(&copy).expect("save");
-        let error = CorrectionNetwork::load(&copy, &hash).unwrap_err();
-        let _ = std::fs::remove_file(&copy);
+        let refused = |file: &functional_link::ModelFile| {
+            file.save(&copy).expect("save");
+            let error = CorrectionNetwork::load(&copy, &hash).unwrap_err();
+            let _ = std::fs::remove_file(&copy);
+            error
+        };
+        let mut swapped = stored.clone();
+        swapped.input_names.swap(0, 1);
+        let error = refused(&swapped);
         assert!(
             error.contains(&copy.display().to_string()) && error.contains("retrain"),
+            "{error}"
+        );
+        // A basis over another box than the domain it claims is not this controller's.
+        let mut moved = stored;
+        moved.basis.input_high[3] += 0.1;
+        let error = refused(&moved);
+        assert!(
+            error.contains("basis") && error.contains("retrain"),
             "{error}"
         );
     }

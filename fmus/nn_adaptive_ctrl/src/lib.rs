@@ -404,6 +404,7 @@ impl LawDesign {
 pub struct Workspace {
     arm: rigid_arm::Workspace,
     network: Option<rbf_bp::Workspace>,
+    correction: Option<correction::Workspace>,
 }
 
 fn mode_check(s: &str) -> Result<(), String> {
@@ -680,7 +681,7 @@ fn control(
         // nn_correction: the network corrects the IK's rigid reference for the flexible
         // arm and adds the torque the rigid model misses (correction::NnCorrectionLaw).
         LawDesign::NnCorrection { law, .. } => {
-            let corrected = law.joint_reference(network_workspace(ws)?, &r)?;
+            let corrected = law.joint_reference(correction_workspace(ws)?, &r)?;
             if let (Some(beyond), false) = (&corrected.beyond_bound, state.network_at_bound) {
                 warnings.push(beyond.message(reference.time));
             }
@@ -762,11 +763,11 @@ fn control(
     Ok(warnings)
 }
 
-/// The buffers of the network's forward pass (modes `nn_adaptive` and `nn_correction`).
-fn network_workspace(ws: &mut Workspace) -> Result<&mut rbf_bp::Workspace, String> {
-    ws.network
+/// The buffers of the correction's evaluation (mode `nn_correction`).
+fn correction_workspace(ws: &mut Workspace) -> Result<&mut correction::Workspace, String> {
+    ws.correction
         .as_mut()
-        .ok_or_else(|| "the workspace has no buffers for the network".into())
+        .ok_or_else(|| "the workspace has no buffers for the correction".into())
 }
 
 /// That the reference's start is one initialisation makes of the parameters: the start
@@ -989,6 +990,9 @@ impl Model for NnAdaptiveCtrl {
             arm: built.rigid.workspace(),
             network: match &built.law {
                 LawDesign::NnAdaptive { law, .. } => Some(law.network.workspace()),
+                _ => None,
+            },
+            correction: match &built.law {
                 LawDesign::NnCorrection { law, .. } => Some(law.network.workspace()),
                 _ => None,
             },
@@ -1019,7 +1023,7 @@ impl Model for NnAdaptiveCtrl {
                 law.network
                     .check_pose(&q0, |i| format!("input 'q[{}]'", i + 1))
                     .map_err(|e| format!("mode {}: {e}", built.mode))?;
-                law.rigid_start(network_workspace(ws)?, &q0)
+                law.rigid_start(correction_workspace(ws)?, &q0)
                     .map_err(|e| format!("mode {}: {e}", built.mode))?
             }
             _ => q0,

@@ -1,4 +1,4 @@
-//! What the `train` and `train_correction` commands share: the options' numbers, and the
+//! What the `train` and `train_correction` commands share: the arms and the destination, the options' numbers, and the
 //! arms trained side by side, each on its thread with its progress bar.
 
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
@@ -72,11 +72,56 @@ pub fn exit(command: &str, result: Result<(), String>) -> ExitCode {
     }
 }
 
-/// The options both commands take: which arms, where the weights go, and the network's
-/// size and training schedule.
-pub struct CommonOptions {
+/// Which arms are trained and where their weights go: what both commands take.
+pub struct Destination {
     pub arms: Vec<String>,
     pub out: std::path::PathBuf,
+}
+
+impl Default for Destination {
+    /// Both shipped arms into fmus/nn_adaptive_ctrl/weights/.
+    fn default() -> Self {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .ancestors()
+            .nth(2)
+            .expect("tools/train is two levels below the workspace root")
+            .to_path_buf();
+        Self {
+            arms: arm::SHIPPED.iter().map(|s| s.to_string()).collect(),
+            out: root.join("fmus/nn_adaptive_ctrl/weights"),
+        }
+    }
+}
+
+impl Destination {
+    /// Takes `--arm` or `--out` (with its value from `args`); returns whether `arg` was one.
+    pub fn take(
+        &mut self,
+        arg: &str,
+        args: &mut impl Iterator<Item = String>,
+    ) -> Result<bool, String> {
+        let mut value = || args.next().ok_or(format!("{arg} needs a value"));
+        match arg {
+            "--arm" => {
+                let arm = value()?;
+                if arm != "all" {
+                    self.arms = vec![arm];
+                }
+            }
+            "--out" => self.out = std::path::PathBuf::from(value()?),
+            _ => return Ok(false),
+        }
+        Ok(true)
+    }
+}
+
+/// The usage of [`Destination`]'s options.
+pub const DESTINATION_USAGE: &str = "[--arm lab9|orbit9|all] [--out DIR]";
+
+/// The options of the RBF-BP trainer: the destination, the network's size and training
+/// schedule.
+pub struct CommonOptions {
+    pub destination: Destination,
     pub rbf_units: usize,
     pub hidden_units: usize,
     pub config: rbf_bp::TrainingConfig,
@@ -86,14 +131,8 @@ impl CommonOptions {
     /// Both shipped arms into fmus/nn_adaptive_ctrl/weights/, with this network's size
     /// and schedule.
     pub fn new(rbf_units: usize, hidden_units: usize, config: rbf_bp::TrainingConfig) -> Self {
-        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .ancestors()
-            .nth(2)
-            .expect("tools/train is two levels below the workspace root")
-            .to_path_buf();
         Self {
-            arms: arm::SHIPPED.iter().map(|s| s.to_string()).collect(),
-            out: root.join("fmus/nn_adaptive_ctrl/weights"),
+            destination: Destination::default(),
             rbf_units,
             hidden_units,
             config,
@@ -107,15 +146,12 @@ impl CommonOptions {
         arg: &str,
         args: &mut impl Iterator<Item = String>,
     ) -> Result<bool, String> {
+        if self.destination.take(arg, args)? {
+            return Ok(true);
+        }
         let mut value = || args.next().ok_or(format!("{arg} needs a value"));
         let config = &mut self.config;
         match arg {
-            "--arm" => {
-                let arm = value()?;
-                if arm != "all" {
-                    self.arms = vec![arm];
-                }
-            }
             "--seed" => config.seed = number(arg, value()?)?,
             "--epochs" => config.max_epochs = number(arg, value()?)?,
             "--rbf-units" => self.rbf_units = number(arg, value()?)?,
@@ -125,7 +161,6 @@ impl CommonOptions {
                 config.final_learning_rate_fraction = number(arg, value()?)?
             }
             "--batch-size" => config.batch_size = Some(number(arg, value()?)?),
-            "--out" => self.out = std::path::PathBuf::from(value()?),
             _ => return Ok(false),
         }
         Ok(true)

@@ -23,10 +23,13 @@ use crate::inverse_model::{FlexibleInverseModel, Linearization};
 use crate::{corrected, START_POSE};
 use arm::ArmDescription;
 use nn_adaptive_ctrl::correction::{
-    input_names, network_input, output_names, Correction, Domain, TrainingMetadata, INPUTS, OUTPUTS,
+    basis, input_names, network_input, output_names, Correction, CorrectionNetwork, Degrees,
+    Domain, TrainingMetadata, INPUTS, OUTPUTS,
 };
-use rbf_bp::{Network, Samples, Xoshiro256StarStar};
+use nn_adaptive_ctrl::JOINTS;
+use rbf_bp::{Samples, Xoshiro256StarStar};
 use rigid_arm::JointVector;
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
@@ -194,19 +197,19 @@ pub struct RelativeError {
 }
 
 pub fn relative_error(
-    network: &Network,
+    network: &CorrectionNetwork,
     samples: &Samples,
     range_min: &[f64],
     range_max: &[f64],
 ) -> Result<RelativeError, String> {
     let mut workspace = network.workspace();
-    let mut output = [0.0; OUTPUTS];
     let (mut sum, mut by_group, mut counted) = (0.0, [0.0; 2], [0usize; 2]);
     let (mut max, mut worst) = (0.0f64, (0, 0));
     for (k, (input, target)) in samples.iter().enumerate() {
-        network
-            .forward(&mut workspace, input, &mut output)
-            .map_err(|e| e.to_string())?;
+        let part = |p: usize| JointVector::from_column_slice(&input[p * JOINTS..(p + 1) * JOINTS]);
+        let output = network
+            .evaluate(&mut workspace, &part(0), &part(1), &part(2))?
+            .to_outputs();
         for m in 0..OUTPUTS {
             let range = range_max[m] - range_min[m];
             if range <= 1e-12 {
@@ -214,8 +217,8 @@ pub fn relative_error(
             }
             let error = (output[m] - target[m]).abs() / range;
             sum += error;
-            by_group[m / 9] += error;
-            counted[m / 9] += 1;
+            by_group[m / JOINTS] += error;
+            counted[m / JOINTS] += 1;
             if error > max {
                 (max, worst) = (error, (k, m));
             }
@@ -229,16 +232,36 @@ pub fn relative_error(
     })
 }
 
-/// Architecture, hyper-parameters and sample counts of the shipped correction networks.
+/// The degrees of the shipped correction of `arm` (measured on held-out samples,
+/// docs/controller.md): lab9's rates need coefficients of degree 2 in q (the centrifugal
+/// loads of its 0.5 rad/s), orbit9's slow joints do with degree 1.
+pub fn degrees(arm: &str) -> Degrees {
+    match arm {
+        "orbit9" => Degrees {
+            pose: 4,
+            acceleration: 3,
+            rate_pairs: 1,
+            acceleration_pairs: 1,
+        },
+        _ => Degrees {
+            pose: 4,
+            acceleration: 3,
+            rate_pairs: 2,
+            acceleration_pairs: 1,
+        },
+    }
+}
+
+/// The basis, sample counts and fit of the shipped correction networks.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CorrectionSettings {
-    pub rbf_units: usize,
-    pub hidden_units: usize,
+    /// `None`: the arm's [`degrees`].
+    pub degrees: Option<Degrees>,
     pub training_samples: usize,
     pub held_out_samples: usize,
-    /// Seed of the samples (the network's initialisation takes `config.seed`).
+    /// Seed of the samples.
     pub sample_seed: u64,
-    pub config: rbf_bp::TrainingConfig,
+    pub fit: functional_link::FitOptions,
 }
 
 /// The seed of the held-out samples, never that of training samples.
@@ -249,53 +272,51 @@ pub fn held_out_seed(sample_seed: u64) -> u64 {
 impl Default for CorrectionSettings {
     fn default() -> Self {
         Self {
-            rbf_units: 96,
-            hidden_units: 80,
-            training_samples: 16000,
-            held_out_samples: 2000,
+            degrees: None,
+            training_samples: 64000,
+            held_out_samples: 4000,
             sample_seed: 7,
-            config: rbf_bp::TrainingConfig {
-                seed: 1,
-                max_epochs: 1000,
-                target_sse: 1e-6,
-                learning_rate: 0.5,
-                final_learning_rate_fraction: 0.05,
-                momentum: 0.9,
-                batch_size: Some(16),
-                ..rbf_bp::TrainingConfig::default()
-            },
+            fit: functional_link::FitOptions::default(),
         }
     }
 }
 
-/// Trains the network on `samples` for `description` and returns its weights with the
-/// description's content hash, the input and output names and the domain.
+/// Fits the correction to `samples` over `domain` for `description`: the weights file (with
+/// the description's content hash, the layout's names, the domain, the degrees and the
+/// targets' ranges) and the network it holds. `on_progress` gets the samples summed so far.
 pub fn train_arm(
     description: &ArmDescription,
     domain: &Domain,
+    degrees: Degrees,
     samples: &Samples,
     settings: &CorrectionSettings,
-    on_progress: impl FnMut(usize, f64),
-) -> Result<rbf_bp::Weights, String> {
-    let architecture = rbf_bp::Architecture {
-        inputs: INPUTS,
-        rbf_units: settings.rbf_units,
-        hidden_units: settings.hidden_units,
-        outputs: OUTPUTS,
-    };
+    on_progress: impl Fn(usize) + Sync,
+) -> Result<(functional_link::ModelFile, CorrectionNetwork), String> {
     let (target_min, target_max) = target_range(samples);
     let metadata = TrainingMetadata {
         domain: domain.clone(),
+        degrees,
         target_min,
         target_max,
     };
-    crate::trained_weights(
-        description,
-        architecture,
-        samples,
-        &settings.config,
-        (input_names(), output_names()),
-        &metadata,
+    let model = functional_link::fit(
+        basis(domain, &degrees),
+        samples.inputs(),
+        samples.targets(),
+        OUTPUTS,
+        &settings.fit,
         on_progress,
-    )
+    )?;
+    let file = functional_link::ModelFile::of(
+        &model,
+        description.content_hash(),
+        (input_names(), output_names()),
+        samples.len(),
+        settings.fit.ridge,
+        serde_json::to_value(&metadata).map_err(|e| e.to_string())?,
+    );
+    Ok((
+        file,
+        CorrectionNetwork::new(model, metadata, PathBuf::new()),
+    ))
 }

@@ -44,13 +44,13 @@ fn parse() -> Result<Option<Options>, String> {
         }
     }
     Ok(Some(Options {
-        arms: common.arms,
+        arms: common.destination.arms,
         settings: TrainingSettings {
             rbf_units: common.rbf_units,
             hidden_units: common.hidden_units,
             config: common.config,
         },
-        out: common.out,
+        out: common.destination.out,
     }))
 }
 

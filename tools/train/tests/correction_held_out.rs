@@ -40,7 +40,7 @@ fn check(name: &str, bound: f64, end_effector_fraction: f64) {
         .expect("held-out samples");
     let metadata = loaded.metadata();
     let error = relative_error(
-        loaded.network(),
+        &loaded,
         &held_out,
         &metadata.target_min,
         &metadata.target_max,
@@ -104,15 +104,14 @@ fn check(name: &str, bound: f64, end_effector_fraction: f64) {
 
 #[test]
 fn lab9_network_on_held_out_samples() {
-    // Measured 0.6165 %, and 0.239 mm left of the 40.07 mm sag (docs/controller.md).
-    check("lab9", 0.0064, 0.01);
+    // Measured 0.1719 %, and 0.021 mm left of the 40.07 mm sag (docs/controller.md; the
+    // RBF-BP network before it: 0.6165 % and 0.239 mm).
+    check("lab9", 0.0018, 0.001);
 }
 
 #[test]
 fn orbit9_network_on_held_out_samples() {
-    // Measured 0.8413 %, and 0.024 mm left of 0.69 mm (no gravity: the inertial loads of the
-    // free-floating arm). Trained on a held base the network measured 0.7144 % and 0.213 mm
-    // of 7.24 mm: the held base's loads, up to twelve times larger, made the targets' range
-    // (to which the error is relative) larger too.
-    check("orbit9", 0.0087, 0.035);
+    // Measured 0.4139 %, and 0.0011 mm left of 0.69 mm (no gravity: the inertial loads of
+    // the free-floating arm; the RBF-BP network before it: 0.8413 % and 0.024 mm).
+    check("orbit9", 0.0043, 0.003);
 }

@@ -291,6 +291,33 @@ def test_a_start_pose_the_network_was_not_trained_for_is_refused(ctrl_copy):
 # Mode nn_correction (the network of the flexible correction over a domain of states)
 
 
+def test_nn_correction_refuses_a_correction_file_of_another_arm_corrupt_missing_or_of_another_basis(ctrl_copy):
+    """Each refusal is fmi2Error naming the file (the correction's own file format,
+    crates/functional_link)."""
+    weights = ctrl_copy.resources / "weights"
+    path = weights / "lab9_correction.json"
+    original = path.read_text()
+
+    def refused(**values):
+        return exit_init_error(ctrl_copy, mode="nn_correction", **values)
+
+    shutil.copy(weights / "orbit9_correction.json", path)
+    log = refused()
+    assert str(path) in log and "another arm description" in log, log
+    path.write_text(original[:500])
+    log = refused()
+    assert str(path) in log and "not JSON" in log, log
+    # A basis over another box than the domain the file claims is not this controller's.
+    stored = json.loads(original)
+    stored["basis"]["input_high"][3] += 0.1
+    path.write_text(json.dumps(stored))
+    log = refused()
+    assert str(path) in log and "basis" in log and "retrain" in log, log
+    path.unlink()
+    log = refused()
+    assert str(path) in log and "cannot be accessed" in log, log
+
+
 @pytest.mark.parametrize("values", [
     {"period": 20.0},
     {"period": 1.5, "scenario": "hold"},

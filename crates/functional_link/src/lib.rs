@@ -145,6 +145,10 @@ impl Model {
         if count == 0 {
             return Ok(());
         }
+        let n = self.feature_count();
+        if ws.features.len() != n * ws.columns || ws.scaled.len() != self.inputs() {
+            return Err("the workspace is not this model's (Model::workspace)".into());
+        }
         if count > ws.columns() || outputs.len() != count {
             return Err(format!(
                 "{count} inputs and {} outputs for a workspace of {} columns",
@@ -170,7 +174,6 @@ impl Model {
                 self.outputs()
             ));
         }
-        let n = self.feature_count();
         for (k, input) in inputs.iter().enumerate() {
             self.basis.scale(input, &mut ws.scaled);
             self.expansion.expand(

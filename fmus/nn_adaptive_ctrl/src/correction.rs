@@ -6,10 +6,10 @@
 //!
 //! The network is a functional-link network ([`functional_link`]; [`basis`], [`Degrees`]),
 //! not the RBF-BP network of mode `nn_adaptive`: over this 27-dimensional domain the
-//! RBF-BP network of 96 kernels and 80 hidden units stopped at 0.60 % (lab9) and 0.84 %
+//! RBF-BP network of 96 kernels and 80 hidden units stopped at 0.60 % (lab9) and 0.80 %
 //! (orbit9) held-out error after 12 minutes of training, and one trained on what the basis
 //! leaves learnt nothing of it; the basis in the structure of the quasi-static loads,
-//! fitted by least squares, gives about a third of that (docs/controller.md).
+//! fitted by least squares, gives 0.165 % and 0.162 % (docs/controller.md).
 //!
 //! # What the network maps ([`INPUTS`] values, [`input_names`]; [`OUTPUTS`], [`output_names`])
 //!

@@ -234,14 +234,17 @@ pub fn relative_error(
 
 /// The degrees of the shipped correction of `arm` (measured on held-out samples,
 /// docs/controller.md): lab9's rates need coefficients of degree 2 in q (the centrifugal
-/// loads of its 0.5 rad/s), orbit9's slow joints do with degree 1.
+/// loads of its 0.5 rad/s), orbit9's slow joints do with degree 1; without gravity
+/// orbit9's torque correction is led by the products of its accelerations (an inertial load
+/// times the deflection it makes), whose coefficients need degree 2 (0.73 % held-out
+/// error of the torques with degree 1, 0.26 % with 2).
 pub fn degrees(arm: &str) -> Degrees {
     match arm {
         "orbit9" => Degrees {
             pose: 4,
             acceleration: 3,
             rate_pairs: 1,
-            acceleration_pairs: 1,
+            acceleration_pairs: 2,
         },
         _ => Degrees {
             pose: 4,

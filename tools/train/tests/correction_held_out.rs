@@ -111,7 +111,7 @@ fn lab9_network_on_held_out_samples() {
 
 #[test]
 fn orbit9_network_on_held_out_samples() {
-    // Measured 0.4139 %, and 0.0011 mm left of 0.69 mm (no gravity: the inertial loads of
+    // Measured 0.1746 %, and 0.0012 mm left of 0.69 mm (no gravity: the inertial loads of
     // the free-floating arm; the RBF-BP network before it: 0.8413 % and 0.024 mm).
-    check("orbit9", 0.0043, 0.003);
+    check("orbit9", 0.0018, 0.003);
 }

@@ -28,6 +28,8 @@ import pinocchio as pin
 from fmpy import simulate_fmu
 
 ROOT = Path(__file__).resolve().parent.parent
+# every extracted FMU and file of the run goes below it, removed when the run ends
+SCRATCH = tempfile.TemporaryDirectory(prefix="flexarm-bench-")
 BIN = ROOT / "target" / "release"
 DEFAULT_TOLERANCES = (1e-6, 1e-8)  # the FMU's start values of rtol, atol
 INTEGRATORS = ["bs3", "dopri5"]  # the FMU's default first, then the baseline
@@ -46,7 +48,7 @@ def pinocchio_round(model, data, q, v, tau, calls):
 
 
 def evaluation_costs(rounds):
-    folder = Path(tempfile.mkdtemp())
+    folder = Path(tempfile.mkdtemp(dir=SCRATCH.name))
     urdf = folder / "orbit9.urdf"
     subprocess.run([str(BIN / "arm_urdf"), "orbit9", str(urdf)], check=True, capture_output=True)
     model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
@@ -100,7 +102,7 @@ def main():
     rows = [("one evaluation of the dynamics, orbit9 (Rust)", f"{p:.1f} us",
              f"Pinocchio ABA, rigid, free flyer (Python): {r:.1f} us", f"{p / r:.2f}", "<= 3 (issue 11)")]
     accuracy = []
-    folder = Path(tempfile.mkdtemp())
+    folder = Path(tempfile.mkdtemp(dir=SCRATCH.name))
     default, baseline = INTEGRATORS
     for arm in ["orbit9", "lab9"]:
         for changing in [False, True]:

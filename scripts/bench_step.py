@@ -28,6 +28,8 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 
 ROOT = Path(__file__).resolve().parent.parent
+# every extracted FMU and file of the run goes below it, removed when the run ends
+SCRATCH = tempfile.TemporaryDirectory(prefix="flexarm-bench-")
 BUILD = ROOT / "build"
 BIN = ROOT / "target" / "release"
 
@@ -70,7 +72,7 @@ def fmpy_round(slave, vrs, steps, t0, h):
 
 
 def bench(fmu, h, names, steps, rounds, settings):
-    folder = Path(extract(str(BUILD / fmu), tempfile.mkdtemp()))
+    folder = Path(extract(str(BUILD / fmu), tempfile.mkdtemp(dir=SCRATCH.name)))
     md = read_model_description(folder)
     by_name = {v.name: v.valueReference for v in md.modelVariables}
     vrs = [by_name[n] for n in names]
@@ -127,8 +129,8 @@ def fmpy3_round(slave, vrs, n_values, steps, t0, h):
 def bench_fmi3(fmu2, fmu3, h, names2, arrays3, steps, rounds):
     """Medians of (Rust FMI 2.0, Rust FMI 3.0, fmpy FMI 2.0, fmpy FMI 3.0), ns per step, the
     four measured in turn in every round."""
-    folder2 = Path(extract(str(BUILD / fmu2), tempfile.mkdtemp()))
-    folder3 = Path(extract(str(BUILD / fmu3), tempfile.mkdtemp()))
+    folder2 = Path(extract(str(BUILD / fmu2), tempfile.mkdtemp(dir=SCRATCH.name)))
+    folder3 = Path(extract(str(BUILD / fmu3), tempfile.mkdtemp(dir=SCRATCH.name)))
     md2, md3 = read_model_description(folder2), read_model_description(folder3)
     vr2 = {v.name: v.valueReference for v in md2.modelVariables}
     vr3 = {v.name: v.valueReference for v in md3.modelVariables}

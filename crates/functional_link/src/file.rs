@@ -8,7 +8,8 @@ use std::path::Path;
 
 /// The file's `format` field.
 pub const FORMAT: &str = "functional_link";
-pub const FORMAT_VERSION: u32 = 1;
+/// Version 2 stores the coefficients as bytes (version 1 as decimal numbers, twice the size).
+pub const FORMAT_VERSION: u32 = 2;
 
 /// A model as stored: the basis, the coefficients (one row per output), what it is for.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -21,7 +22,10 @@ pub struct ModelFile {
     pub input_names: Vec<String>,
     pub output_names: Vec<String>,
     pub basis: Basis,
-    /// outputs rows of feature-count values.
+    /// outputs rows of feature-count values; in the file, each row is the base64 text of its
+    /// values' little-endian IEEE 754 bytes (exact, and half the size of the shortest
+    /// decimals that read back to the same values).
+    #[serde(rename = "coefficients_f64le_base64", with = "rows_as_bytes")]
     pub coefficients: Vec<Vec<f64>>,
     /// Samples the coefficients were fitted to.
     pub samples: usize,
@@ -124,5 +128,50 @@ impl ModelFile {
     pub fn save(&self, path: &Path) -> Result<(), String> {
         let text = serde_json::to_string(self).map_err(|e| e.to_string())?;
         std::fs::write(path, text + "\n").map_err(|e| format!("{}: {e}", path.display()))
+    }
+}
+
+/// The coefficient rows as base64 of little-endian f64 bytes.
+mod rows_as_bytes {
+    use base64::engine::general_purpose::STANDARD;
+    use base64::Engine;
+    use serde::de::Error;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    const VALUE_BYTES: usize = std::mem::size_of::<f64>();
+
+    pub fn serialize<S: Serializer>(rows: &[Vec<f64>], serializer: S) -> Result<S::Ok, S::Error> {
+        rows.iter()
+            .map(|row| {
+                let bytes: Vec<u8> = row.iter().flat_map(|v| v.to_le_bytes()).collect();
+                STANDARD.encode(bytes)
+            })
+            .collect::<Vec<_>>()
+            .serialize(serializer)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(
+        deserializer: D,
+    ) -> Result<Vec<Vec<f64>>, D::Error> {
+        let texts = Vec::<String>::deserialize(deserializer)?;
+        texts
+            .iter()
+            .enumerate()
+            .map(|(m, text)| {
+                let bytes = STANDARD
+                    .decode(text)
+                    .map_err(|e| D::Error::custom(format!("coefficients[{m}]: not base64: {e}")))?;
+                if bytes.len() % VALUE_BYTES != 0 {
+                    return Err(D::Error::custom(format!(
+                        "coefficients[{m}]: {} bytes, not a whole number of {VALUE_BYTES}-byte values",
+                        bytes.len()
+                    )));
+                }
+                Ok(bytes
+                    .chunks_exact(VALUE_BYTES)
+                    .map(|b| f64::from_le_bytes(b.try_into().expect("chunks of VALUE_BYTES")))
+                    .collect())
+            })
+            .collect()
     }
 }

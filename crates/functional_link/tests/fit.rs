@@ -1,5 +1,6 @@
 //! The fit against exact solutions: a target in the basis's span is recovered exactly,
-//! whatever the thread count; the file round-trips bit for bit and refuses another arm.
+//! whatever the thread count; the file round-trips bit for bit, holds the values' IEEE 754
+//! bytes, and refuses another arm or a damaged row.
 
 use functional_link::{fit, Basis, FitOptions, ModelFile, Term};
 
@@ -191,5 +192,61 @@ fn the_file_round_trips_bit_for_bit_and_refuses_another_arm() {
     broken.save(&path).unwrap();
     let refused = ModelFile::load(&path, "hash-a").unwrap_err();
     assert!(refused.contains("coefficients[1]"), "{refused}");
+    // So is one whose bytes are not whole values, or not base64 at all.
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut stored: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let refusal_of = |stored: &serde_json::Value| {
+        std::fs::write(&path, stored.to_string()).unwrap();
+        ModelFile::load(&path, "hash-a").unwrap_err()
+    };
+    let good_row = stored["coefficients_f64le_base64"][0].clone();
+    stored["coefficients_f64le_base64"][0] = "AAAAAAAA8D8AAAA=".into();
+    let refused = refusal_of(&stored);
+    assert!(
+        refused.contains("coefficients[0]") && refused.contains("11 bytes"),
+        "{refused}"
+    );
+    stored["coefficients_f64le_base64"][0] = good_row;
+    stored["coefficients_f64le_base64"][1] = "not base64!".into();
+    let refused = refusal_of(&stored);
+    assert!(
+        refused.contains("coefficients[1]") && refused.contains("not base64"),
+        "{refused}"
+    );
+    // The previous version's decimal rows are named as such, not read as garbage.
+    stored["format_version"] = 1.into();
+    let refused = refusal_of(&stored);
+    assert!(refused.contains("version Some(1)"), "{refused}");
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn the_coefficients_are_stored_as_the_little_endian_bytes_of_the_values() {
+    // 1.0 is 0x3FF0000000000000: bytes 00 00 00 00 00 00 F0 3F, base64 "AAAAAAAA8D8=";
+    // -2.0 is 0xC000000000000000: "AAAAAAAAAMA=".
+    let basis = Basis {
+        input_low: vec![-1.0],
+        input_high: vec![1.0],
+        smooth: vec![0],
+        terms: vec![Term {
+            factors: vec![],
+            degree: 1,
+        }],
+    };
+    let model =
+        functional_link::Model::new(basis, nalgebra::DMatrix::from_row_slice(1, 2, &[1.0, -2.0]))
+            .unwrap();
+    let file = ModelFile::of(
+        &model,
+        "h".into(),
+        (vec!["x".into()], vec!["y".into()]),
+        2,
+        0.0,
+        serde_json::Value::Null,
+    );
+    let text = serde_json::to_value(&file).unwrap();
+    assert_eq!(
+        text["coefficients_f64le_base64"],
+        serde_json::json!(["AAAAAAAA8D8AAAAAAAAAwA=="])
+    );
 }

@@ -35,8 +35,9 @@
 //! pose ± the half-width, rates and accelerations within their bounds. The trainer stores both as the
 //! weights file's `metadata` ([`Domain`]). A measured start pose or a rigid reference outside
 //! the box is refused, naming the variable and the bound ([`CorrectionNetwork::check_pose`]);
-//! a rate or an acceleration beyond its bound (the IK's rates jump when a task starts
-//! moving) is evaluated at the bound, with a warning.
+//! rates or accelerations beyond their bound (the IK's rates jump when a task starts
+//! moving) are scaled down onto it, the motion's direction kept
+//! ([`Domain::onto_boundary`]), with a warning.
 
 use adaptive_control::JointReference;
 use rigid_arm::JointVector;
@@ -113,6 +114,20 @@ impl Domain {
             self.start_pose[i] - self.pose_half_width,
             self.start_pose[i] + self.pose_half_width,
         ]
+    }
+
+    /// `x` (rates with `bound` = `rate_bound`, accelerations with `acceleration_bound`)
+    /// scaled down until its largest component is at `bound`, if any is beyond it: the same
+    /// motion, slower, on the domain's boundary. Clamping each component instead (the box's
+    /// nearest point) would change the motion's shape: every joint beyond the bound at the
+    /// bound, whatever its share of the motion.
+    pub fn onto_boundary(x: &JointVector, bound: f64) -> JointVector {
+        let largest = x.amax();
+        if largest > bound {
+            x * (bound / largest)
+        } else {
+            *x
+        }
     }
 
     /// The first joint (0-based) whose angle in `q` is outside the box, if any.
@@ -445,7 +460,7 @@ pub struct NnCorrectionLaw {
 }
 
 /// The corrected reference, the torque correction, and what of the reference was beyond
-/// the domain's bounds (evaluated at the bound).
+/// the domain's bounds (evaluated on the boundary, [`Domain::onto_boundary`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CorrectedReference {
     pub reference: JointReference,
@@ -477,7 +492,7 @@ impl BeyondBound {
             ..
         } = self;
         format!(
-            "t = {time} s: the reference's {what} of joint {} ({value:.4} {unit}) is beyond the correction network's domain (+-{bound} {unit}); the correction is evaluated at the bound until the reference is back inside",
+            "t = {time} s: the reference's {what} of joint {} ({value:.4} {unit}) is beyond the correction network's domain (+-{bound} {unit}); the correction is that of the same motion scaled down onto the bound until the reference is back inside",
             self.joint + 1
         )
     }
@@ -498,7 +513,7 @@ impl NnCorrectionLaw {
             )
         })?;
         let domain = self.network.domain();
-        let within = |x: &JointVector, bound: f64| x.map(|v| v.clamp(-bound, bound));
+        let within = Domain::onto_boundary;
         let beyond = |x: &JointVector, bound: f64, what, unit| {
             (0..JOINTS)
                 .find(|&i| x[i].abs() > bound)
@@ -644,5 +659,58 @@ mod tests {
             error.contains("basis") && error.contains("retrain"),
             "{error}"
         );
+    }
+
+    #[test]
+    fn beyond_the_domain_the_correction_is_that_of_the_same_motion_on_the_boundary() {
+        let (path, hash) = shipped("lab9");
+        let network = CorrectionNetwork::load(&path, &hash).expect("shipped weights");
+        let domain = network.domain().clone();
+        let gains = adaptive_control::AdaptiveGains {
+            lambda: JointVector::repeat(1.0),
+            damping: JointVector::repeat(1.0),
+            adaptation: rigid_arm::spatial::DynamicParameters::repeat(1.0),
+            robust_gain: 0.0,
+            boundary_layer: 0.01,
+        };
+        let law = NnCorrectionLaw {
+            adaptive: adaptive_control::AdaptiveController::new(gains, Default::default()).unwrap(),
+            network,
+        };
+        let mut ws = law.network.workspace();
+        // An acceleration with uneven shares, its largest component at the bound.
+        let shares = [1.0, -0.3, 0.6, 0.1, -0.8, 0.45, -0.2, 0.05, 0.7];
+        let on_boundary = JointVector::from_column_slice(&shares) * domain.acceleration_bound;
+        let q = JointVector::from_column_slice(&domain.start_pose);
+        let dq = JointVector::from_fn(|i, _| 0.1 * domain.rate_bound * shares[8 - i]);
+        let mut corrected = |ddq: JointVector| {
+            let rigid = JointReference { q, dq, ddq };
+            let c = law.joint_reference(&mut ws, &rigid).unwrap();
+            (c, rigid)
+        };
+        let (at, _) = corrected(on_boundary);
+        assert_eq!(at.beyond_bound, None);
+        let (beyond, rigid) = corrected(on_boundary * 3.0);
+        let bound = beyond.beyond_bound.expect("beyond the bound");
+        assert_eq!((bound.what, bound.joint), ("acceleration", 0));
+        let close =
+            |a: &JointVector, b: &JointVector| (a - b).amax() <= 1e-12 * b.amax().max(1e-12);
+        assert!(
+            close(&beyond.torque, &at.torque),
+            "{} {}",
+            beyond.torque,
+            at.torque
+        );
+        assert!(close(&(beyond.reference.q - q), &(at.reference.q - q)));
+        assert!(close(
+            &(beyond.reference.ddq - rigid.ddq),
+            &(at.reference.ddq - on_boundary)
+        ));
+        // Each component clamped to the bound, the box's nearest point, is another motion
+        // and another correction: the test tells the two apart.
+        let clamped = (on_boundary * 3.0)
+            .map(|a| a.clamp(-domain.acceleration_bound, domain.acceleration_bound));
+        let other = law.network.evaluate(&mut ws, &q, &dq, &clamped).unwrap();
+        assert!((other.torque - at.torque).amax() > 1e-3 * at.torque.amax());
     }
 }

@@ -320,6 +320,14 @@ pub fn train_arm(
     );
     Ok((
         file,
-        CorrectionNetwork::new(model, metadata, PathBuf::new()),
+        // Not yet in a file: the network's messages name what it is instead.
+        CorrectionNetwork::new(
+            model,
+            metadata,
+            PathBuf::from(format!(
+                "{} correction network in training",
+                description.name
+            )),
+        ),
     ))
 }

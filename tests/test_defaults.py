@@ -317,7 +317,10 @@ def test_the_integer_forms_alone_run_orbit9_with_its_controller():
     seconds = 0.5
     full = master.parameters_from_ssp(SYSTEMS / "flexarm_orbit9.ssp")
     assert full["plant"]["arm_code"] == full["dob"]["arm_code"] == full["controller"]["arm_code"] == ARM_CODES["orbit9"]
-    assert full["controller"]["mode_code"] == MODE_CODES[CONFIG["controllers"][CONFIG["system_controller"]]["mode"]]
+    # orbit9 names its own system controller (systems/flexarm.toml [arms.orbit9])
+    controller = CONFIG["arms"]["orbit9"].get("system_controller", CONFIG["system_controller"])
+    assert full["controller"]["mode_code"] == MODE_CODES[CONFIG["controllers"][controller]["mode"]]
+    assert full["controller"]["mode"] == CONFIG["controllers"][controller]["mode"]
     assert full["controller"]["scenario_code"] == SCENARIO_CODES[CONFIG["system_scenario"]]
     reference = run_system(full, seconds, "orbit9")
     integers_only = run_system(without_strings(full), seconds, "orbit9")

@@ -32,6 +32,12 @@ SIGNALS = {"plant": [f"tau_joint[{j}]" for j in JOINTS] + ["constraint_violation
            "dob": [f"i_cmd[{j}]" for j in JOINTS],
            "controller": [f"ee_err[{k}]" for k in (1, 2, 3)]}
 
+
+def system_controller(arm: str) -> str:
+    """The controller of `arm`'s system files: its [arms] section's, else the file's."""
+    return CONFIG["arms"][arm].get("system_controller", CONFIG["system_controller"])
+
+
 _runs: dict[tuple[str, str, str, float | None], dict] = {}
 
 
@@ -86,7 +92,7 @@ def libcosim_closed_loop(arm: str, scenario: str, controller: str, system_step: 
 @pytest.mark.parametrize("scenario", ["hold", "track"])
 @pytest.mark.parametrize("arm", list(CONFIG["arms"]))
 def test_libcosim_runs_the_shipped_system_bounded_for_the_whole_experiment(arm, scenario):
-    controller = CONFIG["system_controller"]
+    controller = system_controller(arm)
     m = libcosim_closed_loop(arm, scenario, controller)
     print(f"libcosim, {arm} {scenario} {controller}: {experiments.describe(m)}")
     assert m["bounded"], f"{arm} {scenario}: {experiments.describe(m)}"
@@ -115,7 +121,7 @@ def test_libcosim_runs_the_2ms_system_file_bounded_and_as_the_fmpy_masters_jacob
     1e-8 relative: two Jacobi masters of the same FMUs at the same step compute the same
     loop (measured: 6e-10 at most, the rounding of 4000 steps; test_ssp.py asks 1e-9 of
     200 steps)."""
-    controller = CONFIG["system_controller"]
+    controller = system_controller(arm)
     m = libcosim_closed_loop(arm, scenario, controller, 2e-3)
     print(f"libcosim 2 ms, {arm} {scenario} {controller}: {experiments.describe(m)}")
     assert m["bounded"], f"{arm} {scenario}: {experiments.describe(m)}"

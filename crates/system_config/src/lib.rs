@@ -39,7 +39,8 @@ pub const SHIPPED_TOML: &str = include_str!("../../../systems/flexarm.toml");
 
 #[derive(Clone, Debug, Deserialize)]
 pub struct SystemConfig {
-    /// The controller (a key of `controllers`) of the `.ssp` files.
+    /// The controller (a key of `controllers`) of the `.ssp` files, unless an arm's section
+    /// names its own ([`ArmSection::system_controller`]).
     pub system_controller: String,
     /// The reference scenario of the `.ssp` files.
     pub system_scenario: String,
@@ -153,6 +154,10 @@ pub struct ControllerSection {
 /// rates of the gain rule where the arm needs others, and the joint layer's tuning.
 #[derive(Clone, Debug, Deserialize)]
 pub struct ArmSection {
+    /// The controller of this arm's `.ssp` files, where it is not the configuration's
+    /// `system_controller`.
+    #[serde(default)]
+    pub system_controller: Option<String>,
     pub rho: f64,
     pub period: f64,
     pub null_amplitude: f64,
@@ -239,6 +244,11 @@ impl SystemConfig {
         config
             .system_controller()
             .map_err(|e| format!("{origin}: {e}"))?;
+        for arm in config.arms.keys() {
+            config
+                .system_controller_of(arm)
+                .map_err(|e| format!("{origin}: {e}"))?;
+        }
         if !config.q0().iter().all(|x| x.is_finite()) {
             return Err(format!("{origin}: run.q0 must be finite"));
         }
@@ -412,16 +422,27 @@ impl SystemConfig {
         Ok(compensation)
     }
 
-    /// The controller section of the `.ssp` files' controller.
+    /// The controller section of the `.ssp` files' controller (of an arm that names none of
+    /// its own; the FMUs' defaults are lab9's).
     pub fn system_controller(&self) -> Result<&ControllerSection, String> {
+        self.controller_section(&self.system_controller, "system_controller")
+    }
+
+    /// The name and section of the controller of `arm`'s `.ssp` files: its section's
+    /// `system_controller`, else the configuration's.
+    pub fn system_controller_of(&self, arm: &str) -> Result<(&str, &ControllerSection), String> {
+        let name = match self.arm(arm)?.system_controller.as_deref() {
+            Some(name) => name,
+            None => self.system_controller.as_str(),
+        };
+        let what = format!("[arms.{arm}] system_controller");
+        Ok((name, self.controller_section(name, &what)?))
+    }
+
+    fn controller_section(&self, name: &str, what: &str) -> Result<&ControllerSection, String> {
         self.controllers
-            .get(&self.system_controller)
-            .ok_or_else(|| {
-                format!(
-                    "system_controller '{}' has no [controllers] section",
-                    self.system_controller
-                )
-            })
+            .get(name)
+            .ok_or_else(|| format!("{what} '{name}' has no [controllers] section"))
     }
 
     /// The section of a shipped arm.
@@ -707,12 +728,33 @@ mod tests {
 
     #[test]
     fn a_configuration_without_its_controller_is_refused_naming_it() {
-        let text = SHIPPED_TOML.replace(
-            "system_controller = \"nn_adaptive\"",
-            "system_controller = \"mpc\"",
-        );
-        let e = SystemConfig::parse(&text, "x.toml").unwrap_err();
-        assert!(e.contains("x.toml") && e.contains("'mpc'"), "{e}");
+        for (from, to, expected) in [
+            ("\"nn_adaptive\"", "\"mpc\"", "system_controller 'mpc'"),
+            (
+                "\"nn_correction\"",
+                "\"lqr\"",
+                "[arms.orbit9] system_controller 'lqr'",
+            ),
+        ] {
+            let (from, to) = (
+                format!("system_controller = {from}"),
+                format!("system_controller = {to}"),
+            );
+            let text = SHIPPED_TOML.replace(&from, &to);
+            assert_ne!(text, SHIPPED_TOML, "{from}");
+            let e = SystemConfig::parse(&text, "x.toml").unwrap_err();
+            assert!(e.contains("x.toml") && e.contains(expected), "{e}");
+        }
+    }
+
+    #[test]
+    fn an_arm_names_its_own_system_controller_or_takes_the_configurations() {
+        let config = SystemConfig::shipped().unwrap();
+        let (lab9, _) = config.system_controller_of("lab9").unwrap();
+        let (orbit9, section) = config.system_controller_of("orbit9").unwrap();
+        assert_eq!(lab9, config.system_controller);
+        assert_eq!(orbit9, "nn_correction");
+        assert_eq!(section.mode, "nn_correction");
     }
 
     #[test]

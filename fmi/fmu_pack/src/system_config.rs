@@ -46,15 +46,15 @@ fn choice(spec: &ChoiceSpec, value: &str) -> Result<[(String, Value); 2], String
     ])
 }
 
-/// The start values of the plant, the DOB and the controller for `arm` with the
-/// system's controller and scenario, at `[run] step` or at the step of `variant`.
+/// The start values of the plant, the DOB and the controller for `arm` with the arm's
+/// system controller and the system's scenario, at `[run] step` or at the step of `variant`.
 pub fn parameters(
     config: &SystemConfig,
     arm: &str,
     variant: Option<&StepVariant>,
 ) -> Result<BTreeMap<&'static str, Parameters>, String> {
     let section = config.arm(arm)?;
-    let controller = config.system_controller()?;
+    let (_, controller) = config.system_controller_of(arm)?;
     let description =
         ArmDescription::load(arm, arm::shipped_dir().parent()).map_err(|e| e.to_string())?;
     let model = system_config::rigid_model(&description)?;

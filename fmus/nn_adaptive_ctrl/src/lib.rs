@@ -887,7 +887,7 @@ impl Model for NnAdaptiveCtrl {
         let q0 = config.q0();
         let mut parameters = Parameters {
             arm: Choice::new(default_arm),
-            mode: Choice::new(&config.system_controller()?.mode),
+            mode: Choice::new(&config.system_controller_of(default_arm)?.1.mode),
             scenario: Choice::new(&config.system_scenario),
             amplitude: ArmDependent::default(section.amplitude),
             period: ArmDependent::default(section.period),
@@ -1253,7 +1253,7 @@ mod tests {
         let c = &start.parameters;
         assert_eq!(
             c.mode.value(&MODE).unwrap(),
-            config.system_controller().unwrap().mode
+            config.system_controller_of("lab9").unwrap().1.mode
         );
         assert_eq!(c.scenario.value(&SCENARIO).unwrap(), config.system_scenario);
         assert_eq!(start.inputs.q, config.run.q0);

@@ -11,7 +11,7 @@ impl NnAdaptiveCtrl {
         );
         v.choice(&MODE, |m| &m.parameters.mode, |m| &mut m.parameters.mode)
             .check(|s: &String| mode_check(s))
-            .description("Control law: pid | adaptive | nn_adaptive (the adaptive law on the joint reference and flexible-arm feedforward of the network trained on the hold/track task family; needs resources/weights/<arm>.json, scenario hold or track and the trained start pose) | nn_correction (the adaptive law on the IK's reference corrected by the network of the flexible arm's correction over its domain: any scenario, any start pose within +-0.3 rad of the nominal one; needs resources/weights/<arm>_correction.json) (or set mode_code); default: the shipped system's, nn_adaptive");
+            .description("Control law: pid | adaptive | nn_adaptive (the adaptive law on the joint reference and flexible-arm feedforward of the network trained on the hold/track task family; needs resources/weights/<arm>.json, scenario hold or track and the trained start pose) | nn_correction (the adaptive law on the IK's reference corrected by the network of the flexible arm's correction over its domain: any scenario, any start pose within +-0.3 rad of the nominal one; needs resources/weights/<arm>_correction.json) (or set mode_code); default: lab9's shipped system's, nn_adaptive (orbit9's system files set nn_correction)");
         v.choice(&SCENARIO, |m| &m.parameters.scenario, |m| &mut m.parameters.scenario)
             .check(|s: &String| Scenario::parse(s).map(|_| ()))
             .description("Reference: hold (end effector still, null-space reciprocation) | track (end effector along x) | external (ee_ref inputs) (or set scenario_code); default: the shipped system's, track");

@@ -45,7 +45,6 @@ impl ModelFile {
         ridge: f64,
         metadata: Value,
     ) -> Self {
-        let c = model.coefficients();
         Self {
             format: FORMAT.into(),
             format_version: FORMAT_VERSION,
@@ -53,9 +52,7 @@ impl ModelFile {
             input_names: names.0,
             output_names: names.1,
             basis: model.basis().clone(),
-            coefficients: (0..c.nrows())
-                .map(|m| c.row(m).iter().copied().collect())
-                .collect(),
+            coefficients: model.coefficient_rows().map(<[f64]>::to_vec).collect(),
             samples,
             ridge,
             metadata,

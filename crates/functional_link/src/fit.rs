@@ -64,14 +64,14 @@ pub fn fit(
             options.ridge
         ));
     }
-    // A model with zero coefficients, to expand the features with.
+    // A model of one zero output, to expand the features with.
     let features = basis.feature_count()?;
     if samples < features {
         return Err(format!(
             "{samples} samples for {features} features: the fit is underdetermined"
         ));
     }
-    let expander = Model::new(basis, DMatrix::zeros(outputs, features))?;
+    let expander = Model::new(basis, DMatrix::zeros(1, features))?;
     let ranges: Vec<(usize, usize)> = (0..PARTIAL_SUMS)
         .map(|k| (k * samples / PARTIAL_SUMS, (k + 1) * samples / PARTIAL_SUMS))
         .collect();

@@ -34,10 +34,8 @@ use nalgebra::DMatrix;
 pub struct Model {
     basis: Basis,
     expansion: basis::Expansion,
-    /// outputs × features.
-    coefficients: DMatrix<f64>,
-    /// The same, output by output (outputs × features, row-major): the evaluation's dot
-    /// products read each output's row once, for all its inputs.
+    /// The coefficients output by output (outputs × features, row-major): the evaluation's
+    /// dot products read each output's row once, for all its inputs.
     by_output: Vec<f64>,
 }
 
@@ -84,7 +82,6 @@ impl Model {
         Ok(Self {
             basis,
             expansion,
-            coefficients,
             by_output,
         })
     }
@@ -93,9 +90,9 @@ impl Model {
         &self.basis
     }
 
-    /// outputs × features.
-    pub fn coefficients(&self) -> &DMatrix<f64> {
-        &self.coefficients
+    /// The coefficients, one row of [`Self::feature_count`] values per output.
+    pub fn coefficient_rows(&self) -> std::slice::ChunksExact<'_, f64> {
+        self.by_output.chunks_exact(self.feature_count())
     }
 
     pub fn inputs(&self) -> usize {
@@ -103,7 +100,7 @@ impl Model {
     }
 
     pub fn outputs(&self) -> usize {
-        self.coefficients.nrows()
+        self.by_output.len() / self.feature_count()
     }
 
     pub fn feature_count(&self) -> usize {
@@ -189,7 +186,7 @@ impl Model {
         // on each addition), added in a fixed order.
         let features = &ws.features;
         let column = |k: usize| &features[k * n..(k + 1) * n];
-        for (j, row) in self.by_output.chunks_exact(n).enumerate() {
+        for (j, row) in self.coefficient_rows().enumerate() {
             // The inputs that want output j: a prefix, since the lengths do not increase.
             let wanted = outputs.iter().take_while(|o| o.len() > j).count();
             match wanted {

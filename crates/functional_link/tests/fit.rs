@@ -17,6 +17,14 @@ impl Uniform {
     }
 }
 
+/// The coefficients' bits, output by output.
+fn bits(model: &functional_link::Model) -> Vec<u64> {
+    model
+        .coefficient_rows()
+        .flat_map(|row| row.iter().map(|c| c.to_bits()))
+        .collect()
+}
+
 /// Three angle-like inputs in [0.2, 0.8], two rates in [-2, 2]: a static part of degree 3,
 /// terms linear and quadratic in the rates.
 fn basis() -> Basis {
@@ -78,11 +86,7 @@ fn a_target_in_the_span_is_recovered_exactly_on_any_number_of_threads() {
     };
     let one = fit(basis(), &inputs, &targets, 2, &options(1), |_| {}).unwrap();
     let two = fit(basis(), &inputs, &targets, 2, &options(2), |_| {}).unwrap();
-    assert_eq!(
-        one.coefficients(),
-        two.coefficients(),
-        "thread count changed the fit"
-    );
+    assert_eq!(bits(&one), bits(&two), "thread count changed the fit");
     let mut ws = one.workspace(3);
     let fresh = samples(3, 99);
     let points: Vec<&[f64]> = fresh.chunks(5).collect();
@@ -132,8 +136,9 @@ fn a_target_outside_the_span_gets_its_least_squares_projection() {
     for (x, t) in inputs.chunks(5).zip(&targets) {
         model.features(&mut ws, x, &mut features);
         let y: f64 = model
-            .coefficients()
-            .row(0)
+            .coefficient_rows()
+            .next()
+            .unwrap()
             .iter()
             .zip(&features)
             .map(|(c, f)| c * f)
@@ -180,7 +185,7 @@ fn the_file_round_trips_bit_for_bit_and_refuses_another_arm() {
     file.save(&path).unwrap();
     let (read, loaded) = ModelFile::load(&path, "hash-a").unwrap();
     assert_eq!(read, file);
-    assert_eq!(loaded.coefficients(), model.coefficients());
+    assert_eq!(bits(&loaded), bits(&model));
     let refused = ModelFile::load(&path, "hash-b").unwrap_err();
     assert!(
         refused.contains("another arm description") && refused.contains("model.json"),

@@ -375,16 +375,7 @@ impl CorrectionNetwork {
                 &mut [&mut correction, first, second],
             )?;
         }
-        if correction
-            .iter()
-            .chain(offsets.iter().flatten())
-            .any(|x| !x.is_finite())
-        {
-            return Err(format!(
-                "the network ({}) gave a non-finite output",
-                self.path.display()
-            ));
-        }
+        self.finite(correction.iter().chain(offsets.iter().flatten()))?;
         let offset = |o: &[f64; JOINTS]| JointVector::from_column_slice(o);
         Ok((
             Correction::from_outputs(&correction),
@@ -513,7 +504,6 @@ impl NnCorrectionLaw {
             )
         })?;
         let domain = self.network.domain();
-        let within = Domain::onto_boundary;
         let beyond = |x: &JointVector, bound: f64, what, unit| {
             (0..JOINTS)
                 .find(|&i| x[i].abs() > bound)
@@ -533,14 +523,14 @@ impl NnCorrectionLaw {
                 "rad/s^2",
             )
         });
-        let dq = within(&rigid.dq, domain.rate_bound);
-        let ddq = within(&rigid.ddq, domain.acceleration_bound);
+        let dq = Domain::onto_boundary(&rigid.dq, domain.rate_bound);
+        let ddq = Domain::onto_boundary(&rigid.ddq, domain.acceleration_bound);
         // Along the reference: q(t + dt), q̇(t + dt) to second order, q̈ held.
         let h = DIFFERENCE_STEP;
         let along = |dt: f64| {
             (
                 rigid.q + dq * dt + ddq * (0.5 * dt * dt),
-                within(&(dq + ddq * dt), domain.rate_bound),
+                Domain::onto_boundary(&(dq + ddq * dt), domain.rate_bound),
             )
         };
         let ((q_ahead, dq_ahead), (q_behind, dq_behind)) = (along(h), along(-h));

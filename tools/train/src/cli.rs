@@ -192,6 +192,12 @@ pub fn train_with_progress<T>(
     Ok((trained, started.elapsed().as_secs_f64()))
 }
 
+/// The path `out/file_name` of a weights file, with the folder `out` made if it is missing.
+pub fn weights_file(out: &Path, file_name: &str) -> Result<PathBuf, String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    Ok(out.join(file_name))
+}
+
 /// Writes `weights` as `out/file_name` and closes `bar` with the final SSE; returns the path.
 pub fn save_weights(
     weights: &rbf_bp::Weights,
@@ -200,8 +206,7 @@ pub fn save_weights(
     name: &str,
     bar: &ProgressBar,
 ) -> Result<PathBuf, String> {
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    let path = out.join(file_name);
+    let path = weights_file(out, file_name)?;
     weights.save(&path).map_err(|e| e.to_string())?;
     bar.finish_with_message(format!(
         "{name}: SSE {:.4e} after {} epochs",

@@ -284,17 +284,20 @@ impl Default for CorrectionSettings {
     }
 }
 
-/// Fits the correction to `samples` over `domain` for `description`: the weights file (with
+/// Fits the correction to `samples` over `domain` for `description`, with `settings`'
+/// degrees or else the arm's ([`degrees`]): the weights file (with
 /// the description's content hash, the layout's names, the domain, the degrees and the
 /// targets' ranges) and the network it holds. `on_progress` gets the samples summed so far.
 pub fn train_arm(
     description: &ArmDescription,
     domain: &Domain,
-    degrees: Degrees,
     samples: &Samples,
     settings: &CorrectionSettings,
     on_progress: impl Fn(usize) + Sync,
 ) -> Result<(functional_link::ModelFile, CorrectionNetwork), String> {
+    let degrees = settings
+        .degrees
+        .unwrap_or_else(|| self::degrees(&description.name));
     let (target_min, target_max) = target_range(samples);
     let metadata = TrainingMetadata {
         domain: domain.clone(),

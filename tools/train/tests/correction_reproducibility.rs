@@ -22,15 +22,9 @@ fn weights_bytes(
 ) -> Vec<u8> {
     let mut settings = CorrectionSettings::default();
     settings.fit.threads = threads;
-    let (file, _) = train_arm(
-        description,
-        &domain("lab9"),
-        SMALL,
-        samples,
-        &settings,
-        |_| {},
-    )
-    .expect("fit");
+    settings.degrees = Some(SMALL);
+    let (file, _) =
+        train_arm(description, &domain("lab9"), samples, &settings, |_| {}).expect("fit");
     serde_json::to_vec(&file).expect("serialise")
 }
 

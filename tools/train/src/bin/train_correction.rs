@@ -15,9 +15,9 @@ use indicatif::ProgressBar;
 use nn_adaptive_ctrl::correction::Degrees;
 use std::process::ExitCode;
 use std::time::Instant;
-use train::cli::{exit, number, train_arms, Destination, DESTINATION_USAGE};
+use train::cli::{exit, number, train_arms, weights_file, Destination, DESTINATION_USAGE};
 use train::correction::{
-    degrees, domain, held_out_seed, relative_error, sample_threads, target_range, train_arm,
+    domain, held_out_seed, relative_error, sample_threads, target_range, train_arm,
     CorrectionSampler, CorrectionSettings,
 };
 
@@ -83,7 +83,6 @@ fn run_arm(
     let domain = domain(name);
     let mut settings = options.settings.clone();
     settings.fit.threads = threads;
-    let degrees = settings.degrees.unwrap_or_else(|| degrees(name));
     let started = Instant::now();
     let generator = CorrectionSampler::new(&description, domain.clone())?;
     let (training_count, held_out_count) = (settings.training_samples, settings.held_out_samples);
@@ -104,21 +103,15 @@ fn run_arm(
     bar.set_position(0);
     bar.set_message(format!("{name}: least squares"));
     let fitting = Instant::now();
-    let (file, network) = train_arm(
-        &description,
-        &domain,
-        degrees,
-        &samples,
-        &settings,
-        |done| bar.set_position(done as u64),
-    )?;
+    let (file, network) = train_arm(&description, &domain, &samples, &settings, |done| {
+        bar.set_position(done as u64)
+    })?;
     let fitted = fitting.elapsed().as_secs_f64();
+    let degrees = network.metadata().degrees;
     let (low, high) = target_range(&samples);
     let error = relative_error(&network, &held_out, &low, &high)?;
     let train_error = relative_error(&network, &samples, &low, &high)?;
-    let out = &options.destination.out;
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    let path = out.join(format!("{name}_correction.json"));
+    let path = weights_file(&options.destination.out, &format!("{name}_correction.json"))?;
     file.save(&path)?;
     bar.finish_with_message(format!("{name}: fitted"));
     let (sample, output) = error.worst;

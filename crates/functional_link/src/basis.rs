@@ -115,15 +115,32 @@ impl Basis {
             }
             smooth_up_to.push(monomials.len());
         }
-        let mut products = Vec::new();
-        for term in &self.terms {
-            products.push((factor_products(&term.factors), smooth_up_to[term.degree]));
+        let width = max_degree + 1;
+        let mut monomial_factors = Vec::new();
+        let mut monomial_ends = Vec::new();
+        for powers in &monomials {
+            monomial_factors.extend(powers.iter().map(|&(v, power)| v * width + power));
+            monomial_ends.push(monomial_factors.len());
         }
+        let terms = self
+            .terms
+            .iter()
+            .map(|term| {
+                let products = factor_products(&term.factors);
+                ExpandedTerm {
+                    products: products.len(),
+                    product_inputs: products.concat(),
+                    arity: term.factors.len(),
+                    smooth_count: smooth_up_to[term.degree],
+                }
+            })
+            .collect();
         Ok(Expansion {
             smooth: self.smooth.clone(),
             max_degree,
-            monomials,
-            products,
+            monomial_factors,
+            monomial_ends,
+            terms,
         })
     }
 
@@ -191,15 +208,31 @@ fn factor_products(factors: &[Vec<usize>]) -> Vec<Vec<usize>> {
 pub(crate) struct Expansion {
     smooth: Vec<usize>,
     max_degree: usize,
-    /// The smooth part's products of Legendre polynomials, by total degree.
-    monomials: Vec<Vec<(usize, usize)>>,
-    /// Per term: its factor products and how many smooth monomials multiply each.
-    products: Vec<(Vec<Vec<usize>>, usize)>,
+    /// The smooth part's products of Legendre polynomials, by total degree, flat: each
+    /// monomial's factors as indices into the Legendre values (position in `smooth` ×
+    /// (max_degree + 1) + power), monomial `m`'s ending at `monomial_ends[m]`. One array
+    /// read in order, not an allocation per monomial and a multiplication per index: those
+    /// were half of an expansion's time.
+    monomial_factors: Vec<usize>,
+    monomial_ends: Vec<usize>,
+    terms: Vec<ExpandedTerm>,
+}
+
+/// A [`Term`] enumerated.
+#[derive(Clone, Debug, PartialEq)]
+struct ExpandedTerm {
+    /// The inputs of each factor product, `arity` of them per product, products in order.
+    product_inputs: Vec<usize>,
+    arity: usize,
+    /// How many factor products (one, the empty product, for a term without factors).
+    products: usize,
+    /// How many smooth monomials multiply each product.
+    smooth_count: usize,
 }
 
 impl Expansion {
     pub(crate) fn feature_count(&self) -> usize {
-        self.products.iter().map(|(p, n)| p.len() * n).sum()
+        self.terms.iter().map(|t| t.products * t.smooth_count).sum()
     }
 
     pub(crate) fn legendre_len(&self) -> usize {
@@ -207,7 +240,7 @@ impl Expansion {
     }
 
     pub(crate) fn smooth_len(&self) -> usize {
-        self.monomials.len()
+        self.monomial_ends.len()
     }
 
     /// The features at the scaled input `z` into `features`; `legendre` and `smooth` are
@@ -232,17 +265,21 @@ impl Expansion {
                 p[k + 1] = ((2 * k + 1) as f64 * x * p[k] - k as f64 * p[k - 1]) / (k + 1) as f64;
             }
         }
-        for (value, powers) in smooth.iter_mut().zip(&self.monomials) {
-            *value = powers
+        let mut begin = 0;
+        for (value, &end) in smooth.iter_mut().zip(&self.monomial_ends) {
+            *value = self.monomial_factors[begin..end]
                 .iter()
-                .map(|&(v, power)| legendre[v * width + power])
+                .map(|&at| legendre[at])
                 .product();
+            begin = end;
         }
         let mut at = 0;
-        for (products, count) in &self.products {
-            for product in products {
-                let factor: f64 = product.iter().map(|&i| z[i]).product();
-                for (f, s) in features[at..at + count].iter_mut().zip(&smooth[..*count]) {
+        for term in &self.terms {
+            let count = term.smooth_count;
+            for p in 0..term.products {
+                let inputs = &term.product_inputs[p * term.arity..(p + 1) * term.arity];
+                let factor: f64 = inputs.iter().map(|&i| z[i]).product();
+                for (f, s) in features[at..at + count].iter_mut().zip(&smooth[..count]) {
                     *f = factor * s;
                 }
                 at += count;
@@ -307,7 +344,17 @@ mod tests {
         );
         // P_4(x) = (35 x^4 - 30 x^2 + 3) / 8, the monomial of input 0 alone at degree 4.
         let p4 = (35.0 * x.powi(4) - 30.0 * x * x + 3.0) / 8.0;
-        let index = e.monomials.iter().position(|m| m == &vec![(0, 4)]).unwrap();
+        // Its one factor is P_4 of smooth input 0: Legendre value 0 x (4 + 1) + 4.
+        let mut begin = 0;
+        let index = e
+            .monomial_ends
+            .iter()
+            .position(|&end| {
+                let alone = e.monomial_factors[begin..end] == [4];
+                begin = end;
+                alone
+            })
+            .unwrap();
         assert!((features[index] - p4).abs() < 1e-15);
     }
 

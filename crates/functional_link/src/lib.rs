@@ -52,8 +52,14 @@ pub struct Workspace {
     smooth: Vec<f64>,
     /// features × columns, column-major: one input's features are contiguous.
     features: Vec<f64>,
+    /// Per output, the dot products' partial sums (see [`dot_products`]).
+    partial: Vec<PartialSums>,
     columns: usize,
 }
+
+/// Per input: the [`LANES`] partial sums over the whole chunks of features, and the sum over
+/// the features after them.
+type PartialSums = ([[f64; LANES]; MAX_COLUMNS], [f64; MAX_COLUMNS]);
 
 impl Workspace {
     /// How many inputs one [`Model::evaluate`] takes.
@@ -115,6 +121,7 @@ impl Model {
             legendre: vec![0.0; self.expansion.legendre_len()],
             smooth: vec![0.0; self.expansion.smooth_len()],
             features: vec![0.0; self.feature_count() * columns],
+            partial: vec![([[0.0; LANES]; MAX_COLUMNS], [0.0; MAX_COLUMNS]); self.outputs()],
             columns,
         }
     }
@@ -143,7 +150,10 @@ impl Model {
             return Ok(());
         }
         let n = self.feature_count();
-        if ws.features.len() != n * ws.columns || ws.scaled.len() != self.inputs() {
+        if ws.features.len() != n * ws.columns
+            || ws.scaled.len() != self.inputs()
+            || ws.partial.len() != self.outputs()
+        {
             return Err("the workspace is not this model's (Model::workspace)".into());
         }
         if count > ws.columns() || outputs.len() != count {
@@ -180,61 +190,114 @@ impl Model {
                 &mut ws.features[k * n..(k + 1) * n],
             );
         }
-        // The coefficients are the cost (outputs x features of them against a few features
-        // per input): each output's row is read once and its dot product with every input's
-        // features taken in LANES independent partial sums (a single running sum would wait
-        // on each addition), added in a fixed order.
-        let features = &ws.features;
-        let column = |k: usize| &features[k * n..(k + 1) * n];
-        for (j, row) in self.coefficient_rows().enumerate() {
-            // The inputs that want output j: a prefix, since the lengths do not increase.
-            let wanted = outputs.iter().take_while(|o| o.len() > j).count();
-            match wanted {
-                0 => break,
-                1 => put(outputs, j, dots(row, [column(0)])),
-                2 => put(outputs, j, dots(row, [column(0), column(1)])),
-                3 => put(outputs, j, dots(row, [column(0), column(1), column(2)])),
-                _ => put(
-                    outputs,
-                    j,
-                    dots(row, [column(0), column(1), column(2), column(3)]),
-                ),
+        let wanted: [usize; MAX_COLUMNS] =
+            std::array::from_fn(|k| outputs.get(k).map_or(0, |o| o.len()));
+        let sums = dot_products(
+            &self.by_output,
+            &ws.features,
+            n,
+            count,
+            &wanted,
+            &mut ws.partial,
+        );
+        for (j, (sums, tails)) in sums.iter().enumerate() {
+            for (k, output) in outputs
+                .iter_mut()
+                .enumerate()
+                .take_while(|(_, o)| o.len() > j)
+            {
+                output[j] = sums[k].iter().sum::<f64>() + tails[k];
             }
         }
         Ok(())
     }
 }
 
-/// `values[k]` into output `k`'s element `j`.
-fn put<const K: usize>(outputs: &mut [&mut [f64]], j: usize, values: [f64; K]) {
-    for (output, value) in outputs.iter_mut().zip(values) {
-        output[j] = value;
-    }
-}
+/// Feature chunks of [`LANES`] per block of [`dot_products`]: 64 chunks of four inputs'
+/// features are 16 KB, which stay in the first-level cache while every output's
+/// coefficients over them stream past.
+const BLOCK: usize = 64;
 
-/// The dot products of `row` with each of `columns` (all of its length), each in [`LANES`]
-/// partial sums added in a fixed order: the same bits for the same inputs.
-fn dots<const K: usize>(row: &[f64], columns: [&[f64]; K]) -> [f64; K] {
-    let mut partial = [[0.0f64; LANES]; K];
-    let mut chunks = columns.map(|c| c.chunks_exact(LANES));
-    let weights = row.chunks_exact(LANES);
-    let rest = weights.remainder();
-    for w in weights {
-        for (sums, chunk) in partial.iter_mut().zip(chunks.iter_mut()) {
-            let phi = chunk.next().expect("columns as long as the row");
-            for l in 0..LANES {
-                sums[l] += w[l] * phi[l];
+/// Per output `j` and input `k < count` with `wanted[k] > j`: the [`LANES`] partial sums of
+/// the dot product of `j`'s coefficient row (of `by_output`, rows of `n`) with `k`'s
+/// features (of `features`, columns of `n`) over the whole chunks, and the sum of the last
+/// `n % LANES` products. The coefficients are the cost (outputs × features of them against
+/// a few inputs): each is read once for every input that wants its output, into one of
+/// LANES independent partial sums (a single running sum would wait on each addition). Each
+/// partial sum adds its products in feature order, so the result is the same bits whatever
+/// the block and whether the AVX clone runs (its wider registers hold more lanes; Rust never
+/// fuses a multiply and an add). Why blocks: an input's features (45 KB for the correction
+/// network) do not stay in the first-level cache while a whole row streams past them;
+/// blocked, they do, and the correction network's products took 22 instead of 41 us (one
+/// run of each on this machine's AMD EPYC).
+#[multiversion::multiversion(targets("x86_64+avx"))]
+fn dot_products<'a>(
+    by_output: &[f64],
+    features: &[f64],
+    n: usize,
+    count: usize,
+    wanted: &[usize; MAX_COLUMNS],
+    partial: &'a mut [PartialSums],
+) -> &'a [PartialSums] {
+    let whole = n / LANES * LANES;
+    let column = |k: usize| {
+        if k < count {
+            &features[k * n..(k + 1) * n]
+        } else {
+            &[][..]
+        }
+    };
+    let rows = by_output.len() / n;
+    // The inputs that want output j: a prefix, since the lengths do not increase.
+    let inputs_of = |j: usize| wanted[..count].iter().take_while(|&&len| len > j).count();
+    for (sums, _) in partial[..rows].iter_mut() {
+        *sums = [[0.0; LANES]; MAX_COLUMNS];
+    }
+    for start in (0..whole).step_by(BLOCK * LANES) {
+        let end = (start + BLOCK * LANES).min(whole);
+        let block = |k: usize| &column(k)[start..end];
+        for (j, (sums, _)) in partial[..rows].iter_mut().enumerate() {
+            let row = &by_output[j * n + start..j * n + end];
+            match inputs_of(j) {
+                0 => break,
+                1 => accumulate(row, [block(0)], sums),
+                2 => accumulate(row, [block(0), block(1)], sums),
+                3 => accumulate(row, [block(0), block(1), block(2)], sums),
+                _ => accumulate(row, [block(0), block(1), block(2), block(3)], sums),
             }
         }
     }
-    let mut result = [0.0; K];
-    for ((r, sums), chunk) in result.iter_mut().zip(&partial).zip(&chunks) {
-        let tail: f64 = rest
-            .iter()
-            .zip(chunk.remainder())
-            .map(|(w, phi)| w * phi)
-            .sum();
-        *r = sums.iter().sum::<f64>() + tail;
+    for (j, (_, tails)) in partial[..rows].iter_mut().enumerate() {
+        let rest = &by_output[j * n + whole..(j + 1) * n];
+        for (k, tail) in tails.iter_mut().enumerate().take(inputs_of(j)) {
+            *tail = rest
+                .iter()
+                .zip(&column(k)[whole..])
+                .map(|(w, phi)| w * phi)
+                .sum();
+        }
     }
-    result
+    &partial[..rows]
+}
+
+/// Adds each chunk of [`LANES`] coefficients of `row` times the same chunk of every column
+/// (as long as `row`) to the column's partial sums, lane by lane (kept in registers over
+/// the block).
+#[inline(always)]
+fn accumulate<const K: usize>(
+    row: &[f64],
+    columns: [&[f64]; K],
+    sums: &mut [[f64; LANES]; MAX_COLUMNS],
+) {
+    let mut local: [[f64; LANES]; K] = std::array::from_fn(|k| sums[k]);
+    let mut chunks = columns.map(|c| c.chunks_exact(LANES));
+    for w in row.chunks_exact(LANES) {
+        for (acc, column) in local.iter_mut().zip(chunks.iter_mut()) {
+            let phi = column.next().expect("columns as long as the row");
+            for l in 0..LANES {
+                acc[l] += w[l] * phi[l];
+            }
+        }
+    }
+    sums[..K].copy_from_slice(&local);
 }

@@ -1,6 +1,7 @@
 //! The evaluation against the definition: each output is the dot product of its coefficient
 //! row with the input's features, whatever the number of inputs taken at once and the
-//! outputs each wants, and the same bits alone or together.
+//! outputs each wants, and the same bits alone or together; and the bits are those of the
+//! plain sum in eight lanes, whichever clone of the products the CPU runs.
 
 use functional_link::{Basis, Model, Term};
 use nalgebra::DMatrix;
@@ -87,6 +88,45 @@ fn each_output_is_its_rows_dot_product_with_the_features_alone_or_together() {
             } else {
                 assert!(together[k][j].is_nan(), "input {k} did not want output {j}");
             }
+        }
+    }
+}
+
+/// The dot product as the evaluation defines it: product i into lane i mod 8 over the whole
+/// chunks of eight, in order; the lanes added in order; then the products after the last
+/// whole chunk, added in order.
+fn in_lanes(row: &[f64], features: &[f64]) -> f64 {
+    let whole = row.len() / 8 * 8;
+    let mut lanes = [0.0f64; 8];
+    for i in 0..whole {
+        lanes[i % 8] += row[i] * features[i];
+    }
+    let tail: f64 = (whole..row.len()).map(|i| row[i] * features[i]).sum();
+    lanes.iter().sum::<f64>() + tail
+}
+
+#[test]
+fn the_outputs_are_the_bits_of_the_plain_sum_in_lanes() {
+    let model = model(3);
+    let mut ws = model.workspace(2);
+    let mut features = vec![0.0; model.feature_count()];
+    let inputs: Vec<Vec<f64>> = (10..12).map(input).collect();
+    let mut outputs = [[0.0; 3]; 2];
+    {
+        let points: Vec<&[f64]> = inputs.iter().map(|x| &x[..]).collect();
+        let [first, second] = &mut outputs;
+        model
+            .evaluate(&mut ws, &points, &mut [&mut first[..], &mut second[..]])
+            .unwrap();
+    }
+    for (x, y) in inputs.iter().zip(&outputs) {
+        model.features(&mut ws, x, &mut features);
+        for (j, row) in model.coefficient_rows().enumerate() {
+            assert_eq!(
+                y[j].to_bits(),
+                in_lanes(row, &features).to_bits(),
+                "output {j}"
+            );
         }
     }
 }

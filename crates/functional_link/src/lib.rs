@@ -53,13 +53,9 @@ pub struct Workspace {
     /// features × columns, column-major: one input's features are contiguous.
     features: Vec<f64>,
     /// Per output, the dot products' partial sums (see [`dot_products`]).
-    partial: Vec<PartialSums>,
+    partial: Vec<[[f64; LANES]; MAX_COLUMNS]>,
     columns: usize,
 }
-
-/// Per input: the [`LANES`] partial sums over the whole chunks of features, and the sum over
-/// the features after them.
-type PartialSums = ([[f64; LANES]; MAX_COLUMNS], [f64; MAX_COLUMNS]);
 
 impl Workspace {
     /// How many inputs one [`Model::evaluate`] takes.
@@ -121,7 +117,7 @@ impl Model {
             legendre: vec![0.0; self.expansion.legendre_len()],
             smooth: vec![0.0; self.expansion.smooth_len()],
             features: vec![0.0; self.feature_count() * columns],
-            partial: vec![([[0.0; LANES]; MAX_COLUMNS], [0.0; MAX_COLUMNS]); self.outputs()],
+            partial: vec![[[0.0; LANES]; MAX_COLUMNS]; self.outputs()],
             columns,
         }
     }
@@ -190,25 +186,7 @@ impl Model {
                 &mut ws.features[k * n..(k + 1) * n],
             );
         }
-        let wanted: [usize; MAX_COLUMNS] =
-            std::array::from_fn(|k| outputs.get(k).map_or(0, |o| o.len()));
-        let sums = dot_products(
-            &self.by_output,
-            &ws.features,
-            n,
-            count,
-            &wanted,
-            &mut ws.partial,
-        );
-        for (j, (sums, tails)) in sums.iter().enumerate() {
-            for (k, output) in outputs
-                .iter_mut()
-                .enumerate()
-                .take_while(|(_, o)| o.len() > j)
-            {
-                output[j] = sums[k].iter().sum::<f64>() + tails[k];
-            }
-        }
+        dot_products(&self.by_output, &ws.features, n, outputs, &mut ws.partial);
         Ok(())
     }
 }
@@ -218,45 +196,37 @@ impl Model {
 /// coefficients over them stream past.
 const BLOCK: usize = 64;
 
-/// Per output `j` and input `k < count` with `wanted[k] > j`: the [`LANES`] partial sums of
-/// the dot product of `j`'s coefficient row (of `by_output`, rows of `n`) with `k`'s
-/// features (of `features`, columns of `n`) over the whole chunks, and the sum of the last
-/// `n % LANES` products. The coefficients are the cost (outputs × features of them against
-/// a few inputs): each is read once for every input that wants its output, into one of
-/// LANES independent partial sums (a single running sum would wait on each addition). Each
-/// partial sum adds its products in feature order, so the result is the same bits whatever
-/// the block and whether the AVX clone runs (its wider registers hold more lanes; Rust never
-/// fuses a multiply and an add). Why blocks: an input's features (45 KB for the correction
-/// network) do not stay in the first-level cache while a whole row streams past them;
-/// blocked, they do, and the correction network's products took 22 instead of 41 us (one
-/// run of each on this machine's AMD EPYC).
+/// Into element `j` of each of `outputs` (one per input, its features column `k` of
+/// `features`, columns and rows of `by_output` of `n`): the dot product of output `j`'s
+/// coefficient row with the input's features. The coefficients are the cost (outputs ×
+/// features of them against a few inputs): each is read once for every input that wants its
+/// output, into one of [`LANES`] independent partial sums (a single running sum would wait
+/// on each addition), kept per output in `partial`; the lanes are added in order, then the
+/// products after the last whole chunk. Each partial sum adds its products in feature order,
+/// so the result is the same bits whatever the block and whether the AVX clone runs (its
+/// wider registers hold more lanes; Rust never fuses a multiply and an add). Why blocks: an
+/// input's features (45 KB for the correction network) do not stay in the first-level cache
+/// while a whole row streams past them; blocked, they do, and the correction network's
+/// products took 22 instead of 41 us (one run of each on this machine's AMD EPYC).
 #[multiversion::multiversion(targets("x86_64+avx"))]
-fn dot_products<'a>(
+fn dot_products(
     by_output: &[f64],
     features: &[f64],
     n: usize,
-    count: usize,
-    wanted: &[usize; MAX_COLUMNS],
-    partial: &'a mut [PartialSums],
-) -> &'a [PartialSums] {
+    outputs: &mut [&mut [f64]],
+    partial: &mut [[[f64; LANES]; MAX_COLUMNS]],
+) {
     let whole = n / LANES * LANES;
-    let column = |k: usize| {
-        if k < count {
-            &features[k * n..(k + 1) * n]
-        } else {
-            &[][..]
-        }
-    };
-    let rows = by_output.len() / n;
+    let column = |k: usize| &features[k * n..(k + 1) * n];
     // The inputs that want output j: a prefix, since the lengths do not increase.
-    let inputs_of = |j: usize| wanted[..count].iter().take_while(|&&len| len > j).count();
-    for (sums, _) in partial[..rows].iter_mut() {
-        *sums = [[0.0; LANES]; MAX_COLUMNS];
-    }
+    let wanted: [usize; MAX_COLUMNS] =
+        std::array::from_fn(|k| outputs.get(k).map_or(0, |o| o.len()));
+    let inputs_of = |j: usize| wanted.iter().take_while(|&&len| len > j).count();
+    partial.fill([[0.0; LANES]; MAX_COLUMNS]);
     for start in (0..whole).step_by(BLOCK * LANES) {
         let end = (start + BLOCK * LANES).min(whole);
         let block = |k: usize| &column(k)[start..end];
-        for (j, (sums, _)) in partial[..rows].iter_mut().enumerate() {
+        for (j, sums) in partial.iter_mut().enumerate() {
             let row = &by_output[j * n + start..j * n + end];
             match inputs_of(j) {
                 0 => break,
@@ -267,17 +237,17 @@ fn dot_products<'a>(
             }
         }
     }
-    for (j, (_, tails)) in partial[..rows].iter_mut().enumerate() {
+    for (j, sums) in partial.iter().enumerate() {
         let rest = &by_output[j * n + whole..(j + 1) * n];
-        for (k, tail) in tails.iter_mut().enumerate().take(inputs_of(j)) {
-            *tail = rest
+        for (k, output) in outputs.iter_mut().enumerate().take(inputs_of(j)) {
+            let tail: f64 = rest
                 .iter()
                 .zip(&column(k)[whole..])
                 .map(|(w, phi)| w * phi)
                 .sum();
+            output[j] = sums[k].iter().sum::<f64>() + tail;
         }
     }
-    &partial[..rows]
 }
 
 /// Adds each chunk of [`LANES`] coefficients of `row` times the same chunk of every column

@@ -1,7 +1,7 @@
-//! The evaluation against the definition: each output is the dot product of its coefficient
-//! row with the input's features, whatever the number of inputs taken at once and the
-//! outputs each wants, and the same bits alone or together; and the bits are those of the
-//! plain sum in eight lanes, whichever clone of the products the CPU runs.
+//! The evaluation against its definition: each output is the dot product of its coefficient
+//! row with the input's features summed in eight lanes, to the bit, whichever clone of the
+//! products the CPU runs, whatever the number of inputs taken at once and the outputs each
+//! wants.
 
 use functional_link::{Basis, Model, Term};
 use nalgebra::DMatrix;
@@ -49,8 +49,21 @@ fn input(k: usize) -> Vec<f64> {
     ]
 }
 
+/// The dot product as the evaluation defines it: product i into lane i mod 8 over the whole
+/// chunks of eight, in order; the lanes added in order; then the products after the last
+/// whole chunk, added in order.
+fn in_lanes(row: &[f64], features: &[f64]) -> f64 {
+    let whole = row.len() / 8 * 8;
+    let mut lanes = [0.0f64; 8];
+    for i in 0..whole {
+        lanes[i % 8] += row[i] * features[i];
+    }
+    let tail: f64 = (whole..row.len()).map(|i| row[i] * features[i]).sum();
+    lanes.iter().sum::<f64>() + tail
+}
+
 #[test]
-fn each_output_is_its_rows_dot_product_with_the_features_alone_or_together() {
+fn each_output_is_the_bits_of_its_rows_dot_product_in_lanes_alone_or_together() {
     let model = model(5);
     let inputs: Vec<Vec<f64>> = (0..4).map(input).collect();
     let lengths = [5, 5, 3, 1];
@@ -72,61 +85,17 @@ fn each_output_is_its_rows_dot_product_with_the_features_alone_or_together() {
         model.evaluate(&mut ws, &[x], &mut [&mut alone]).unwrap();
         model.features(&mut ws, x, &mut features);
         for (j, row) in model.coefficient_rows().enumerate() {
-            let products = row.iter().zip(&features).map(|(c, f)| c * f);
-            let (sum, scale) = products.fold((0.0, 0.0), |(s, a), p| (s + p, a + p.abs()));
-            assert!(
-                (alone[j] - sum).abs() <= 1e-14 * scale,
-                "input {k}, output {j}: {} against the dot product {sum}",
-                alone[j]
-            );
+            let want = in_lanes(row, &features).to_bits();
+            assert_eq!(alone[j].to_bits(), want, "input {k} alone, output {j}");
             if j < lengths[k] {
                 assert_eq!(
                     together[k][j].to_bits(),
-                    alone[j].to_bits(),
-                    "input {k}, output {j}: together and alone differ"
+                    want,
+                    "input {k} together, output {j}"
                 );
             } else {
                 assert!(together[k][j].is_nan(), "input {k} did not want output {j}");
             }
-        }
-    }
-}
-
-/// The dot product as the evaluation defines it: product i into lane i mod 8 over the whole
-/// chunks of eight, in order; the lanes added in order; then the products after the last
-/// whole chunk, added in order.
-fn in_lanes(row: &[f64], features: &[f64]) -> f64 {
-    let whole = row.len() / 8 * 8;
-    let mut lanes = [0.0f64; 8];
-    for i in 0..whole {
-        lanes[i % 8] += row[i] * features[i];
-    }
-    let tail: f64 = (whole..row.len()).map(|i| row[i] * features[i]).sum();
-    lanes.iter().sum::<f64>() + tail
-}
-
-#[test]
-fn the_outputs_are_the_bits_of_the_plain_sum_in_lanes() {
-    let model = model(3);
-    let mut ws = model.workspace(2);
-    let mut features = vec![0.0; model.feature_count()];
-    let inputs: Vec<Vec<f64>> = (10..12).map(input).collect();
-    let mut outputs = [[0.0; 3]; 2];
-    {
-        let points: Vec<&[f64]> = inputs.iter().map(|x| &x[..]).collect();
-        let [first, second] = &mut outputs;
-        model
-            .evaluate(&mut ws, &points, &mut [&mut first[..], &mut second[..]])
-            .unwrap();
-    }
-    for (x, y) in inputs.iter().zip(&outputs) {
-        model.features(&mut ws, x, &mut features);
-        for (j, row) in model.coefficient_rows().enumerate() {
-            assert_eq!(
-                y[j].to_bits(),
-                in_lanes(row, &features).to_bits(),
-                "output {j}"
-            );
         }
     }
 }

@@ -6,11 +6,13 @@
 
 pub mod adaptive;
 pub mod model;
+pub mod path_clock;
 pub mod pid;
 pub mod reference;
 pub mod velocity_filter;
 
 pub use adaptive::{AdaptiveController, AdaptiveGains, AdaptiveOutput, JointReference};
 pub use model::{ArmModel, BasePose, EndEffector};
+pub use path_clock::PathClock;
 pub use pid::{JointPid, PidGains};
 pub use velocity_filter::{CutoffError, FilterState, VelocityFilter};

@@ -34,7 +34,7 @@ use adaptive_control::reference::{
 };
 use adaptive_control::{
     AdaptiveController, AdaptiveGains, ArmModel, BasePose, FilterState, JointPid, JointReference,
-    PidGains, VelocityFilter,
+    PathClock, PidGains, VelocityFilter,
 };
 use arm::limits::{MAX_JOINT_ANGLE, MAX_JOINT_RATE, MAX_POSITION, MAX_SPEED};
 use arm::ArmDescription;
@@ -317,6 +317,10 @@ pub struct State {
     /// Whether the correction network is being evaluated at its domain's rate or
     /// acceleration bound (nn_correction): the warning is given when that starts.
     network_at_bound: bool,
+    /// Where along the task network's joint path the reference is (nn_adaptive with the
+    /// reference's accelerations bounded, `reference_acceleration`): the path starts at
+    /// full speed, the drives from rest.
+    path_clock: Option<PathClock>,
 }
 
 /// The signals of the law of each mode.
@@ -347,6 +351,19 @@ pub struct Built {
 }
 
 impl Built {
+    /// The clock along the task network's path at the start: `nn_adaptive` where the
+    /// reference's accelerations are bounded (the IK's reference is bounded by its own
+    /// integration, `ReferenceGenerator::advance`), else none.
+    fn path_clock(&self) -> Option<PathClock> {
+        let bounded = self
+            .reference
+            .parameters
+            .max_acceleration
+            .iter()
+            .any(|a| *a > 0.0);
+        (matches!(self.law, LawDesign::NnAdaptive { .. }) && bounded).then(PathClock::at_rest)
+    }
+
     /// The model the reference and the laws use.
     fn model(&self) -> ArmModel<'_> {
         match &self.floating {
@@ -668,15 +685,45 @@ fn control(
                 .network
                 .as_mut()
                 .ok_or("the workspace has no buffers for the network")?;
-            law.joint_reference(
-                built.model(),
-                &reference.base,
-                &mut ws.arm,
-                network_ws,
-                reference.time,
-                &x_d,
-                &v_d,
-            )?
+            match state.path_clock.as_mut() {
+                None => law.joint_reference(
+                    built.model(),
+                    &reference.base,
+                    &mut ws.arm,
+                    network_ws,
+                    reference.time,
+                    &x_d,
+                    &v_d,
+                )?,
+                Some(clock) => {
+                    // The path at the clock's time, its rates those of the task's pace;
+                    // the torque correction is the network's along that pace, what it
+                    // learnt.
+                    let (x_path, v_path) =
+                        built
+                            .reference
+                            .desired(reference, clock.time, (&ext_p, &ext_v));
+                    let (path, correction) = law.joint_reference(
+                        built.model(),
+                        &reference.base,
+                        &mut ws.arm,
+                        network_ws,
+                        clock.time,
+                        &x_path,
+                        &v_path,
+                    )?;
+                    let parameters = &built.reference.parameters;
+                    clock.rate_change(
+                        reference.time,
+                        parameters.ik_gain,
+                        &path.dq,
+                        &path.ddq,
+                        &parameters.max_acceleration,
+                        dt,
+                    );
+                    (clock.reference(&path.q, &path.dq, &path.ddq), correction)
+                }
+            }
         }
         // nn_correction: the network corrects the IK's rigid reference for the flexible
         // arm and adds the torque the rigid model misses (correction::NnCorrectionLaw).
@@ -1071,6 +1118,7 @@ impl Model for NnAdaptiveCtrl {
             reference,
             limiting: [false; JOINTS],
             network_at_bound: false,
+            path_clock: built.path_clock(),
         };
         warnings.extend(control(built, p, inputs, &mut state, outputs, ws, None)?);
         check_outputs(outputs)?;
@@ -1122,6 +1170,9 @@ impl Model for NnAdaptiveCtrl {
                 (&p, &v),
             )
             .map_err(StepError::Discard)?;
+        if let Some(clock) = state.path_clock.as_mut() {
+            clock.advance(step);
+        }
         check_outputs(outputs).map_err(StepError::Error)?;
         for w in &warnings {
             log.warning(w);
@@ -1172,6 +1223,19 @@ impl Model for NnAdaptiveCtrl {
             .map_err(|e| format!("field 'state.velocity_filter': {e}"))?;
         check_reference_start(&data.parameters, built, &state.reference)?;
         check_reference_base(built, &state.reference)?;
+        match (built.path_clock(), &state.path_clock) {
+            (Some(_), Some(clock)) => clock
+                .check()
+                .map_err(|e| format!("field 'state.path_clock': {e}"))?,
+            (None, None) => {}
+            (expected, _) => {
+                return Err(format!(
+                "field 'state.path_clock' is {} where the parameters' law and reference have {}",
+                if expected.is_some() { "empty" } else { "set" },
+                if expected.is_some() { "one" } else { "none" }
+            ))
+            }
+        }
         check_limiting(&data.outputs, state, &built.drives)
     }
 }

@@ -184,7 +184,7 @@ impl NnAdaptiveCtrl {
                 .min(0.0)
                 .max(MAX_REFERENCE_ACCELERATION)
                 .description(format!(
-                    "Largest acceleration of joint {n}'s reference from the online IK (pid, adaptive, nn_correction; 0: no bound): where the IK's rates would change faster, the change of all of them is scaled down and the IK's end-effector feedback takes up the lag; {rule}: reference_torque_share tau_max / H_ii(q0), H the joint-space inertia on the arm's own base (the generalized inertia on a free-floating one)"
+                    "Largest acceleration of joint {n}'s reference (0: no bound): where the online IK's rates (pid, adaptive, nn_correction) would change faster, the change of all of them is scaled down and the IK's end-effector feedback takes up the lag; nn_adaptive, where any joint is bounded, reads its network's joint path at a clock that starts at rest and speeds up, and catches up with the task's time, only as fast as the bounds allow; {rule}: reference_torque_share tau_max / H_ii(q0), H the joint-space inertia on the arm's own base (the generalized inertia on a free-floating one)"
                 ));
         }
         for i in 0..JOINTS {

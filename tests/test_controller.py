@@ -409,10 +409,12 @@ def test_nn_adaptive_tracks_against_the_plant_with_a_bounded_error():
     assert errors["nn_adaptive"] < 0.2 * errors["adaptive"], errors
 
 
-def test_a_restored_nn_adaptive_state_continues_identically(ctrl_copy):
+@pytest.mark.parametrize("arm, scenario", [("lab9", "hold"), ("orbit9", "track")])
+def test_a_restored_nn_adaptive_state_continues_identically(ctrl_copy, arm, scenario):
     """The network is not part of the FMU state (it is reloaded from the resources on
-    restore): a serialized state, restored into a fresh instance, continues bit for bit."""
-    d, status, mark = initialise(ctrl_copy, scenario="hold")
+    restore): a serialized state, restored into a fresh instance, continues bit for bit;
+    on orbit9 with the path's clock in the state, saved while it is still catching up."""
+    d, status, mark = initialise(ctrl_copy, scenario=scenario, arm=arm)
     outputs = [ctrl_copy.vr[f"tau_ff[{i}]"] for i in range(1, 10)] + [ctrl_copy.vr[f"q_ref[{i}]"] for i in range(1, 10)]
     other = None
     try:
@@ -430,7 +432,7 @@ def test_a_restored_nn_adaptive_state_continues_identically(ctrl_copy):
         for k in range(20):
             d.must(d.step(t + k * h, h), "step")
             expected.append(d.get_real(outputs)[1])
-        other, status, mark = initialise(ctrl_copy, scenario="hold")
+        other, status, mark = initialise(ctrl_copy, scenario=scenario, arm=arm)
         assert status == OK
         status, restored = other.deserialize(blob)
         other.must(status, "deserialize")

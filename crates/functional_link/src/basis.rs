@@ -125,14 +125,10 @@ impl Basis {
         let terms = self
             .terms
             .iter()
-            .map(|term| {
-                let products = factor_products(&term.factors);
-                ExpandedTerm {
-                    products: products.len(),
-                    product_inputs: products.concat(),
-                    arity: term.factors.len(),
-                    smooth_count: smooth_up_to[term.degree],
-                }
+            .map(|term| ExpandedTerm {
+                product_inputs: factor_products(&term.factors).concat(),
+                arity: term.factors.len(),
+                smooth_count: smooth_up_to[term.degree],
             })
             .collect();
         Ok(Expansion {
@@ -224,15 +220,26 @@ struct ExpandedTerm {
     /// The inputs of each factor product, `arity` of them per product, products in order.
     product_inputs: Vec<usize>,
     arity: usize,
-    /// How many factor products (one, the empty product, for a term without factors).
-    products: usize,
     /// How many smooth monomials multiply each product.
     smooth_count: usize,
 }
 
+impl ExpandedTerm {
+    /// How many factor products: one, the empty product, for a term without factors.
+    fn products(&self) -> usize {
+        self.product_inputs
+            .len()
+            .checked_div(self.arity)
+            .unwrap_or(1)
+    }
+}
+
 impl Expansion {
     pub(crate) fn feature_count(&self) -> usize {
-        self.terms.iter().map(|t| t.products * t.smooth_count).sum()
+        self.terms
+            .iter()
+            .map(|t| t.products() * t.smooth_count)
+            .sum()
     }
 
     pub(crate) fn legendre_len(&self) -> usize {
@@ -276,7 +283,7 @@ impl Expansion {
         let mut at = 0;
         for term in &self.terms {
             let count = term.smooth_count;
-            for p in 0..term.products {
+            for p in 0..term.products() {
                 let inputs = &term.product_inputs[p * term.arity..(p + 1) * term.arity];
                 let factor: f64 = inputs.iter().map(|&i| z[i]).product();
                 for (f, s) in features[at..at + count].iter_mut().zip(&smooth[..count]) {

@@ -609,7 +609,7 @@ def test_nn_adaptive_runs_its_network_path_within_the_reference_bound_and_catche
     """On orbit9, whose reference's accelerations are bounded, `nn_adaptive` reads its task
     network's joint path at a clock that starts at rest (`adaptive_control::PathClock`):
     its reference starts at rest although the task starts at full speed, its rate changes
-    by no more than the bound allows (to the step's first order), and once the clock has
+    from step to step by no more than the bound allows, and once the clock has
     caught up with the task's time the reference is the network's path itself, the run
     with the bound off."""
     h, steps = 1e-3, 3000
@@ -626,14 +626,10 @@ def test_nn_adaptive_runs_its_network_path_within_the_reference_bound_and_catche
     bounded = _steps(ctrl_copy, steps, h, names, **task)
     free = _steps(ctrl_copy, steps, h, names, **task, **{f"reference_acceleration[{j}]": 0.0 for j in range(1, 10)})
     rates = bounded[:, :9]
-    assert np.abs(rates[0]).max() == 0.0, "the reference does not start at rest"
-    assert np.abs(free[0, :9]).max() > 1e-4, "the task does not start at full speed"
-    shares = np.abs(np.diff(rates, axis=0) / h) / bound
-    # The clock keeps the path's rate change within the bound on the path's derivatives
-    # (exactly so on an exact path: crates/adaptive_control's path_clock tests); here they
-    # are the network's outputs, its fits of the derivatives of its joint path, so the
-    # rate's change along the path differs from them by the fit's error (0.45 % at most
-    # in this run, on joint 2 while the clock catches up).
-    assert shares.max() <= 1.0 + 1e-2, shares.max()
-    assert shares.max() >= 0.99, "the bound never acts"
+    # Unbounded, the first step asks some joint for hundreds of times its bound.
+    assert (np.abs(free[0, :9]) / (bound * h)).max() > 100, "the task does not start at full speed"
+    # From rest: the first step's rates are a change too.
+    shares = np.abs(np.diff(np.vstack([np.zeros(9), rates]), axis=0) / h) / bound
+    assert shares.max() <= 1.0 + 1e-9, shares.max()
+    assert shares.max() >= 1.0 - 1e-9, "the bound never acts"
     np.testing.assert_allclose(bounded[-500:], free[-500:], rtol=0, atol=1e-12 * np.abs(free).max())

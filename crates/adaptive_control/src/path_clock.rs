@@ -1,22 +1,20 @@
 //! A clock that reads a joint path given as a function of time (a network's joint path of
-//! the task, `nn_adaptive`) at its own time τ, whose rate s = dτ/dt starts at rest and is
-//! changed only as fast as the joints' acceleration bounds allow. A task that starts at
+//! the task, `nn_adaptive`) at its own time τ, whose rate s = dτ/dt starts at rest and
+//! changes only as fast as the joints' acceleration bounds allow. A task that starts at
 //! full speed from rest then asks the drives for the accelerations they can give, as the
 //! online IK's bound does for the IK's reference (`reference::ReferenceParameters::
 //! max_acceleration`): the path's points are kept, and the reference runs along them late
 //! at first and catches up with the task's time.
 //!
-//! Along the path p(τ), with p' and p'' its derivatives at the nominal pace (τ = t), the
-//! reference is q = p(τ), q̇ = p' s and q̈ = p'' s² + p' ṡ. The rate aims at
-//! s* = 1 + k (t − τ), the task's pace plus a first-order catch-up of the lag at the rate
-//! k (the IK's gain on the end-effector error), and within [0, [`LARGEST_RATE`]]; its
-//! change ṡ is the one that reaches s* over the step, cut to the interval in which every
-//! bounded joint's rate changes over the step by no more than its bound allows (to second
-//! order in the step), as the IK's rates do. That interval is never empty where the
-//! path's curvature at the largest rate, |p''| [`LARGEST_RATE`]², is within the bounds (a
-//! task's path at a pace the drives can follow); where it is not, s* is also kept below
-//! the pace at which the curvature alone takes a joint's bound, and a rate reached before
-//! the curvature grew gets the change that exceeds the bounds least.
+//! Along the path p(τ), with p' its rate at the task's pace (τ = t), the reference of a
+//! step is q = p(τ), q̇ = p' s, and q̈ the change of q̇ from the step before over the step,
+//! as the IK's (`ReferenceGenerator::advance`). Each step the rate aims at
+//! s* = 1 + k (t − τ), the task's pace plus a catch-up of the lag at the rate k (the IK's
+//! gain on the end-effector error, at most one over the step), within [0, [`LARGEST_RATE`]],
+//! and is cut to the interval in which no bounded joint's q̇ changes from the step before
+//! by more than its bound times the step. Where the joints leave no common interval (the
+//! path turns faster at this pace than a bound allows) the rate is the one that exceeds
+//! the bounds least, relative to them.
 
 use rigid_arm::JointVector;
 use serde::{Deserialize, Serialize};
@@ -30,10 +28,10 @@ pub const LARGEST_RATE: f64 = 2.0;
 pub struct PathClock {
     /// τ, s: where along the path (in the path's own time) the reference is.
     pub time: f64,
-    /// s = dτ/dt.
+    /// s = dτ/dt over the step that starts at τ.
     pub rate: f64,
-    /// ṡ over the step that starts now, 1/s (chosen by [`PathClock::rate_change`]).
-    pub rate_change: f64,
+    /// q̇ of the last reference, rad/s: what the next one's change is measured from.
+    pub reference_rate: JointVector,
 }
 
 impl PathClock {
@@ -42,7 +40,7 @@ impl PathClock {
         PathClock {
             time: 0.0,
             rate: 0.0,
-            rate_change: 0.0,
+            reference_rate: JointVector::zeros(),
         }
     }
 
@@ -61,97 +59,83 @@ impl PathClock {
                 self.rate
             ));
         }
-        if !self.rate_change.is_finite() {
-            return Err(format!("rate_change = {} must be finite", self.rate_change));
+        if let Some(i) = self.reference_rate.iter().position(|x| !x.is_finite()) {
+            return Err(format!(
+                "reference_rate[{i}] = {} must be finite",
+                self.reference_rate[i]
+            ));
         }
         Ok(())
     }
 
-    /// Chooses ṡ for the step of `step` seconds (`None`: an instant, at initialisation,
-    /// where the rate turns towards its aim as fast as the bounds allow) from the task's
-    /// time `task_time`, the catch-up rate `catch_up` (1/s), the path's rate `path_rate`
-    /// (p') and acceleration `path_acceleration` (p'') at τ, and the joints' bounds
-    /// `bound` (rad/s², 0: none).
-    pub fn rate_change(
+    /// The reference at the clock, the path being at `path` with the rate `path_rate` (p')
+    /// there, for the step of `step` seconds that starts at the task's time `task_time`
+    /// (`None`: an instant, at initialisation, where the rate stays as it is), with the
+    /// catch-up rate `catch_up` (1/s) and the joints' bounds `bound` (rad/s², 0: none).
+    /// Chooses the step's rate and keeps the reference's rate for the next step.
+    pub fn reference(
         &mut self,
         task_time: f64,
         catch_up: f64,
-        path_rate: &JointVector,
-        path_acceleration: &JointVector,
-        bound: &JointVector,
-        step: Option<f64>,
-    ) {
-        let bounded = || {
-            (0..bound.len())
-                .filter(|&i| bound[i] > 0.0)
-                .map(|i| (bound[i], path_rate[i], path_acceleration[i]))
-        };
-        // No faster than the pace at which the path's own curvature, p'' s², takes a
-        // joint's whole bound: beyond it no change of the rate keeps that joint within.
-        let curvature_pace = bounded()
-            .filter(|(_, _, d2)| *d2 != 0.0)
-            .map(|(a, _, d2)| (a / d2.abs()).sqrt())
-            .fold(LARGEST_RATE, f64::min);
-        let aim = (1.0 + catch_up * (task_time - self.time)).clamp(0.0, curvature_pace);
-        let s2 = self.rate * self.rate;
-        // The reference's rate changes over the step by h (p'' s̄² + p' ṡ) to second order,
-        // s̄ = s + ṡ h / 2 the step's mean rate: ṡ keeps joint i within its bound where
-        // −a ≤ p'' s² + (p' + p'' s h) ṡ ≤ a, as the IK bounds its rates' change per step.
-        let h = step.unwrap_or(0.0);
-        let (mut low, mut high) = (f64::NEG_INFINITY, f64::INFINITY);
-        for (a, d1, d2) in bounded() {
-            let d1 = d1 + d2 * self.rate * h;
-            if d1 == 0.0 {
-                continue;
-            }
-            let (x, y) = ((-a - d2 * s2) / d1, (a - d2 * s2) / d1);
-            let (lo, hi) = if d1 > 0.0 { (x, y) } else { (y, x) };
-            low = low.max(lo);
-            high = high.min(hi);
-        }
-        let wanted = match step {
-            Some(h) => (aim - self.rate) / h,
-            None if aim > self.rate => f64::INFINITY,
-            None if aim < self.rate => f64::NEG_INFINITY,
-            None => 0.0,
-        };
-        let change = if low <= high {
-            wanted.clamp(low, high)
-        } else {
-            // The rate is above what the path's curvature allows somewhere (it was
-            // reached before the curvature grew): the change that asks least of the
-            // joints, relative to their bounds.
-            let demand = |x: f64| {
-                bounded()
-                    .map(|(a, d1, d2)| (d2 * s2 + (d1 + d2 * self.rate * h) * x).abs() / a)
-                    .fold(0.0, f64::max)
-            };
-            least_of_convex(demand, high.min(low), high.max(low))
-        };
-        // With no bound at all an instant's change is unbounded: then it is none, and the
-        // step's change brings the rate to its aim.
-        self.rate_change = if change.is_finite() { change } else { 0.0 };
-    }
-
-    /// The reference along the path at the clock: q = p(τ), q̇ = p' s, q̈ = p'' s² + p' ṡ.
-    pub fn reference(
-        &self,
         path: &JointVector,
         path_rate: &JointVector,
-        path_acceleration: &JointVector,
+        bound: &JointVector,
+        step: Option<f64>,
     ) -> crate::JointReference {
-        crate::JointReference {
-            q: *path,
-            dq: path_rate * self.rate,
-            ddq: path_acceleration * (self.rate * self.rate) + path_rate * self.rate_change,
+        let previous = self.reference_rate;
+        if let Some(h) = step {
+            self.rate = self.rate_for(task_time, catch_up, path_rate, bound, h);
+        }
+        let dq = path_rate * self.rate;
+        let ddq = match step {
+            Some(h) => (dq - previous) / h,
+            None => JointVector::zeros(),
+        };
+        self.reference_rate = dq;
+        crate::JointReference { q: *path, dq, ddq }
+    }
+
+    /// The rate of the step of `h` (see the module's documentation).
+    fn rate_for(
+        &self,
+        task_time: f64,
+        catch_up: f64,
+        path_rate: &JointVector,
+        bound: &JointVector,
+        h: f64,
+    ) -> f64 {
+        // A gain beyond one over the step would overshoot the lag within the step.
+        let gain = catch_up.min(1.0 / h);
+        let aim = (1.0 + gain * (task_time - self.time)).clamp(0.0, LARGEST_RATE);
+        // Joint i's rate p'_i s may change from the last reference's by a_i h: s within
+        // [(q̇_i − a_i h) / p'_i, (q̇_i + a_i h) / p'_i]. A joint that the path does not move
+        // here gets the change the path gives it whatever s is.
+        let moved = || {
+            (0..bound.len())
+                .filter(|&i| bound[i] > 0.0 && path_rate[i] != 0.0)
+                .map(|i| (bound[i] * h, path_rate[i], self.reference_rate[i]))
+        };
+        let (mut low, mut high) = (0.0f64, LARGEST_RATE);
+        for (slack, d1, before) in moved() {
+            let (x, y) = ((before - slack) / d1, (before + slack) / d1);
+            low = low.max(x.min(y));
+            high = high.min(x.max(y));
+        }
+        if low <= high {
+            aim.clamp(low, high)
+        } else {
+            let excess = |s: f64| {
+                moved()
+                    .map(|(slack, d1, before)| (d1 * s - before).abs() / slack)
+                    .fold(0.0, f64::max)
+            };
+            least_of_convex(excess, 0.0, LARGEST_RATE)
         }
     }
 
-    /// Advances the clock over `step` seconds with the rate changing by the chosen ṡ.
+    /// Advances the clock over the `step` seconds of the reference just given.
     pub fn advance(&mut self, step: f64) {
-        let rate = (self.rate + self.rate_change * step).clamp(0.0, LARGEST_RATE);
-        self.time += 0.5 * (self.rate + rate) * step;
-        self.rate = rate;
+        self.time += self.rate * step;
     }
 }
 
@@ -159,10 +143,7 @@ impl PathClock {
 /// the interval's rounding.
 fn least_of_convex(f: impl Fn(f64) -> f64, mut a: f64, mut b: f64) -> f64 {
     let ratio = 0.5 * (5f64.sqrt() - 1.0);
-    for _ in 0..200 {
-        if b - a <= 1e-12 * (1.0 + a.abs().max(b.abs())) {
-            break;
-        }
+    while b - a > 1e-12 * (1.0 + a.abs().max(b.abs())) {
         let (x, y) = (b - ratio * (b - a), a + ratio * (b - a));
         if f(x) <= f(y) {
             b = y;
@@ -177,109 +158,119 @@ fn least_of_convex(f: impl Fn(f64) -> f64, mut a: f64, mut b: f64) -> f64 {
 mod tests {
     use super::*;
 
-    /// A path that moves joint 1 at 1 rad/s and joint 2 along a sine.
-    fn path(t: f64) -> (JointVector, JointVector, JointVector) {
+    /// A path that moves joint 1 at 1 rad/s and joint 2 along a sine: its point and rate.
+    fn path(t: f64) -> (JointVector, JointVector) {
         let mut p = JointVector::zeros();
         let mut d1 = JointVector::zeros();
-        let mut d2 = JointVector::zeros();
         p[0] = t;
         d1[0] = 1.0;
         p[1] = 0.3 * (2.0 * t).sin();
         d1[1] = 0.6 * (2.0 * t).cos();
-        d2[1] = -1.2 * (2.0 * t).sin();
-        (p, d1, d2)
+        (p, d1)
     }
 
-    /// The clock run at steps of `h` for `seconds` on the test path: each bounded joint's
-    /// largest change of the reference's rate over a step, relative to its bound times the
-    /// step; the largest difference between the reference's rate and the integral of its
-    /// acceleration (trapezoidal); and the clock at the end.
-    fn run(h: f64, seconds: f64, bound: &JointVector) -> ([f64; 2], f64, PathClock) {
+    /// The clock run at steps of `h` for `seconds` on the test path: each joint's largest
+    /// change of the reference's rate over a step relative to its bound times the step,
+    /// and the clock at the end.
+    fn run(h: f64, seconds: f64, bound: &JointVector) -> ([f64; 2], PathClock) {
         let mut clock = PathClock::at_rest();
         let mut largest = [0.0f64; 2];
-        let mut integral = JointVector::zeros();
-        let mut previous: Option<crate::JointReference> = None;
-        let mut drift = 0.0f64;
+        let mut previous: Option<JointVector> = None;
         for k in 0..(seconds / h).round() as usize {
             let t = k as f64 * h;
-            let (p, d1, d2) = path(clock.time);
-            clock.rate_change(t, 20.0, &d1, &d2, bound, Some(h));
-            let r = clock.reference(&p, &d1, &d2);
-            if k == 0 {
-                assert_eq!(r.dq, JointVector::zeros(), "the reference starts at rest");
+            let (p, d1) = path(clock.time);
+            let r = clock.reference(t, 20.0, &p, &d1, bound, Some(h));
+            assert_eq!(r.q, p, "the reference is on the path");
+            let before = previous.unwrap_or_else(JointVector::zeros);
+            for i in 0..2 {
+                largest[i] = largest[i].max((r.dq[i] - before[i]).abs() / (bound[i] * h));
             }
-            if let Some(before) = previous {
-                integral += (before.ddq + r.ddq) * (0.5 * h);
-                for i in 0..2 {
-                    largest[i] = largest[i].max((r.dq[i] - before.dq[i]).abs() / (bound[i] * h));
-                }
-            }
-            drift = drift.max((r.dq - integral).amax());
-            previous = Some(r);
+            assert!(((r.dq - before) / h - r.ddq).amax() < 1e-9, "step {k}");
+            previous = Some(r.dq);
             clock.advance(h);
         }
-        (largest, drift, clock)
+        (largest, clock)
     }
 
-    /// The reference starts at rest, keeps every bound, is the rate its accelerations
-    /// integrate to (the difference falls with the step: no jump that the bound does not
-    /// see), catches up with the task's time and then runs at its pace.
+    /// The reference starts at rest, keeps every bound at every step, the bound acts, and
+    /// the clock catches up with the task's time and then runs at its pace: at a step of
+    /// 1 ms, and at 0.2 s, where the catch-up gain would overshoot within a step.
     #[test]
     fn the_reference_keeps_the_bounds_and_catches_up_with_the_task() {
         let mut bound = JointVector::zeros();
         bound[0] = 2.0;
-        // Joint 2's curvature at the largest rate, 1.2 x 2², within its bound: the bounds
-        // then hold at every step (the module's precondition).
         bound[1] = 5.0;
-        let (largest, drift, clock) = run(1e-3, 5.0, &bound);
-        let (_, finer_drift, _) = run(5e-4, 5.0, &bound);
-        // What the second order leaves: half the path's third derivative (2.4 rad/s³ on
-        // joint 2) at the largest rate over a step, 0.5 x 2.4 x 2³ x 1 ms / 5 rad/s², 0.2 %.
-        assert!(
-            largest.iter().all(|&x| x <= 1.0 + 2e-3),
-            "the rates' change per step, {largest:?} of the bounds"
-        );
-        assert!(
-            largest[0] >= 0.99,
-            "joint 1's bound never acts: {largest:?}"
-        );
-        assert!(
-            drift < 1e-2 && finer_drift < 0.6 * drift,
-            "rate against the integral of the acceleration: {drift:.2e} at 1 ms, {finer_drift:.2e} at 0.5 ms"
-        );
-        assert!(
-            (clock.time - 5.0).abs() < 1e-9 && (clock.rate - 1.0).abs() < 1e-9,
-            "after 5 s the clock is at {} s, rate {}",
-            clock.time,
-            clock.rate
-        );
+        for (h, seconds) in [(1e-3, 5.0), (0.2, 20.0)] {
+            let (largest, clock) = run(h, seconds, &bound);
+            assert!(
+                largest.iter().all(|&x| x <= 1.0 + 1e-12),
+                "h {h}: the rates' change per step, {largest:?} of the bounds"
+            );
+            assert!(
+                largest[0] >= 1.0 - 1e-12,
+                "h {h}: joint 1's bound never acts"
+            );
+            assert!(
+                (clock.time - seconds).abs() < 1e-9 && (clock.rate - 1.0).abs() < 1e-9,
+                "h {h}: after {seconds} s the clock is at {} s, rate {}",
+                clock.time,
+                clock.rate
+            );
+        }
+        // At an instant (initialisation) the reference stays at rest.
+        let mut clock = PathClock::at_rest();
+        let (p, d1) = path(0.0);
+        let r = clock.reference(0.0, 20.0, &p, &d1, &bound, None);
+        assert_eq!((r.dq, r.ddq), (JointVector::zeros(), JointVector::zeros()));
         // Without a bound the clock keeps the task's pace from the first step.
-        let h = 1e-3;
-        let mut free = PathClock::at_rest();
-        let (_, d1, d2) = path(0.0);
-        free.rate_change(0.0, 20.0, &d1, &d2, &JointVector::zeros(), Some(h));
-        free.advance(h);
-        assert!((free.rate - 1.0).abs() < 1e-12, "rate {}", free.rate);
+        let r = clock.reference(0.0, 20.0, &p, &d1, &JointVector::zeros(), Some(1e-3));
+        assert_eq!(r.dq, d1);
+    }
+
+    /// Where the path turns faster than a bound allows, the rate exceeds the bounds least.
+    #[test]
+    fn a_path_too_sharp_for_the_bounds_gets_the_least_excess() {
+        let mut bound = JointVector::zeros();
+        bound[0] = 1.0;
+        bound[1] = 1.0;
+        let mut clock = PathClock {
+            rate: 1.0,
+            ..PathClock::at_rest()
+        };
+        clock.reference_rate[0] = 1.0;
+        clock.reference_rate[1] = 1.0;
+        // Joint 1 wants s near 1, joint 2 (its rate now 3 along the path) near 1/3; with a
+        // slack of 1e-3 each, the least excess is where both exceed alike, |1 - s| =
+        // |3 s - 1| at s = 1/2.
+        let mut rate = JointVector::zeros();
+        rate[0] = 1.0;
+        rate[1] = 3.0;
+        let r = clock.reference(10.0, 20.0, &JointVector::zeros(), &rate, &bound, Some(1e-3));
+        assert!((clock.rate - 0.5).abs() < 1e-9, "rate {}", clock.rate);
+        assert!((r.dq[1] - 1.5).abs() < 1e-9);
     }
 
     #[test]
     fn restored_signals_out_of_range_are_refused() {
-        let at_rest = PathClock::at_rest();
-        let with = |time, rate, rate_change| PathClock {
-            time,
-            rate,
-            rate_change,
+        let with = |time, rate, first_rate| {
+            let mut clock = PathClock {
+                time,
+                rate,
+                ..PathClock::at_rest()
+            };
+            clock.reference_rate[0] = first_rate;
+            clock
         };
         for (clock, what) in [
             (with(0.0, 2.5, 0.0), "rate"),
             (with(0.0, -0.1, 0.0), "rate"),
             (with(f64::NAN, 0.0, 0.0), "time"),
             (with(-1.0, 0.0, 0.0), "time"),
-            (with(0.0, 0.0, f64::INFINITY), "rate_change"),
+            (with(0.0, 0.0, f64::INFINITY), "reference_rate[0]"),
         ] {
             let e = clock.check().unwrap_err();
             assert!(e.starts_with(what), "{e}");
         }
-        assert!(at_rest.check().is_ok());
+        assert!(PathClock::at_rest().check().is_ok());
     }
 }

@@ -713,15 +713,15 @@ fn control(
                         &v_path,
                     )?;
                     let parameters = &built.reference.parameters;
-                    clock.rate_change(
+                    let r = clock.reference(
                         reference.time,
                         parameters.ik_gain,
+                        &path.q,
                         &path.dq,
-                        &path.ddq,
                         &parameters.max_acceleration,
                         dt,
                     );
-                    (clock.reference(&path.q, &path.dq, &path.ddq), correction)
+                    (r, correction)
                 }
             }
         }
